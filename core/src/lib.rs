@@ -3,6 +3,7 @@
 //! Pure code only: no files, no threads, no clock (the caller passes creation times in).
 //! Everything here builds for `wasm32-unknown-unknown` and its tests also run in a browser.
 //!
+//! - [`align`]: recorded streams onto the control-rate grid, with the alignment error.
 //! - [`agreement`]: how far two labellings of an episode agree.
 //! - [`baselines`]: AWE waypoints and the rival labellers.
 //! - [`timecode`]: `mm:ss.ff` time codes and the time ↔ frame rule.
@@ -15,6 +16,7 @@
 //! - [`robot`]: Franka Panda kinematics and limits.
 
 pub mod agreement;
+pub mod align;
 pub mod baselines;
 pub mod episode;
 pub mod normalize;

@@ -33,7 +33,8 @@ use std::str::FromStr;
 
 use serde::Serialize;
 
-use crate::schema::{Labels, SegmentKind};
+use crate::schema::{Labels, Segment, SegmentKind};
+use crate::timecode::nearest_frame;
 
 /// Downsampling rate per segment kind.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -233,6 +234,34 @@ fn walk(profile: &[f64], offset: usize) -> Vec<Step> {
     steps
 }
 
+/// The labels of one version in its own timeline: output step i belongs to the segment of
+/// the source frame nearest its position, and runs of steps from one segment become one
+/// segment. Provenance is kept; `fps` is the output rate.
+pub fn version_labels(labels: &Labels, version: &Version) -> Labels {
+    let mut segments: Vec<Segment> = Vec::new();
+    let mut current: Option<usize> = None;
+    for (i, step) in version.steps.iter().enumerate() {
+        let frame = nearest_frame(step.position).min(labels.frame_count.saturating_sub(1));
+        let index = labels.segments.iter().position(|s| s.contains(frame));
+        match (index, current) {
+            (Some(k), Some(c)) if k == c => segments.last_mut().unwrap().end_frame = i as u64,
+            (Some(k), _) => {
+                let source = &labels.segments[k];
+                segments.push(Segment { start_frame: i as u64, end_frame: i as u64, ..source.clone() });
+                current = Some(k);
+            }
+            (None, _) => {}
+        }
+    }
+    Labels {
+        episode_id: labels.episode_id.clone(),
+        fps: labels.fps,
+        frame_count: version.steps.len() as u64,
+        segments,
+        provenance: labels.provenance.clone(),
+    }
+}
+
 /// The numbers a user decides on: durations, speed-ups and the paper's lower bound.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PlanSummary {
@@ -417,5 +446,17 @@ mod tests {
         assert_eq!(action_d(&chunk, 15).unwrap(), vec![1, 16]);
         assert!(action_d(&chunk, 16).is_err());
         assert!(action_d(&chunk, 0).is_err());
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn version_labels_follow_the_steps() {
+        let l = labels(&[(0, 7, SegmentKind::SpeedUp), (8, 11, SegmentKind::MaintainSpeed)]);
+        let map = plan(&l, Rates { speed_up: 4.0, maintain_speed: 2.0 }, 0).unwrap();
+        // Version 0 stands on 0, 4, 8, 10: two speed-up steps, then two maintain steps.
+        let v = version_labels(&l, &map.versions[0]);
+        assert_eq!(v.frame_count, 4);
+        let spans: Vec<(u64, u64, SegmentKind)> =
+            v.segments.iter().map(|s| (s.start_frame, s.end_frame, s.kind)).collect();
+        assert_eq!(spans, vec![(0, 1, SegmentKind::SpeedUp), (2, 3, SegmentKind::MaintainSpeed)]);
     }
 }

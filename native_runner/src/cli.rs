@@ -9,7 +9,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
-use crate::commands::{labels, plan, prompt, waypoints};
+use crate::commands::{dataset, labels, plan, prompt, waypoints};
+pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
 use crate::labels_input::ReplyOptions;
 
@@ -33,6 +34,116 @@ pub enum Command {
     Waypoints(WaypointsArgs),
     /// Open the label editor in a desktop window (the bundled example if no file is given).
     App(AppArgs),
+    /// Episodes, frames, rate, cameras and topics of a dataset (MCAP file or directory).
+    Info(InfoArgs),
+    /// Write the dataset resampled by its labels: speed-up segments downsampled harder.
+    Resample(ResampleArgs),
+    /// Export one camera of one episode as JPEG frames at a chosen rate (what the VLM sees).
+    Frames(FramesArgs),
+}
+
+/// How to read a recording: the control rate, the clock, and which topic is what.
+#[derive(Args, Debug, Clone)]
+pub struct RecordingArgs {
+    /// The control rate every stream is aligned onto, in Hz.
+    #[arg(long, default_value_t = 20.0)]
+    pub rate: f64,
+    /// The clock that places messages: the MCAP log time or the header stamps.
+    #[arg(long, value_enum, default_value = "log")]
+    pub time: TimeBase,
+    /// Topic roles instead of the detected ones, e.g.
+    /// state=/joint_states,action=/joint_command,gripper=/gripper,camera.top=/cam_high/image_raw/compressed,marker=/episode_start
+    /// ("none" turns a role off).
+    #[arg(long, value_name = "KEY=TOPIC,...")]
+    pub topics: Option<String>,
+    /// Camera roles instead of the guessed ones, e.g. top=fixed,hand=wrist.
+    #[arg(long, value_name = "NAME=fixed|wrist,...")]
+    pub camera_role: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// An .mcap file or a directory of them.
+    pub path: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Which offset versions of a resampled demo to write.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VersionChoice {
+    /// Every offset version (Demo-D: n versions at rate n).
+    All,
+    /// Only version 0.
+    First,
+}
+
+/// A dataset format.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormat {
+    Mcap,
+    Lerobot,
+}
+
+#[derive(Args, Debug)]
+pub struct ResampleArgs {
+    /// The dataset: an .mcap file or a directory of them.
+    pub path: PathBuf,
+    /// A labels directory (`<episode id>.labels.json` per episode) or, for a one-episode
+    /// dataset, one label file.
+    #[arg(long)]
+    pub labels: PathBuf,
+    /// Downsampling rate per kind, e.g. speed-up=4,maintain-speed=2 (×1 keeps every frame).
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: String,
+    #[arg(long, value_enum, default_value = "all")]
+    pub versions: VersionChoice,
+    /// Steps over which the rate changes at a boundary (e.g. 1 gives 4→3→2).
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// The output dataset directory (written whole, or not at all).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    /// Output format (default: the input's).
+    #[arg(long, value_enum)]
+    pub format: Option<OutputFormat>,
+    /// MCAP chunk compression: zstd, lz4 or none (default: the input's).
+    #[arg(long)]
+    pub compression: Option<String>,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct FramesArgs {
+    /// The dataset: an .mcap file or a directory of them.
+    pub path: PathBuf,
+    /// Episode id or index (needed when the dataset has several).
+    #[arg(long)]
+    pub episode: Option<String>,
+    /// Camera name (default: the first fixed camera).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second to export (default: the episode's rate).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// JPEG quality for images that are not JPEG already.
+    #[arg(long, default_value_t = 90)]
+    pub quality: u8,
+    /// The directory to write frame_000000.jpg … and frames.json into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
 }
 
 #[derive(Subcommand, Debug)]
@@ -254,6 +365,9 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Prompt(args) => prompt::run(&args, out, err),
         Command::Waypoints(args) => waypoints::run(&args, out),
         Command::App(args) => crate::desktop::open(&args.files).map(|()| 0),
+        Command::Info(args) => dataset::info(&args, out),
+        Command::Resample(args) => dataset::resample(&args, out, err),
+        Command::Frames(args) => dataset::frames(&args, out),
     };
     match result {
         Ok(code) => code,

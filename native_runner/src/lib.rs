@@ -1,6 +1,7 @@
 //! The `volt` command's library: everything the binary does, callable in-process by tests.
 //!
 //! - [`cli`]: argument parsing; `commands`: what each subcommand does.
+//! - [`dataset`]: MCAP recordings (topics, alignment, reading and writing).
 //! - [`labels_input`]: reading label files, raw VLM replies and saved responses.
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 //! - [`output`]: atomic writes.
@@ -9,6 +10,7 @@
 
 pub mod cli;
 mod commands;
+pub mod dataset;
 pub mod desktop;
 pub mod error;
 pub mod labels_input;

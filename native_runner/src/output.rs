@@ -24,6 +24,12 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), CliError> {
         .write_all(contents)
         .and_then(|()| temporary.as_file().sync_all())
         .map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    // Temporary files are private; the output is an ordinary file.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = temporary.as_file().set_permissions(std::fs::Permissions::from_mode(0o644));
+    }
     temporary.persist(path).map_err(|e| CliError::file(path, format!("cannot write: {}", e.error)))?;
     Ok(())
 }

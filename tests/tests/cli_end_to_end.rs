@@ -1,38 +1,8 @@
 //! End-to-end runs of the `volt` binary over the bundled assets, and the app drawing what the
 //! command wrote. The binary is the one `cargo test --workspace` builds (target/<profile>/volt).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
 use volt_core::schema::Labels;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn volt_binary() -> PathBuf {
-    // target/<profile>/deps/<this test> → target/<profile>/volt
-    let exe = std::env::current_exe().unwrap();
-    let binary = exe.parent().and_then(Path::parent).unwrap().join(format!("volt{}", std::env::consts::EXE_SUFFIX));
-    assert!(
-        binary.exists(),
-        "{} is missing: run `cargo test --workspace` (it builds the volt binary) or `cargo build -p volt`",
-        binary.display()
-    );
-    binary
-}
-
-fn volt(args: &[&str]) -> Output {
-    Command::new(volt_binary()).args(args).current_dir(repo()).output().unwrap()
-}
-
-fn stdout(output: &Output) -> String {
-    String::from_utf8(output.stdout.clone()).unwrap()
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8(output.stderr.clone()).unwrap()
-}
+use volt_tests::{repo, stderr, stdout, volt};
 
 const LABELS: &str = "assets/labels/example/pick_place_demo.labels.json";
 const REPLY: &str = "assets/labels/example/pick_place_demo.reply.txt";

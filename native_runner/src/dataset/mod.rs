@@ -1,0 +1,66 @@
+//! Datasets on disk: finding the recordings of a dataset path, reading them into episodes,
+//! writing resampled episodes back, and the output directory that appears all at once.
+//!
+//! - [`cdr`]: the ROS 2 messages in CDR.
+//! - [`messages`]: the ROS 2 and Foxglove message types, per encoding.
+//! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
+//! - [`mcap_read`] / [`mcap_write`]: MCAP recordings.
+//! - [`output_dir`]: a temporary directory renamed into place when complete.
+
+pub mod cdr;
+pub mod mcap_read;
+pub mod mcap_write;
+pub mod messages;
+pub mod output_dir;
+pub mod topics;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::CliError;
+
+/// The kinds of dataset VOLT reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DatasetKind {
+    /// One `.mcap` file, or a directory of them (one or more episodes per file).
+    Mcap,
+    /// A LeRobot dataset directory (`meta/info.json`).
+    LeRobot,
+}
+
+/// What a dataset path is.
+pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
+    if path.is_file() {
+        return match path.extension().and_then(|e| e.to_str()) {
+            Some("mcap") => Ok(DatasetKind::Mcap),
+            _ => Err(CliError::file(
+                path,
+                "is not a dataset: give an .mcap file, a directory of .mcap files or a LeRobot dataset directory",
+            )),
+        };
+    }
+    if !path.is_dir() {
+        return Err(CliError::file(path, "does not exist"));
+    }
+    if path.join("meta/info.json").is_file() {
+        return Ok(DatasetKind::LeRobot);
+    }
+    if !mcap_files(path)?.is_empty() {
+        return Ok(DatasetKind::Mcap);
+    }
+    Err(CliError::file(path, "holds neither .mcap files nor meta/info.json (a LeRobot dataset)"))
+}
+
+/// The MCAP files of a dataset path: the file itself, or a directory's `.mcap` files by name.
+pub fn mcap_files(path: &Path) -> Result<Vec<PathBuf>, CliError> {
+    if path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(|e| CliError::file(path, format!("cannot list: {e}")))?
+        .filter_map(|entry| entry.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("mcap"))
+        .collect();
+    files.sort();
+    Ok(files)
+}

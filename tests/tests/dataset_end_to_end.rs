@@ -1,0 +1,348 @@
+//! `volt info`, `volt resample` and `volt frames` over the MCAP fixtures that the real writers
+//! made (tests/fixtures/datasets/make_mcap_fixtures.py). Every fixture image carries its source
+//! frame index painted into its top row, so a test can tell which frame an output image is.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use volt::dataset::mcap_read::{self, parse_frame_ref, McapRecording, ReadOptions, TimeBase};
+use volt::dataset::messages::Picture;
+use volt::dataset::topics::TopicOverrides;
+use volt_core::schema::{Labels, Provenance, Segment, SegmentKind};
+use volt_core::timecode::nearest_frame;
+use volt_tests::{repo, stderr, stdout, volt};
+
+fn fixture(name: &str) -> PathBuf {
+    repo().join("tests/fixtures/datasets").join(name)
+}
+
+fn read(path: &Path, time_base: TimeBase) -> McapRecording {
+    let options = ReadOptions { rate_hz: 20.0, time_base, overrides: TopicOverrides::default() };
+    mcap_read::read(path, &options).unwrap()
+}
+
+/// Speed-up, maintain-speed, speed-up in thirds, for every episode of a recording.
+fn write_labels(recording: &McapRecording, dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
+    for e in &recording.episodes {
+        let n = e.episode.frame_count() as u64;
+        let cuts = [0, n / 3, 2 * n / 3, n];
+        let segments = (0..3)
+            .map(|i| Segment {
+                start_frame: cuts[i],
+                end_frame: cuts[i + 1] - 1,
+                kind: if i == 1 { SegmentKind::MaintainSpeed } else { SegmentKind::SpeedUp },
+                subtask: format!("part {i}"),
+                reasoning: "test".into(),
+            })
+            .collect();
+        let labels = Labels {
+            episode_id: e.episode.id.clone(),
+            fps: 20.0,
+            frame_count: n,
+            segments,
+            provenance: Provenance::new("human", "0", "2026-12-14T00:00:00Z"),
+        };
+        let name = volt_core::schema::labels_file_name(&labels.episode_id).unwrap();
+        std::fs::write(dir.join(name), labels.to_json()).unwrap();
+    }
+}
+
+/// The frame index painted into a fixture image: ten 8×8 blocks, white = bit set.
+fn painted_index(picture: Picture) -> u32 {
+    let Picture::Encoded { bytes, .. } = picture else { panic!("fixtures hold compressed images") };
+    let image = image::load_from_memory(&bytes).unwrap().to_luma8();
+    (0..10)
+        .filter(|bit| {
+            let sum: u32 = (2..6)
+                .flat_map(|x| (2..6).map(move |y| (x, y)))
+                .map(|(x, y)| image.get_pixel(bit * 8 + x, y)[0] as u32)
+                .sum();
+            sum / 16 > 128
+        })
+        .fold(0, |acc, bit| acc | (1 << bit))
+}
+
+/// The painted index of every frame of one camera of every episode.
+fn painted_frames(recording: &McapRecording, camera: usize) -> Vec<Vec<u32>> {
+    let refs: Vec<Vec<(String, u64)>> = recording
+        .episodes
+        .iter()
+        .map(|e| {
+            e.episode.cameras[camera]
+                .frames
+                .iter()
+                .map(|r| {
+                    let (t, o) = parse_frame_ref(r).unwrap();
+                    (t.to_string(), o)
+                })
+                .collect()
+        })
+        .collect();
+    let wanted: HashSet<(String, u64)> = refs.iter().flatten().cloned().collect();
+    let mut painted = BTreeMap::new();
+    mcap_read::for_each_image(recording, &wanted, |topic, ordinal, picture| {
+        painted.insert((topic.to_string(), ordinal), painted_index(picture));
+        Ok(())
+    })
+    .unwrap();
+    refs.iter().map(|e| e.iter().map(|r| painted[r]).collect()).collect()
+}
+
+fn image_bytes(recording: &McapRecording) -> Vec<Vec<u8>> {
+    let refs: Vec<(String, u64)> = recording
+        .episodes
+        .iter()
+        .flat_map(|e| e.episode.cameras.iter().flat_map(|c| c.frames.iter()))
+        .map(|r| {
+            let (t, o) = parse_frame_ref(r).unwrap();
+            (t.to_string(), o)
+        })
+        .collect();
+    let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+    let mut bytes = BTreeMap::new();
+    mcap_read::for_each_image(recording, &wanted, |topic, ordinal, picture| {
+        let Picture::Encoded { bytes: b, .. } = picture else { panic!() };
+        bytes.insert((topic.to_string(), ordinal), b);
+        Ok(())
+    })
+    .unwrap();
+    refs.iter().map(|r| bytes[r].clone()).collect()
+}
+
+fn resample(input: &Path, labels: &Path, rates: &str, out: &Path) -> Value {
+    let output = volt(&[
+        "resample",
+        input.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--rates",
+        rates,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    serde_json::from_str(&std::fs::read_to_string(out.join("volt-resample.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn info_detects_topics_cameras_and_episodes() {
+    let output = volt(&["info", fixture("ros2_fr3.mcap").to_str().unwrap(), "--json"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let info: Value = serde_json::from_str(&stdout(&output)).unwrap();
+    let file = &info["files"][0];
+    assert_eq!(file["compression"], "zstd");
+    let episode = &file["episodes"][0];
+    assert_eq!(episode["frames"], 64);
+    assert_eq!(episode["fps"], 20.0);
+    assert_eq!(episode["state"][0], "fr3_joint1");
+    assert_eq!(episode["state"][7], "fr3_finger_joint1");
+    assert_eq!(episode["cameras"][0], serde_json::json!({"name": "cam_high", "role": "fixed"}));
+    assert_eq!(episode["cameras"][1], serde_json::json!({"name": "wrist_cam", "role": "wrist"}));
+    assert!(episode["alignment_ms"]["/fr3/joint_states"]["max_ms"].as_f64().unwrap() <= 4.0);
+
+    let two = volt(&["info", fixture("ros2_two_episodes.mcap").to_str().unwrap(), "--json"]);
+    let info: Value = serde_json::from_str(&stdout(&two)).unwrap();
+    let frames: Vec<(String, u64)> = info["files"][0]["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["id"].as_str().unwrap().to_string(), e["frames"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(frames, vec![("ros2_two_episodes#0".into(), 30), ("ros2_two_episodes#1".into(), 20)]);
+
+    let text = volt(&["info", fixture("foxglove_json.mcap").to_str().unwrap()]);
+    assert!(stdout(&text).contains("/camera/hand_eye"), "{}", stdout(&text));
+    assert!(stdout(&text).contains("camera hand_eye (wrist)"), "{}", stdout(&text));
+}
+
+#[test]
+fn overrides_change_roles_and_bad_overrides_name_the_topics() {
+    let path = fixture("ros2_fr3.mcap");
+    let output = volt(&["info", path.to_str().unwrap(), "--json", "--camera-role", "cam_high=wrist,wrist_cam=fixed"]);
+    let info: Value = serde_json::from_str(&stdout(&output)).unwrap();
+    assert_eq!(info["files"][0]["episodes"][0]["cameras"][0]["role"], "wrist");
+    let output = volt(&["info", path.to_str().unwrap(), "--topics", "state=/nope"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("ros2_fr3.mcap") && stderr(&output).contains("/fr3/joint_states"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn round_trip_at_x1_gives_back_the_input() {
+    for (name, time_base) in [
+        ("ros2_fr3.mcap", TimeBase::Log),
+        ("ros2_two_episodes.mcap", TimeBase::Log),
+        ("foxglove_json.mcap", TimeBase::Log),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let input = read(&fixture(name), time_base);
+        write_labels(&input, &dir.path().join("labels"));
+        let out = dir.path().join("out");
+        resample(&fixture(name), &dir.path().join("labels"), "speed-up=1,maintain-speed=1", &out);
+        let output = read(&out.join(name), time_base);
+        assert_eq!(output.episodes.len(), input.episodes.len(), "{name}");
+        for (a, b) in input.episodes.iter().zip(&output.episodes) {
+            assert_eq!(a.episode.state, b.episode.state, "{name}: states");
+            assert_eq!(a.episode.commanded, b.episode.commanded, "{name}: commands");
+            assert_eq!(a.episode.timestamps_s, b.episode.timestamps_s, "{name}: timestamps");
+            // The training action is the next state; the last step holds still.
+            let action = b.episode.action.as_ref().expect("the output has /volt/action");
+            let n = a.episode.frame_count();
+            assert_eq!(action.row(0), a.episode.state.row(1), "{name}");
+            assert_eq!(action.row(n - 1), a.episode.state.row(n - 1), "{name}");
+        }
+        assert_eq!(image_bytes(&input), image_bytes(&output), "{name}: images");
+        assert_eq!(output.compression, input.compression, "{name}: the input's compression");
+        assert!(output.metadata["volt"]["action"].contains("next kept step"));
+    }
+}
+
+#[test]
+fn resampling_at_x2_and_x4_keeps_the_frames_the_index_map_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let name = "ros2_fr3.mcap";
+    let input = read(&fixture(name), TimeBase::Log);
+    let source_painted = painted_frames(&input, 0);
+    write_labels(&input, &dir.path().join("labels"));
+    for (rates, versions) in [("speed-up=2,maintain-speed=2", 2), ("speed-up=4,maintain-speed=2", 4)] {
+        let out = dir.path().join(rates.replace([',', '='], "_"));
+        let report = resample(&fixture(name), &dir.path().join("labels"), rates, &out);
+        let planned = report["files"][0]["episodes"].as_array().unwrap();
+        assert_eq!(planned.len(), versions);
+        let output = read(&out.join(name), TimeBase::Log);
+        assert_eq!(output.episodes.len(), versions);
+        let painted = painted_frames(&output, 0);
+        for ((episode, plan), painted) in output.episodes.iter().zip(planned).zip(painted) {
+            let positions: Vec<f64> = serde_json::from_value(plan["source_positions"].clone()).unwrap();
+            assert_eq!(episode.episode.frame_count(), positions.len(), "{rates}");
+            let duration = episode.episode.frame_count() as f64 / 20.0;
+            assert!((duration - plan["duration_s"].as_f64().unwrap()).abs() < 1e-9);
+            let expected: Vec<u32> = positions.iter().map(|&p| source_painted[0][nearest_frame(p) as usize]).collect();
+            assert_eq!(painted, expected, "{rates}");
+            // States come from the same source frames.
+            for (i, &p) in positions.iter().enumerate() {
+                assert_eq!(episode.episode.state.row(i), input.episodes[0].episode.state.row(p as usize));
+            }
+        }
+        // x2 everywhere halves the duration; 4/2 shortens it further.
+        let steps: usize = output.episodes[0].episode.frame_count();
+        match versions {
+            2 => assert_eq!(steps, 32),
+            _ => assert!(steps < 32 && steps > 16, "{steps}"),
+        }
+    }
+}
+
+#[test]
+fn header_stamps_can_be_the_time_base() {
+    // The Foxglove fixture's log times lag its header stamps by 30 ms (joints) and 31 ms (images).
+    let log = read(&fixture("foxglove_json.mcap"), TimeBase::Log);
+    let header = read(&fixture("foxglove_json.mcap"), TimeBase::Header);
+    assert_eq!(header.episodes[0].episode.frame_count(), 40);
+    assert_eq!(header.episodes[0].alignment["/camera/front"].max_ms, 0.0);
+    assert_eq!(log.episodes[0].alignment["/camera/front"].max_ms, 1.0);
+    assert_eq!(log.episodes[0].episode.state, header.episodes[0].episode.state);
+}
+
+#[test]
+fn frames_exports_the_first_fixed_camera_at_the_asked_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frames");
+    let output = volt(&[
+        "frames",
+        fixture("foxglove_json.mcap").to_str().unwrap(),
+        "--fps",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("frames.json")).unwrap()).unwrap();
+    assert_eq!(manifest["camera"], "front");
+    let frames = manifest["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 8); // 2 s at 4 fps
+    for (k, frame) in frames.iter().enumerate() {
+        assert_eq!(frame["source_frame"], k * 5);
+        // PNG sources are encoded to JPEG; the painted index survives.
+        let bytes = std::fs::read(out.join(frame["file"].as_str().unwrap())).unwrap();
+        assert_eq!(&bytes[..2], &[0xFF, 0xD8]);
+        assert_eq!(
+            painted_index(Picture::Encoded { format: volt::dataset::messages::PictureFormat::Jpeg, bytes }),
+            (k * 5) as u32
+        );
+    }
+    let again = volt(&["frames", fixture("foxglove_json.mcap").to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(stderr(&again).contains("--force"));
+    let wrist = volt(&[
+        "frames",
+        fixture("ros2_fr3.mcap").to_str().unwrap(),
+        "--camera",
+        "nope",
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(stderr(&wrist).contains("cam_high, wrist_cam"), "{}", stderr(&wrist));
+}
+
+#[test]
+fn bad_recordings_are_named_and_leave_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let truncated = dir.path().join("truncated.mcap");
+    let bytes = std::fs::read(fixture("ros2_fr3.mcap")).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let cases: Vec<(PathBuf, &str)> = vec![
+        (truncated, "truncated or corrupt"),
+        (fixture("bad_joint_count.mcap"), "message 6 has 6 joints"),
+        (fixture("bad_time_backwards.mcap"), "time goes backwards at message 4"),
+        (fixture("bad_unknown_schema.mcap"), "no joint state topic found"),
+    ];
+    for (path, expected) in cases {
+        let out = dir.path().join("out");
+        let output = volt(&[
+            "resample",
+            path.to_str().unwrap(),
+            "--labels",
+            dir.path().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(output.status.code(), Some(2), "{}", path.display());
+        let message = stderr(&output);
+        assert!(
+            message.contains(path.file_name().unwrap().to_str().unwrap()) && message.contains(expected),
+            "{message}"
+        );
+        assert!(!out.exists());
+    }
+    // Labels that do not fit the episode are refused before anything is written.
+    let labels = dir.path().join("labels");
+    write_labels(&read(&fixture("foxglove_json.mcap"), TimeBase::Log), &labels);
+    std::fs::rename(labels.join("foxglove_json.labels.json"), labels.join("ros2_fr3.labels.json")).unwrap();
+    let out = dir.path().join("out");
+    let output = volt(&[
+        "resample",
+        fixture("ros2_fr3.mcap").to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr(&output).contains("40 frames") && stderr(&output).contains("64 frames"), "{}", stderr(&output));
+    assert!(!out.exists());
+    let missing = volt(&[
+        "resample",
+        fixture("ros2_two_episodes.mcap").to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(stderr(&missing).contains("ros2_two_episodes#0.labels.json"), "{}", stderr(&missing));
+}
