@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
-use crate::commands::{dataset, labels, plan, prompt, waypoints};
+use crate::commands::{dataset, label, labels, plan, prompt, waypoints};
 pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
 use crate::labels_input::ReplyOptions;
@@ -40,6 +40,76 @@ pub enum Command {
     Resample(ResampleArgs),
     /// Export one camera of one episode as JPEG frames at a chosen rate (what the VLM sees).
     Frames(FramesArgs),
+    /// Label every episode of a dataset with a baseline labeller (SAIL, DemoSpeedup, uniform,
+    /// all-maintain): one <episode id>.labels.json per episode.
+    Label(LabelArgs),
+}
+
+/// The baseline labellers.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelMethod {
+    /// AWE waypoints of the end-effector poses, DBSCAN on their positions (Arachchige et al. 2025).
+    Sail,
+    /// Entropy of a proxy policy's action samples, HDBSCAN (Guo et al. 2025); needs --samples.
+    Demospeedup,
+    /// Every frame speed-up (with one rate: plain Demo-D).
+    Uniform,
+    /// Every frame maintain-speed (no acceleration).
+    AllMaintain,
+}
+
+/// SAIL's rule for the stretch between two waypoints.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpanRuleChoice {
+    /// Precise between consecutive waypoints that are both in clusters (SAIL's rule).
+    AnyCluster,
+    /// Precise only between consecutive waypoints of the same cluster.
+    SameCluster,
+}
+
+#[derive(Args, Debug)]
+pub struct LabelArgs {
+    /// The dataset: an .mcap file or a directory of them.
+    pub path: PathBuf,
+    #[arg(long, value_enum)]
+    pub method: LabelMethod,
+    /// The labels directory to write (whole, or not at all).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    /// SAIL: AWE reconstruction threshold on end-effector poses.
+    #[arg(long, default_value_t = 0.005)]
+    pub awe_threshold: f64,
+    /// SAIL: DBSCAN radius in metres (0.025 in simulation, 0.04 on the real robot).
+    #[arg(long, default_value_t = 0.025)]
+    pub eps: f64,
+    /// SAIL: DBSCAN core-point neighbourhood size.
+    #[arg(long, default_value_t = 3)]
+    pub min_samples: usize,
+    /// SAIL: which stretches between waypoints are precise.
+    #[arg(long, value_enum, default_value = "any-cluster")]
+    pub span_rule: SpanRuleChoice,
+    /// SAIL: the gripper column whose open/close changes force waypoints (default: the first
+    /// column named like gripper or finger, commands first), or "none".
+    #[arg(long, value_name = "NAME")]
+    pub gripper_column: Option<String>,
+    /// DemoSpeedup: proxy-policy action samples, a .npy of shape [T, S, A], or a directory of
+    /// <episode id>.npy files.
+    #[arg(long)]
+    pub samples: Option<PathBuf>,
+    /// DemoSpeedup: kernel bandwidth in normalised action space.
+    #[arg(long, default_value_t = 1.0)]
+    pub bandwidth: f64,
+    /// DemoSpeedup: HDBSCAN minimum cluster size.
+    #[arg(long, default_value_t = 5)]
+    pub min_cluster_size: usize,
+    /// DemoSpeedup: the first steps that are always casual.
+    #[arg(long, default_value_t = 50)]
+    pub casual_prefix: usize,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
 }
 
 /// How to read a recording: the control rate, the clock, and which topic is what.
@@ -368,6 +438,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Info(args) => dataset::info(&args, out),
         Command::Resample(args) => dataset::resample(&args, out, err),
         Command::Frames(args) => dataset::frames(&args, out),
+        Command::Label(args) => label::run(&args, out, err),
     };
     match result {
         Ok(code) => code,

@@ -81,14 +81,24 @@ fn read_json(path: &Path) -> Result<Matrix, String> {
 }
 
 fn read_npy(path: &Path) -> Result<Matrix, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    let file = npyz::NpyFile::new(&bytes[..]).map_err(|e| format!("not a .npy file: {e}"))?;
-    let shape = file.shape().to_vec();
-    let (rows, width) = match shape.as_slice() {
-        [rows, width] => (*rows as usize, *width as usize),
-        [rows] => (*rows as usize, 1),
+    let (shape, data) = npy_array(path)?;
+    let width = match shape.as_slice() {
+        [_, width] => *width,
+        [_] => 1,
         other => return Err(format!("the array has shape {other:?}; expected 2-D [frames, columns]")),
     };
+    Ok(Matrix { width, data })
+}
+
+/// An n-dimensional `.npy` array of float64 or float32 (C order): its shape and values.
+pub fn read_npy_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>), CliError> {
+    npy_array(path).map_err(|e| CliError::file(path, e))
+}
+
+fn npy_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>), String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let file = npyz::NpyFile::new(&bytes[..]).map_err(|e| format!("not a .npy file: {e}"))?;
+    let shape: Vec<usize> = file.shape().iter().map(|&d| d as usize).collect();
     if file.order() != npyz::Order::C {
         return Err("the array is in Fortran order; save it with np.ascontiguousarray".into());
     }
@@ -99,8 +109,8 @@ fn read_npy(path: &Path) -> Result<Matrix, String> {
         }
         other => return Err(format!("the array's dtype is {}; expected float64 or float32", other.descr())),
     };
-    debug_assert_eq!(data.len(), rows * width);
-    Ok(Matrix { width, data })
+    debug_assert_eq!(data.len(), shape.iter().product::<usize>());
+    Ok((shape, data))
 }
 
 #[cfg(test)]

@@ -346,3 +346,115 @@ fn bad_recordings_are_named_and_leave_no_output() {
     ]);
     assert!(stderr(&missing).contains("ros2_two_episodes#0.labels.json"), "{}", stderr(&missing));
 }
+
+/// A float64 .npy file of the given shape.
+fn npy(shape: &[usize], values: &[f64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({},), }}", dims.join(", "));
+    let padding = 64 - (10 + header.len() + 1) % 64;
+    let header = format!("{header}{}\n", " ".repeat(padding));
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    values.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
+    bytes
+}
+
+#[test]
+fn label_writes_one_checked_file_per_episode_for_every_method() {
+    let dir = tempfile::tempdir().unwrap();
+    let two = fixture("ros2_two_episodes.mcap");
+    for method in ["sail", "uniform", "all-maintain"] {
+        let out = dir.path().join(method);
+        let output = volt(&["label", two.to_str().unwrap(), "--method", method, "--out", out.to_str().unwrap()]);
+        assert_eq!(output.status.code(), Some(0), "{method}: {}", stderr(&output));
+        for id in ["ros2_two_episodes#0", "ros2_two_episodes#1"] {
+            let file = out.join(format!("{id}.labels.json"));
+            let check = volt(&["labels", "check", file.to_str().unwrap()]);
+            assert_eq!(check.status.code(), Some(0), "{method} {id}: {}", stderr(&check));
+            let labels = Labels::from_json(&std::fs::read_to_string(&file).unwrap()).unwrap().labels;
+            assert_eq!(labels.provenance.labeller, method);
+        }
+        // The labels fit the dataset they came from.
+        let resampled = dir.path().join(format!("{method}_out"));
+        resample(&two, &out, "speed-up=2,maintain-speed=1", &resampled);
+    }
+    let uniform = Labels::from_json(
+        &std::fs::read_to_string(dir.path().join("uniform/ros2_two_episodes#0.labels.json")).unwrap(),
+    )
+    .unwrap()
+    .labels;
+    assert_eq!(uniform.segments.len(), 1);
+    assert_eq!(uniform.frame_count, 30);
+
+    // The commanded gripper closes from frame 23 on (a step ahead of the measured fingers):
+    // SAIL forces a waypoint at the frame before.
+    let sail_dir = dir.path().join("sail_fr3");
+    let output = volt(&[
+        "label",
+        fixture("ros2_fr3.mcap").to_str().unwrap(),
+        "--method",
+        "sail",
+        "--out",
+        sail_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(sail_dir.join("volt-label.json")).unwrap()).unwrap();
+    let waypoints = report["episodes"][0]["detail"]["waypoints"].as_array().unwrap();
+    assert!(waypoints.contains(&Value::from(22)), "{waypoints:?}");
+}
+
+#[test]
+fn demospeedup_reads_samples_and_says_when_they_are_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = fixture("foxglove_json.mcap");
+    let out = dir.path().join("labels");
+    let output = volt(&["label", path.to_str().unwrap(), "--method", "demospeedup", "--out", out.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr(&output).contains("--samples"), "{}", stderr(&output));
+    // 40 steps × 8 samples × 2 dims: the samples agree tightly in the middle third.
+    let (steps, samples, dims) = (40, 8, 2);
+    let mut values = Vec::new();
+    for t in 0..steps {
+        let spread = if (14..27).contains(&t) { 0.01 } else { 3.0 };
+        for s in 0..samples {
+            for d in 0..dims {
+                values.push(spread * (((t * 31 + s * 7 + d * 3) % 11) as f64 - 5.0));
+            }
+        }
+    }
+    let samples_file = dir.path().join("samples.npy");
+    std::fs::write(&samples_file, npy(&[steps, samples, dims], &values)).unwrap();
+    let output = volt(&[
+        "label",
+        path.to_str().unwrap(),
+        "--method",
+        "demospeedup",
+        "--samples",
+        samples_file.to_str().unwrap(),
+        "--casual-prefix",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let labels =
+        Labels::from_json(&std::fs::read_to_string(out.join("foxglove_json.labels.json")).unwrap()).unwrap().labels;
+    let kinds = labels.kind_per_frame();
+    assert_eq!(kinds[20], SegmentKind::MaintainSpeed, "{:?}", labels.segments);
+    assert_eq!(kinds[2], SegmentKind::SpeedUp);
+    let short = dir.path().join("short.npy");
+    std::fs::write(&short, npy(&[10, 2, 1], &[0.0; 20])).unwrap();
+    let output = volt(&[
+        "label",
+        path.to_str().unwrap(),
+        "--method",
+        "demospeedup",
+        "--samples",
+        short.to_str().unwrap(),
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(stderr(&output).contains("has 10 steps but episode foxglove_json has 40 frames"), "{}", stderr(&output));
+}

@@ -40,6 +40,12 @@ fn read_recordings(path: &Path, args: &RecordingArgs) -> Result<Vec<McapRecordin
     mcap_files(path)?.iter().map(|file| mcap_read::read(file, &options)).collect()
 }
 
+/// Every episode of a dataset, in order.
+pub(crate) fn read_episodes(path: &Path, args: &RecordingArgs) -> Result<Vec<volt_core::episode::Episode>, CliError> {
+    let recordings = read_recordings(path, args)?;
+    Ok(recordings.into_iter().flat_map(|r| r.episodes.into_iter().map(|e| e.episode)).collect())
+}
+
 fn role_name(role: CameraRole) -> &'static str {
     match role {
         CameraRole::Fixed => "fixed",

@@ -1,0 +1,175 @@
+//! `volt label --method sail|demospeedup|uniform|all-maintain`: the baseline labellers over
+//! every episode of a dataset, one `<episode id>.labels.json` per episode.
+
+use indicatif::{ProgressBar, ProgressStyle};
+use volt_core::baselines::constant::constant_labels;
+use volt_core::baselines::demospeedup::{demospeedup_labels, DemoSpeedupParams, Samples};
+use volt_core::baselines::sail::{sail_labels, tcp_rows_from_joints, SailParams, SpanRule};
+use volt_core::episode::Episode;
+use volt_core::robot::JOINTS;
+
+use super::dataset::read_episodes;
+use super::prelude::*;
+use crate::dataset::output_dir::OutputDir;
+
+fn now() -> String {
+    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
+}
+
+/// The gripper signal SAIL forces waypoints at: the named (or first gripper-like) column of
+/// the commands, else of the state, made binary at the middle of its range (open / closed),
+/// since a measured finger width changes a little on every frame.
+fn gripper_signal(episode: &Episode, column: Option<&str>) -> Result<Option<Vec<f64>>, String> {
+    if column == Some("none") {
+        return Ok(None);
+    }
+    let sources = [episode.commanded.as_ref(), Some(&episode.state)];
+    let found = sources.iter().flatten().find_map(|series| {
+        let k = match column {
+            Some(name) => series.names.iter().position(|n| n == name)?,
+            None => series.names.iter().position(|n| {
+                let lower = n.to_ascii_lowercase();
+                lower.contains("gripper") || lower.contains("finger")
+            })?,
+        };
+        Some((0..series.rows()).map(|r| series.row(r)[k]).collect::<Vec<f64>>())
+    });
+    let Some(values) = found else {
+        return match column {
+            Some(name) => {
+                Err(format!("--gripper-column {name}: no such column (state: {})", episode.state.names.join(", ")))
+            }
+            None => Ok(None),
+        };
+    };
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+    let middle = (lo + hi) / 2.0;
+    Ok(Some(values.iter().map(|v| if hi > lo && *v > middle { 1.0 } else { 0.0 }).collect()))
+}
+
+fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(Labels, serde_json::Value), String> {
+    if episode.state.width() < JOINTS {
+        return Err(format!(
+            "SAIL needs the 7 Franka joint positions as the first state columns; the state has {} ({})",
+            episode.state.width(),
+            episode.state.names.join(", ")
+        ));
+    }
+    let joints: Vec<Vec<f64>> = (0..episode.frame_count()).map(|r| episode.state.row(r)[..JOINTS].to_vec()).collect();
+    let poses = tcp_rows_from_joints(&joints).map_err(|e| e.to_string())?;
+    let gripper = gripper_signal(episode, args.gripper_column.as_deref())?;
+    let params = SailParams {
+        awe_threshold: args.awe_threshold,
+        dbscan_eps_m: args.eps,
+        dbscan_min_samples: args.min_samples,
+        span_rule: match args.span_rule {
+            SpanRuleChoice::AnyCluster => SpanRule::AnyCluster,
+            SpanRuleChoice::SameCluster => SpanRule::SameCluster,
+        },
+    };
+    let result = sail_labels(&episode.id, episode.fps, &poses, gripper.as_deref(), &params, created_at)
+        .map_err(|e| e.to_string())?;
+    let detail = json!({"waypoints": result.waypoints, "clusters": result.clusters});
+    Ok((result.labels, detail))
+}
+
+fn label_demospeedup(
+    episode: &Episode,
+    args: &LabelArgs,
+    created_at: &str,
+) -> Result<(Labels, serde_json::Value), CliError> {
+    let Some(samples_path) = &args.samples else {
+        return Err(CliError::usage(
+            "--method demospeedup needs --samples: action samples of a proxy policy, .npy of shape [T, S, A] per episode (the proxy policy itself comes with the Policy issue)",
+        ));
+    };
+    let file =
+        if samples_path.is_dir() { samples_path.join(format!("{}.npy", episode.id)) } else { samples_path.clone() };
+    let (shape, data) = crate::matrix_input::read_npy_array(&file)?;
+    let [steps, samples, dims] = shape[..] else {
+        return Err(CliError::file(&file, format!("has shape {shape:?}; expected [steps, samples, action dims]")));
+    };
+    if steps != episode.frame_count() {
+        return Err(CliError::file(
+            &file,
+            format!("has {steps} steps but episode {} has {} frames", episode.id, episode.frame_count()),
+        ));
+    }
+    let params = DemoSpeedupParams {
+        bandwidth: args.bandwidth,
+        min_cluster_size: args.min_cluster_size,
+        casual_prefix_steps: args.casual_prefix,
+    };
+    let result = demospeedup_labels(
+        &episode.id,
+        episode.fps,
+        &Samples { steps, samples, dims, data: &data },
+        &params,
+        created_at,
+    )
+    .map_err(|e| CliError::file(&file, e))?;
+    let mut labels = result.labels;
+    labels.provenance.parameters.insert("samples".into(), json!(file.display().to_string()));
+    Ok((labels, json!({"entropy": result.entropy, "clusters": result.clusters})))
+}
+
+/// `volt label`.
+pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let episodes = read_episodes(&args.path, &args.recording)?;
+    let created_at = now();
+    // Everything is labelled before anything is written.
+    let bar = ProgressBar::new(episodes.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}").unwrap().progress_chars("=> "));
+    let method = clap::ValueEnum::to_possible_value(&args.method).expect("no skipped variants").get_name().to_string();
+    bar.set_prefix(format!("labelling ({method})"));
+    let mut labelled = Vec::new();
+    for episode in &episodes {
+        bar.set_message(episode.id.clone());
+        let fail = |e: String| CliError::file(&args.path, format!("episode {}: {e}", episode.id));
+        let (labels, detail) = match args.method {
+            LabelMethod::Uniform | LabelMethod::AllMaintain => {
+                let kind =
+                    if args.method == LabelMethod::Uniform { SegmentKind::SpeedUp } else { SegmentKind::MaintainSpeed };
+                let labels = constant_labels(&episode.id, episode.fps, episode.frame_count() as u64, kind, &created_at)
+                    .map_err(|e| fail(e.to_string()))?;
+                (labels, serde_json::Value::Null)
+            }
+            LabelMethod::Sail => label_sail(episode, args, &created_at).map_err(fail)?,
+            LabelMethod::Demospeedup => label_demospeedup(episode, args, &created_at)?,
+        };
+        labels_file_name(&labels.episode_id).map_err(|e| fail(e.to_string()))?;
+        labelled.push((labels, detail));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    let output = OutputDir::create(&args.out, args.force)?;
+    let mut summary = Vec::new();
+    for (labels, detail) in &labelled {
+        let name = labels_file_name(&labels.episode_id).expect("checked above");
+        write_atomic(&output.path().join(&name), labels.to_json().as_bytes())?;
+        let maintain: u64 =
+            labels.segments.iter().filter(|s| s.kind == SegmentKind::MaintainSpeed).map(|s| s.len_frames()).sum();
+        let _ = writeln!(
+            err,
+            "  {}: {} frames, {} segments, {:.0}% maintain-speed",
+            labels.episode_id,
+            labels.frame_count,
+            labels.segments.len(),
+            100.0 * maintain as f64 / labels.frame_count as f64
+        );
+        summary.push(json!({
+            "episode": labels.episode_id,
+            "file": name,
+            "frames": labels.frame_count,
+            "segments": labels.segments.len(),
+            "maintain_frames": maintain,
+            "detail": detail,
+        }));
+    }
+    let report = json!({"method": method, "dataset": args.path, "episodes": summary});
+    write_atomic(&output.path().join("volt-label.json"), serde_json::to_string_pretty(&report).unwrap().as_bytes())?;
+    let target = output.commit()?;
+    let _ = writeln!(out, "{}: {} episodes labelled by {method}", target.display(), labelled.len());
+    Ok(0)
+}
