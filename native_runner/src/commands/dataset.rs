@@ -1,25 +1,26 @@
 //! `volt info`, `volt resample` and `volt frames`: looking into a dataset, writing its
 //! resampled copy, and exporting one camera's frames as JPEG files.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 
 use volt_core::episode::CameraRole;
 use volt_core::resample::{version_labels, IndexMap};
 
 use super::prelude::*;
-use crate::dataset::mcap_read::{self, parse_frame_ref, McapEpisode, McapRecording, ReadOptions};
+use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
+use crate::dataset::lerobot_read::LeRobotDataset;
+use crate::dataset::mcap_read::{self, McapEpisode, McapRecording, ReadOptions};
 use crate::dataset::mcap_write::{self, OutputEpisode};
-use crate::dataset::messages::{Picture, PictureFormat};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::topics::{TopicOverrides, ACTION_TOPIC};
-use crate::dataset::{kind_of, mcap_files, DatasetKind};
+use crate::dataset::{kind_of, mcap_files, Dataset, DatasetKind};
 
 /// What the action of a resampled step is, as `volt info` and the output metadata say it.
 pub(crate) const ACTION_MEANING: &str =
     "the robot state at the next kept step (the reached pose, as the paper trains on); the recorded command, if any, stays in its own field";
 
 impl RecordingArgs {
-    fn read_options(&self) -> Result<ReadOptions, CliError> {
+    pub(crate) fn read_options(&self) -> Result<ReadOptions, CliError> {
         if !(self.rate.is_finite() && self.rate > 0.0) {
             return Err(CliError::usage(format!("--rate {}: give the control rate in Hz, e.g. --rate 20", self.rate)));
         }
@@ -42,8 +43,8 @@ fn read_recordings(path: &Path, args: &RecordingArgs) -> Result<Vec<McapRecordin
 
 /// Every episode of a dataset, in order.
 pub(crate) fn read_episodes(path: &Path, args: &RecordingArgs) -> Result<Vec<volt_core::episode::Episode>, CliError> {
-    let recordings = read_recordings(path, args)?;
-    Ok(recordings.into_iter().flat_map(|r| r.episodes.into_iter().map(|e| e.episode)).collect())
+    let dataset = Dataset::open(path, &args.read_options()?)?;
+    Ok(dataset.episodes().into_iter().cloned().collect())
 }
 
 fn role_name(role: CameraRole) -> &'static str {
@@ -71,7 +72,10 @@ fn episode_json(e: &McapEpisode) -> serde_json::Value {
 
 /// `volt info`.
 pub(crate) fn info(args: &InfoArgs, out: &mut dyn Write) -> Result<i32, CliError> {
-    let recordings = read_recordings(&args.path, &args.recording)?;
+    let recordings = match Dataset::open(&args.path, &args.recording.read_options()?)? {
+        Dataset::Mcap(recordings) => recordings,
+        Dataset::LeRobot(d) => return lerobot_info(&d, args.json, out),
+    };
     let mut files = Vec::new();
     for r in &recordings {
         let role = |topic: &str| -> Option<String> {
@@ -158,6 +162,73 @@ pub(crate) fn info(args: &InfoArgs, out: &mut dyn Write) -> Result<i32, CliError
                 );
             }
         }
+    }
+    Ok(0)
+}
+
+fn lerobot_info(d: &LeRobotDataset, as_json: bool, out: &mut dyn Write) -> Result<i32, CliError> {
+    let frames: usize = d.episodes.iter().map(|e| e.episode.frame_count()).sum();
+    let episodes: Vec<serde_json::Value> = d
+        .episodes
+        .iter()
+        .map(|e| {
+            let ep = &e.episode;
+            json!({
+                "id": ep.id, "index": e.index, "task": ep.task, "tasks": e.tasks, "frames": ep.frame_count(), "fps": ep.fps,
+                "duration_s": ep.frame_count() as f64 / ep.fps, "state": ep.state.names,
+                "commanded": ep.commanded.as_ref().map(|c| c.names.clone()),
+                "cameras": ep.cameras.iter().map(|c| json!({"name": c.name, "role": role_name(c.role)})).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    if as_json {
+        let report = json!({
+            "path": d.root, "format": "lerobot", "codebase_version": d.version, "fps": d.fps, "robot_type": d.info["robot_type"],
+            "frames": frames, "tasks": d.tasks, "features": d.info["features"], "other_columns": d.other_columns,
+            "episodes": episodes, "volt": d.info.get("volt"),
+        });
+        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap());
+        return Ok(0);
+    }
+    let _ = writeln!(
+        out,
+        "{}: LeRobot {}, {} episodes, {frames} frames at {} fps ({:.1} s), {} tasks, robot {}",
+        d.root.display(),
+        d.version,
+        d.episodes.len(),
+        d.fps,
+        frames as f64 / d.fps,
+        d.tasks.len(),
+        d.info["robot_type"].as_str().unwrap_or("unknown")
+    );
+    let features: Vec<String> = d.info["features"]
+        .as_object()
+        .map(|f| {
+            f.iter().map(|(k, v)| format!("{k} ({} {})", v["dtype"].as_str().unwrap_or("?"), v["shape"])).collect()
+        })
+        .unwrap_or_default();
+    let _ = writeln!(out, "  features: {}", features.join(", "));
+    if !d.other_columns.is_empty() {
+        let _ = writeln!(out, "  not carried by volt resample: {}", d.other_columns.join(", "));
+    }
+    for e in &d.episodes {
+        let ep = &e.episode;
+        let cameras: Vec<String> = ep.cameras.iter().map(|c| format!("{} ({})", c.name, role_name(c.role))).collect();
+        let _ = writeln!(
+            out,
+            "  {}: {} frames, {:.2} s, task {:?}; cameras: {}",
+            ep.id,
+            ep.frame_count(),
+            ep.frame_count() as f64 / ep.fps,
+            ep.task,
+            if cameras.is_empty() { "none".into() } else { cameras.join(", ") }
+        );
+    }
+    if let Some(volt) = d.info.get("volt") {
+        if let Some(action) = volt["action"].as_str() {
+            let _ = writeln!(out, "  action: {action}");
+        }
+        let _ = writeln!(out, "  resampled by volt at {} from {}", volt["rates"], volt["source"]);
     }
     Ok(0)
 }
@@ -327,12 +398,11 @@ pub(crate) fn resample(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn W
 
 /// `volt frames`.
 pub(crate) fn frames(args: &FramesArgs, out: &mut dyn Write) -> Result<i32, CliError> {
-    let recordings = read_recordings(&args.path, &args.recording)?;
-    let all: Vec<(&McapRecording, &McapEpisode)> =
-        recordings.iter().flat_map(|r| r.episodes.iter().map(move |e| (r, e))).collect();
-    let ids = || all.iter().map(|(_, e)| e.episode.id.clone()).collect::<Vec<_>>().join(", ");
-    let (recording, episode) = match &args.episode {
-        None if all.len() == 1 => all[0],
+    let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
+    let all = dataset.episodes();
+    let ids = || all.iter().map(|e| e.id.clone()).collect::<Vec<_>>().join(", ");
+    let number = match &args.episode {
+        None if all.len() == 1 => 0,
         None => {
             return Err(CliError::usage(format!(
                 "the dataset has {} episodes; choose one with --episode ({})",
@@ -340,13 +410,13 @@ pub(crate) fn frames(args: &FramesArgs, out: &mut dyn Write) -> Result<i32, CliE
                 ids()
             )))
         }
-        Some(wanted) => *all
+        Some(wanted) => all
             .iter()
-            .find(|(_, e)| &e.episode.id == wanted)
-            .or_else(|| wanted.parse::<usize>().ok().and_then(|k| all.get(k)))
+            .position(|e| &e.id == wanted)
+            .or_else(|| wanted.parse::<usize>().ok().filter(|k| *k < all.len()))
             .ok_or_else(|| CliError::usage(format!("--episode {wanted}: no such episode ({})", ids())))?,
     };
-    let ep = &episode.episode;
+    let ep = all[number];
     let names = || ep.cameras.iter().map(|c| c.name.clone()).collect::<Vec<_>>().join(", ");
     let camera =
         match &args.camera {
@@ -367,82 +437,22 @@ pub(crate) fn frames(args: &FramesArgs, out: &mut dyn Write) -> Result<i32, CliE
     if !(1..=100).contains(&args.quality) {
         return Err(CliError::usage("--quality must be between 1 and 100"));
     }
-    // Output frame k shows the episode at k / fps.
-    let duration_s = ep.frame_count() as f64 / ep.fps;
-    let count = ((duration_s * fps) - 1e-9).ceil().max(1.0) as usize;
-    let picks: Vec<usize> = (0..count)
-        .map(|k| (volt_core::timecode::nearest_frame(k as f64 * ep.fps / fps) as usize).min(ep.frame_count() - 1))
-        .collect();
-    let refs: Vec<(String, u64)> = picks
-        .iter()
-        .map(|&f| {
-            let (topic, ordinal) = parse_frame_ref(&camera.frames[f]).expect("MCAP frame references");
-            (topic.to_string(), ordinal)
-        })
-        .collect();
-    let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+    let picks = picks_at(ep.frame_count(), ep.fps, fps);
+    let jpegs = jpeg_frames(&dataset, number, &camera.name, &picks, args.quality)?;
     let output = OutputDir::create(&args.out, args.force)?;
-    let mut jpegs: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
-    mcap_read::for_each_image(recording, &wanted, |topic, ordinal, picture| {
-        let jpeg = to_jpeg(picture, args.quality)
-            .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
-        jpegs.insert(ordinal, jpeg);
-        Ok(())
-    })?;
-    let mut index = Vec::new();
-    for (k, ((_, ordinal), &frame)) in refs.iter().zip(&picks).enumerate() {
-        let name = format!("frame_{k:06}.jpg");
-        std::fs::write(output.path().join(&name), &jpegs[ordinal]).map_err(|e| CliError::file(output.target(), e))?;
-        index.push(json!({"file": name, "time_s": k as f64 / fps, "source_frame": frame}));
-    }
+    let files = write_jpegs(output.path(), &jpegs)?;
+    let index: Vec<serde_json::Value> = files
+        .iter()
+        .zip(&picks)
+        .enumerate()
+        .map(|(k, (file, frame))| json!({"file": file, "time_s": k as f64 / fps, "source_frame": frame}))
+        .collect();
     let manifest = json!({
         "episode": ep.id, "camera": camera.name, "role": role_name(camera.role), "fps": fps,
         "source_fps": ep.fps, "source_frames": ep.frame_count(), "frames": index,
     });
     write_atomic(&output.path().join("frames.json"), serde_json::to_string_pretty(&manifest).unwrap().as_bytes())?;
     let target = output.commit()?;
-    let _ = writeln!(out, "{}: {count} frames of {} ({}) at {fps} fps", target.display(), camera.name, ep.id);
+    let _ = writeln!(out, "{}: {} frames of {} ({}) at {fps} fps", target.display(), picks.len(), camera.name, ep.id);
     Ok(0)
-}
-
-/// JPEG bytes of a picture: JPEG is copied, PNG and raw pixels are encoded.
-fn to_jpeg(picture: Picture, quality: u8) -> Result<Vec<u8>, String> {
-    let image = match picture {
-        Picture::Encoded { format: PictureFormat::Jpeg, bytes } => return Ok(bytes),
-        Picture::Encoded { format: PictureFormat::Png, bytes } => {
-            image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-                .map_err(|e| format!("bad PNG: {e}"))?
-                .to_rgb8()
-        }
-        Picture::Raw { width, height, encoding, step, pixels } => raw_to_rgb(width, height, &encoding, step, &pixels)?,
-    };
-    let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
-        .encode_image(&image)
-        .map_err(|e| format!("cannot encode JPEG: {e}"))?;
-    Ok(jpeg)
-}
-
-fn raw_to_rgb(width: u32, height: u32, encoding: &str, step: u32, pixels: &[u8]) -> Result<image::RgbImage, String> {
-    let channels = match encoding {
-        "rgb8" | "bgr8" => 3,
-        "rgba8" | "bgra8" => 4,
-        "mono8" => 1,
-        other => {
-            return Err(format!("raw image encoding {other:?} is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"))
-        }
-    };
-    let needed = step as usize * height.saturating_sub(1) as usize + width as usize * channels;
-    if pixels.len() < needed || (step as usize) < width as usize * channels {
-        return Err(format!("raw image of {width}×{height} {encoding} needs {needed} bytes but has {}", pixels.len()));
-    }
-    Ok(image::RgbImage::from_fn(width, height, |x, y| {
-        let at = y as usize * step as usize + x as usize * channels;
-        let p = &pixels[at..at + channels];
-        match encoding {
-            "mono8" => image::Rgb([p[0], p[0], p[0]]),
-            "bgr8" | "bgra8" => image::Rgb([p[2], p[1], p[0]]),
-            _ => image::Rgb([p[0], p[1], p[2]]),
-        }
-    }))
 }

@@ -5,14 +5,20 @@
 //! - [`messages`]: the ROS 2 and Foxglove message types, per encoding.
 //! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
 //! - [`mcap_read`] / [`mcap_write`]: MCAP recordings.
+//! - [`lerobot_read`]: LeRobot datasets, v3.0 and v2.1.
+//! - [`video`]: ffmpeg and ffprobe for LeRobot's videos.
+//! - [`frames`]: one camera's frames as JPEG, from either kind of dataset.
 //! - [`output_dir`]: a temporary directory renamed into place when complete.
 
 pub mod cdr;
+pub mod frames;
+pub mod lerobot_read;
 pub mod mcap_read;
 pub mod mcap_write;
 pub mod messages;
 pub mod output_dir;
 pub mod topics;
+pub mod video;
 
 use std::path::{Path, PathBuf};
 
@@ -26,6 +32,35 @@ pub enum DatasetKind {
     Mcap,
     /// A LeRobot dataset directory (`meta/info.json`).
     LeRobot,
+}
+
+/// A dataset, read: MCAP recordings or a LeRobot dataset.
+pub enum Dataset {
+    Mcap(Vec<mcap_read::McapRecording>),
+    LeRobot(lerobot_read::LeRobotDataset),
+}
+
+impl Dataset {
+    /// Reads the dataset at `path` (MCAP files are read with `options`).
+    pub fn open(path: &Path, options: &mcap_read::ReadOptions) -> Result<Self, CliError> {
+        match kind_of(path)? {
+            DatasetKind::Mcap => {
+                let files = mcap_files(path)?;
+                Ok(Dataset::Mcap(files.iter().map(|f| mcap_read::read(f, options)).collect::<Result<_, _>>()?))
+            }
+            DatasetKind::LeRobot => Ok(Dataset::LeRobot(lerobot_read::read(path)?)),
+        }
+    }
+
+    /// Every episode, in order.
+    pub fn episodes(&self) -> Vec<&volt_core::episode::Episode> {
+        match self {
+            Dataset::Mcap(recordings) => {
+                recordings.iter().flat_map(|r| r.episodes.iter().map(|e| &e.episode)).collect()
+            }
+            Dataset::LeRobot(d) => d.episodes.iter().map(|e| &e.episode).collect(),
+        }
+    }
 }
 
 /// What a dataset path is.

@@ -1,0 +1,143 @@
+//! One camera's frames as JPEG files, from either kind of dataset: what `volt frames` exports
+//! and what the VLM labeller sends. MCAP images that are JPEG already are copied as they are;
+//! PNG, raw pixels and video frames are encoded.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::Path;
+
+use super::lerobot_read::parse_video_ref;
+use super::mcap_read::{for_each_image, parse_frame_ref};
+use super::messages::{Picture, PictureFormat};
+use super::video::{probe, FrameReader};
+use super::Dataset;
+use crate::error::CliError;
+
+/// JPEG bytes of frames `picks` (episode frame numbers, increasing) of one camera of episode
+/// number `episode` (its place in [`Dataset::episodes`]).
+pub fn jpeg_frames(
+    dataset: &Dataset,
+    episode: usize,
+    camera: &str,
+    picks: &[usize],
+    quality: u8,
+) -> Result<Vec<Vec<u8>>, CliError> {
+    match dataset {
+        Dataset::Mcap(recordings) => {
+            let (recording, e) = recordings
+                .iter()
+                .flat_map(|r| r.episodes.iter().map(move |e| (r, e)))
+                .nth(episode)
+                .expect("episode numbers come from Dataset::episodes");
+            let camera =
+                e.episode.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode");
+            let refs: Vec<(String, u64)> = picks
+                .iter()
+                .map(|&f| {
+                    let (topic, ordinal) = parse_frame_ref(&camera.frames[f]).expect("MCAP frame references");
+                    (topic.to_string(), ordinal)
+                })
+                .collect();
+            let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+            let mut jpegs: BTreeMap<(String, u64), Vec<u8>> = BTreeMap::new();
+            for_each_image(recording, &wanted, |topic, ordinal, picture| {
+                let jpeg = to_jpeg(picture, quality)
+                    .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
+                jpegs.insert((topic.to_string(), ordinal), jpeg);
+                Ok(())
+            })?;
+            Ok(refs.iter().map(|r| jpegs[r].clone()).collect())
+        }
+        Dataset::LeRobot(d) => {
+            let e = &d.episodes[episode];
+            let camera =
+                e.episode.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode");
+            let (file, first) = parse_video_ref(&camera.frames[0]).expect("video frame references");
+            let path = d.root.join(file);
+            let info = probe(&path)?;
+            // Decode the episode's run of frames once and keep the picked ones.
+            let last = picks.iter().copied().max().unwrap_or(0);
+            let mut reader = FrameReader::open(&path, &info, first as f64 / d.fps, last + 1)?;
+            let mut frame = Vec::new();
+            let mut out = Vec::with_capacity(picks.len());
+            let mut next = picks.iter().peekable();
+            for i in 0..=last {
+                reader.next_frame(&mut frame)?;
+                while next.peek() == Some(&&i) {
+                    let image = image::RgbImage::from_raw(info.width, info.height, frame.clone()).expect("frame size");
+                    out.push(encode_jpeg(&image, quality).map_err(|e| CliError::file(&path, e))?);
+                    next.next();
+                }
+            }
+            reader.finish()?;
+            Ok(out)
+        }
+    }
+}
+
+fn encode_jpeg(image: &image::RgbImage, quality: u8) -> Result<Vec<u8>, String> {
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
+        .encode_image(image)
+        .map_err(|e| format!("cannot encode JPEG: {e}"))?;
+    Ok(jpeg)
+}
+
+/// JPEG bytes of a picture: JPEG is copied, PNG and raw pixels are encoded.
+pub fn to_jpeg(picture: Picture, quality: u8) -> Result<Vec<u8>, String> {
+    let image = match picture {
+        Picture::Encoded { format: PictureFormat::Jpeg, bytes } => return Ok(bytes),
+        Picture::Encoded { format: PictureFormat::Png, bytes } => {
+            image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+                .map_err(|e| format!("bad PNG: {e}"))?
+                .to_rgb8()
+        }
+        Picture::Raw { width, height, encoding, step, pixels } => raw_to_rgb(width, height, &encoding, step, &pixels)?,
+    };
+    encode_jpeg(&image, quality)
+}
+
+fn raw_to_rgb(width: u32, height: u32, encoding: &str, step: u32, pixels: &[u8]) -> Result<image::RgbImage, String> {
+    let channels = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" => 1,
+        other => {
+            return Err(format!("raw image encoding {other:?} is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"))
+        }
+    };
+    let needed = step as usize * height.saturating_sub(1) as usize + width as usize * channels;
+    if pixels.len() < needed || (step as usize) < width as usize * channels {
+        return Err(format!("raw image of {width}×{height} {encoding} needs {needed} bytes but has {}", pixels.len()));
+    }
+    Ok(image::RgbImage::from_fn(width, height, |x, y| {
+        let at = y as usize * step as usize + x as usize * channels;
+        let p = &pixels[at..at + channels];
+        match encoding {
+            "mono8" => image::Rgb([p[0], p[0], p[0]]),
+            "bgr8" | "bgra8" => image::Rgb([p[2], p[1], p[0]]),
+            _ => image::Rgb([p[0], p[1], p[2]]),
+        }
+    }))
+}
+
+/// Which episode frame each exported frame shows: output frame k is the episode at `k / fps`.
+pub fn picks_at(frame_count: usize, episode_fps: f64, fps: f64) -> Vec<usize> {
+    let duration_s = frame_count as f64 / episode_fps;
+    let count = ((duration_s * fps) - 1e-9).ceil().max(1.0) as usize;
+    (0..count)
+        .map(|k| (volt_core::timecode::nearest_frame(k as f64 * episode_fps / fps) as usize).min(frame_count - 1))
+        .collect()
+}
+
+/// Writes `frames` as `frame_000000.jpg`, … into `dir`.
+pub fn write_jpegs(dir: &Path, frames: &[Vec<u8>]) -> Result<Vec<String>, CliError> {
+    frames
+        .iter()
+        .enumerate()
+        .map(|(k, bytes)| {
+            let name = format!("frame_{k:06}.jpg");
+            std::fs::write(dir.join(&name), bytes).map_err(|e| CliError::file(dir, format!("cannot write: {e}")))?;
+            Ok(name)
+        })
+        .collect()
+}

@@ -1,0 +1,535 @@
+//! Reading LeRobot datasets, codebase v3.0 and v2.1, into episodes.
+//!
+//! v3.0: `meta/info.json`, `meta/tasks.parquet`, `meta/episodes/chunk-*/file-*.parquet` (one row
+//! per episode: its data file and rows, and per camera its video file and time span), data
+//! files holding many episodes, one video file per camera holding many episodes.
+//! v2.1: `meta/episodes.jsonl`, `meta/tasks.jsonl`, one parquet and one mp4 per episode.
+//!
+//! The state is `observation.state`; the recorded `action` becomes the episode's commanded
+//! targets (VOLT's training action is computed when resampling). A camera frame is a
+//! reference `VIDEO_PATH#N`: frame N of that video file (relative to the dataset root).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Float64Type, Int32Type, Int64Type};
+use arrow_array::{Array, ArrayRef, RecordBatch};
+use arrow_schema::DataType;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use volt_core::episode::{Camera, Episode, Series};
+
+use super::topics::guess_role;
+use crate::error::CliError;
+
+/// Where one camera's frames of one episode are.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VideoSpan {
+    /// Relative to the dataset root.
+    pub path: PathBuf,
+    /// Where the episode starts in that file.
+    pub from_s: f64,
+}
+
+/// One episode of a LeRobot dataset.
+#[derive(Clone, Debug)]
+pub struct LeRobotEpisode {
+    pub episode: Episode,
+    pub index: i64,
+    pub tasks: Vec<String>,
+    /// Per video key (`observation.images.front`).
+    pub videos: BTreeMap<String, VideoSpan>,
+}
+
+/// A LeRobot dataset, read.
+#[derive(Clone, Debug)]
+pub struct LeRobotDataset {
+    pub root: PathBuf,
+    pub version: String,
+    pub info: serde_json::Value,
+    pub fps: f64,
+    pub video_keys: Vec<String>,
+    pub tasks: Vec<String>,
+    pub episodes: Vec<LeRobotEpisode>,
+    /// Data columns VOLT does not carry over.
+    pub other_columns: Vec<String>,
+}
+
+pub const STATE_KEY: &str = "observation.state";
+pub const ACTION_KEY: &str = "action";
+const IMAGE_PREFIX: &str = "observation.images.";
+const BOOKKEEPING: [&str; 5] = ["timestamp", "frame_index", "episode_index", "index", "task_index"];
+
+/// The camera name of a video key: `observation.images.front` → `front`.
+pub fn camera_of_key(key: &str) -> String {
+    key.strip_prefix(IMAGE_PREFIX).unwrap_or(key).to_string()
+}
+
+/// Parses a camera frame reference `PATH#N`.
+pub fn parse_video_ref(reference: &str) -> Option<(&str, u64)> {
+    let (path, n) = reference.rsplit_once('#')?;
+    Some((path, n.parse().ok()?))
+}
+
+/// Fills a Python format template such as `data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet`.
+pub fn fill_template(template: &str, values: &[(&str, String)]) -> String {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let Some(close) = rest[open..].find('}') else { break };
+        let field = &rest[open + 1..open + close];
+        let (name, spec) = field.split_once(':').unwrap_or((field, ""));
+        let value = values.iter().find(|(n, _)| *n == name).map(|(_, v)| v.clone()).unwrap_or_default();
+        let width: usize = spec.trim_start_matches('0').trim_end_matches('d').parse().unwrap_or(0);
+        out.push_str(&format!("{value:0>width$}"));
+        rest = &rest[open + close + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Reads every record batch of a parquet file.
+pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, CliError> {
+    let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(|e| CliError::file(path, format!("not a readable parquet file: {e}")))?;
+    reader.collect::<Result<Vec<_>, _>>().map_err(|e| CliError::file(path, format!("not a readable parquet file: {e}")))
+}
+
+fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, String> {
+    batch.column_by_name(name).ok_or_else(|| format!("has no column {name:?}"))
+}
+
+/// An integer column as i64.
+pub fn ints(batch: &RecordBatch, name: &str) -> Result<Vec<i64>, String> {
+    let col = column(batch, name)?;
+    match col.data_type() {
+        DataType::Int64 => Ok(col.as_primitive::<Int64Type>().values().to_vec()),
+        DataType::Int32 => Ok(col.as_primitive::<Int32Type>().values().iter().map(|v| *v as i64).collect()),
+        other => Err(format!("column {name:?} is {other}, not an integer")),
+    }
+}
+
+/// A numeric scalar column as f64.
+pub fn floats(batch: &RecordBatch, name: &str) -> Result<Vec<f64>, String> {
+    let col = column(batch, name)?;
+    scalar_floats(col).ok_or_else(|| format!("column {name:?} is {}, not a number", col.data_type()))
+}
+
+fn scalar_floats(col: &ArrayRef) -> Option<Vec<f64>> {
+    match col.data_type() {
+        DataType::Float32 => Some(col.as_primitive::<Float32Type>().values().iter().map(|v| *v as f64).collect()),
+        DataType::Float64 => Some(col.as_primitive::<Float64Type>().values().to_vec()),
+        DataType::Int64 => Some(col.as_primitive::<Int64Type>().values().iter().map(|v| *v as f64).collect()),
+        _ => None,
+    }
+}
+
+/// A vector column (fixed-size or variable list of numbers, or a scalar) as rows of f64.
+pub fn vectors(batch: &RecordBatch, name: &str) -> Result<(usize, Vec<f64>), String> {
+    let col = column(batch, name)?;
+    if let Some(values) = scalar_floats(col) {
+        return Ok((1, values));
+    }
+    let (width, values) = match col.data_type() {
+        DataType::FixedSizeList(_, n) => {
+            let list = col.as_fixed_size_list();
+            (*n as usize, list.values().clone())
+        }
+        DataType::List(_) => {
+            let list = col.as_list::<i32>();
+            let offsets = list.value_offsets();
+            let width = offsets.windows(2).next().map(|w| (w[1] - w[0]) as usize).unwrap_or(0);
+            if offsets.windows(2).any(|w| (w[1] - w[0]) as usize != width) {
+                return Err(format!("column {name:?} has rows of different lengths"));
+            }
+            (width, list.values().slice(offsets[0] as usize, offsets[offsets.len() - 1] as usize - offsets[0] as usize))
+        }
+        other => return Err(format!("column {name:?} is {other}, not a vector of numbers")),
+    };
+    let flat =
+        scalar_floats(&values).ok_or_else(|| format!("column {name:?} holds {}, not numbers", values.data_type()))?;
+    if col.null_count() > 0 {
+        return Err(format!("column {name:?} has empty rows"));
+    }
+    Ok((width, flat))
+}
+
+fn strings_of(col: &ArrayRef) -> Option<Vec<String>> {
+    match col.data_type() {
+        DataType::Utf8 => Some(col.as_string::<i32>().iter().map(|s| s.unwrap_or("").to_string()).collect()),
+        DataType::LargeUtf8 => Some(col.as_string::<i64>().iter().map(|s| s.unwrap_or("").to_string()).collect()),
+        _ => None,
+    }
+}
+
+fn string_lists(batch: &RecordBatch, name: &str) -> Result<Vec<Vec<String>>, String> {
+    let col = column(batch, name)?;
+    let list = match col.data_type() {
+        DataType::List(_) => col.as_list::<i32>(),
+        other => return Err(format!("column {name:?} is {other}, not a list of strings")),
+    };
+    (0..list.len())
+        .map(|i| strings_of(&list.value(i)).ok_or_else(|| format!("column {name:?} does not hold strings")))
+        .collect()
+}
+
+fn feature_names(info: &serde_json::Value, key: &str, width: usize) -> Vec<String> {
+    let names = &info["features"][key]["names"];
+    let list = match names {
+        serde_json::Value::Array(a) => a.clone(),
+        // Older datasets: {"motors": [...]}.
+        serde_json::Value::Object(o) => o.values().next().and_then(|v| v.as_array()).cloned().unwrap_or_default(),
+        _ => vec![],
+    };
+    let names: Vec<String> = list.iter().filter_map(|v| v.as_str().map(str::to_string)).collect();
+    if names.len() == width {
+        names
+    } else {
+        (0..width).map(|j| format!("{key}_{j}")).collect()
+    }
+}
+
+/// Per episode: its rows, from all the data files.
+struct EpisodeRows {
+    timestamps: Vec<f64>,
+    state: Vec<f64>,
+    action: Vec<f64>,
+    frame_index: Vec<i64>,
+}
+
+fn read_data_file(
+    path: &Path,
+    state_width: &mut usize,
+    action_width: &mut Option<usize>,
+    into: &mut BTreeMap<i64, EpisodeRows>,
+) -> Result<(), CliError> {
+    for batch in read_parquet(path)? {
+        let fail = |e: String| CliError::file(path, e);
+        let episodes = ints(&batch, "episode_index").map_err(fail)?;
+        let timestamps = floats(&batch, "timestamp").map_err(fail)?;
+        let frames = ints(&batch, "frame_index").map_err(fail)?;
+        let (sw, state) = vectors(&batch, STATE_KEY).map_err(fail)?;
+        let action = match batch.column_by_name(ACTION_KEY) {
+            Some(_) => Some(vectors(&batch, ACTION_KEY).map_err(fail)?),
+            None => None,
+        };
+        *state_width = sw;
+        *action_width = action.as_ref().map(|(w, _)| *w);
+        for (row, &e) in episodes.iter().enumerate() {
+            let rows = into.entry(e).or_insert_with(|| EpisodeRows {
+                timestamps: vec![],
+                state: vec![],
+                action: vec![],
+                frame_index: vec![],
+            });
+            rows.timestamps.push(timestamps[row]);
+            rows.frame_index.push(frames[row]);
+            rows.state.extend_from_slice(&state[row * sw..(row + 1) * sw]);
+            if let Some((aw, a)) = &action {
+                rows.action.extend_from_slice(&a[row * aw..(row + 1) * aw]);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One row of the episode index, whatever the version.
+struct EpisodeMeta {
+    index: i64,
+    tasks: Vec<String>,
+    length: usize,
+    data_file: PathBuf,
+    videos: BTreeMap<String, VideoSpan>,
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+    serde_json::from_str(&text).map_err(|e| CliError::file(path, format!("not JSON: {e}")))
+}
+
+fn read_jsonl(path: &Path) -> Result<Vec<serde_json::Value>, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| CliError::file(path, format!("line {}: not JSON: {e}", i + 1)))
+        })
+        .collect()
+}
+
+fn episodes_v30(
+    root: &Path,
+    info: &serde_json::Value,
+    video_keys: &[String],
+) -> Result<(Vec<String>, Vec<EpisodeMeta>), CliError> {
+    let tasks_path = root.join("meta/tasks.parquet");
+    let mut tasks: BTreeMap<i64, String> = BTreeMap::new();
+    for batch in read_parquet(&tasks_path)? {
+        let indices = ints(&batch, "task_index").map_err(|e| CliError::file(&tasks_path, e))?;
+        let names = ["task", "__index_level_0__"]
+            .iter()
+            .find_map(|n| batch.column_by_name(n).and_then(strings_of))
+            .ok_or_else(|| CliError::file(&tasks_path, "has no task strings (a \"task\" or index column)"))?;
+        tasks.extend(indices.into_iter().zip(names));
+    }
+    let data_template =
+        info["data_path"].as_str().unwrap_or("data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet");
+    let video_template =
+        info["video_path"].as_str().unwrap_or("videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4");
+    let mut files: Vec<PathBuf> = Vec::new();
+    let meta_dir = root.join("meta/episodes");
+    for chunk in sorted_dir(&meta_dir)? {
+        files.extend(
+            sorted_dir(&chunk)?.into_iter().filter(|p| p.extension().and_then(|e| e.to_str()) == Some("parquet")),
+        );
+    }
+    if files.is_empty() {
+        return Err(CliError::file(&meta_dir, "holds no episode metadata (meta/episodes/chunk-*/file-*.parquet)"));
+    }
+    let mut episodes = Vec::new();
+    for file in files {
+        for batch in read_parquet(&file)? {
+            let fail = |e: String| CliError::file(&file, e);
+            let index = ints(&batch, "episode_index").map_err(fail)?;
+            let length = ints(&batch, "length").map_err(fail)?;
+            let task_lists = string_lists(&batch, "tasks").map_err(fail)?;
+            let chunk = ints(&batch, "data/chunk_index").map_err(fail)?;
+            let file_index = ints(&batch, "data/file_index").map_err(fail)?;
+            let mut spans: Vec<(String, Vec<i64>, Vec<i64>, Vec<f64>)> = Vec::new();
+            for key in video_keys {
+                spans.push((
+                    key.clone(),
+                    ints(&batch, &format!("videos/{key}/chunk_index")).map_err(fail)?,
+                    ints(&batch, &format!("videos/{key}/file_index")).map_err(fail)?,
+                    floats(&batch, &format!("videos/{key}/from_timestamp")).map_err(fail)?,
+                ));
+            }
+            for row in 0..batch.num_rows() {
+                let data_file = fill_template(
+                    data_template,
+                    &[("chunk_index", chunk[row].to_string()), ("file_index", file_index[row].to_string())],
+                );
+                let videos = spans
+                    .iter()
+                    .map(|(key, c, f, from)| {
+                        let path = fill_template(
+                            video_template,
+                            &[
+                                ("video_key", key.clone()),
+                                ("chunk_index", c[row].to_string()),
+                                ("file_index", f[row].to_string()),
+                            ],
+                        );
+                        (key.clone(), VideoSpan { path: path.into(), from_s: from[row] })
+                    })
+                    .collect();
+                episodes.push(EpisodeMeta {
+                    index: index[row],
+                    tasks: task_lists[row].clone(),
+                    length: length[row].max(0) as usize,
+                    data_file: data_file.into(),
+                    videos,
+                });
+            }
+        }
+    }
+    Ok((tasks.into_values().collect(), episodes))
+}
+
+fn episodes_v21(
+    root: &Path,
+    info: &serde_json::Value,
+    video_keys: &[String],
+) -> Result<(Vec<String>, Vec<EpisodeMeta>), CliError> {
+    let tasks_path = root.join("meta/tasks.jsonl");
+    let mut tasks: BTreeMap<i64, String> = BTreeMap::new();
+    for line in read_jsonl(&tasks_path)? {
+        match (line["task_index"].as_i64(), line["task"].as_str()) {
+            (Some(i), Some(t)) => tasks.insert(i, t.to_string()),
+            _ => return Err(CliError::file(&tasks_path, "every line needs task_index and task")),
+        };
+    }
+    let chunks_size = info["chunks_size"].as_i64().unwrap_or(1000).max(1);
+    let data_template =
+        info["data_path"].as_str().unwrap_or("data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet");
+    let video_template = info["video_path"]
+        .as_str()
+        .unwrap_or("videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4");
+    let episodes_path = root.join("meta/episodes.jsonl");
+    let mut episodes = Vec::new();
+    for line in read_jsonl(&episodes_path)? {
+        let (Some(index), Some(length)) = (line["episode_index"].as_i64(), line["length"].as_i64()) else {
+            return Err(CliError::file(&episodes_path, "every line needs episode_index and length"));
+        };
+        let values = |key: &str| {
+            vec![
+                ("episode_chunk", (index / chunks_size).to_string()),
+                ("episode_index", index.to_string()),
+                ("video_key", key.to_string()),
+            ]
+        };
+        let videos = video_keys
+            .iter()
+            .map(|key| {
+                (key.clone(), VideoSpan { path: fill_template(video_template, &values(key)).into(), from_s: 0.0 })
+            })
+            .collect();
+        episodes.push(EpisodeMeta {
+            index,
+            tasks: line["tasks"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|t| t.as_str().map(str::to_string)).collect())
+                .unwrap_or_default(),
+            length: length.max(0) as usize,
+            data_file: fill_template(data_template, &values("")).into(),
+            videos,
+        });
+    }
+    Ok((tasks.into_values().collect(), episodes))
+}
+
+fn sorted_dir(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| CliError::file(dir, format!("cannot list: {e}")))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    Ok(entries)
+}
+
+/// Reads a LeRobot dataset directory.
+pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
+    let info_path = root.join("meta/info.json");
+    let info = read_json(&info_path)?;
+    let version = info["codebase_version"].as_str().unwrap_or("").to_string();
+    let fps = info["fps"]
+        .as_f64()
+        .filter(|f| *f > 0.0)
+        .ok_or_else(|| CliError::file(&info_path, "field fps: must be a positive number"))?;
+    let features = info["features"].as_object().ok_or_else(|| CliError::file(&info_path, "field features: missing"))?;
+    if !features.contains_key(STATE_KEY) {
+        return Err(CliError::file(
+            &info_path,
+            format!("field features: no {STATE_KEY:?}; VOLT needs the robot state"),
+        ));
+    }
+    let video_keys: Vec<String> =
+        features.iter().filter(|(_, f)| f["dtype"] == "video").map(|(k, _)| k.clone()).collect();
+    if let Some((key, _)) = features.iter().find(|(_, f)| f["dtype"] == "image") {
+        return Err(CliError::file(
+            &info_path,
+            format!("feature {key:?} is stored as images, not video; only video datasets are read"),
+        ));
+    }
+    let other_columns: Vec<String> = features
+        .keys()
+        .filter(|k| {
+            ![STATE_KEY, ACTION_KEY].contains(&k.as_str())
+                && !BOOKKEEPING.contains(&k.as_str())
+                && !video_keys.contains(k)
+        })
+        .cloned()
+        .collect();
+    let (tasks, metas) = match version.as_str() {
+        "v3.0" => episodes_v30(root, &info, &video_keys)?,
+        "v2.1" | "v2.0" => episodes_v21(root, &info, &video_keys)?,
+        other => {
+            return Err(CliError::file(
+                &info_path,
+                format!("field codebase_version: {other:?} is not supported (v2.1 and v3.0 are); convert the dataset with lerobot first"),
+            ))
+        }
+    };
+
+    let mut rows: BTreeMap<i64, EpisodeRows> = BTreeMap::new();
+    let (mut state_width, mut action_width) = (0, None);
+    let mut data_files: Vec<&PathBuf> = metas.iter().map(|m| &m.data_file).collect();
+    data_files.sort();
+    data_files.dedup();
+    for file in data_files {
+        let path = root.join(file);
+        if !path.is_file() {
+            return Err(CliError::file(&path, "is missing (named by the episode metadata)"));
+        }
+        read_data_file(&path, &mut state_width, &mut action_width, &mut rows)?;
+    }
+    let state_names = feature_names(&info, STATE_KEY, state_width);
+    let action_names = action_width.map(|w| feature_names(&info, ACTION_KEY, w));
+
+    let mut episodes = Vec::new();
+    for meta in metas {
+        let id = format!("episode_{:06}", meta.index);
+        let data_path = root.join(&meta.data_file);
+        let Some(r) = rows.remove(&meta.index) else {
+            return Err(CliError::file(&data_path, format!("holds no rows of {id}")));
+        };
+        if r.timestamps.len() != meta.length {
+            return Err(CliError::file(
+                &data_path,
+                format!("{id} has {} rows but its metadata says length {}", r.timestamps.len(), meta.length),
+            ));
+        }
+        if r.frame_index.iter().enumerate().any(|(i, f)| *f != i as i64) {
+            return Err(CliError::file(&data_path, format!("{id}: frame_index is not 0, 1, 2, … in row order")));
+        }
+        let mut cameras = Vec::new();
+        for (key, span) in &meta.videos {
+            let path = root.join(&span.path);
+            if !path.is_file() {
+                return Err(CliError::file(&path, format!("is missing: the video of {key} for {id}")));
+            }
+            let first = (span.from_s * fps).round() as u64;
+            let name = camera_of_key(key);
+            cameras.push(Camera {
+                role: guess_role(&name),
+                name,
+                frames: (0..meta.length).map(|i| format!("{}#{}", span.path.display(), first + i as u64)).collect(),
+            });
+        }
+        let start = r.timestamps.first().copied().unwrap_or(0.0);
+        let episode = Episode {
+            id: id.clone(),
+            task: meta.tasks.first().cloned().unwrap_or_default(),
+            fps,
+            timestamps_s: r.timestamps.iter().map(|t| t - start).collect(),
+            state: Series { names: state_names.clone(), data: r.state },
+            action: None,
+            commanded: action_names.as_ref().map(|names| Series { names: names.clone(), data: r.action.clone() }),
+            cameras,
+            source_position: None,
+        };
+        episode.check().map_err(|e| CliError::file(&data_path, e))?;
+        episodes.push(LeRobotEpisode { episode, index: meta.index, tasks: meta.tasks, videos: meta.videos });
+    }
+    Ok(LeRobotDataset { root: root.to_path_buf(), version, info, fps, video_keys, tasks, episodes, other_columns })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn templates_fill_like_python_format() {
+        let t = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
+        let filled = fill_template(
+            t,
+            &[("video_key", "observation.images.top".into()), ("chunk_index", "2".into()), ("file_index", "14".into())],
+        );
+        assert_eq!(filled, "videos/observation.images.top/chunk-002/file-014.mp4");
+        assert_eq!(fill_template("episode_{episode_index:06d}", &[("episode_index", "42".into())]), "episode_000042");
+    }
+
+    #[test]
+    fn camera_names_and_references() {
+        assert_eq!(camera_of_key("observation.images.wrist"), "wrist");
+        assert_eq!(
+            parse_video_ref("videos/a/chunk-000/file-000.mp4#41"),
+            Some(("videos/a/chunk-000/file-000.mp4", 41))
+        );
+    }
+}
