@@ -262,6 +262,14 @@ fn read_jsonl(path: &Path) -> Result<Vec<serde_json::Value>, CliError> {
         .collect()
 }
 
+/// The video columns of one camera in the v3.0 episode index.
+struct VideoColumns {
+    key: String,
+    chunk: Vec<i64>,
+    file: Vec<i64>,
+    from_s: Vec<f64>,
+}
+
 fn episodes_v30(
     root: &Path,
     info: &serde_json::Value,
@@ -300,14 +308,14 @@ fn episodes_v30(
             let task_lists = string_lists(&batch, "tasks").map_err(fail)?;
             let chunk = ints(&batch, "data/chunk_index").map_err(fail)?;
             let file_index = ints(&batch, "data/file_index").map_err(fail)?;
-            let mut spans: Vec<(String, Vec<i64>, Vec<i64>, Vec<f64>)> = Vec::new();
+            let mut spans: Vec<VideoColumns> = Vec::new();
             for key in video_keys {
-                spans.push((
-                    key.clone(),
-                    ints(&batch, &format!("videos/{key}/chunk_index")).map_err(fail)?,
-                    ints(&batch, &format!("videos/{key}/file_index")).map_err(fail)?,
-                    floats(&batch, &format!("videos/{key}/from_timestamp")).map_err(fail)?,
-                ));
+                spans.push(VideoColumns {
+                    key: key.clone(),
+                    chunk: ints(&batch, &format!("videos/{key}/chunk_index")).map_err(fail)?,
+                    file: ints(&batch, &format!("videos/{key}/file_index")).map_err(fail)?,
+                    from_s: floats(&batch, &format!("videos/{key}/from_timestamp")).map_err(fail)?,
+                });
             }
             for row in 0..batch.num_rows() {
                 let data_file = fill_template(
