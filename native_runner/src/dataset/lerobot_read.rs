@@ -324,16 +324,16 @@ fn episodes_v30(
                 );
                 let videos = spans
                     .iter()
-                    .map(|(key, c, f, from)| {
-                        let path = fill_template(
-                            video_template,
-                            &[
-                                ("video_key", key.clone()),
-                                ("chunk_index", c[row].to_string()),
-                                ("file_index", f[row].to_string()),
-                            ],
-                        );
-                        (key.clone(), VideoSpan { path: path.into(), from_s: from[row] })
+                    .map(|v| {
+                        let values = [
+                            ("video_key", v.key.clone()),
+                            ("chunk_index", v.chunk[row].to_string()),
+                            ("file_index", v.file[row].to_string()),
+                        ];
+                        (
+                            v.key.clone(),
+                            VideoSpan { path: fill_template(video_template, &values).into(), from_s: v.from_s[row] },
+                        )
                     })
                     .collect();
                 episodes.push(EpisodeMeta {
