@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
-use crate::commands::{dataset, label, labels, plan, prompt, waypoints};
+use crate::commands::{dataset, label, labels, plan, prompt, resample, waypoints};
 pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
 use crate::labels_input::ReplyOptions;
@@ -436,7 +436,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Waypoints(args) => waypoints::run(&args, out),
         Command::App(args) => crate::desktop::open(&args.files).map(|()| 0),
         Command::Info(args) => dataset::info(&args, out),
-        Command::Resample(args) => dataset::resample(&args, out, err),
+        Command::Resample(args) => resample::run(&args, out, err),
         Command::Frames(args) => dataset::frames(&args, out),
         Command::Label(args) => label::run(&args, out, err),
     };

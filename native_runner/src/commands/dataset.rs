@@ -1,19 +1,15 @@
 //! `volt info`, `volt resample` and `volt frames`: looking into a dataset, writing its
 //! resampled copy, and exporting one camera's frames as JPEG files.
 
-use std::collections::BTreeMap;
-
 use volt_core::episode::CameraRole;
-use volt_core::resample::{version_labels, IndexMap};
 
 use super::prelude::*;
 use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
 use crate::dataset::lerobot_read::LeRobotDataset;
-use crate::dataset::mcap_read::{self, McapEpisode, McapRecording, ReadOptions};
-use crate::dataset::mcap_write::{self, OutputEpisode};
+use crate::dataset::mcap_read::{McapEpisode, ReadOptions};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::topics::{TopicOverrides, ACTION_TOPIC};
-use crate::dataset::{kind_of, mcap_files, Dataset, DatasetKind};
+use crate::dataset::Dataset;
 
 /// What the action of a resampled step is, as `volt info` and the output metadata say it.
 pub(crate) const ACTION_MEANING: &str =
@@ -28,17 +24,6 @@ impl RecordingArgs {
             TopicOverrides::parse(self.topics.as_deref(), self.camera_role.as_deref()).map_err(CliError::usage)?;
         Ok(ReadOptions { rate_hz: self.rate, time_base: self.time, overrides })
     }
-}
-
-fn read_recordings(path: &Path, args: &RecordingArgs) -> Result<Vec<McapRecording>, CliError> {
-    match kind_of(path)? {
-        DatasetKind::Mcap => {}
-        DatasetKind::LeRobot => {
-            return Err(CliError::file(path, "LeRobot datasets are not readable yet (see issue 3); convert to MCAP"))
-        }
-    }
-    let options = args.read_options()?;
-    mcap_files(path)?.iter().map(|file| mcap_read::read(file, &options)).collect()
 }
 
 /// Every episode of a dataset, in order.
@@ -230,169 +215,6 @@ fn lerobot_info(d: &LeRobotDataset, as_json: bool, out: &mut dyn Write) -> Resul
         }
         let _ = writeln!(out, "  resampled by volt at {} from {}", volt["rates"], volt["source"]);
     }
-    Ok(0)
-}
-
-/// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
-fn labels_for(path: &Path, episode: &McapEpisode, only_episode: bool) -> Result<Labels, CliError> {
-    let file = if path.is_dir() {
-        let name = labels_file_name(&episode.episode.id).map_err(|e| CliError::file(path, e))?;
-        let file = path.join(name);
-        if !file.is_file() {
-            return Err(CliError::file(
-                &file,
-                format!(
-                    "no labels for episode {}; label it first (volt label …) or give its file with --labels",
-                    episode.episode.id
-                ),
-            ));
-        }
-        file
-    } else {
-        if !only_episode {
-            return Err(CliError::file(
-                path,
-                "is one label file but the dataset has several episodes; give a labels directory",
-            ));
-        }
-        path.to_path_buf()
-    };
-    let labels = read_label_file(&file)?.labels;
-    let ep = &episode.episode;
-    if labels.frame_count != ep.frame_count() as u64 || (labels.fps - ep.fps).abs() > 1e-9 {
-        return Err(CliError::file(
-            &file,
-            format!(
-                "the labels cover {} frames at {} fps but episode {} has {} frames at {} Hz; relabel it, or read the dataset with the --rate the labels were made at",
-                labels.frame_count,
-                labels.fps,
-                ep.id,
-                ep.frame_count(),
-                ep.fps
-            ),
-        ));
-    }
-    Ok(labels)
-}
-
-/// `volt resample`.
-pub(crate) fn resample(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
-    if let Some(format) = args.format.filter(|f| *f != OutputFormat::Mcap) {
-        return Err(CliError::usage(format!("--format {format:?}: only MCAP output is written so far (see issue 3)")));
-    }
-    let compression_override = args
-        .compression
-        .as_deref()
-        .map(mcap_write::compression)
-        .transpose()
-        .map_err(|e| CliError::usage(format!("--compression: {e}")))?;
-    let recordings = read_recordings(&args.path, &args.recording)?;
-    let episode_count: usize = recordings.iter().map(|r| r.episodes.len()).sum();
-
-    // Everything is read and planned before anything is written.
-    let mut planned: Vec<Vec<(Labels, IndexMap)>> = Vec::new();
-    for r in &recordings {
-        let mut per_file = Vec::new();
-        for e in &r.episodes {
-            let labels = labels_for(&args.labels, e, episode_count == 1)?;
-            let map = plan(&labels, rates, args.ramp).map_err(|e| CliError::file(&args.labels, e))?;
-            per_file.push((labels, map));
-        }
-        planned.push(per_file);
-    }
-
-    let output = OutputDir::create(&args.out, args.force)?;
-    let mut report = Vec::new();
-    for (r, plans) in recordings.iter().zip(&planned) {
-        let mut outputs = Vec::new();
-        for (e, (labels, map)) in r.episodes.iter().zip(plans) {
-            let versions = if args.versions == VersionChoice::First { &map.versions[..1] } else { &map.versions[..] };
-            for version in versions {
-                outputs.push(OutputEpisode {
-                    source: e,
-                    resampled: e.episode.resampled(version),
-                    version: version.offset,
-                    labels: Some(version_labels(labels, version)),
-                });
-            }
-        }
-        // Output episodes go in pass order: all of version 0, then version 1, …
-        outputs.sort_by_key(|o| o.version);
-        let file_name = r.path.file_name().expect("MCAP inputs are files");
-        let target = output.path().join(file_name);
-        let compression = match &compression_override {
-            Some(c) => *c,
-            None => mcap_write::compression(r.compression.as_deref().unwrap_or("zstd"))
-                .unwrap_or(Some(mcap::Compression::Zstd)),
-        };
-        let stem = target.file_stem().unwrap().to_string_lossy().to_string();
-        let episodes: Vec<serde_json::Value> = outputs
-            .iter()
-            .enumerate()
-            .map(|(k, o)| {
-                json!({
-                    "id": if outputs.len() == 1 { stem.clone() } else { format!("{stem}#{k}") },
-                    "source_episode": o.source.episode.id,
-                    "version": o.version,
-                    "frames": o.resampled.frame_count(),
-                    "duration_s": o.resampled.frame_count() as f64 / o.resampled.fps,
-                    "source_frames": o.source.episode.frame_count(),
-                    "source_positions": o.resampled.source_position,
-                })
-            })
-            .collect();
-        let metadata = BTreeMap::from([
-            ("action".to_string(), ACTION_MEANING.to_string()),
-            ("action_topic".to_string(), ACTION_TOPIC.to_string()),
-            ("commanded_topic".to_string(), r.map.commanded.clone().unwrap_or_default()),
-            ("rates".to_string(), args.rates.clone()),
-            ("ramp_steps".to_string(), args.ramp.to_string()),
-            ("versions".to_string(), format!("{:?}", args.versions).to_lowercase()),
-            ("source".to_string(), r.path.display().to_string()),
-            ("labels".to_string(), args.labels.display().to_string()),
-            ("task".to_string(), r.episodes.first().map(|e| e.episode.task.clone()).unwrap_or_default()),
-            ("episodes".to_string(), serde_json::to_string(&episodes).unwrap()),
-        ]);
-        let written = mcap_write::write(r, &outputs, &target, compression, metadata)?;
-        let _ = writeln!(
-            out,
-            "{} → {}: {} episodes, {} messages, {} bytes",
-            r.path.display(),
-            output.target().join(file_name).display(),
-            outputs.len(),
-            written.messages,
-            written.bytes
-        );
-        for e in &episodes {
-            let _ = writeln!(
-                err,
-                "  {} (from {} version {}): {} → {} frames, {:.2} s",
-                e["id"].as_str().unwrap(),
-                e["source_episode"].as_str().unwrap(),
-                e["version"],
-                e["source_frames"],
-                e["frames"],
-                e["duration_s"].as_f64().unwrap()
-            );
-        }
-        report.push(
-            json!({"source": r.path, "output": file_name.to_string_lossy(), "written": written, "episodes": episodes}),
-        );
-    }
-    let summary = json!({
-        "action": ACTION_MEANING,
-        "rates": args.rates,
-        "ramp_steps": args.ramp,
-        "versions": format!("{:?}", args.versions).to_lowercase(),
-        "labels": args.labels,
-        "files": report,
-    });
-    write_atomic(
-        &output.path().join("volt-resample.json"),
-        serde_json::to_string_pretty(&summary).unwrap().as_bytes(),
-    )?;
-    output.commit()?;
     Ok(0)
 }
 

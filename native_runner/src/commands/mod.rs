@@ -6,6 +6,7 @@ pub(crate) mod label;
 pub(crate) mod labels;
 pub(crate) mod plan;
 pub(crate) mod prompt;
+pub(crate) mod resample;
 pub(crate) mod waypoints;
 
 /// What the command modules use.

@@ -58,6 +58,8 @@ pub struct LeRobotDataset {
 
 pub const STATE_KEY: &str = "observation.state";
 pub const ACTION_KEY: &str = "action";
+/// The column of the source's recorded action in datasets VOLT wrote.
+pub const COMMANDED_COLUMN: &str = "volt.commanded_action";
 const IMAGE_PREFIX: &str = "observation.images.";
 const BOOKKEEPING: [&str; 5] = ["timestamp", "frame_index", "episode_index", "index", "task_index"];
 
@@ -198,32 +200,42 @@ struct EpisodeRows {
     timestamps: Vec<f64>,
     state: Vec<f64>,
     action: Vec<f64>,
+    commanded: Vec<f64>,
     frame_index: Vec<i64>,
 }
 
-fn read_data_file(
-    path: &Path,
-    state_width: &mut usize,
-    action_width: &mut Option<usize>,
-    into: &mut BTreeMap<i64, EpisodeRows>,
-) -> Result<(), CliError> {
+/// The widths of the vector columns.
+#[derive(Default)]
+struct Widths {
+    state: usize,
+    action: Option<usize>,
+    commanded: Option<usize>,
+}
+
+fn read_data_file(path: &Path, widths: &mut Widths, into: &mut BTreeMap<i64, EpisodeRows>) -> Result<(), CliError> {
     for batch in read_parquet(path)? {
         let fail = |e: String| CliError::file(path, e);
         let episodes = ints(&batch, "episode_index").map_err(fail)?;
         let timestamps = floats(&batch, "timestamp").map_err(fail)?;
         let frames = ints(&batch, "frame_index").map_err(fail)?;
         let (sw, state) = vectors(&batch, STATE_KEY).map_err(fail)?;
-        let action = match batch.column_by_name(ACTION_KEY) {
-            Some(_) => Some(vectors(&batch, ACTION_KEY).map_err(fail)?),
-            None => None,
+        let optional = |name: &str| match batch.column_by_name(name) {
+            Some(_) => vectors(&batch, name).map(Some),
+            None => Ok(None),
         };
-        *state_width = sw;
-        *action_width = action.as_ref().map(|(w, _)| *w);
+        let action = optional(ACTION_KEY).map_err(fail)?;
+        let commanded = optional(COMMANDED_COLUMN).map_err(fail)?;
+        *widths = Widths {
+            state: sw,
+            action: action.as_ref().map(|(w, _)| *w),
+            commanded: commanded.as_ref().map(|(w, _)| *w),
+        };
         for (row, &e) in episodes.iter().enumerate() {
             let rows = into.entry(e).or_insert_with(|| EpisodeRows {
                 timestamps: vec![],
                 state: vec![],
                 action: vec![],
+                commanded: vec![],
                 frame_index: vec![],
             });
             rows.timestamps.push(timestamps[row]);
@@ -231,6 +243,9 @@ fn read_data_file(
             rows.state.extend_from_slice(&state[row * sw..(row + 1) * sw]);
             if let Some((aw, a)) = &action {
                 rows.action.extend_from_slice(&a[row * aw..(row + 1) * aw]);
+            }
+            if let Some((cw, c)) = &commanded {
+                rows.commanded.extend_from_slice(&c[row * cw..(row + 1) * cw]);
             }
         }
     }
@@ -455,7 +470,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
     };
 
     let mut rows: BTreeMap<i64, EpisodeRows> = BTreeMap::new();
-    let (mut state_width, mut action_width) = (0, None);
+    let mut widths = Widths::default();
     let mut data_files: Vec<&PathBuf> = metas.iter().map(|m| &m.data_file).collect();
     data_files.sort();
     data_files.dedup();
@@ -464,10 +479,11 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
         if !path.is_file() {
             return Err(CliError::file(&path, "is missing (named by the episode metadata)"));
         }
-        read_data_file(&path, &mut state_width, &mut action_width, &mut rows)?;
+        read_data_file(&path, &mut widths, &mut rows)?;
     }
-    let state_names = feature_names(&info, STATE_KEY, state_width);
-    let action_names = action_width.map(|w| feature_names(&info, ACTION_KEY, w));
+    let state_names = feature_names(&info, STATE_KEY, widths.state);
+    let action_names = widths.action.map(|w| feature_names(&info, ACTION_KEY, w));
+    let commanded_names = widths.commanded.map(|w| feature_names(&info, COMMANDED_COLUMN, w));
 
     let mut episodes = Vec::new();
     for meta in metas {
@@ -506,8 +522,16 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
             fps,
             timestamps_s: r.timestamps.iter().map(|t| t - start).collect(),
             state: Series { names: state_names.clone(), data: r.state },
-            action: None,
-            commanded: action_names.as_ref().map(|names| Series { names: names.clone(), data: r.action.clone() }),
+            // In a dataset VOLT wrote, `action` is the training action and the recording's
+            // command has its own column; elsewhere `action` is the recorded command.
+            action: commanded_names
+                .as_ref()
+                .and(action_names.as_ref())
+                .map(|n| Series { names: n.clone(), data: r.action.clone() }),
+            commanded: match &commanded_names {
+                Some(names) => Some(Series { names: names.clone(), data: r.commanded.clone() }),
+                None => action_names.as_ref().map(|names| Series { names: names.clone(), data: r.action.clone() }),
+            },
             cameras,
             source_position: None,
         };
