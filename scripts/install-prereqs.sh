@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what building and testing VOLT-rs needs, skipping whatever is already there:
-# the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, and with
+# the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, ffmpeg
+# from Debian (LeRobot videos are decoded and encoded with it), and with
 # --test also what the tests need: wasm-pack, and from Debian Chromium and ChromeDriver (browser
 # tests), Xvfb, Mesa's software Vulkan driver and ImageMagick (the desktop window test).
 set -euo pipefail
@@ -44,6 +45,17 @@ if [ "$(trunk --version 2>/dev/null | awk '{print $2}')" != "$trunk_version" ]; 
   cargo install trunk --version "$trunk_version" --locked --force
 fi
 
+apt_install() {
+  say "installing Debian packages: $*"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q
+  apt-get install -y -q "$@"
+}
+
+if ! command -v ffmpeg >/dev/null || ! command -v ffprobe >/dev/null; then
+  apt_install ffmpeg
+fi
+
 if $for_tests; then
   wasm_pack_version=0.15.1
   if [ "$(wasm-pack --version 2>/dev/null | awk '{print $2}')" != "$wasm_pack_version" ]; then
@@ -57,10 +69,7 @@ if $for_tests; then
   command -v import >/dev/null || missing+=(imagemagick)
   [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || missing+=(mesa-vulkan-drivers)
   if [ ${#missing[@]} -gt 0 ]; then
-    say "installing Debian packages: ${missing[*]}"
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -q
-    apt-get install -y -q "${missing[@]}"
+    apt_install "${missing[@]}"
   fi
 fi
 say "ready"

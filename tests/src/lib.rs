@@ -26,10 +26,67 @@ pub fn volt(args: &[&str]) -> Output {
     Command::new(volt_binary()).args(args).current_dir(repo()).output().unwrap()
 }
 
+/// `volt resample INPUT --labels LABELS --rates RATES --out OUT`, which must succeed; its stdout.
+pub fn resample_ok(input: &Path, labels: &Path, rates: &str, out: &Path) -> String {
+    let args = [
+        "resample",
+        input.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--rates",
+        rates,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let output = volt(&args);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    stdout(&output)
+}
+
 pub fn stdout(output: &Output) -> String {
     String::from_utf8(output.stdout.clone()).unwrap()
 }
 
 pub fn stderr(output: &Output) -> String {
     String::from_utf8(output.stderr.clone()).unwrap()
+}
+
+/// The frame index painted into a fixture image (see tests/fixtures/datasets/make_*.py): ten
+/// 8×8 blocks along the top edge, white = bit set, least significant bit first.
+pub fn painted_index(encoded: &[u8]) -> u32 {
+    let image = image::load_from_memory(encoded).unwrap().to_luma8();
+    (0..10)
+        .filter(|bit| {
+            let block = (2..6).flat_map(|x| (2..6).map(move |y| (x, y)));
+            let sum: u32 = block.map(|(x, y)| image.get_pixel(bit * 8 + x, y)[0] as u32).sum();
+            sum / 16 > 128
+        })
+        .fold(0, |acc, bit| acc | (1 << bit))
+}
+
+/// Writes labels in thirds (speed-up, maintain-speed, speed-up) for each `(id, frames)` into
+/// `dir` as `<id>.labels.json`, at 20 fps.
+pub fn write_thirds_labels(episodes: &[(String, u64)], dir: &Path) {
+    use volt_core::schema::{labels_file_name, Labels, Provenance, Segment, SegmentKind};
+    std::fs::create_dir_all(dir).unwrap();
+    for (id, n) in episodes {
+        let cuts = [0, n / 3, 2 * n / 3, *n];
+        let segments = (0..3)
+            .map(|i| Segment {
+                start_frame: cuts[i],
+                end_frame: cuts[i + 1] - 1,
+                kind: if i == 1 { SegmentKind::MaintainSpeed } else { SegmentKind::SpeedUp },
+                subtask: format!("part {i}"),
+                reasoning: "test".into(),
+            })
+            .collect();
+        let labels = Labels {
+            episode_id: id.clone(),
+            fps: 20.0,
+            frame_count: *n,
+            segments,
+            provenance: Provenance::new("human", "0", "2026-12-14T00:00:00Z"),
+        };
+        std::fs::write(dir.join(labels_file_name(id).unwrap()), labels.to_json()).unwrap();
+    }
 }

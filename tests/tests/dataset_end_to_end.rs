@@ -9,9 +9,9 @@ use serde_json::Value;
 use volt::dataset::mcap_read::{self, parse_frame_ref, McapRecording, ReadOptions, TimeBase};
 use volt::dataset::messages::Picture;
 use volt::dataset::topics::TopicOverrides;
-use volt_core::schema::{Labels, Provenance, Segment, SegmentKind};
+use volt_core::schema::{Labels, SegmentKind};
 use volt_core::timecode::nearest_frame;
-use volt_tests::{repo, stderr, stdout, volt};
+use volt_tests::{painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
 
 fn fixture(name: &str) -> PathBuf {
     repo().join("tests/fixtures/datasets").join(name)
@@ -22,46 +22,16 @@ fn read(path: &Path, time_base: TimeBase) -> McapRecording {
     mcap_read::read(path, &options).unwrap()
 }
 
-/// Speed-up, maintain-speed, speed-up in thirds, for every episode of a recording.
+/// Labels in thirds for every episode of a recording.
 fn write_labels(recording: &McapRecording, dir: &Path) {
-    std::fs::create_dir_all(dir).unwrap();
-    for e in &recording.episodes {
-        let n = e.episode.frame_count() as u64;
-        let cuts = [0, n / 3, 2 * n / 3, n];
-        let segments = (0..3)
-            .map(|i| Segment {
-                start_frame: cuts[i],
-                end_frame: cuts[i + 1] - 1,
-                kind: if i == 1 { SegmentKind::MaintainSpeed } else { SegmentKind::SpeedUp },
-                subtask: format!("part {i}"),
-                reasoning: "test".into(),
-            })
-            .collect();
-        let labels = Labels {
-            episode_id: e.episode.id.clone(),
-            fps: 20.0,
-            frame_count: n,
-            segments,
-            provenance: Provenance::new("human", "0", "2026-12-14T00:00:00Z"),
-        };
-        let name = volt_core::schema::labels_file_name(&labels.episode_id).unwrap();
-        std::fs::write(dir.join(name), labels.to_json()).unwrap();
-    }
+    let episodes: Vec<(String, u64)> =
+        recording.episodes.iter().map(|e| (e.episode.id.clone(), e.episode.frame_count() as u64)).collect();
+    write_thirds_labels(&episodes, dir);
 }
 
-/// The frame index painted into a fixture image: ten 8×8 blocks, white = bit set.
-fn painted_index(picture: Picture) -> u32 {
+fn painted_picture(picture: Picture) -> u32 {
     let Picture::Encoded { bytes, .. } = picture else { panic!("fixtures hold compressed images") };
-    let image = image::load_from_memory(&bytes).unwrap().to_luma8();
-    (0..10)
-        .filter(|bit| {
-            let sum: u32 = (2..6)
-                .flat_map(|x| (2..6).map(move |y| (x, y)))
-                .map(|(x, y)| image.get_pixel(bit * 8 + x, y)[0] as u32)
-                .sum();
-            sum / 16 > 128
-        })
-        .fold(0, |acc, bit| acc | (1 << bit))
+    painted_index(&bytes)
 }
 
 /// The painted index of every frame of one camera of every episode.
@@ -83,7 +53,7 @@ fn painted_frames(recording: &McapRecording, camera: usize) -> Vec<Vec<u32>> {
     let wanted: HashSet<(String, u64)> = refs.iter().flatten().cloned().collect();
     let mut painted = BTreeMap::new();
     mcap_read::for_each_image(recording, &wanted, |topic, ordinal, picture| {
-        painted.insert((topic.to_string(), ordinal), painted_index(picture));
+        painted.insert((topic.to_string(), ordinal), painted_picture(picture));
         Ok(())
     })
     .unwrap();
@@ -112,17 +82,7 @@ fn image_bytes(recording: &McapRecording) -> Vec<Vec<u8>> {
 }
 
 fn resample(input: &Path, labels: &Path, rates: &str, out: &Path) -> Value {
-    let output = volt(&[
-        "resample",
-        input.to_str().unwrap(),
-        "--labels",
-        labels.to_str().unwrap(),
-        "--rates",
-        rates,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    resample_ok(input, labels, rates, out);
     serde_json::from_str(&std::fs::read_to_string(out.join("volt-resample.json")).unwrap()).unwrap()
 }
 
@@ -271,10 +231,7 @@ fn frames_exports_the_first_fixed_camera_at_the_asked_rate() {
         // PNG sources are encoded to JPEG; the painted index survives.
         let bytes = std::fs::read(out.join(frame["file"].as_str().unwrap())).unwrap();
         assert_eq!(&bytes[..2], &[0xFF, 0xD8]);
-        assert_eq!(
-            painted_index(Picture::Encoded { format: volt::dataset::messages::PictureFormat::Jpeg, bytes }),
-            (k * 5) as u32
-        );
+        assert_eq!(painted_index(&bytes), (k * 5) as u32);
     }
     let again = volt(&["frames", fixture("foxglove_json.mcap").to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2));

@@ -143,13 +143,13 @@ pub fn write(
         let e = &output.resampled;
         let task = source.tasks.iter().position(|t| *t == e.task).unwrap_or(0) as i64;
         let per_frame = output.labels.kind_per_frame();
-        for i in 0..e.frame_count() {
+        for (i, kind) in per_frame.iter().enumerate() {
             timestamp.push(i as f32 / fps as f32);
             frame_index.push(i as i64);
             episode_index.push(k as i64);
             index.push(index.len() as i64);
             task_index.push(task);
-            kinds.push(if per_frame[i] == SegmentKind::SpeedUp { 1i64 } else { 0 });
+            kinds.push(if *kind == SegmentKind::SpeedUp { 1i64 } else { 0 });
         }
         state.extend_from_slice(&e.state.data);
         action.extend_from_slice(&e.action.as_ref().expect("resampled episodes have actions").data);

@@ -1,0 +1,231 @@
+//! `volt info`, `volt resample`, `volt frames` and `volt label` over the LeRobot fixtures
+//! (tests/fixtures/datasets/make_lerobot_fixtures.py: v3.0 written by lerobot 0.4.4, v2.1 in the
+//! documented layout). Needs ffmpeg (scripts/install-prereqs.sh installs it). lerobot's own
+//! reader checked the same outputs (check_lerobot_outputs.py, result in lerobot_check.json).
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use volt::dataset::frames::jpeg_frames;
+use volt::dataset::lerobot_read::{self, LeRobotDataset};
+use volt::dataset::Dataset;
+use volt_core::timecode::nearest_frame;
+use volt_tests::{painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
+
+fn fixture(name: &str) -> PathBuf {
+    repo().join("tests/fixtures/datasets").join(name)
+}
+
+fn labels_for(dataset: &LeRobotDataset, dir: &Path) {
+    let episodes: Vec<(String, u64)> =
+        dataset.episodes.iter().map(|e| (e.episode.id.clone(), e.episode.frame_count() as u64)).collect();
+    write_thirds_labels(&episodes, dir);
+}
+
+fn resample(input: &Path, labels: &Path, rates: &str, out: &Path) -> String {
+    resample_ok(input, labels, rates, out)
+}
+
+/// The painted index of every frame of one camera of every episode.
+fn painted_frames(dataset: LeRobotDataset, camera: &str) -> Vec<Vec<u32>> {
+    let lengths: Vec<usize> = dataset.episodes.iter().map(|e| e.episode.frame_count()).collect();
+    let dataset = Dataset::LeRobot(dataset);
+    lengths
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| {
+            let all: Vec<usize> = (0..n).collect();
+            jpeg_frames(&dataset, k, camera, &all, 95).unwrap().iter().map(|j| painted_index(j)).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn info_reads_both_versions() {
+    for (name, version, frames) in [("lerobot_v30", "v3.0", [40, 30]), ("lerobot_v21", "v2.1", [25, 20])] {
+        let output = volt(&["info", fixture(name).to_str().unwrap(), "--json"]);
+        assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+        let info: Value = serde_json::from_str(&stdout(&output)).unwrap();
+        assert_eq!(info["codebase_version"], version);
+        let episodes = info["episodes"].as_array().unwrap();
+        assert_eq!(episodes.iter().map(|e| e["frames"].as_u64().unwrap()).collect::<Vec<_>>(), frames);
+        assert_eq!(episodes[0]["id"], "episode_000000");
+        assert_eq!(episodes[0]["cameras"][0], serde_json::json!({"name": "front", "role": "fixed"}));
+        assert_eq!(episodes[0]["cameras"][1], serde_json::json!({"name": "wrist", "role": "wrist"}));
+        assert_eq!(episodes[0]["state"][7], "gripper");
+    }
+}
+
+#[test]
+fn round_trip_at_x1_copies_videos_and_keeps_states() {
+    for name in ["lerobot_v30", "lerobot_v21"] {
+        let dir = tempfile::tempdir().unwrap();
+        let input = lerobot_read::read(&fixture(name)).unwrap();
+        labels_for(&input, &dir.path().join("labels"));
+        let out = dir.path().join("out");
+        let said = resample(&fixture(name), &dir.path().join("labels"), "speed-up=1,maintain-speed=1", &out);
+        assert!(said.contains("videos copied"), "{said}");
+        let output = lerobot_read::read(&out).unwrap();
+        assert_eq!(output.version, "v3.0");
+        assert_eq!(output.episodes.len(), input.episodes.len());
+        for (a, b) in input.episodes.iter().zip(&output.episodes) {
+            assert_eq!(a.episode.state, b.episode.state, "{name}");
+            assert_eq!(a.episode.commanded, b.episode.commanded, "{name}: the recorded action is kept");
+            assert_eq!(a.episode.task, b.episode.task);
+            let action = b.episode.action.as_ref().expect("the training action");
+            assert_eq!(action.row(0), a.episode.state.row(1), "{name}: action = next state");
+        }
+        if name == "lerobot_v30" {
+            let video = "videos/observation.images.front/chunk-000/file-000.mp4";
+            assert_eq!(std::fs::read(fixture(name).join(video)).unwrap(), std::fs::read(out.join(video)).unwrap());
+        }
+        assert_eq!(painted_frames(input, "front"), painted_frames(output, "front"), "{name}");
+    }
+}
+
+#[test]
+fn resampling_keeps_the_frames_the_index_map_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let name = "lerobot_v30";
+    let input = lerobot_read::read(&fixture(name)).unwrap();
+    labels_for(&input, &dir.path().join("labels"));
+    let source = painted_frames(input.clone(), "wrist");
+    for rates in ["speed-up=2,maintain-speed=2", "speed-up=4,maintain-speed=2"] {
+        let out = dir.path().join(rates.replace([',', '='], "_"));
+        let said = resample(&fixture(name), &dir.path().join("labels"), rates, &out);
+        assert!(said.contains("re-encoded"), "{said}");
+        let plan: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("meta/volt/resample.json")).unwrap()).unwrap();
+        let output = lerobot_read::read(&out).unwrap();
+        let painted = painted_frames(output.clone(), "wrist");
+        for (k, p) in plan["episodes"].as_array().unwrap().iter().enumerate() {
+            let positions: Vec<f64> = serde_json::from_value(p["source_positions"].clone()).unwrap();
+            let src: usize = p["source_episode"].as_str().unwrap().trim_start_matches("episode_").parse().unwrap();
+            let expected: Vec<u32> = positions.iter().map(|&x| source[src][nearest_frame(x) as usize]).collect();
+            assert_eq!(painted[k], expected, "{rates}, episode {k}");
+            assert_eq!(output.episodes[k].episode.frame_count(), positions.len());
+            for (i, &x) in positions.iter().enumerate() {
+                assert_eq!(output.episodes[k].episode.state.row(i), input.episodes[src].episode.state.row(x as usize));
+            }
+        }
+        let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+        assert_eq!(info["features"]["observation.images.wrist"]["info"]["video.codec"], "av1");
+        assert!(info["volt"]["action"].as_str().unwrap().contains("next kept step"));
+        assert_eq!(info["features"]["volt.segment_kind"]["dtype"], "int64");
+    }
+}
+
+#[test]
+fn frames_and_labels_work_on_lerobot() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frames");
+    let path = fixture("lerobot_v21");
+    let output = volt(&[
+        "frames",
+        path.to_str().unwrap(),
+        "--episode",
+        "episode_000001",
+        "--fps",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("frames.json")).unwrap()).unwrap();
+    let frames = manifest["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 5); // 1 s at 5 fps
+    for (k, f) in frames.iter().enumerate() {
+        let jpeg = std::fs::read(out.join(f["file"].as_str().unwrap())).unwrap();
+        // Episode 1 of the v2.1 fixture starts at global frame 25.
+        assert_eq!(painted_index(&jpeg), 25 + 4 * k as u32);
+    }
+    let labels = dir.path().join("labels");
+    let output =
+        volt(&["label", path.to_str().unwrap(), "--method", "all-maintain", "--out", labels.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(labels.join("episode_000000.labels.json").is_file() && labels.join("episode_000001.labels.json").is_file());
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn bad_datasets_are_named_and_old_outputs_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let labels = dir.path().join("labels");
+    labels_for(&lerobot_read::read(&fixture("lerobot_v21")).unwrap(), &labels);
+
+    let old = dir.path().join("old_version");
+    copy_dir(&fixture("lerobot_v21"), &old);
+    let info_path = old.join("meta/info.json");
+    let info = std::fs::read_to_string(&info_path).unwrap().replace("\"v2.1\"", "\"v1.6\"");
+    std::fs::write(&info_path, info).unwrap();
+    let output = volt(&["info", old.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("meta/info.json") && stderr(&output).contains("codebase_version"),
+        "{}",
+        stderr(&output)
+    );
+
+    let no_video = dir.path().join("no_video");
+    copy_dir(&fixture("lerobot_v21"), &no_video);
+    std::fs::remove_file(no_video.join("videos/chunk-000/observation.images.wrist/episode_000001.mp4")).unwrap();
+    let out = dir.path().join("out");
+    let output = volt(&[
+        "resample",
+        no_video.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("episode_000001.mp4") && stderr(&output).contains("is missing"),
+        "{}",
+        stderr(&output)
+    );
+    assert!(!out.exists());
+
+    // An existing output stays unless --force.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("keep"), "x").unwrap();
+    let output = volt(&[
+        "resample",
+        fixture("lerobot_v21").to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(out.join("keep").exists());
+    let output = volt(&[
+        "resample",
+        fixture("lerobot_v21").to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(!out.join("keep").exists() && out.join("meta/info.json").is_file());
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".volt"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
