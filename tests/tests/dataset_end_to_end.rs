@@ -73,7 +73,10 @@ fn image_bytes(recording: &McapRecording) -> Vec<Vec<u8>> {
     let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
     let mut bytes = BTreeMap::new();
     mcap_read::for_each_image(recording, &wanted, |topic, ordinal, picture| {
-        let Picture::Encoded { bytes: b, .. } = picture else { panic!() };
+        let b = match picture {
+            Picture::Encoded { bytes, .. } => bytes,
+            Picture::Raw { pixels, .. } => pixels,
+        };
         bytes.insert((topic.to_string(), ordinal), b);
         Ok(())
     })
@@ -159,6 +162,15 @@ fn round_trip_at_x1_gives_back_the_input() {
         assert_eq!(image_bytes(&input), image_bytes(&output), "{name}: images");
         assert_eq!(output.compression, input.compression, "{name}: the input's compression");
         assert!(output.metadata["volt"]["action"].contains("next kept step"));
+        // Every mapped topic but the episode marker (VOLT writes its own) keeps its schema.
+        for topic in input.map.topics().into_iter().filter(|t| Some(*t) != input.map.marker.as_deref()) {
+            let channel = input.channel(topic).unwrap();
+            let written = output.channel(topic).expect("every mapped topic is written");
+            assert_eq!(
+                (&written.schema_name, &written.message_encoding),
+                (&channel.schema_name, &channel.message_encoding)
+            );
+        }
     }
 }
 

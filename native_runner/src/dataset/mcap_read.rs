@@ -142,14 +142,15 @@ fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
         let slot = *index_of.entry(message.channel.id).or_insert_with(|| {
             let schema = message.channel.schema.as_deref();
             let schema_name = schema.map(|s| s.name.clone()).unwrap_or_default();
+            let schema_data = schema.map(|s| s.data.to_vec()).unwrap_or_default();
             channels.push(ChannelInfo {
                 id: message.channel.id,
                 topic: message.channel.topic.clone(),
-                codec: Codec::detect(&schema_name, &message.channel.message_encoding),
+                codec: Codec::detect(&schema_name, &message.channel.message_encoding, &schema_data),
                 schema_encoding: schema.map(|s| s.encoding.clone()).unwrap_or_default(),
                 schema_name,
                 message_encoding: message.channel.message_encoding.clone(),
-                schema_data: schema.map(|s| s.data.to_vec()).unwrap_or_default(),
+                schema_data,
                 messages: 0,
             });
             channels.len() - 1
@@ -160,7 +161,7 @@ fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
         let topic = &channel.topic;
         let problem = |e: String| CliError::file(path, format!("topic {topic}, message {ordinal}: {e}"));
         let mut time = message.log_time;
-        match channel.codec {
+        match &channel.codec {
             Some(codec) if codec.carries() == Carries::Joints => {
                 let sample = codec.decode_joints(&message.data).map_err(problem)?;
                 if time_base == TimeBase::Header {
@@ -168,7 +169,7 @@ fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
                 }
                 let stream = joints.entry(topic.clone()).or_insert_with(|| JointStream {
                     topic: topic.clone(),
-                    codec,
+                    codec: codec.clone(),
                     times_ns: Vec::new(),
                     samples: Vec::new(),
                 });
@@ -448,7 +449,8 @@ pub fn for_each_image(
         if !wanted.contains(&(topic.to_string(), this)) {
             continue;
         }
-        let codec = recording.channel(topic).and_then(|c| c.codec).expect("wanted images come from image topics");
+        let codec =
+            recording.channel(topic).and_then(|c| c.codec.as_ref()).expect("wanted images come from image topics");
         let picture = codec
             .decode_image(&message.data)
             .map_err(|e| CliError::file(path, format!("topic {topic}, message {this}: {e}")))?;

@@ -116,7 +116,7 @@ pub fn write(
     } else {
         None
     };
-    let state_codec = recording.joints[&map.state].codec;
+    let state_codec = &recording.joints[&map.state].codec;
 
     // Where each output episode starts on the output timeline.
     let mut starts_ns = Vec::with_capacity(outputs.len());
@@ -149,7 +149,7 @@ pub fn write(
             let mut column = 0;
             for part in &output.source.state_parts {
                 let width = part.names.len();
-                let codec = recording.joints[&part.topic].codec;
+                let codec = &recording.joints[&part.topic].codec;
                 let id = channels.ids[&part.topic];
                 for (i, &p) in positions.iter().enumerate() {
                     let row = &episode.state.row(i)[column..column + width];
@@ -159,7 +159,7 @@ pub fn write(
                 column += width;
             }
             if let (Some(part), Some(commanded)) = (&output.source.commanded_part, &episode.commanded) {
-                let codec = recording.joints[&part.topic].codec;
+                let codec = &recording.joints[&part.topic].codec;
                 let id = channels.ids[&part.topic];
                 for (i, &p) in positions.iter().enumerate() {
                     let sample = joint_message(recording, part, nearest_frame(p), stamp(i), commanded.row(i));
@@ -211,7 +211,10 @@ pub fn write(
             .cameras
             .iter()
             .map(|c| {
-                (c.topic.as_str(), recording.channel(&c.topic).and_then(|i| i.codec).expect("cameras have codecs"))
+                (
+                    c.topic.as_str(),
+                    recording.channel(&c.topic).and_then(|i| i.codec.clone()).expect("cameras have codecs"),
+                )
             })
             .collect();
         for message in message_reader(&recording.path)? {
@@ -219,7 +222,7 @@ pub fn write(
             let ordinal = ordinals.entry(message.channel.id).or_insert(0);
             let this = *ordinal;
             *ordinal += 1;
-            let Some(&codec) = camera_codec.get(message.channel.topic.as_str()) else { continue };
+            let Some(codec) = camera_codec.get(message.channel.topic.as_str()) else { continue };
             let Some(stamps) = wanted.get(&(message.channel.topic.clone(), this)) else { continue };
             let id = channels.ids[&message.channel.topic];
             for &t in stamps {

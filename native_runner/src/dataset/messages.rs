@@ -1,6 +1,7 @@
-//! The message types VOLT reads from and writes to MCAP, in their two encodings: ROS 2
-//! (`sensor_msgs/msg/JointState`, `sensor_msgs/msg/CompressedImage`, CDR) and Foxglove
-//! (`foxglove.JointState`, `foxglove.CompressedImage`, `foxglove.RawImage`, JSON).
+//! The message types VOLT reads from and writes to MCAP: ROS 2 (`sensor_msgs/msg/JointState`,
+//! `sensor_msgs/msg/CompressedImage`, CDR) and Foxglove (`foxglove.JointState` with name and
+//! position arrays, `foxglove.JointStates` with one entry per joint as the Foxglove SDK writes
+//! it, `foxglove.CompressedImage`, `foxglove.RawImage`; JSON or protobuf).
 //!
 //! A [`Codec`] is chosen per channel from its schema name and encodings. Images are never
 //! decoded on the way through: they are copied with only their header stamp rewritten.
@@ -8,16 +9,31 @@
 use base64::Engine;
 use serde::{Deserialize, Serialize};
 
-use super::cdr;
+use prost_reflect::MessageDescriptor;
+
+use super::{cdr, protobuf};
 
 /// How the messages of one channel are encoded.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Codec {
     Ros2JointState,
     Ros2CompressedImage,
+    /// `foxglove.JointState` in JSON: `{timestamp, name[], position[], velocity[], effort[]}`.
     FoxgloveJointState,
+    /// `foxglove.JointStates` in JSON: `{timestamp, joints: [{name, position, velocity, effort}]}`.
+    FoxgloveJointStates,
     FoxgloveCompressedImage,
     FoxgloveRawImage,
+    /// A Foxglove schema in protobuf, with the file's own descriptor.
+    Protobuf(ProtoKind, MessageDescriptor),
+}
+
+/// The Foxglove protobuf schemas VOLT reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProtoKind {
+    JointStates,
+    CompressedImage,
+    RawImage,
 }
 
 /// What a channel carries.
@@ -28,28 +44,40 @@ pub enum Carries {
 }
 
 impl Codec {
-    /// The codec of a channel, or `None` for schemas VOLT does not read.
-    pub fn detect(schema_name: &str, message_encoding: &str) -> Option<Codec> {
+    /// The codec of a channel, or `None` for schemas VOLT does not read. Protobuf schemas need
+    /// their descriptor set (`schema_data`).
+    pub fn detect(schema_name: &str, message_encoding: &str, schema_data: &[u8]) -> Option<Codec> {
         let name = schema_name.replace("/msg/", "/");
         match (name.as_str(), message_encoding) {
             ("sensor_msgs/JointState", "cdr") => Some(Codec::Ros2JointState),
             ("sensor_msgs/CompressedImage", "cdr") => Some(Codec::Ros2CompressedImage),
             ("foxglove.JointState", "json") => Some(Codec::FoxgloveJointState),
+            ("foxglove.JointStates", "json") => Some(Codec::FoxgloveJointStates),
             ("foxglove.CompressedImage", "json") => Some(Codec::FoxgloveCompressedImage),
             ("foxglove.RawImage", "json") => Some(Codec::FoxgloveRawImage),
+            (proto, "protobuf") => {
+                let kind = match proto {
+                    "foxglove.JointStates" => ProtoKind::JointStates,
+                    "foxglove.CompressedImage" => ProtoKind::CompressedImage,
+                    "foxglove.RawImage" => ProtoKind::RawImage,
+                    _ => return None,
+                };
+                protobuf::descriptor(proto, schema_data).ok().map(|d| Codec::Protobuf(kind, d))
+            }
             _ => None,
         }
     }
 
-    pub fn carries(self) -> Carries {
+    pub fn carries(&self) -> Carries {
         match self {
-            Codec::Ros2JointState | Codec::FoxgloveJointState => Carries::Joints,
+            Codec::Ros2JointState | Codec::FoxgloveJointState | Codec::FoxgloveJointStates => Carries::Joints,
+            Codec::Protobuf(ProtoKind::JointStates, _) => Carries::Joints,
             _ => Carries::Image,
         }
     }
 
     /// Reads a joint state message.
-    pub fn decode_joints(self, data: &[u8]) -> Result<JointSample, String> {
+    pub fn decode_joints(&self, data: &[u8]) -> Result<JointSample, String> {
         match self {
             Codec::Ros2JointState => {
                 let m = cdr::JointState::decode(data)?;
@@ -73,12 +101,24 @@ impl Codec {
                     effort: m.effort,
                 })
             }
+            Codec::FoxgloveJointStates => {
+                let m: FoxgloveJointStates = json_decode(data)?;
+                Ok(JointSample {
+                    stamp_ns: m.timestamp.map(|t| t.to_ns()).unwrap_or(0),
+                    frame_id: String::new(),
+                    names: m.joints.iter().map(|j| j.name.clone()).collect(),
+                    position: m.joints.iter().map(|j| j.position).collect(),
+                    velocity: m.joints.iter().map(|j| j.velocity).collect(),
+                    effort: m.joints.iter().map(|j| j.effort).collect(),
+                })
+            }
+            Codec::Protobuf(ProtoKind::JointStates, desc) => protobuf::decode_joint_states(desc, data),
             _ => Err("not a joint state message".into()),
         }
     }
 
     /// Writes a joint state message.
-    pub fn encode_joints(self, sample: &JointSample) -> Result<Vec<u8>, String> {
+    pub fn encode_joints(&self, sample: &JointSample) -> Result<Vec<u8>, String> {
         match self {
             Codec::Ros2JointState => Ok(cdr::JointState {
                 stamp: cdr::Time::from_ns(sample.stamp_ns),
@@ -99,24 +139,40 @@ impl Codec {
                 };
                 serde_json::to_vec(&m).map_err(|e| e.to_string())
             }
+            Codec::FoxgloveJointStates => {
+                let joints = (0..sample.position.len())
+                    .map(|k| FoxgloveJoint {
+                        name: sample.names.get(k).cloned().unwrap_or_default(),
+                        position: sample.position[k],
+                        velocity: sample.velocity.get(k).copied().unwrap_or(0.0),
+                        effort: sample.effort.get(k).copied().unwrap_or(0.0),
+                    })
+                    .collect();
+                let m = FoxgloveJointStates { timestamp: Some(FoxgloveTime::from_ns(sample.stamp_ns)), joints };
+                serde_json::to_vec(&m).map_err(|e| e.to_string())
+            }
+            Codec::Protobuf(ProtoKind::JointStates, desc) => protobuf::encode_joint_states(desc, sample),
             _ => Err("not a joint state channel".into()),
         }
     }
 
     /// The header stamp of an image message, in nanoseconds.
-    pub fn image_stamp_ns(self, data: &[u8]) -> Result<u64, String> {
+    pub fn image_stamp_ns(&self, data: &[u8]) -> Result<u64, String> {
         match self {
             Codec::Ros2CompressedImage => Ok(cdr::CompressedImage::stamp(data)?.to_ns()),
             Codec::FoxgloveCompressedImage | Codec::FoxgloveRawImage => {
                 let m: FoxgloveStampOnly = json_decode(data)?;
                 Ok(m.timestamp.map(|t| t.to_ns()).unwrap_or(0))
             }
+            Codec::Protobuf(ProtoKind::CompressedImage | ProtoKind::RawImage, desc) => {
+                protobuf::image_stamp_ns(desc, data)
+            }
             _ => Err("not an image message".into()),
         }
     }
 
     /// The same image message with its header stamp set to `stamp_ns`.
-    pub fn restamp_image(self, data: &[u8], stamp_ns: u64) -> Result<Vec<u8>, String> {
+    pub fn restamp_image(&self, data: &[u8], stamp_ns: u64) -> Result<Vec<u8>, String> {
         match self {
             Codec::Ros2CompressedImage => cdr::CompressedImage::restamped(data, cdr::Time::from_ns(stamp_ns)),
             Codec::FoxgloveCompressedImage | Codec::FoxgloveRawImage => {
@@ -125,12 +181,15 @@ impl Codec {
                 object.insert("timestamp".into(), serde_json::to_value(FoxgloveTime::from_ns(stamp_ns)).unwrap());
                 serde_json::to_vec(&value).map_err(|e| e.to_string())
             }
+            Codec::Protobuf(ProtoKind::CompressedImage | ProtoKind::RawImage, desc) => {
+                protobuf::restamp(desc, data, stamp_ns)
+            }
             _ => Err("not an image channel".into()),
         }
     }
 
     /// The picture in an image message: its file format and bytes.
-    pub fn decode_image(self, data: &[u8]) -> Result<Picture, String> {
+    pub fn decode_image(&self, data: &[u8]) -> Result<Picture, String> {
         match self {
             Codec::Ros2CompressedImage => {
                 let m = cdr::CompressedImage::decode(data)?;
@@ -150,6 +209,11 @@ impl Codec {
                     pixels: base64_decode(&m.data)?,
                 })
             }
+            Codec::Protobuf(ProtoKind::CompressedImage, desc) => {
+                let (format, bytes) = protobuf::decode_compressed(desc, data)?;
+                Ok(Picture::Encoded { format: image_format(&format)?, bytes })
+            }
+            Codec::Protobuf(ProtoKind::RawImage, desc) => protobuf::decode_raw(desc, data),
             _ => Err("not an image message".into()),
         }
     }
@@ -228,6 +292,25 @@ struct FoxgloveJointState {
     effort: Vec<f64>,
 }
 
+#[derive(Serialize, Deserialize)]
+struct FoxgloveJoint {
+    #[serde(default)]
+    name: String,
+    #[serde(default)]
+    position: f64,
+    #[serde(default)]
+    velocity: f64,
+    #[serde(default)]
+    effort: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct FoxgloveJointStates {
+    timestamp: Option<FoxgloveTime>,
+    #[serde(default)]
+    joints: Vec<FoxgloveJoint>,
+}
+
 #[derive(Deserialize)]
 struct FoxgloveStampOnly {
     timestamp: Option<FoxgloveTime>,
@@ -281,9 +364,9 @@ mod tests {
 
     #[test]
     fn joint_states_round_trip_in_both_encodings() {
-        for codec in [Codec::Ros2JointState, Codec::FoxgloveJointState] {
+        for codec in [Codec::Ros2JointState, Codec::FoxgloveJointState, Codec::FoxgloveJointStates] {
             let mut expected = sample();
-            if codec == Codec::FoxgloveJointState {
+            if codec != Codec::Ros2JointState {
                 expected.frame_id.clear();
             }
             let bytes = codec.encode_joints(&sample()).unwrap();

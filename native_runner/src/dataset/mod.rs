@@ -2,6 +2,7 @@
 //! writing resampled episodes back, and the output directory that appears all at once.
 //!
 //! - [`cdr`]: the ROS 2 messages in CDR.
+//! - [`protobuf`]: Foxglove's protobuf schemas through their own descriptors.
 //! - [`messages`]: the ROS 2 and Foxglove message types, per encoding.
 //! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
 //! - [`mcap_read`] / [`mcap_write`]: MCAP recordings.
@@ -18,6 +19,7 @@ pub mod mcap_read;
 pub mod mcap_write;
 pub mod messages;
 pub mod output_dir;
+pub mod protobuf;
 pub mod topics;
 pub mod video;
 

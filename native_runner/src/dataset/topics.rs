@@ -152,7 +152,7 @@ pub fn detect(channels: &[ChannelInfo], overrides: &TopicOverrides) -> Result<To
             .iter()
             .find(|c| c.topic == topic)
             .ok_or_else(|| format!("--topics {key}={topic}: there is no such topic (topics: {})", listing()))?;
-        match channel.codec {
+        match &channel.codec {
             Some(codec) if codec.carries() == want => Ok(topic.to_string()),
             _ => Err(format!(
                 "--topics {key}={topic}: schema {:?} in {:?} cannot be read as {} (supported: sensor_msgs/msg/JointState and sensor_msgs/msg/CompressedImage in CDR; foxglove.JointState, foxglove.CompressedImage and foxglove.RawImage in JSON)",
@@ -164,7 +164,7 @@ pub fn detect(channels: &[ChannelInfo], overrides: &TopicOverrides) -> Result<To
     };
     let joint_topics: Vec<&str> = channels
         .iter()
-        .filter(|c| c.codec.map(Codec::carries) == Some(Carries::Joints) && c.topic != ACTION_TOPIC)
+        .filter(|c| c.codec.as_ref().map(Codec::carries) == Some(Carries::Joints) && c.topic != ACTION_TOPIC)
         .map(|c| c.topic.as_str())
         .collect();
 
@@ -202,7 +202,7 @@ pub fn detect(channels: &[ChannelInfo], overrides: &TopicOverrides) -> Result<To
     let mut cameras = Vec::new();
     let explicit: Vec<&(String, String)> = overrides.entries.iter().filter(|(k, _)| k.starts_with("camera.")).collect();
     if explicit.is_empty() {
-        for channel in channels.iter().filter(|c| c.codec.map(Codec::carries) == Some(Carries::Image)) {
+        for channel in channels.iter().filter(|c| c.codec.as_ref().map(Codec::carries) == Some(Carries::Image)) {
             let name = camera_name(&channel.topic);
             cameras.push(CameraTopic { role: guess_role(&name), name, topic: channel.topic.clone() });
         }
@@ -255,7 +255,7 @@ mod tests {
             schema_encoding: "ros2msg".into(),
             message_encoding: encoding.into(),
             schema_data: Vec::new(),
-            codec: Codec::detect(schema, encoding),
+            codec: Codec::detect(schema, encoding, &[]),
             messages: 10,
         }
     }
