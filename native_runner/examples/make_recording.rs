@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 
-use volt::dataset::cdr::{JointState, Time};
+use volt::dataset::cdr::{CompressedImage, JointState, Time};
 
 const JOINT_STATE_DEF: &str =
     "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n";
@@ -23,29 +23,6 @@ fn jpeg(seed: u64) -> Vec<u8> {
     });
     let mut out = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80).encode_image(&image).unwrap();
-    out
-}
-
-fn image_message(stamp: Time, frame_id: &str, data: &[u8]) -> Vec<u8> {
-    // Little-endian CDR: header (stamp, frame_id), format, data.
-    let mut out = vec![0u8, 1, 0, 0];
-    out.extend((stamp.sec as u32).to_le_bytes());
-    out.extend(stamp.nanosec.to_le_bytes());
-    let mut string = |out: &mut Vec<u8>, s: &str| {
-        while (out.len() - 4) % 4 != 0 {
-            out.push(0);
-        }
-        out.extend((s.len() as u32 + 1).to_le_bytes());
-        out.extend(s.as_bytes());
-        out.push(0);
-    };
-    string(&mut out, frame_id);
-    string(&mut out, "jpeg");
-    while (out.len() - 4) % 4 != 0 {
-        out.push(0);
-    }
-    out.extend((data.len() as u32).to_le_bytes());
-    out.extend(data);
     out
 }
 
@@ -80,7 +57,7 @@ fn main() {
         let t_ns = start_ns + step * 50_000_000;
         let t = step as f64 * 0.05;
         let stamp = Time::from_ns(t_ns);
-        let position: Vec<f64> = (0..8).map(|j| (0.3 * (0.5 * t + j as f64).sin())).collect();
+        let position: Vec<f64> = (0..8).map(|j| 0.3 * (0.5 * t + j as f64).sin()).collect();
         let state = JointState {
             stamp,
             frame_id: "fr3_link0".into(),
@@ -100,7 +77,13 @@ fn main() {
             written += data.len() as u64;
         }
         for (c, &channel) in camera_ch.iter().enumerate() {
-            let data = image_message(stamp, cameras[c], &frames[c][(step % 32) as usize]);
+            let image = CompressedImage {
+                stamp,
+                frame_id: cameras[c].into(),
+                format: "jpeg".into(),
+                data: frames[c][(step % 32) as usize].clone(),
+            };
+            let data = image.encode();
             let at = t_ns + 2_000_000 + c as u64 * 1_000_000;
             let header = mcap::records::MessageHeader {
                 channel_id: channel,

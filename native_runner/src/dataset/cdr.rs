@@ -208,7 +208,6 @@ impl CompressedImage {
         })
     }
 
-    #[cfg(test)]
     pub fn encode(&self) -> Vec<u8> {
         let mut w = Writer::new();
         w.header(self.stamp, &self.frame_id);
