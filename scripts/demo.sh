@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on the bundled data: check, show and plan the bundled example labels, repair
-# the bundled sample VLM reply, build the browser app and serve it at http://127.0.0.1:8080
-# (Ctrl-C stops it). --no-serve stops after the build.
+# the bundled sample VLM reply, label the bundled demos (a ROS 2 MCAP recording and a LeRobot
+# v3.0 dataset) with SAIL and resample them by those labels, then build the browser app and
+# serve it at http://127.0.0.1:8080 (Ctrl-C stops it). --no-serve stops after the build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
@@ -28,6 +29,15 @@ run "$volt" labels show "$labels"
 # The sample reply needs repairs (exit 1): they are printed, and --fix writes the result.
 run "$volt" labels check "$reply" --fps 20 --frames 560 --fix "$out/pick_place_demo.labels.json" || [ $? -eq 1 ]
 run "$volt" plan --labels "$labels" --rates speed-up=4,maintain-speed=2 --ramp 1
+
+# The demo datasets: label with SAIL, resample by the labels, look at the result.
+for dataset in tests/fixtures/datasets/ros2_fr3.mcap tests/fixtures/datasets/lerobot_v30; do
+  name=$(basename "$dataset" .mcap)
+  run "$volt" info "$dataset"
+  run "$volt" label "$dataset" --method sail --out "$out/$name.sail" --force
+  run "$volt" resample "$dataset" --labels "$out/$name.sail" --rates speed-up=4,maintain-speed=2 --out "$out/$name.fast" --force
+  run "$volt" info "$out/$name.fast"
+done
 
 run trunk --config trunk.toml build --offline
 if $serve; then

@@ -213,7 +213,8 @@ fn lerobot_info(d: &LeRobotDataset, as_json: bool, out: &mut dyn Write) -> Resul
         if let Some(action) = volt["action"].as_str() {
             let _ = writeln!(out, "  action: {action}");
         }
-        let _ = writeln!(out, "  resampled by volt at {} from {}", volt["rates"], volt["source"]);
+        let text = |key: &str| volt[key].as_str().unwrap_or("?").to_string();
+        let _ = writeln!(out, "  resampled by volt at {} from {}", text("rates"), text("source"));
     }
     Ok(0)
 }

@@ -455,6 +455,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
             ![STATE_KEY, ACTION_KEY].contains(&k.as_str())
                 && !BOOKKEEPING.contains(&k.as_str())
                 && !video_keys.contains(k)
+                && !k.starts_with("volt.")
         })
         .cloned()
         .collect();
