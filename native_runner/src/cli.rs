@@ -186,6 +186,12 @@ pub struct ResampleArgs {
     /// MCAP chunk compression: zstd, lz4 or none (default: the input's).
     #[arg(long)]
     pub compression: Option<String>,
+    /// The task description of episodes that have none (MCAP → LeRobot needs one).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// The codec of videos encoded from MCAP images (av1, h264, hevc, vp9).
+    #[arg(long, default_value = "av1")]
+    pub video_codec: String,
     #[command(flatten)]
     pub recording: RecordingArgs,
 }

@@ -229,3 +229,42 @@ fn bad_datasets_are_named_and_old_outputs_kept() {
         .collect();
     assert!(leftovers.is_empty());
 }
+
+#[test]
+fn mcap_converts_to_lerobot() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = repo().join("tests/fixtures/datasets/ros2_fr3.mcap");
+    let labels = dir.path().join("labels");
+    write_thirds_labels(&[("ros2_fr3".to_string(), 64)], &labels);
+    let out = dir.path().join("out");
+    let args = |extra: &[&str]| {
+        let mut a =
+            vec!["resample", mcap.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--format", "lerobot"];
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        a.into_iter().map(str::to_string).collect::<Vec<_>>()
+    };
+    let run = |a: Vec<String>| volt(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    // The recording has no task description: LeRobot needs one.
+    let output = run(args(&[]));
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr(&output).contains("--task"), "{}", stderr(&output));
+    let output =
+        run(args(&["--task", "pick up the cube", "--video-codec", "h264", "--rates", "speed-up=4,maintain-speed=2"]));
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let converted = lerobot_read::read(&out).unwrap();
+    assert_eq!(converted.episodes.len(), 4);
+    assert_eq!(converted.tasks, vec!["pick up the cube".to_string()]);
+    let plan: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/volt/resample.json")).unwrap()).unwrap();
+    let painted = painted_frames(converted, "cam_high");
+    for (k, p) in plan["episodes"].as_array().unwrap().iter().enumerate() {
+        let positions: Vec<f64> = serde_json::from_value(p["source_positions"].clone()).unwrap();
+        // The MCAP fixture paints each image with its own frame number.
+        let expected: Vec<u32> = positions.iter().map(|&x| nearest_frame(x) as u32).collect();
+        assert_eq!(painted[k], expected, "episode {k}");
+    }
+    let stats: Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
+    let mean = &stats["observation.images.cam_high"]["mean"];
+    assert_eq!(mean.as_array().unwrap().len(), 3, "per-channel image statistics: {mean}");
+}

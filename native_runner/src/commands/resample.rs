@@ -1,5 +1,6 @@
 //! `volt resample`: the dataset resampled by its labels, written in its own format (MCAP →
-//! MCAP, LeRobot → LeRobot v3.0) into an output directory that appears whole or not at all.
+//! MCAP, LeRobot → LeRobot v3.0) or, with `--format lerobot`, MCAP → LeRobot v3.0; into an
+//! output directory that appears whole or not at all.
 
 use std::collections::BTreeMap;
 
@@ -8,8 +9,8 @@ use volt_core::resample::{version_labels, IndexMap, Version};
 
 use super::dataset::ACTION_MEANING;
 use super::prelude::*;
-use crate::dataset::lerobot_read::LeRobotDataset;
-use crate::dataset::lerobot_write::{self, LeRobotOutput};
+use crate::dataset::lerobot_read::VideoSpan;
+use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
 use crate::dataset::mcap_read::McapRecording;
 use crate::dataset::mcap_write::{self, OutputEpisode};
 use crate::dataset::output_dir::OutputDir;
@@ -67,7 +68,18 @@ pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write)
     };
     match (dataset, wanted) {
         (Dataset::Mcap(recordings), OutputFormat::Mcap) => mcap(args, rates, &recordings, out, err),
-        (Dataset::LeRobot(d), OutputFormat::Lerobot) => lerobot(args, rates, &d, out, err),
+        (Dataset::LeRobot(d), OutputFormat::Lerobot) => {
+            let sources: Vec<Input> = d.episodes.iter().map(|e| (&e.episode, Some(&e.videos), 0)).collect();
+            lerobot(args, rates, &Source::LeRobot(&d), &sources, &d.root, out, err)
+        }
+        (Dataset::Mcap(recordings), OutputFormat::Lerobot) => {
+            let mut sources: Vec<Input> = Vec::new();
+            for (k, r) in recordings.iter().enumerate() {
+                sources.extend(r.episodes.iter().map(|e| (&e.episode, None, k)));
+            }
+            let source = Source::Mcap { recordings: &recordings, codec: args.video_codec.clone() };
+            lerobot(args, rates, &source, &sources, &args.path, out, err)
+        }
         (_, format) => Err(CliError::usage(format!(
             "--format {}: converting {kind} input is not written yet; resample into the input's own format",
             clap::ValueEnum::to_possible_value(&format).unwrap().get_name()
@@ -108,28 +120,54 @@ fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
 }
 
 /// LeRobot → LeRobot v3.0.
+/// A source episode: the episode, its videos (LeRobot) and its recording's number (MCAP).
+type Input<'a> = (&'a Episode, Option<&'a BTreeMap<String, VideoSpan>>, usize);
+
+/// → LeRobot v3.0, from a LeRobot dataset or from MCAP recordings (`--format lerobot`).
 fn lerobot(
     args: &ResampleArgs,
     rates: Rates,
-    d: &LeRobotDataset,
+    source: &Source,
+    inputs: &[Input],
+    source_path: &Path,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
     if args.compression.is_some() {
         return Err(CliError::usage("--compression is for MCAP output"));
     }
-    let episodes: Vec<&Episode> = d.episodes.iter().map(|e| &e.episode).collect();
+    crate::dataset::video::encoder_for(&args.video_codec)
+        .map_err(|e| CliError::usage(format!("--video-codec: {e}")))?;
+    let episodes: Vec<&Episode> = inputs.iter().map(|(e, _, _)| *e).collect();
+    if let Some(e) = episodes.iter().find(|e| e.task.is_empty()) {
+        if args.task.is_none() {
+            return Err(CliError::file(
+                source_path,
+                format!("episode {} has no task description (MCAP metadata \"task\"); LeRobot needs one: give it with --task", e.id),
+            ));
+        }
+    }
+    if let Some(e) = episodes.iter().find(|e| e.cameras.len() != episodes[0].cameras.len()) {
+        return Err(CliError::file(
+            source_path,
+            format!(
+                "episode {} has other cameras than episode {}; one dataset needs the same cameras",
+                e.id, episodes[0].id
+            ),
+        ));
+    }
     let planned = plan_all(args, rates, &episodes)?;
     let mut outputs = Vec::new();
-    for (e, (labels, map)) in d.episodes.iter().zip(&planned) {
+    for ((e, videos, recording), (labels, map)) in inputs.iter().zip(&planned) {
         for version in chosen(args, map) {
+            let mut resampled = e.resampled(version);
+            if resampled.task.is_empty() {
+                resampled.task = args.task.clone().unwrap_or_default();
+            }
+            let labels = version_labels(labels, version);
             outputs.push((
                 version.offset,
-                LeRobotOutput {
-                    source: e,
-                    resampled: e.episode.resampled(version),
-                    labels: version_labels(labels, version),
-                },
+                LeRobotOutput { source: e, videos: *videos, recording: *recording, resampled, labels },
             ));
         }
     }
@@ -137,19 +175,19 @@ fn lerobot(
     outputs.sort_by_key(|(v, _)| *v);
     let outputs: Vec<LeRobotOutput> = outputs.into_iter().map(|(_, o)| o).collect();
     let output = OutputDir::create(&args.out, args.force)?;
-    let mut meta = volt_metadata(args, &d.root);
+    let mut meta = volt_metadata(args, source_path);
     meta["episodes"] = outputs
         .iter()
         .enumerate()
-        .map(|(k, o)| json!({"id": format!("episode_{k:06}"), "source_episode": o.source.episode.id, "frames": o.resampled.frame_count(), "source_positions": o.resampled.source_position}))
+        .map(|(k, o)| json!({"id": format!("episode_{k:06}"), "source_episode": o.source.id, "frames": o.resampled.frame_count(), "source_positions": o.resampled.source_position}))
         .collect();
-    let report = lerobot_write::write(d, &outputs, output.path(), meta.clone())?;
+    let report = lerobot_write::write(source, &outputs, output.path(), meta.clone())?;
     for (k, o) in outputs.iter().enumerate() {
         let _ = writeln!(
             err,
             "  episode_{k:06} (from {}): {} → {} frames, {:.2} s",
-            o.source.episode.id,
-            o.source.episode.frame_count(),
+            o.source.id,
+            o.source.frame_count(),
             o.resampled.frame_count(),
             o.resampled.frame_count() as f64 / o.resampled.fps
         );
@@ -162,7 +200,7 @@ fn lerobot(
     let _ = writeln!(
         out,
         "{} → {}: {} episodes, {} frames, videos {}",
-        d.root.display(),
+        source_path.display(),
         target.display(),
         report.episodes,
         report.frames,

@@ -84,16 +84,24 @@ fn encode_jpeg(image: &image::RgbImage, quality: u8) -> Result<Vec<u8>, String> 
 
 /// JPEG bytes of a picture: JPEG is copied, PNG and raw pixels are encoded.
 pub fn to_jpeg(picture: Picture, quality: u8) -> Result<Vec<u8>, String> {
-    let image = match picture {
-        Picture::Encoded { format: PictureFormat::Jpeg, bytes } => return Ok(bytes),
-        Picture::Encoded { format: PictureFormat::Png, bytes } => {
-            image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-                .map_err(|e| format!("bad PNG: {e}"))?
-                .to_rgb8()
+    match picture {
+        Picture::Encoded { format: PictureFormat::Jpeg, bytes } => Ok(bytes),
+        other => encode_jpeg(&to_rgb(other)?, quality),
+    }
+}
+
+/// The pixels of a picture.
+pub fn to_rgb(picture: Picture) -> Result<image::RgbImage, String> {
+    match picture {
+        Picture::Encoded { format, bytes } => {
+            let format = match format {
+                PictureFormat::Jpeg => image::ImageFormat::Jpeg,
+                PictureFormat::Png => image::ImageFormat::Png,
+            };
+            Ok(image::load_from_memory_with_format(&bytes, format).map_err(|e| format!("bad image: {e}"))?.to_rgb8())
         }
-        Picture::Raw { width, height, encoding, step, pixels } => raw_to_rgb(width, height, &encoding, step, &pixels)?,
-    };
-    encode_jpeg(&image, quality)
+        Picture::Raw { width, height, encoding, step, pixels } => raw_to_rgb(width, height, &encoding, step, &pixels),
+    }
 }
 
 fn raw_to_rgb(width: u32, height: u32, encoding: &str, step: u32, pixels: &[u8]) -> Result<image::RgbImage, String> {

@@ -13,7 +13,7 @@
 //! map), except when every output episode is its source unchanged (×1, one version): then the
 //! video files are copied, or joined without re-encoding when the source is v2.1.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -29,9 +29,12 @@ use volt_core::episode::Episode;
 use volt_core::schema::{Labels, SegmentKind};
 use volt_core::timecode::nearest_frame;
 
+use super::frames::to_rgb;
 use super::lerobot_read::{
-    camera_of_key, parse_video_ref, LeRobotDataset, LeRobotEpisode, ACTION_KEY, COMMANDED_COLUMN, STATE_KEY,
+    camera_of_key, parse_video_ref, LeRobotDataset, VideoSpan, ACTION_KEY, COMMANDED_COLUMN, STATE_KEY,
 };
+use super::mcap_read::{for_each_image, parse_frame_ref, McapRecording};
+use super::messages::Picture;
 use super::video::{concat_copy, probe, FrameReader, FrameWriter};
 use crate::error::CliError;
 
@@ -40,18 +43,93 @@ pub const SEGMENT_KIND_COLUMN: &str = "volt.segment_kind";
 /// The column of source frame positions.
 pub const SOURCE_FRAME_COLUMN: &str = "volt.source_frame";
 
+/// Where the output's episodes and images come from.
+pub enum Source<'a> {
+    /// A LeRobot dataset: its videos are copied at ×1, re-encoded otherwise.
+    LeRobot(&'a LeRobotDataset),
+    /// MCAP recordings: their images are encoded into video with `codec` (e.g. av1).
+    Mcap { recordings: &'a [McapRecording], codec: String },
+}
+
 /// One episode to write: a version of a source episode.
 pub struct LeRobotOutput<'a> {
-    pub source: &'a LeRobotEpisode,
+    pub source: &'a Episode,
+    /// The source episode's videos (LeRobot sources).
+    pub videos: Option<&'a BTreeMap<String, VideoSpan>>,
+    /// The recording holding the source episode (MCAP sources).
+    pub recording: usize,
     pub resampled: Episode,
     pub labels: Labels,
 }
 
 impl LeRobotOutput<'_> {
     fn is_identity(&self) -> bool {
-        let n = self.source.episode.frame_count();
+        let n = self.source.frame_count();
         let positions = self.resampled.source_position.as_deref().unwrap_or(&[]);
         positions.len() == n && positions.iter().enumerate().all(|(i, p)| *p == i as f64)
+    }
+
+    /// The source frame of each output step.
+    fn source_frames(&self) -> Vec<usize> {
+        let last = self.source.frame_count() - 1;
+        let positions = self.resampled.source_position.as_ref().expect("resampled episodes know their positions");
+        positions.iter().map(|p| (nearest_frame(*p) as usize).min(last)).collect()
+    }
+}
+
+/// Per-channel pixel statistics of the frames written, as LeRobot's stats.json has them
+/// (values in [0, 1], shape [3, 1, 1]).
+#[derive(Default)]
+struct PixelStats {
+    histogram: Vec<[u64; 256]>,
+    frames: u64,
+}
+
+impl PixelStats {
+    fn add(&mut self, rgb: &[u8]) {
+        if self.histogram.is_empty() {
+            self.histogram = vec![[0; 256]; 3];
+        }
+        for pixel in rgb.chunks_exact(3) {
+            for (histogram, value) in self.histogram.iter_mut().zip(pixel) {
+                histogram[*value as usize] += 1;
+            }
+        }
+        self.frames += 1;
+    }
+
+    fn to_json(&self) -> Value {
+        let per_channel =
+            |f: &dyn Fn(&[u64; 256]) -> f64| -> Value { self.histogram.iter().map(|h| json!([[f(h)]])).collect() };
+        let total = |h: &[u64; 256]| h.iter().sum::<u64>() as f64;
+        let mean =
+            |h: &[u64; 256]| h.iter().enumerate().map(|(v, n)| v as f64 * *n as f64).sum::<f64>() / total(h) / 255.0;
+        let std = |h: &[u64; 256]| {
+            let m = mean(h) * 255.0;
+            (h.iter().enumerate().map(|(v, n)| (v as f64 - m).powi(2) * *n as f64).sum::<f64>() / total(h)).sqrt()
+                / 255.0
+        };
+        let quantile = |h: &[u64; 256], q: f64| {
+            let target = q * total(h);
+            let mut seen = 0.0;
+            for (v, n) in h.iter().enumerate() {
+                seen += *n as f64;
+                if seen >= target {
+                    return v as f64 / 255.0;
+                }
+            }
+            1.0
+        };
+        let mut out = serde_json::Map::new();
+        out.insert("min".into(), per_channel(&|h| h.iter().position(|n| *n > 0).unwrap_or(0) as f64 / 255.0));
+        out.insert("max".into(), per_channel(&|h| h.iter().rposition(|n| *n > 0).unwrap_or(0) as f64 / 255.0));
+        out.insert("mean".into(), per_channel(&mean));
+        out.insert("std".into(), per_channel(&std));
+        out.insert("count".into(), json!([self.frames]));
+        for (name, q) in [("q01", 0.01), ("q10", 0.10), ("q50", 0.50), ("q90", 0.90), ("q99", 0.99)] {
+            out.insert(name.into(), per_channel(&|h| quantile(h, q)));
+        }
+        Value::Object(out)
     }
 }
 
@@ -124,15 +202,37 @@ pub struct LeRobotReport {
 
 /// Writes `outputs` as a v3.0 dataset into `root` (an empty directory).
 pub fn write(
-    source: &LeRobotDataset,
+    source: &Source,
     outputs: &[LeRobotOutput],
     root: &Path,
     volt_meta: Value,
 ) -> Result<LeRobotReport, CliError> {
-    let fps = source.fps;
-    let state_names = &source.episodes[0].episode.state.names;
+    let fps = outputs[0].resampled.fps;
+    let state_names = &outputs[0].source.state.names;
     let width = state_names.len();
-    let commanded_names = source.episodes[0].episode.commanded.as_ref().map(|c| c.names.clone());
+    let commanded_names = outputs[0].source.commanded.as_ref().map(|c| c.names.clone());
+    let tasks: Vec<String> = match source {
+        Source::LeRobot(d) => d.tasks.clone(),
+        Source::Mcap { .. } => {
+            let mut tasks: Vec<String> = Vec::new();
+            for o in outputs {
+                if !tasks.contains(&o.resampled.task) {
+                    tasks.push(o.resampled.task.clone());
+                }
+            }
+            tasks
+        }
+    };
+    // Camera name → video key.
+    let video_keys: Vec<(String, String)> = match source {
+        Source::LeRobot(d) => d.video_keys.iter().map(|k| (camera_of_key(k), k.clone())).collect(),
+        Source::Mcap { .. } => outputs[0]
+            .source
+            .cameras
+            .iter()
+            .map(|c| (c.name.clone(), format!("observation.images.{}", c.name)))
+            .collect(),
+    };
 
     // Rows.
     let (mut state, mut action, mut commanded) = (Vec::new(), Vec::new(), Vec::new());
@@ -141,7 +241,7 @@ pub fn write(
     let (mut kinds, mut source_frames) = (Vec::new(), Vec::new());
     for (k, output) in outputs.iter().enumerate() {
         let e = &output.resampled;
-        let task = source.tasks.iter().position(|t| *t == e.task).unwrap_or(0) as i64;
+        let task = tasks.iter().position(|t| *t == e.task).unwrap_or(0) as i64;
         let per_frame = output.labels.kind_per_frame();
         for (i, kind) in per_frame.iter().enumerate() {
             timestamp.push(i as f32 / fps as f32);
@@ -178,68 +278,41 @@ pub fn write(
     write_parquet(&root.join("data/chunk-000/file-000.parquet"), batch(columns), None)?;
 
     // Videos.
-    let copy = outputs.len() == source.episodes.len() && outputs.iter().all(LeRobotOutput::is_identity);
+    let copy = match source {
+        Source::LeRobot(d) => outputs.len() == d.episodes.len() && outputs.iter().all(LeRobotOutput::is_identity),
+        Source::Mcap { .. } => false,
+    };
     let mut spans: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let mut video_info: BTreeMap<String, Value> = BTreeMap::new();
-    for key in &source.video_keys {
+    let mut image_stats: BTreeMap<String, Value> = BTreeMap::new();
+    for (camera, key) in &video_keys {
         let target = root.join(format!("videos/{key}/chunk-000/file-000.mp4"));
         std::fs::create_dir_all(target.parent().unwrap()).map_err(|e| CliError::file(&target, e))?;
-        let first_source = source.root.join(&source.episodes[0].videos[key].path);
-        let info = probe(&first_source)?;
-        let mut written = Vec::new();
-        if copy {
-            // Every episode's video, in order, joined without re-encoding.
-            let mut files: Vec<PathBuf> =
-                outputs.iter().map(|o| source.root.join(&o.source.videos[key].path)).collect();
-            files.dedup();
-            let same_layout = source.version == "v3.0" && files.len() == 1;
-            concat_copy(&files, &target)?;
-            let mut start = 0.0;
-            for o in outputs {
-                let length = o.resampled.frame_count() as f64 / fps;
-                let from = if same_layout { o.source.videos[key].from_s } else { start };
-                written.push((from, from + length));
-                start += length;
+        let written = match (source, copy) {
+            (Source::LeRobot(d), true) => copy_videos(d, outputs, key, &target)?,
+            (Source::LeRobot(d), false) => {
+                let (written, stats) = reencode_videos(d, outputs, camera, key, &target)?;
+                image_stats.insert(key.clone(), stats.to_json());
+                written
             }
-        } else {
-            let codec = source.info["features"][key]["info"]["video.codec"].as_str().unwrap_or(&info.codec).to_string();
-            let mut writer = FrameWriter::create(&target, info.width, info.height, fps, &codec, &info.pix_fmt)?;
-            let mut frame = Vec::new();
-            for o in outputs {
-                let from = writer.frames as f64 / fps;
-                let camera =
-                    o.source.episode.cameras.iter().find(|c| c.name == camera_of_key(key)).expect("camera of key");
-                let (file, first) = parse_video_ref(&camera.frames[0]).expect("video references");
-                let path = source.root.join(file);
-                let wanted: Vec<usize> = o
-                    .resampled
-                    .source_position
-                    .as_ref()
-                    .unwrap()
-                    .iter()
-                    .map(|p| (nearest_frame(*p) as usize).min(o.source.episode.frame_count() - 1))
-                    .collect();
-                let last = wanted.iter().copied().max().unwrap_or(0);
-                let mut reader = FrameReader::open(&path, &info, first as f64 / fps, last + 1)?;
-                let mut next = wanted.iter().peekable();
-                for i in 0..=last {
-                    reader.next_frame(&mut frame)?;
-                    while next.peek() == Some(&&i) {
-                        writer.write_frame(&frame)?;
-                        next.next();
-                    }
-                }
-                reader.finish()?;
-                written.push((from, writer.frames as f64 / fps));
+            (Source::Mcap { recordings, codec }, _) => {
+                let (written, stats) = encode_images(recordings, outputs, camera, codec, &target)?;
+                image_stats.insert(key.clone(), stats.to_json());
+                written
             }
-            writer.finish()?;
-        }
+        };
         let info_after = probe(&target)?;
-        let mut feature_info = source.info["features"][key]["info"].clone();
+        let mut feature_info = match source {
+            Source::LeRobot(d) => d.info["features"][key]["info"].clone(),
+            Source::Mcap { .. } => Value::Null,
+        };
         if feature_info.is_null() {
-            feature_info = json!({});
+            feature_info = json!({"video.is_depth_map": false, "video.channels": 3, "has_audio": false});
         }
+        feature_info["video.height"] = json!(info_after.height);
+        feature_info["video.width"] = json!(info_after.width);
         feature_info["video.codec"] = json!(info_after.codec);
+        feature_info["video.pix_fmt"] = json!(info_after.pix_fmt);
         feature_info["video.fps"] = json!(fps);
         video_info.insert(key.clone(), feature_info);
         spans.insert(key.clone(), written);
@@ -290,7 +363,7 @@ pub fn write(
     write_parquet(&root.join("meta/episodes/chunk-000/file-000.parquet"), batch(columns), None)?;
 
     // Tasks, as pandas writes them (the task string is the index).
-    let task_names: Vec<&str> = source.tasks.iter().map(String::as_str).collect();
+    let task_names: Vec<&str> = tasks.iter().map(String::as_str).collect();
     let tasks_batch = batch(vec![
         ("task_index", DataType::Int64, Arc::new(Int64Array::from((0..task_names.len() as i64).collect::<Vec<_>>()))),
         ("__index_level_0__", DataType::Utf8, Arc::new(arrow_array::StringArray::from(task_names))),
@@ -326,24 +399,31 @@ pub fn write(
         all_stats.insert(name.into(), stats(&as_f64(values), 1));
     }
     all_stats.insert(SEGMENT_KIND_COLUMN.into(), stats(&as_f64(&kinds), 1));
-    let source_stats_path = source.root.join("meta/stats.json");
-    if let Ok(text) = std::fs::read_to_string(&source_stats_path) {
-        if let Ok(Value::Object(source_stats)) = serde_json::from_str::<Value>(&text) {
-            for key in &source.video_keys {
+    if let (Source::LeRobot(d), true) = (source, copy) {
+        // The videos are the source's: so are their statistics.
+        if let Ok(Value::Object(source_stats)) = read_json_file(&d.root.join("meta/stats.json")) {
+            for key in &d.video_keys {
                 if let Some(s) = source_stats.get(key) {
                     all_stats.insert(key.clone(), s.clone());
                 }
             }
         }
     }
+    for (key, stats) in image_stats {
+        all_stats.insert(key, stats);
+    }
     write_json(&root.join("meta/stats.json"), &Value::Object(all_stats))?;
 
     // info.json: the source's, with this dataset's totals, columns and videos.
-    let mut info = source.info.clone();
+    let mut info = match source {
+        Source::LeRobot(d) => d.info.clone(),
+        Source::Mcap { .. } => json!({"robot_type": "unknown", "features": {}}),
+    };
     info["codebase_version"] = json!("v3.0");
+    info["fps"] = json!(fps);
     info["total_episodes"] = json!(count);
     info["total_frames"] = json!(frames);
-    info["total_tasks"] = json!(source.tasks.len());
+    info["total_tasks"] = json!(tasks.len());
     info["splits"] = json!({"train": format!("0:{count}")});
     info["data_path"] = json!("data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet");
     info["video_path"] = json!("videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4");
@@ -355,11 +435,14 @@ pub fn write(
             o.remove(legacy);
         }
     }
-    let features = info["features"].as_object_mut().expect("read datasets have features");
-    features.retain(|k, _| {
-        [STATE_KEY, "timestamp", "frame_index", "episode_index", "index", "task_index"].contains(&k.as_str())
-            || source.video_keys.contains(k)
-    });
+    let features = info["features"].as_object_mut().expect("datasets have features");
+    let keys: Vec<&String> = video_keys.iter().map(|(_, k)| k).collect();
+    features.retain(|k, _| keys.contains(&k) || k == STATE_KEY);
+    features.insert(STATE_KEY.into(), json!({"dtype": "float32", "shape": [width], "names": state_names}));
+    features.insert("timestamp".into(), json!({"dtype": "float32", "shape": [1], "names": null}));
+    for name in ["frame_index", "episode_index", "index", "task_index"] {
+        features.insert(name.into(), json!({"dtype": "int64", "shape": [1], "names": null}));
+    }
     features.insert(ACTION_KEY.into(), json!({"dtype": "float32", "shape": [width], "names": state_names}));
     if let Some(names) = &commanded_names {
         features.insert(COMMANDED_COLUMN.into(), json!({"dtype": "float32", "shape": [names.len()], "names": names}));
@@ -367,7 +450,11 @@ pub fn write(
     features.insert(SEGMENT_KIND_COLUMN.into(), json!({"dtype": "int64", "shape": [1], "names": null}));
     features.insert(SOURCE_FRAME_COLUMN.into(), json!({"dtype": "float32", "shape": [1], "names": null}));
     for (key, vi) in video_info {
-        features.get_mut(&key).expect("video features exist")["info"] = vi;
+        let shape = json!([vi["video.height"], vi["video.width"], 3]);
+        let feature =
+            features.entry(key).or_insert_with(|| json!({"dtype": "video", "names": ["height", "width", "channels"]}));
+        feature["shape"] = shape;
+        feature["info"] = vi;
     }
     info["volt"] = volt_meta;
     write_json(&root.join("meta/info.json"), &info)?;
@@ -382,6 +469,141 @@ pub fn write(
         std::fs::write(labels_dir.join(name), labels.to_json()).map_err(|e| CliError::file(&labels_dir, e))?;
     }
     Ok(LeRobotReport { episodes: count, frames, videos_copied: copy })
+}
+
+fn read_json_file(path: &Path) -> Result<Value, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+    serde_json::from_str(&text).map_err(|e| e.to_string())
+}
+
+/// The source's video files joined without re-encoding (every output is its source at ×1).
+fn copy_videos(
+    d: &LeRobotDataset,
+    outputs: &[LeRobotOutput],
+    key: &str,
+    target: &Path,
+) -> Result<Vec<(f64, f64)>, CliError> {
+    fn span<'a>(o: &LeRobotOutput<'a>, key: &str) -> &'a VideoSpan {
+        &o.videos.expect("LeRobot outputs have videos")[key]
+    }
+    let spans = |o| span(o, key);
+    let mut files: Vec<PathBuf> = outputs.iter().map(|o| d.root.join(&spans(o).path)).collect();
+    files.dedup();
+    let same_layout = d.version == "v3.0" && files.len() == 1;
+    concat_copy(&files, target)?;
+    let mut written = Vec::new();
+    let mut start = 0.0;
+    for o in outputs {
+        let length = o.resampled.frame_count() as f64 / d.fps;
+        let from = if same_layout { spans(o).from_s } else { start };
+        written.push((from, from + length));
+        start += length;
+    }
+    Ok(written)
+}
+
+/// The kept frames of the source videos, re-encoded with the source's codec.
+fn reencode_videos(
+    d: &LeRobotDataset,
+    outputs: &[LeRobotOutput],
+    camera: &str,
+    key: &str,
+    target: &Path,
+) -> Result<(Vec<(f64, f64)>, PixelStats), CliError> {
+    let first_source = d.root.join(&outputs[0].videos.expect("LeRobot outputs have videos")[key].path);
+    let info = probe(&first_source)?;
+    let codec = d.info["features"][key]["info"]["video.codec"].as_str().unwrap_or(&info.codec).to_string();
+    let mut writer = FrameWriter::create(target, info.width, info.height, d.fps, &codec, &info.pix_fmt)?;
+    let (mut frame, mut stats, mut written) = (Vec::new(), PixelStats::default(), Vec::new());
+    for o in outputs {
+        let from = writer.frames as f64 / d.fps;
+        let source_camera = o.source.cameras.iter().find(|c| c.name == camera).expect("every episode has the camera");
+        let (file, first) = parse_video_ref(&source_camera.frames[0]).expect("video references");
+        let wanted = o.source_frames();
+        let last = wanted.iter().copied().max().unwrap_or(0);
+        let mut reader = FrameReader::open(&d.root.join(file), &info, first as f64 / d.fps, last + 1)?;
+        let mut next = wanted.iter().peekable();
+        for i in 0..=last {
+            reader.next_frame(&mut frame)?;
+            while next.peek() == Some(&&i) {
+                writer.write_frame(&frame)?;
+                stats.add(&frame);
+                next.next();
+            }
+        }
+        reader.finish()?;
+        written.push((from, writer.frames as f64 / d.fps));
+    }
+    writer.finish()?;
+    Ok((written, stats))
+}
+
+/// The kept images of MCAP recordings, decoded and encoded into one video.
+fn encode_images(
+    recordings: &[McapRecording],
+    outputs: &[LeRobotOutput],
+    camera: &str,
+    codec: &str,
+    target: &Path,
+) -> Result<(Vec<(f64, f64)>, PixelStats), CliError> {
+    let mut writer: Option<(FrameWriter, u32, u32)> = None;
+    let (mut stats, mut written) = (PixelStats::default(), Vec::new());
+    for o in outputs {
+        let recording = &recordings[o.recording];
+        let source_camera = o.source.cameras.iter().find(|c| c.name == camera).ok_or_else(|| {
+            CliError::file(&recording.path, format!("episode {} has no camera {camera}", o.source.id))
+        })?;
+        let refs: Vec<(String, u64)> = o
+            .source_frames()
+            .into_iter()
+            .map(|f| {
+                let (topic, ordinal) = parse_frame_ref(&source_camera.frames[f]).expect("MCAP frame references");
+                (topic.to_string(), ordinal)
+            })
+            .collect();
+        // One pass over the file for this episode's images, kept encoded until written.
+        let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+        let mut pictures: HashMap<(String, u64), Picture> = HashMap::new();
+        for_each_image(recording, &wanted, |topic, ordinal, picture| {
+            pictures.insert((topic.to_string(), ordinal), picture);
+            Ok(())
+        })?;
+        let fps = o.resampled.fps;
+        let from = writer.as_ref().map(|(w, _, _)| w.frames).unwrap_or(0) as f64 / fps;
+        for r in &refs {
+            let rgb = to_rgb(pictures[r].clone())
+                .map_err(|e| CliError::file(&recording.path, format!("topic {}, message {}: {e}", r.0, r.1)))?;
+            let (w, width, height) = match &mut writer {
+                Some(w) => w,
+                None => {
+                    let new = FrameWriter::create(target, rgb.width(), rgb.height(), fps, codec, "yuv420p")?;
+                    writer.insert((new, rgb.width(), rgb.height()))
+                }
+            };
+            if (rgb.width(), rgb.height()) != (*width, *height) {
+                return Err(CliError::file(
+                    &recording.path,
+                    format!(
+                        "topic {}: image {} is {}×{}, earlier ones {width}×{height}; a video needs one size",
+                        r.0,
+                        r.1,
+                        rgb.width(),
+                        rgb.height()
+                    ),
+                ));
+            }
+            w.write_frame(rgb.as_raw())?;
+            stats.add(rgb.as_raw());
+        }
+        written.push((from, writer.as_ref().map(|(w, _, _)| w.frames).unwrap_or(0) as f64 / fps));
+    }
+    match writer {
+        Some((w, _, _)) => {
+            w.finish()?;
+        }
+        None => return Err(CliError::file(target, format!("camera {camera} has no images"))),
+    }
+    Ok((written, stats))
 }
 
 fn write_json(path: &Path, value: &Value) -> Result<(), CliError> {

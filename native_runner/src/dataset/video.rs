@@ -164,7 +164,16 @@ impl FrameWriter {
 
     pub fn write_frame(&mut self, frame: &[u8]) -> Result<(), CliError> {
         let stdin = self.stdin.as_mut().expect("open until finish");
-        stdin.write_all(frame).map_err(|e| CliError::file(&self.path, format!("the video encoder stopped: {e}")))?;
+        if let Err(e) = stdin.write_all(frame) {
+            // The encoder quit: say why.
+            drop(self.stdin.take());
+            let mut stderr = String::new();
+            if let Some(mut s) = self.child.stderr.take() {
+                let _ = s.read_to_string(&mut stderr);
+            }
+            let _ = self.child.wait();
+            return Err(CliError::file(&self.path, format!("the video encoder stopped ({e}): {}", stderr.trim())));
+        }
         self.frames += 1;
         Ok(())
     }
