@@ -363,11 +363,14 @@ mod tests {
     }
 
     #[test]
-    fn joint_states_round_trip_in_both_encodings() {
+    fn joint_states_round_trip_in_every_json_and_cdr_form() {
         for codec in [Codec::Ros2JointState, Codec::FoxgloveJointState, Codec::FoxgloveJointStates] {
             let mut expected = sample();
             if codec != Codec::Ros2JointState {
-                expected.frame_id.clear();
+                expected.frame_id.clear(); // Foxglove joint states have no frame id
+            }
+            if codec == Codec::FoxgloveJointStates {
+                expected.velocity = vec![0.0, 0.0]; // one entry per joint: missing values are 0
             }
             let bytes = codec.encode_joints(&sample()).unwrap();
             assert_eq!(codec.decode_joints(&bytes).unwrap(), expected);
