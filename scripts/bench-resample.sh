@@ -10,8 +10,8 @@ dir=target/bench-resample
 mkdir -p "$dir"
 cargo build --release -p volt --bin volt --example make_recording
 volt=target/release/volt
-input=$dir/recording.mcap
-if [ ! -f "$input" ] || [ "$(stat -c %s "$input")" -lt $((size_mb * 1000000)) ]; then
+input=$dir/recording_${size_mb}MB.mcap
+if [ ! -f "$input" ]; then
   target/release/examples/make_recording "$input" "$size_mb"
 fi
 bytes=$(stat -c %s "$input")
@@ -28,7 +28,7 @@ zstd_s=$(seconds sh -c "zstd -3 -T1 -q -c '$input' > /dev/null")
 /usr/bin/time -f '%e %M' -o "$dir/volt.time" "$volt" resample "$input" --labels "$dir/labels" \
   --rates speed-up=1,maintain-speed=1 --out "$dir/out" --force >/dev/null 2>&1
 read -r volt_s volt_kb < "$dir/volt.time"
-out_bytes=$(stat -c %s "$dir/out/recording.mcap")
+out_bytes=$(stat -c %s "$dir/out/$(basename "$input")")
 printf 'input: %s bytes (%s)\n' "$bytes" "$input"
 printf '%-28s %8.2f s  %8s MB/s\n' "cp" "$cp_s" "$(mbps "$cp_s")"
 printf '%-28s %8.2f s  %8s MB/s\n' "zstd -3 -T1 (one core)" "$zstd_s" "$(mbps "$zstd_s")"

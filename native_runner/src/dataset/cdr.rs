@@ -222,21 +222,20 @@ impl CompressedImage {
         Reader::new(message)?.time()
     }
 
-    /// The message with its header stamp replaced, all other bytes as they were.
-    pub fn restamped(message: &[u8], stamp: Time) -> Result<Vec<u8>, String> {
-        let little_endian = Reader::new(message)?.little_endian;
+    /// The message with its header stamp replaced, all other bytes as they were (in place).
+    pub fn restamped(mut message: Vec<u8>, stamp: Time) -> Result<Vec<u8>, String> {
+        let little_endian = Reader::new(&message)?.little_endian;
         if message.len() < 12 {
             return Err("message ends inside header.stamp".into());
         }
-        let mut out = message.to_vec();
         let (sec, nanosec) = if little_endian {
             ((stamp.sec as u32).to_le_bytes(), stamp.nanosec.to_le_bytes())
         } else {
             ((stamp.sec as u32).to_be_bytes(), stamp.nanosec.to_be_bytes())
         };
-        out[4..8].copy_from_slice(&sec);
-        out[8..12].copy_from_slice(&nanosec);
-        Ok(out)
+        message[4..8].copy_from_slice(&sec);
+        message[8..12].copy_from_slice(&nanosec);
+        Ok(message)
     }
 }
 
@@ -274,7 +273,7 @@ mod tests {
         assert_eq!(image.format, "jpeg");
         assert_eq!(image.data, vec![1, 2, 3]);
         assert_eq!(image.encode(), bytes);
-        let restamped = CompressedImage::restamped(&bytes, Time { sec: 9, nanosec: 1 }).unwrap();
+        let restamped = CompressedImage::restamped(bytes.clone(), Time { sec: 9, nanosec: 1 }).unwrap();
         assert_eq!(CompressedImage::stamp(&restamped).unwrap(), Time { sec: 9, nanosec: 1 });
         assert_eq!(&restamped[12..], &bytes[12..]);
     }
@@ -285,7 +284,7 @@ mod tests {
         assert!(JointState::decode(&huge).unwrap_err().contains("header.frame_id"));
         let many_names = [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 255, 255, 255, 255];
         assert!(JointState::decode(&many_names).unwrap_err().contains("claims"));
-        assert!(CompressedImage::restamped(&[0, 1], Time { sec: 0, nanosec: 0 }).is_err());
+        assert!(CompressedImage::restamped(vec![0, 1], Time { sec: 0, nanosec: 0 }).is_err());
         assert!(JointState::decode(&[7, 7, 0, 0]).unwrap_err().contains("encapsulation"));
     }
 }

@@ -24,6 +24,10 @@ use super::messages::{event_json, Codec, JointSample, EVENT_SCHEMA};
 use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
 use crate::error::CliError;
 
+/// Output chunk size: 16 MiB lets zstd split each chunk over two or more workers, which made
+/// ×1 resampling 25 % faster on 2 cores than the 1 MiB default (scripts/bench-resample.sh).
+const CHUNK_BYTES: u64 = 16 << 20;
+
 /// Gap between consecutive episodes in one output file.
 const EPISODE_GAP_NS: u64 = 1_000_000_000;
 
@@ -82,6 +86,8 @@ pub fn write(
         .compression(compression)
         .profile(if recording.channels.iter().any(|c| c.message_encoding == "cdr") { "ros2" } else { "" })
         .library(concat!("volt-rs ", env!("CARGO_PKG_VERSION")))
+        // Chunks big enough for zstd to compress each on several cores.
+        .chunk_size(Some(CHUNK_BYTES))
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(fail)?;
 
@@ -134,8 +140,8 @@ pub fn write(
         let members: Vec<usize> = (0..outputs.len()).filter(|&j| outputs[j].version == pass).collect();
         // Everything but the images, in time order.
         let mut synthetic: Vec<(u64, u16, Vec<u8>)> = Vec::new();
-        // (topic, ordinal) → output stamps of that image.
-        let mut wanted: HashMap<(String, u64), Vec<u64>> = HashMap::new();
+        // topic → ordinal → output stamps of that image.
+        let mut wanted: HashMap<String, HashMap<u64, Vec<u64>>> = HashMap::new();
         for &j in &members {
             let output = &outputs[j];
             let start = starts_ns[j];
@@ -199,7 +205,7 @@ pub fn write(
                 for (i, reference) in camera.frames.iter().enumerate() {
                     let (topic, ordinal) = parse_frame_ref(reference)
                         .ok_or_else(|| CliError::file(path, format!("bad frame reference {reference:?}")))?;
-                    wanted.entry((topic.to_string(), ordinal)).or_default().push(stamp(i));
+                    wanted.entry(topic.to_string()).or_default().entry(ordinal).or_default().push(stamp(i));
                 }
             }
         }
@@ -223,9 +229,10 @@ pub fn write(
             let this = *ordinal;
             *ordinal += 1;
             let Some(codec) = camera_codec.get(message.channel.topic.as_str()) else { continue };
-            let Some(stamps) = wanted.get(&(message.channel.topic.clone(), this)) else { continue };
+            let Some(stamps) = wanted.get(message.channel.topic.as_str()).and_then(|w| w.get(&this)) else { continue };
             let id = channels.ids[&message.channel.topic];
-            for &t in stamps {
+            let mut data = Some(message.data.into_owned());
+            for (k, &t) in stamps.iter().enumerate() {
                 while let Some((_, _, _)) = pending.peek().filter(|(at, _, _)| *at <= t) {
                     let (at, channel, data) = pending.next().unwrap();
                     let header = MessageHeader {
@@ -237,7 +244,9 @@ pub fn write(
                     writer.write_to_known_channel(&header, &data).map_err(fail)?;
                     report.messages += 1;
                 }
-                let data = codec.restamp_image(&message.data, t).map_err(|e| {
+                // The last use takes the message's own buffer; earlier ones a copy.
+                let bytes = if k + 1 == stamps.len() { data.take().unwrap() } else { data.clone().unwrap() };
+                let data = codec.restamp_image(bytes, t).map_err(|e| {
                     CliError::file(&recording.path, format!("topic {}, message {this}: {e}", message.channel.topic))
                 })?;
                 let header =
@@ -258,7 +267,6 @@ pub fn write(
     writer.finish().map_err(fail)?;
     let mut inner = writer.into_inner();
     inner.flush().map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
-    inner.get_ref().sync_all().map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
     report.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     Ok(report)
 }

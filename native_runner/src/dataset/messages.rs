@@ -171,18 +171,18 @@ impl Codec {
         }
     }
 
-    /// The same image message with its header stamp set to `stamp_ns`.
-    pub fn restamp_image(&self, data: &[u8], stamp_ns: u64) -> Result<Vec<u8>, String> {
+    /// The same image message with its header stamp set to `stamp_ns` (CDR: in place).
+    pub fn restamp_image(&self, data: Vec<u8>, stamp_ns: u64) -> Result<Vec<u8>, String> {
         match self {
             Codec::Ros2CompressedImage => cdr::CompressedImage::restamped(data, cdr::Time::from_ns(stamp_ns)),
             Codec::FoxgloveCompressedImage | Codec::FoxgloveRawImage => {
-                let mut value: serde_json::Value = json_decode(data)?;
+                let mut value: serde_json::Value = json_decode(&data)?;
                 let object = value.as_object_mut().ok_or("the message is not a JSON object")?;
                 object.insert("timestamp".into(), serde_json::to_value(FoxgloveTime::from_ns(stamp_ns)).unwrap());
                 serde_json::to_vec(&value).map_err(|e| e.to_string())
             }
             Codec::Protobuf(ProtoKind::CompressedImage | ProtoKind::RawImage, desc) => {
-                protobuf::restamp(desc, data, stamp_ns)
+                protobuf::restamp(desc, &data, stamp_ns)
             }
             _ => Err("not an image channel".into()),
         }
@@ -380,7 +380,7 @@ mod tests {
     #[test]
     fn corrupt_messages_are_errors_not_panics() {
         assert!(Codec::Ros2JointState.decode_joints(&[0, 1, 0, 0, 1]).is_err());
-        assert!(Codec::Ros2CompressedImage.restamp_image(&[0, 1], 0).is_err());
+        assert!(Codec::Ros2CompressedImage.restamp_image(vec![0, 1], 0).is_err());
         assert!(Codec::FoxgloveCompressedImage.decode_image(b"{\"format\":\"webp\",\"data\":\"\"}").is_err());
         assert!(Codec::FoxgloveJointState.decode_joints(b"not json").is_err());
     }
