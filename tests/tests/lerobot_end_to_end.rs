@@ -268,3 +268,50 @@ fn mcap_converts_to_lerobot() {
     let mean = &stats["observation.images.cam_high"]["mean"];
     assert_eq!(mean.as_array().unwrap().len(), 3, "per-channel image statistics: {mean}");
 }
+
+#[test]
+fn lerobot_converts_to_ros2_mcap() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = lerobot_read::read(&fixture("lerobot_v30")).unwrap();
+    let labels = dir.path().join("labels");
+    labels_for(&input, &labels);
+    let out = dir.path().join("out");
+    let input_path = fixture("lerobot_v30");
+    let args = [
+        "resample",
+        input_path.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--format",
+        "mcap",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let output = volt(&args);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let options = volt::dataset::mcap_read::ReadOptions {
+        rate_hz: 20.0,
+        time_base: volt::dataset::mcap_read::TimeBase::Log,
+        overrides: Default::default(),
+    };
+    let recording = volt::dataset::mcap_read::read(&out.join("lerobot_v30.mcap"), &options).unwrap();
+    assert_eq!(recording.map.state, "/joint_states");
+    assert_eq!(recording.map.commanded.as_deref(), Some("/joint_command"));
+    let source = painted_frames(input.clone(), "front");
+    let plan: Value = serde_json::from_str(&std::fs::read_to_string(out.join("volt-resample.json")).unwrap()).unwrap();
+    let planned = plan["files"][0]["episodes"].as_array().unwrap();
+    assert_eq!(recording.episodes.len(), planned.len());
+    let converted = Dataset::Mcap(vec![recording]);
+    for (k, (episode, p)) in converted.episodes().iter().zip(planned).enumerate() {
+        let positions: Vec<f64> = serde_json::from_value(p["source_positions"].clone()).unwrap();
+        let src: usize = p["source_episode"].as_str().unwrap().trim_start_matches("episode_").parse().unwrap();
+        let all: Vec<usize> = (0..episode.frame_count()).collect();
+        let painted: Vec<u32> =
+            jpeg_frames(&converted, k, "front", &all, 95).unwrap().iter().map(|j| painted_index(j)).collect();
+        let expected: Vec<u32> = positions.iter().map(|&x| source[src][nearest_frame(x) as usize]).collect();
+        assert_eq!(painted, expected, "episode {k}");
+        for (i, &x) in positions.iter().enumerate() {
+            assert_eq!(episode.state.row(i), input.episodes[src].episode.state.row(x as usize));
+        }
+    }
+}

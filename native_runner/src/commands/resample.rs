@@ -1,6 +1,6 @@
 //! `volt resample`: the dataset resampled by its labels, written in its own format (MCAP →
-//! MCAP, LeRobot → LeRobot v3.0) or, with `--format lerobot`, MCAP → LeRobot v3.0; into an
-//! output directory that appears whole or not at all.
+//! MCAP, LeRobot → LeRobot v3.0) or converted with `--format` (MCAP → LeRobot v3.0, LeRobot →
+//! ROS 2 MCAP); into an output directory that appears whole or not at all.
 
 use std::collections::BTreeMap;
 
@@ -11,6 +11,7 @@ use super::dataset::ACTION_MEANING;
 use super::prelude::*;
 use crate::dataset::lerobot_read::VideoSpan;
 use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
+use crate::dataset::mcap_export::{self, ExportEpisode};
 use crate::dataset::mcap_read::McapRecording;
 use crate::dataset::mcap_write::{self, OutputEpisode};
 use crate::dataset::output_dir::OutputDir;
@@ -62,9 +63,9 @@ fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, C
 pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
-    let (kind, wanted) = match &dataset {
-        Dataset::Mcap(_) => ("MCAP", args.format.unwrap_or(OutputFormat::Mcap)),
-        Dataset::LeRobot(_) => ("LeRobot", args.format.unwrap_or(OutputFormat::Lerobot)),
+    let wanted = match &dataset {
+        Dataset::Mcap(_) => args.format.unwrap_or(OutputFormat::Mcap),
+        Dataset::LeRobot(_) => args.format.unwrap_or(OutputFormat::Lerobot),
     };
     match (dataset, wanted) {
         (Dataset::Mcap(recordings), OutputFormat::Mcap) => mcap(args, rates, &recordings, out, err),
@@ -80,11 +81,102 @@ pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write)
             let source = Source::Mcap { recordings: &recordings, codec: args.video_codec.clone() };
             lerobot(args, rates, &source, &sources, &args.path, out, err)
         }
-        (_, format) => Err(CliError::usage(format!(
-            "--format {}: converting {kind} input is not written yet; resample into the input's own format",
-            clap::ValueEnum::to_possible_value(&format).unwrap().get_name()
-        ))),
+        (dataset @ Dataset::LeRobot(_), OutputFormat::Mcap) => lerobot_to_mcap(args, rates, &dataset, out, err),
     }
+}
+
+/// LeRobot → MCAP (`--format mcap`): ROS 2 messages, JPEG images from the decoded videos.
+fn lerobot_to_mcap(
+    args: &ResampleArgs,
+    rates: Rates,
+    dataset: &Dataset,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, CliError> {
+    let Dataset::LeRobot(d) = dataset else { unreachable!("called for LeRobot datasets") };
+    let compression = match args.compression.as_deref() {
+        Some(name) => mcap_write::compression(name).map_err(|e| CliError::usage(format!("--compression: {e}")))?,
+        None => Some(mcap::Compression::Zstd),
+    };
+    let episodes: Vec<&Episode> = d.episodes.iter().map(|e| &e.episode).collect();
+    let planned = plan_all(args, rates, &episodes)?;
+    let mut outputs = Vec::new();
+    for (number, (e, (labels, map))) in episodes.iter().zip(&planned).enumerate() {
+        for version in chosen(args, map) {
+            outputs.push((version.offset, number, e.resampled(version), version_labels(labels, version)));
+        }
+    }
+    outputs.sort_by_key(|(v, ..)| *v);
+    let cameras: Vec<String> = episodes[0].cameras.iter().map(|c| c.name.clone()).collect();
+    let output = OutputDir::create(&args.out, args.force)?;
+    let name = format!(
+        "{}.mcap",
+        d.root.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into())
+    );
+    let stem = name.trim_end_matches(".mcap").to_string();
+    let several = outputs.len() > 1;
+    let summaries: Vec<serde_json::Value> = outputs
+        .iter()
+        .enumerate()
+        .map(|(k, (version, number, resampled, _))| {
+            json!({
+                "id": if several { format!("{stem}#{k}") } else { stem.clone() },
+                "source_episode": episodes[*number].id,
+                "version": version,
+                "frames": resampled.frame_count(),
+                "duration_s": resampled.frame_count() as f64 / resampled.fps,
+                "source_frames": episodes[*number].frame_count(),
+                "source_positions": resampled.source_position,
+            })
+        })
+        .collect();
+    let metadata = BTreeMap::from([
+        ("action".to_string(), ACTION_MEANING.to_string()),
+        ("action_topic".to_string(), ACTION_TOPIC.to_string()),
+        ("commanded_topic".to_string(), "/joint_command".to_string()),
+        ("rates".to_string(), args.rates.clone()),
+        ("source".to_string(), d.root.display().to_string()),
+        ("labels".to_string(), args.labels.display().to_string()),
+        ("episodes".to_string(), serde_json::to_string(&summaries).unwrap()),
+    ]);
+    let exports = outputs.into_iter().map(|(_, number, resampled, labels)| {
+        let last = episodes[number].frame_count() - 1;
+        let picks: Vec<usize> = resampled
+            .source_position
+            .as_ref()
+            .expect("resampled")
+            .iter()
+            .map(|p| (volt_core::timecode::nearest_frame(*p) as usize).min(last))
+            .collect();
+        let jpegs = cameras
+            .iter()
+            .map(|c| crate::dataset::frames::jpeg_frames(dataset, number, c, &picks, 90))
+            .collect::<Result<Vec<_>, _>>()?;
+        let _ = writeln!(
+            err,
+            "  {} (from {}): {} → {} frames",
+            resampled.id,
+            episodes[number].id,
+            last + 1,
+            resampled.frame_count()
+        );
+        Ok(ExportEpisode { episode: resampled, labels, jpegs })
+    });
+    let bytes = mcap_export::write(&output.path().join(&name), exports, &cameras, compression, several, metadata)?;
+    let summary = json!({"action": ACTION_MEANING, "rates": args.rates, "labels": args.labels, "files": [{"source": d.root, "output": name, "episodes": summaries}]});
+    write_atomic(
+        &output.path().join("volt-resample.json"),
+        serde_json::to_string_pretty(&summary).unwrap().as_bytes(),
+    )?;
+    let target = output.commit()?;
+    let _ = writeln!(
+        out,
+        "{} → {}: {} episodes, {bytes} bytes",
+        d.root.display(),
+        target.join(&name).display(),
+        summaries.len()
+    );
+    Ok(0)
 }
 
 /// Plans every episode from its labels; nothing is written yet.

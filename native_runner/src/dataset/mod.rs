@@ -5,7 +5,7 @@
 //! - [`protobuf`]: Foxglove's protobuf schemas through their own descriptors.
 //! - [`messages`]: the ROS 2 and Foxglove message types, per encoding.
 //! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
-//! - [`mcap_read`] / [`mcap_write`]: MCAP recordings.
+//! - [`mcap_read`] / [`mcap_write`]: MCAP recordings; [`mcap_export`]: other episodes as ROS 2 MCAP.
 //! - [`lerobot_read`] / [`lerobot_write`]: LeRobot datasets (reads v3.0 and v2.1, writes v3.0).
 //! - [`video`]: ffmpeg and ffprobe for LeRobot's videos.
 //! - [`frames`]: one camera's frames as JPEG, from either kind of dataset.
@@ -15,6 +15,7 @@ pub mod cdr;
 pub mod frames;
 pub mod lerobot_read;
 pub mod lerobot_write;
+pub mod mcap_export;
 pub mod mcap_read;
 pub mod mcap_write;
 pub mod messages;

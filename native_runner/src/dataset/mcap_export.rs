@@ -1,0 +1,154 @@
+//! Writing episodes that did not come from MCAP (LeRobot datasets) as a ROS 2 MCAP file:
+//! `/joint_states` (the state), `/joint_command` (the recorded action, when there is one),
+//! `/<camera>/image_raw/compressed` (JPEG), and VOLT's own `/volt/action`, `/volt/segments`
+//! and `/volt/episode_start`, the same as an MCAP → MCAP resample writes.
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use mcap::records::{MessageHeader, Metadata};
+use volt_core::episode::{Episode, Series};
+use volt_core::schema::Labels;
+
+use super::cdr::{CompressedImage, JointState, Time};
+use super::messages::{event_json, EVENT_SCHEMA};
+use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
+use crate::error::CliError;
+
+const SEPARATOR: &str = "================================================================================\n";
+
+fn with_header(body: &str) -> String {
+    format!(
+        "{body}{SEPARATOR}MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n{SEPARATOR}MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+    )
+}
+
+/// One episode to write, with its cameras' frames as JPEG (one per step, in camera order).
+pub struct ExportEpisode {
+    pub episode: Episode,
+    pub labels: Labels,
+    pub jpegs: Vec<Vec<Vec<u8>>>,
+}
+
+/// Where the episodes start: 2026-01-01, one second apart.
+const START_NS: u64 = 1_767_225_600_000_000_000;
+const GAP_NS: u64 = 1_000_000_000;
+
+fn joint_message(series: &Series, row: usize, stamp_ns: u64) -> Vec<u8> {
+    JointState {
+        stamp: Time::from_ns(stamp_ns),
+        frame_id: String::new(),
+        name: series.names.clone(),
+        position: series.row(row).to_vec(),
+        velocity: vec![],
+        effort: vec![],
+    }
+    .encode()
+}
+
+/// Writes the episodes (in order, each after the previous) to `path`.
+pub fn write(
+    path: &Path,
+    episodes: impl Iterator<Item = Result<ExportEpisode, CliError>>,
+    cameras: &[String],
+    compression: Option<mcap::Compression>,
+    several: bool,
+    metadata: BTreeMap<String, String>,
+) -> Result<u64, CliError> {
+    let fail = |e: mcap::McapError| CliError::file(path, format!("cannot write: {e}"));
+    let file = std::fs::File::create(path).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    let mut writer = mcap::WriteOptions::new()
+        .compression(compression)
+        .profile("ros2")
+        .library(concat!("volt-rs ", env!("CARGO_PKG_VERSION")))
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(fail)?;
+    let joint_def = with_header(
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
+    );
+    let image_def = with_header("std_msgs/Header header\nstring format\nuint8[] data\n");
+    let js = writer.add_schema("sensor_msgs/msg/JointState", "ros2msg", joint_def.as_bytes()).map_err(fail)?;
+    let img = writer.add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", image_def.as_bytes()).map_err(fail)?;
+    let event = writer.add_schema("foxglove.Event", "jsonschema", EVENT_SCHEMA.as_bytes()).map_err(fail)?;
+    let none = BTreeMap::new();
+    let state_ch = writer.add_channel(js, "/joint_states", "cdr", &none).map_err(fail)?;
+    let command_ch = writer.add_channel(js, "/joint_command", "cdr", &none).map_err(fail)?;
+    let action_ch = writer.add_channel(js, ACTION_TOPIC, "cdr", &none).map_err(fail)?;
+    let camera_ch: Vec<u16> = cameras
+        .iter()
+        .map(|c| writer.add_channel(img, &format!("/{c}/image_raw/compressed"), "cdr", &none))
+        .collect::<Result<_, _>>()
+        .map_err(fail)?;
+    let segments_ch = writer.add_channel(event, SEGMENTS_TOPIC, "json", &none).map_err(fail)?;
+    let marker_ch = if several {
+        let schema = writer.add_schema("volt.EpisodeStart", "jsonschema", br#"{"type":"object"}"#).map_err(fail)?;
+        Some(writer.add_channel(schema, MARKER_TOPIC, "json", &none).map_err(fail)?)
+    } else {
+        None
+    };
+
+    let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut put = |writer: &mut mcap::Writer<_>, channel: u16, at: u64, data: &[u8]| -> Result<(), CliError> {
+        let s = sequence.entry(channel).or_insert(0);
+        *s += 1;
+        let header = MessageHeader { channel_id: channel, sequence: *s, log_time: at, publish_time: at };
+        writer.write_to_known_channel(&header, data).map_err(fail)
+    };
+    let mut start = START_NS;
+    for export in episodes {
+        let export = export?;
+        let e = &export.episode;
+        let stamp = |i: usize| start + (i as f64 * 1e9 / e.fps).round() as u64;
+        if let Some(marker) = marker_ch {
+            put(&mut writer, marker, start, b"{}")?;
+        }
+        let mut events: Vec<(u64, Vec<u8>)> = export
+            .labels
+            .segments
+            .iter()
+            .map(|segment| {
+                let at = stamp(segment.start_frame as usize);
+                let properties = [
+                    ("episode", e.id.clone()),
+                    ("kind", segment.kind.as_str().to_string()),
+                    ("subtask", segment.subtask.clone()),
+                    ("reasoning", segment.reasoning.clone()),
+                    ("start_frame", segment.start_frame.to_string()),
+                    ("end_frame", segment.end_frame.to_string()),
+                ];
+                let duration = stamp(segment.end_frame as usize + 1) - at;
+                (at, event_json(at, duration, segment.kind.as_str(), &properties))
+            })
+            .collect();
+        events.reverse();
+        for i in 0..e.frame_count() {
+            let t = stamp(i);
+            while events.last().is_some_and(|(at, _)| *at <= t) {
+                let (at, data) = events.pop().unwrap();
+                put(&mut writer, segments_ch, at, &data)?;
+            }
+            put(&mut writer, state_ch, t, &joint_message(&e.state, i, t))?;
+            if let Some(commanded) = &e.commanded {
+                put(&mut writer, command_ch, t, &joint_message(commanded, i, t))?;
+            }
+            if let Some(action) = &e.action {
+                put(&mut writer, action_ch, t, &joint_message(action, i, t))?;
+            }
+            for (c, &channel) in camera_ch.iter().enumerate() {
+                let image = CompressedImage {
+                    stamp: Time::from_ns(t),
+                    frame_id: cameras[c].clone(),
+                    format: "jpeg".into(),
+                    data: export.jpegs[c][i].clone(),
+                };
+                put(&mut writer, channel, t, &image.encode())?;
+            }
+        }
+        start = stamp(e.frame_count()) + GAP_NS;
+    }
+    writer.write_metadata(&Metadata { name: "volt".into(), metadata }).map_err(fail)?;
+    writer.finish().map_err(fail)?;
+    writer.into_inner().flush().map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    Ok(std::fs::metadata(path).map(|m| m.len()).unwrap_or(0))
+}
