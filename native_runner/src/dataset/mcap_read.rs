@@ -129,7 +129,6 @@ struct Scan {
     channels: Vec<ChannelInfo>,
     times_ns: HashMap<String, Vec<u64>>,
     joints: HashMap<String, JointStream>,
-    metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
 fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
@@ -183,13 +182,15 @@ fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
         }
         times_ns.entry(topic.clone()).or_default().push(time);
     }
-    let metadata = read_metadata(path)?;
-    Ok(Scan { channels, times_ns, joints, metadata })
+    Ok(Scan { channels, times_ns, joints })
 }
 
-fn read_metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>, CliError> {
+fn read_metadata(
+    path: &Path,
+    summary: Option<&mcap::Summary>,
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, CliError> {
     // Metadata records sit in the data section; the summary indexes them.
-    let Some(summary) = read_summary(path)? else { return Ok(BTreeMap::new()) };
+    let Some(summary) = summary else { return Ok(BTreeMap::new()) };
     if summary.metadata_indexes.is_empty() {
         return Ok(BTreeMap::new());
     }
@@ -225,6 +226,7 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
     let summary = read_summary(path)?;
     let compression = summary.as_ref().and_then(|s| s.chunk_indexes.first()).map(|c| c.compression.clone());
     let scan = scan(path, options.time_base)?;
+    let metadata = read_metadata(path, summary.as_ref())?;
     if scan.channels.is_empty() {
         return Err(CliError::file(path, "the file holds no messages"));
     }
@@ -238,11 +240,10 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
     }
 
     let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "episode".into());
-    let task = scan
-        .metadata
+    let task = metadata
         .get("volt")
         .and_then(|m| m.get("task"))
-        .or_else(|| scan.metadata.get("task").and_then(|m| m.get("task")))
+        .or_else(|| metadata.get("task").and_then(|m| m.get("task")))
         .cloned()
         .unwrap_or_default();
     let state_times = &scan.joints[&map.state].times_ns;
@@ -277,7 +278,7 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
         map,
         joints: scan.joints,
         episodes,
-        metadata: scan.metadata,
+        metadata,
         file_bytes,
     })
 }
