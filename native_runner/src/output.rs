@@ -34,6 +34,11 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Writes `value` as pretty-printed JSON to `path`, atomically.
+pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), CliError> {
+    write_atomic(path, (serde_json::to_string_pretty(value).expect("JSON values serialise") + "\n").as_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

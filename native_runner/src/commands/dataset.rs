@@ -274,7 +274,7 @@ pub(crate) fn frames(args: &FramesArgs, out: &mut dyn Write) -> Result<i32, CliE
         "episode": ep.id, "camera": camera.name, "role": role_name(camera.role), "fps": fps,
         "source_fps": ep.fps, "source_frames": ep.frame_count(), "frames": index,
     });
-    write_atomic(&output.path().join("frames.json"), serde_json::to_string_pretty(&manifest).unwrap().as_bytes())?;
+    write_json_atomic(&output.path().join("frames.json"), &manifest)?;
     let target = output.commit()?;
     let _ = writeln!(out, "{}: {} frames of {} ({}) at {fps} fps", target.display(), picks.len(), camera.name, ep.id);
     Ok(0)

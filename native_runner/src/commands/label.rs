@@ -168,7 +168,7 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
         }));
     }
     let report = json!({"method": method, "dataset": args.path, "episodes": summary});
-    write_atomic(&output.path().join("volt-label.json"), serde_json::to_string_pretty(&report).unwrap().as_bytes())?;
+    write_json_atomic(&output.path().join("volt-label.json"), &report)?;
     let target = output.commit()?;
     let _ = writeln!(out, "{}: {} episodes labelled by {method}", target.display(), labelled.len());
     Ok(0)

@@ -25,5 +25,5 @@ mod prelude {
     pub(crate) use crate::labels_input::{
         file_name_warning, label_files, label_paths, load, read_label_file, InputKind,
     };
-    pub(crate) use crate::output::write_atomic;
+    pub(crate) use crate::output::{write_atomic, write_json_atomic};
 }

@@ -164,10 +164,7 @@ fn lerobot_to_mcap(
     });
     let bytes = mcap_export::write(&output.path().join(&name), exports, &cameras, compression, several, metadata)?;
     let summary = json!({"action": ACTION_MEANING, "rates": args.rates, "labels": args.labels, "files": [{"source": d.root, "output": name, "episodes": summaries}]});
-    write_atomic(
-        &output.path().join("volt-resample.json"),
-        serde_json::to_string_pretty(&summary).unwrap().as_bytes(),
-    )?;
+    write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     let target = output.commit()?;
     let _ = writeln!(
         out,
@@ -284,10 +281,7 @@ fn lerobot(
             o.resampled.frame_count() as f64 / o.resampled.fps
         );
     }
-    write_atomic(
-        &output.path().join("meta/volt/resample.json"),
-        serde_json::to_string_pretty(&meta).unwrap().as_bytes(),
-    )?;
+    write_json_atomic(&output.path().join("meta/volt/resample.json"), &meta)?;
     let target = output.commit()?;
     let _ = writeln!(
         out,
@@ -405,10 +399,7 @@ fn mcap(
         "labels": args.labels,
         "files": report,
     });
-    write_atomic(
-        &output.path().join("volt-resample.json"),
-        serde_json::to_string_pretty(&summary).unwrap().as_bytes(),
-    )?;
+    write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     output.commit()?;
     Ok(0)
 }
