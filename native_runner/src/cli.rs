@@ -42,12 +42,15 @@ pub enum Command {
     Frames(FramesArgs),
     /// Label every episode of a dataset with a baseline labeller (SAIL, DemoSpeedup, uniform,
     /// all-maintain): one <episode id>.labels.json per episode.
-    Label(LabelArgs),
+    Label(Box<LabelArgs>),
 }
 
-/// The baseline labellers.
+/// The labellers.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LabelMethod {
+    /// The paper's method: a VLM labels each demo video (through offline batches for now:
+    /// --write-batch, then vllm run-batch, then --read-batch).
+    Volt,
     /// AWE waypoints of the end-effector poses, DBSCAN on their positions (Arachchige et al. 2025).
     Sail,
     /// Entropy of a proxy policy's action samples, HDBSCAN (Guo et al. 2025); needs --samples.
@@ -69,13 +72,13 @@ pub enum SpanRuleChoice {
 
 #[derive(Args, Debug)]
 pub struct LabelArgs {
-    /// The dataset: an .mcap file or a directory of them.
+    /// The dataset: an .mcap file, a directory of them, or a LeRobot dataset.
     pub path: PathBuf,
     #[arg(long, value_enum)]
     pub method: LabelMethod,
-    /// The labels directory to write (whole, or not at all).
+    /// The labels directory to write (whole, or not at all); not needed with --write-batch.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Replace an existing output.
     #[arg(long)]
     pub force: bool,
@@ -108,6 +111,67 @@ pub struct LabelArgs {
     /// DemoSpeedup: the first steps that are always casual.
     #[arg(long, default_value_t = 50)]
     pub casual_prefix: usize,
+    /// VOLT: write one request per episode as an OpenAI batch file for `vllm run-batch`
+    /// (and FILE.manifest.json beside it) instead of labelling.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub write_batch: Option<PathBuf>,
+    /// VOLT: read the results file of `vllm run-batch` into label files (--out).
+    #[arg(long, value_name = "RESULTS.jsonl")]
+    pub read_batch: Option<PathBuf>,
+    /// VOLT: the manifest --write-batch wrote, when it is not beside the results file.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// VOLT: the model the server serves.
+    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
+    pub model: String,
+    /// VOLT: the camera the VLM sees (default: the first fixed camera).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// VOLT: frames per second sent to the VLM.
+    #[arg(long, default_value_t = 2.0)]
+    pub fps: f64,
+    /// VOLT: frames are scaled down to at most this many pixels on their longer side.
+    #[arg(long, default_value_t = 640)]
+    pub max_side: u32,
+    /// VOLT: the prompt wording.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub prompt: PromptChoice,
+    /// VOLT: a directory laid out like prompts/ to use instead.
+    #[arg(long, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
+    /// VOLT: in-context examples as text turns, or none.
+    #[arg(long, value_enum, default_value = "text")]
+    pub examples: ExamplesChoice,
+    /// VOLT: the task description of episodes that have none.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// VOLT: ask for structured output (response_format json_schema).
+    #[arg(long)]
+    pub structured: bool,
+    /// VOLT sampling (default: the paper's 3047).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// VOLT sampling (default 0.8).
+    #[arg(long)]
+    pub top_p: Option<f64>,
+    /// VOLT sampling (default 20).
+    #[arg(long)]
+    pub top_k: Option<i64>,
+    /// VOLT sampling (default 0.4).
+    #[arg(long)]
+    pub temperature: Option<f64>,
+    /// VOLT sampling (default 1.0).
+    #[arg(long)]
+    pub repetition_penalty: Option<f64>,
+    /// VOLT sampling (default 0.5).
+    #[arg(long)]
+    pub presence_penalty: Option<f64>,
+    /// VOLT: the longest reply, in tokens (default 4096).
+    #[arg(long)]
+    pub max_tokens: Option<u32>,
+    /// VOLT: gaps in a reply up to this many seconds are closed silently.
+    #[arg(long, default_value_t = 0.5)]
+    pub gap_tolerance: f64,
     #[command(flatten)]
     pub recording: RecordingArgs,
 }

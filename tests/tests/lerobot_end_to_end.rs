@@ -315,3 +315,79 @@ fn lerobot_converts_to_ros2_mcap() {
         }
     }
 }
+
+/// One line of `vllm run-batch` output answering `custom_id` with `content`.
+fn batch_result(custom_id: &str, content: &str) -> String {
+    serde_json::json!({
+        "id": format!("vllm-{custom_id}"),
+        "custom_id": custom_id,
+        "response": {"status_code": 200, "request_id": custom_id, "body": {
+            "id": "chatcmpl-1", "object": "chat.completion", "model": "Qwen/Qwen3-VL-32B-Instruct-FP8",
+            "choices": [{"index": 0, "message": {"role": "assistant", "content": content}, "finish_reason": "stop"}],
+            "usage": {"prompt_tokens": 1000, "completion_tokens": 100, "total_tokens": 1100}
+        }},
+        "error": null
+    })
+    .to_string()
+}
+
+#[test]
+fn volt_batches_go_out_for_vllm_and_come_back_as_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let dataset = fixture("lerobot_v30");
+    let batch = dir.path().join("requests.jsonl");
+    let output =
+        volt(&["label", dataset.to_str().unwrap(), "--method", "volt", "--write-batch", batch.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let requests: Vec<Value> =
+        std::fs::read_to_string(&batch).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(requests.len(), 2);
+    let body = &requests[0]["body"];
+    assert_eq!(requests[0]["url"], "/v1/chat/completions");
+    assert_eq!(body["seed"], 3047);
+    let user = body["messages"].as_array().unwrap().last().unwrap();
+    assert!(user["content"][1]["text"].as_str().unwrap().contains("pick up the cube"));
+    let url = user["content"][0]["video_url"]["url"].as_str().unwrap();
+    let frames: Vec<&str> = url.trim_start_matches("data:video/jpeg;base64,").split(',').collect();
+    assert_eq!(frames.len(), 4, "2 s at 2 fps");
+    // The frames are the front camera at 0, 0.5, 1 and 1.5 s: source frames 0, 10, 20, 30.
+    use base64::Engine;
+    let third = base64::engine::general_purpose::STANDARD.decode(frames[2]).unwrap();
+    assert_eq!(painted_index(&third), 20);
+
+    // Hand-authored replies (not a model's output): one good, one that cannot be read.
+    let good = r#"[{"start_time":"00:00.00","end_time":"00:00.95","subtask":"reach","reasoning":"free space","segment_type":"speed-up"},
+                   {"start_time":"00:01.00","end_time":"00:01.95","subtask":"grasp","reasoning":"contact","segment_type":"maintain-speed"}]"#;
+    let results = dir.path().join("requests.jsonl.results.jsonl");
+    std::fs::write(
+        &results,
+        format!("{}\n{}\n", batch_result("episode_000000", good), batch_result("episode_000001", "I cannot tell.")),
+    )
+    .unwrap();
+    let out = dir.path().join("labels");
+    let output = volt(&[
+        "label",
+        dataset.to_str().unwrap(),
+        "--method",
+        "volt",
+        "--read-batch",
+        results.to_str().unwrap(),
+        "--manifest",
+        format!("{}.manifest.json", batch.display()).as_str(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1), "one episode failed: {}", stderr(&output));
+    assert!(stderr(&output).contains("line 2"), "{}", stderr(&output));
+    let labels =
+        volt_core::schema::Labels::from_json(&std::fs::read_to_string(out.join("episode_000000.labels.json")).unwrap())
+            .unwrap()
+            .labels;
+    assert_eq!(labels.provenance.labeller, "volt");
+    assert_eq!(labels.provenance.model.as_deref(), Some("Qwen/Qwen3-VL-32B-Instruct-FP8"));
+    assert!(labels.provenance.prompt_hash.as_deref().unwrap().starts_with("sha256:"));
+    assert_eq!(labels.frame_count, 40);
+    assert_eq!(labels.segments.len(), 2);
+    assert_eq!(labels.segments[1].start_frame, 20);
+    assert!(!out.join("episode_000001.labels.json").exists());
+}

@@ -1,5 +1,6 @@
 //! `volt label --method sail|demospeedup|uniform|all-maintain`: the baseline labellers over
-//! every episode of a dataset, one `<episode id>.labels.json` per episode.
+//! every episode of a dataset, one `<episode id>.labels.json` per episode (`--method volt`
+//! is in `vlm_batch`).
 
 use indicatif::{ProgressBar, ProgressStyle};
 use volt_core::baselines::constant::constant_labels;
@@ -113,8 +114,23 @@ fn label_demospeedup(
     Ok((labels, json!({"entropy": result.entropy, "clusters": result.clusters})))
 }
 
+/// The labels directory of a run that writes labels.
+pub(crate) fn out_dir(args: &LabelArgs) -> Result<&Path, CliError> {
+    args.out.as_deref().ok_or_else(|| CliError::usage("give the labels directory to write with --out DIR"))
+}
+
 /// `volt label`.
 pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    if args.method == LabelMethod::Volt {
+        return match (&args.write_batch, &args.read_batch) {
+            (Some(batch), None) => super::vlm_batch::write_batch(args, batch, out, err),
+            (None, Some(results)) => super::vlm_batch::read_batch(args, results, out, err),
+            _ => Err(CliError::usage(
+                "--method volt needs --write-batch FILE.jsonl (requests for vllm run-batch) or --read-batch RESULTS.jsonl (its output); the live client (--endpoint) is not written yet",
+            )),
+        };
+    }
+    let out_dir = out_dir(args)?;
     let episodes = read_episodes(&args.path, &args.recording)?;
     let created_at = now();
     // Everything is labelled before anything is written.
@@ -136,6 +152,7 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
             }
             LabelMethod::Sail => label_sail(episode, args, &created_at).map_err(fail)?,
             LabelMethod::Demospeedup => label_demospeedup(episode, args, &created_at)?,
+            LabelMethod::Volt => unreachable!("handled above"),
         };
         labels_file_name(&labels.episode_id).map_err(|e| fail(e.to_string()))?;
         labelled.push((labels, detail));
@@ -143,7 +160,7 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     }
     bar.finish_and_clear();
 
-    let output = OutputDir::create(&args.out, args.force)?;
+    let output = OutputDir::create(out_dir, args.force)?;
     let mut summary = Vec::new();
     for (labels, detail) in &labelled {
         let name = labels_file_name(&labels.episode_id).expect("checked above");
