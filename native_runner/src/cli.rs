@@ -111,6 +111,23 @@ pub struct LabelArgs {
     /// DemoSpeedup: the first steps that are always casual.
     #[arg(long, default_value_t = 50)]
     pub casual_prefix: usize,
+    /// VOLT: a vLLM server's OpenAI-compatible URL, e.g. http://127.0.0.1:8000/v1; repeat
+    /// it for several servers (requests go to the one with the fewest in flight). The API key,
+    /// if the server wants one, comes from VOLT_API_KEY or OPENAI_API_KEY.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Vec<String>,
+    /// VOLT: requests in flight at once, over all endpoints.
+    #[arg(long, default_value_t = 8)]
+    pub concurrency: usize,
+    /// VOLT: seconds one request may take.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout: f64,
+    /// VOLT: retries of a request after connection errors, timeouts, 429 and 5xx.
+    #[arg(long, default_value_t = 5)]
+    pub retries: u32,
+    /// VOLT: how often a reply that cannot be used is asked for again.
+    #[arg(long, default_value_t = 1)]
+    pub reasks: u32,
     /// VOLT: write one request per episode as an OpenAI batch file for `vllm run-batch`
     /// (and FILE.manifest.json beside it) instead of labelling.
     #[arg(long, value_name = "FILE.jsonl")]

@@ -6,6 +6,7 @@
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 //! - [`output`]: atomic writes.
 //! - [`prompt_dir`]: prompt templates and examples from a directory.
+//! - [`vlm_client`]: chat completions against vLLM servers, with retries.
 //! - [`desktop`]: the desktop window of the label editor.
 
 pub mod cli;
@@ -17,3 +18,4 @@ pub mod labels_input;
 pub mod matrix_input;
 pub mod output;
 pub mod prompt_dir;
+pub mod vlm_client;

@@ -1,6 +1,8 @@
 //! Helpers of the end-to-end tests in `tests/tests/`: running the `volt` binary that
 //! `cargo test --workspace` builds (target/<profile>/volt) from the repository root.
 
+pub mod standin;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -1,6 +1,6 @@
 //! `volt label --method sail|demospeedup|uniform|all-maintain`: the baseline labellers over
 //! every episode of a dataset, one `<episode id>.labels.json` per episode (`--method volt`
-//! is in `vlm_batch`).
+//! is in `vlm_label`).
 
 use indicatif::{ProgressBar, ProgressStyle};
 use volt_core::baselines::constant::constant_labels;
@@ -122,11 +122,12 @@ pub(crate) fn out_dir(args: &LabelArgs) -> Result<&Path, CliError> {
 /// `volt label`.
 pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     if args.method == LabelMethod::Volt {
-        return match (&args.write_batch, &args.read_batch) {
-            (Some(batch), None) => super::vlm_batch::write_batch(args, batch, out, err),
-            (None, Some(results)) => super::vlm_batch::read_batch(args, results, out, err),
+        return match (&args.write_batch, &args.read_batch, args.endpoint.is_empty()) {
+            (Some(batch), None, true) => super::vlm_label::write_batch(args, batch, out, err),
+            (None, Some(results), true) => super::vlm_label::read_batch(args, results, out, err),
+            (None, None, false) => super::vlm_label::run_live(args, out, err),
             _ => Err(CliError::usage(
-                "--method volt needs --write-batch FILE.jsonl (requests for vllm run-batch) or --read-batch RESULTS.jsonl (its output); the live client (--endpoint) is not written yet",
+                "--method volt needs one of --endpoint URL (live), --write-batch FILE.jsonl (requests for vllm run-batch) or --read-batch RESULTS.jsonl (its output)",
             )),
         };
     }

@@ -7,7 +7,7 @@ pub(crate) mod labels;
 pub(crate) mod plan;
 pub(crate) mod prompt;
 pub(crate) mod resample;
-pub(crate) mod vlm_batch;
+pub(crate) mod vlm_label;
 pub(crate) mod waypoints;
 
 /// What the command modules use.

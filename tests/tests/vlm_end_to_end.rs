@@ -1,0 +1,157 @@
+//! `volt label --method volt --endpoint …` against the stand-in vLLM server (volt_tests::standin):
+//! labels, retries, re-asks, saved replies, resume, and the errors a user sees.
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+use std::time::Duration;
+
+use serde_json::Value;
+use volt_core::schema::Labels;
+use volt_tests::standin::{default_answer, Behavior, StandIn};
+use volt_tests::{repo, stderr, stdout, volt};
+
+const MODEL: &str = "Qwen/Qwen3-VL-32B-Instruct-FP8";
+
+fn dataset() -> PathBuf {
+    repo().join("tests/fixtures/datasets/lerobot_v30")
+}
+
+fn label(url: &str, out: &Path, extra: &[&str]) -> Output {
+    let (data, out) = (dataset(), out.to_path_buf());
+    let mut args =
+        vec!["label", data.to_str().unwrap(), "--method", "volt", "--endpoint", url, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    volt(&args)
+}
+
+fn read_labels(out: &Path, id: &str) -> Labels {
+    Labels::from_json(&std::fs::read_to_string(out.join(format!("{id}.labels.json"))).unwrap()).unwrap().labels
+}
+
+fn run_log(out: &Path) -> Vec<Value> {
+    std::fs::read_to_string(out.join("volt-run.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn labels_every_episode_and_a_rerun_sends_nothing() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &[]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(stdout(&output).contains("labelled        2"), "{}", stdout(&output));
+    let labels = read_labels(&out, "episode_000000");
+    assert_eq!(labels.provenance.labeller, "volt");
+    assert_eq!(labels.provenance.model.as_deref(), Some(MODEL));
+    assert_eq!(labels.frame_count, 40);
+    assert_eq!(labels.segments.last().unwrap().kind, volt_core::schema::SegmentKind::MaintainSpeed);
+    assert_eq!(server.requests().len(), 2);
+    let body = &server.requests()[0];
+    assert_eq!(body["seed"], 3047);
+    assert_eq!(body["top_k"], 20);
+    assert!(out.join("replies/episode_000000.json").is_file());
+    assert_eq!(run_log(&out).len(), 2);
+
+    let again = label(&server.url, &out, &[]);
+    assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
+    assert!(stdout(&again).contains("done before     2"), "{}", stdout(&again));
+    assert_eq!(server.requests().len(), 2, "nothing is sent again");
+}
+
+#[test]
+fn retries_errors_and_reasks_bad_replies() {
+    let server = StandIn::start(MODEL);
+    server.script("pick up the cube", vec![Behavior::Status(500, "{}".into()), Behavior::TooMany(0), Behavior::Drop]);
+    server.script("push the cup", vec![Behavior::Reply("I think the robot moves.".into())]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--retries", "4"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let log = run_log(&out);
+    let first = log.iter().find(|l| l["episode"] == "episode_000000").unwrap();
+    assert_eq!(first["attempts"], 4, "500, 429 and a dropped connection, then an answer");
+    let second = log.iter().find(|l| l["episode"] == "episode_000001").unwrap();
+    assert_eq!(second["reasked"], true);
+    // The re-ask continues the conversation with the parser's message.
+    let reask = server
+        .requests()
+        .into_iter()
+        .find(|b| StandIn::user_text(b).starts_with("Your answer could not be used"))
+        .unwrap();
+    let messages = reask["messages"].as_array().unwrap();
+    assert_eq!(messages[messages.len() - 2]["content"], "I think the robot moves.");
+    assert!(out.join("episode_000001.labels.json").is_file());
+}
+
+#[test]
+fn a_reply_that_stays_bad_is_a_failure_and_the_others_are_kept() {
+    let server = StandIn::start(MODEL);
+    server.script("push the cup", vec![Behavior::Reply("no".into()), Behavior::Reply("still no".into())]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &[]);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    assert!(stderr(&output).contains("episode episode_000001"), "{}", stderr(&output));
+    assert!(out.join("episode_000000.labels.json").is_file());
+    assert!(!out.join("episode_000001.labels.json").exists());
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("replies/episode_000001.json")).unwrap()).unwrap();
+    assert_eq!(saved["raw_reply"], "still no");
+    // A rerun asks again only for the failed episode.
+    let before = server.requests().len();
+    let again = label(&server.url, &out, &[]);
+    assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
+    assert_eq!(server.requests().len(), before + 1);
+}
+
+#[test]
+fn a_saved_reply_is_used_without_asking_again() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    assert_eq!(label(&server.url, &out, &[]).status.code(), Some(0));
+    // As if the run was killed after the reply arrived but before the labels were written.
+    std::fs::remove_file(out.join("episode_000001.labels.json")).unwrap();
+    let before = server.requests().len();
+    let output = label(&server.url, &out, &[]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(stdout(&output).contains("1 from saved replies"), "{}", stdout(&output));
+    assert_eq!(server.requests().len(), before);
+    assert!(out.join("episode_000001.labels.json").is_file());
+}
+
+#[test]
+fn a_slow_answer_times_out_and_is_retried() {
+    let server = StandIn::start(MODEL);
+    let answer = default_answer("Video: 00:00.00 - 00:02.00");
+    server.script("pick up the cube", vec![Behavior::Slow(Duration::from_secs(3), answer)]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--timeout", "1"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let log = run_log(&out);
+    assert_eq!(log.iter().find(|l| l["episode"] == "episode_000000").unwrap()["attempts"], 2);
+}
+
+#[test]
+fn a_server_that_is_down_or_serves_another_model_stops_the_run_before_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let down = label("http://127.0.0.1:9", &out, &[]);
+    assert_eq!(down.status.code(), Some(2));
+    assert!(stderr(&down).contains("does not answer") && stderr(&down).contains("vllm serve"), "{}", stderr(&down));
+    assert!(!out.exists());
+    let server = StandIn::start("Qwen/Qwen3-VL-8B-Instruct-FP8");
+    let wrong = label(&server.url, &out, &[]);
+    assert_eq!(wrong.status.code(), Some(2));
+    assert!(
+        stderr(&wrong).contains("Qwen3-VL-8B-Instruct-FP8") && stderr(&wrong).contains("--model"),
+        "{}",
+        stderr(&wrong)
+    );
+    assert!(server.requests().is_empty());
+}
