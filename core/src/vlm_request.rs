@@ -2,9 +2,10 @@
 //! schema), without any transport: the body, its cache key, and the line `vllm run-batch`
 //! reads.
 //!
-//! The video goes in as a `video_url` content part, either an mp4 data URL or JPEG frames
+//! The video goes in as a `video_url` content part: JPEG frames
 //! (`data:video/jpeg;base64,<f1>,<f2>,…`) with `media_io_kwargs.video.fps` and
-//! `frames_indices`, so the model's time stamps are real time. Sampling defaults are the
+//! `frames_indices`, so the model's time stamps are real time, or an mp4 data URL with
+//! `mm_processor_kwargs` `{fps, do_sample_frames}`. Sampling defaults are the
 //! paper's: seed 3047, top_p 0.8, top_k 20, temperature 0.4, repetition_penalty 1.0,
 //! presence_penalty 0.5. Structured output, when asked for, uses `response_format`
 //! `json_schema` (vLLM ignores the old `guided_json` silently).
@@ -47,8 +48,8 @@ pub enum Video {
     /// JPEG frames (base64), sampled at `fps`; `indices` are their source frame numbers
     /// scaled to that rate, so time stamps stay real when frames are skipped.
     JpegFrames { frames_base64: Vec<String>, fps: f64, indices: Vec<u64> },
-    /// A whole mp4 file (base64).
-    Mp4 { base64: String },
+    /// A whole mp4 file (base64), which the model samples at `sample_fps`.
+    Mp4 { base64: String, sample_fps: f64 },
 }
 
 impl Video {
@@ -57,17 +58,23 @@ impl Video {
             Video::JpegFrames { frames_base64, .. } => {
                 json!({"type": "video_url", "video_url": {"url": format!("data:video/jpeg;base64,{}", frames_base64.join(","))}})
             }
-            Video::Mp4 { base64 } => {
+            Video::Mp4 { base64, .. } => {
                 json!({"type": "video_url", "video_url": {"url": format!("data:video/mp4;base64,{base64}")}})
             }
         }
     }
 
-    /// The per-request media settings for this video.
-    fn media_io_kwargs(&self) -> Option<Value> {
+    /// The per-request media settings for this video: for frames, their rate and indices
+    /// (`media_io_kwargs`); for an mp4, the rate the processor samples it at
+    /// (`mm_processor_kwargs`).
+    fn kwargs(&self) -> (&'static str, Value) {
         match self {
-            Video::JpegFrames { fps, indices, .. } => Some(json!({"video": {"fps": fps, "frames_indices": indices}})),
-            Video::Mp4 { .. } => None,
+            Video::JpegFrames { fps, indices, .. } => {
+                ("media_io_kwargs", json!({"video": {"fps": fps, "frames_indices": indices}}))
+            }
+            Video::Mp4 { sample_fps, .. } => {
+                ("mm_processor_kwargs", json!({"fps": sample_fps, "do_sample_frames": true}))
+            }
         }
     }
 }
@@ -129,9 +136,8 @@ pub fn chat_request(
         "presence_penalty": s.presence_penalty,
         "max_tokens": s.max_tokens,
     });
-    if let Some(kwargs) = video.media_io_kwargs() {
-        body["media_io_kwargs"] = kwargs;
-    }
+    let (field, kwargs) = video.kwargs();
+    body[field] = kwargs;
     if options.structured {
         body["response_format"] =
             json!({"type": "json_schema", "json_schema": {"name": "segments", "schema": answer_schema()}});
@@ -196,15 +202,22 @@ mod tests {
     fn structured_output_uses_response_format_and_keys_follow_the_content() {
         let mut options = RequestOptions { model: "m".into(), sampling: Sampling::default(), structured: true };
         let with_video_example =
-            chat_request(&prompt(), &[Some(Video::Mp4 { base64: "CCC".into() })], &frames(), &options);
+            chat_request(&prompt(), &[Some(Video::Mp4 { base64: "CCC".into(), sample_fps: 2.0 })], &frames(), &options);
         assert_eq!(with_video_example["response_format"]["type"], "json_schema");
         assert_eq!(with_video_example["messages"][1]["content"][0]["video_url"]["url"], "data:video/mp4;base64,CCC");
         let a = request_key(&with_video_example);
         options.sampling.seed = 1;
-        let b =
-            request_key(&chat_request(&prompt(), &[Some(Video::Mp4 { base64: "CCC".into() })], &frames(), &options));
+        let b = request_key(&chat_request(
+            &prompt(),
+            &[Some(Video::Mp4 { base64: "CCC".into(), sample_fps: 2.0 })],
+            &frames(),
+            &options,
+        ));
         assert_ne!(a, b);
         assert!(a.starts_with("sha256:") && a.len() == 7 + 64);
+        let mp4 = chat_request(&prompt(), &[None], &Video::Mp4 { base64: "DDD".into(), sample_fps: 2.0 }, &options);
+        assert_eq!(mp4["mm_processor_kwargs"], json!({"fps": 2.0, "do_sample_frames": true}));
+        assert!(mp4.get("media_io_kwargs").is_none());
         let line: Value = serde_json::from_str(&batch_line("episode_000001", &with_video_example)).unwrap();
         assert_eq!(line["url"], "/v1/chat/completions");
         assert_eq!(line["custom_id"], "episode_000001");

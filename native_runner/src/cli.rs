@@ -61,6 +61,15 @@ pub enum LabelMethod {
     AllMaintain,
 }
 
+/// How the VLM labeller sends a video.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VideoChoice {
+    /// JPEG frames in one data URL, with their rate in media_io_kwargs.
+    Jpeg,
+    /// One H.264 mp4 (encoded with ffmpeg).
+    Mp4,
+}
+
 /// SAIL's rule for the stretch between two waypoints.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SpanRuleChoice {
@@ -147,6 +156,9 @@ pub struct LabelArgs {
     /// VOLT: frames per second sent to the VLM.
     #[arg(long, default_value_t = 2.0)]
     pub fps: f64,
+    /// VOLT: send the video as JPEG frames or as an H.264 mp4.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub video: VideoChoice,
     /// VOLT: frames are scaled down to at most this many pixels on their longer side.
     #[arg(long, default_value_t = 640)]
     pub max_side: u32,

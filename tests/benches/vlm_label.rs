@@ -35,9 +35,13 @@ fn main() {
         .unwrap();
     let wall = started.elapsed().as_secs_f64();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    let cpu: f64 = std::fs::read_to_string(&timing).unwrap().split_whitespace().filter_map(|t| t.parse::<f64>().ok()).sum();
+    let cpu: f64 =
+        std::fs::read_to_string(&timing).unwrap().split_whitespace().filter_map(|t| t.parse::<f64>().ok()).sum();
     println!("{}", String::from_utf8_lossy(&output.stdout));
     println!("requests answered by the stand-in: {}", server.requests().len());
-    println!("wall {wall:.2} s for {episodes} episodes at concurrency 16 (floor {:.2} s)", episodes as f64 * 0.2 / 16.0);
+    println!(
+        "wall {wall:.2} s for {episodes} episodes at concurrency 16 (floor {:.2} s)",
+        episodes as f64 * 0.2 / 16.0
+    );
     println!("client CPU {cpu:.2} s, {:.1} ms per episode", cpu * 1000.0 / episodes as f64);
 }

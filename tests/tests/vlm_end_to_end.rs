@@ -155,3 +155,17 @@ fn a_server_that_is_down_or_serves_another_model_stops_the_run_before_work() {
     );
     assert!(server.requests().is_empty());
 }
+
+#[test]
+fn the_video_can_go_as_an_mp4() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--video", "mp4", "--camera", "wrist"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let body = &server.requests()[0];
+    let user = body["messages"].as_array().unwrap().last().unwrap();
+    assert!(user["content"][0]["video_url"]["url"].as_str().unwrap().starts_with("data:video/mp4;base64,AAAA"));
+    assert_eq!(body["mm_processor_kwargs"]["fps"], 2.0);
+    assert_eq!(read_labels(&out, "episode_000000").provenance.parameters["camera"], "wrist");
+}

@@ -67,6 +67,33 @@ fn fit(jpeg: Vec<u8>, max_side: u32) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// The frames as an H.264 mp4 at `fps` (sides rounded down to even, as yuv420p needs).
+fn mp4_of(jpegs: &[Vec<u8>], fps: f64) -> Result<Vec<u8>, String> {
+    let file = tempfile::Builder::new().suffix(".mp4").tempfile().map_err(|e| e.to_string())?;
+    let mut writer: Option<(crate::dataset::video::FrameWriter, u32, u32)> = None;
+    for jpeg in jpegs {
+        let image =
+            image::load_from_memory_with_format(jpeg, image::ImageFormat::Jpeg).map_err(|e| e.to_string())?.to_rgb8();
+        let (w, h) = (image.width() & !1, image.height() & !1);
+        let image = image::imageops::crop_imm(&image, 0, 0, w, h).to_image();
+        let (writer, width, height) = match &mut writer {
+            Some(open) => open,
+            None => {
+                let open = crate::dataset::video::FrameWriter::create(file.path(), w, h, fps, "h264", "yuv420p")
+                    .map_err(|e| e.message)?;
+                writer.insert((open, w, h))
+            }
+        };
+        if (w, h) != (*width, *height) {
+            return Err("the camera's frames change size".into());
+        }
+        writer.write_frame(image.as_raw()).map_err(|e| e.message)?;
+    }
+    let (writer, _, _) = writer.ok_or("no frames to encode")?;
+    writer.finish().map_err(|e| e.message)?;
+    std::fs::read(file.path()).map_err(|e| e.to_string())
+}
+
 fn camera_of<'a>(episode: &'a Episode, wanted: Option<&str>) -> Result<&'a str, String> {
     let names = || episode.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
     match wanted {
@@ -126,21 +153,29 @@ impl RequestPlan {
         let camera = camera_of(episode, args.camera.as_deref())?;
         let picks = picks_at(episode.frame_count(), episode.fps, args.fps);
         let jpegs = jpeg_frames(dataset, number, camera, &picks, 90).map_err(|e| e.message)?;
-        let frames_base64 = jpegs
-            .into_iter()
-            .map(|j| fit(j, args.max_side).map(|j| base64::engine::general_purpose::STANDARD.encode(j)))
-            .collect::<Result<Vec<_>, _>>()?;
+        let jpegs = jpegs.into_iter().map(|j| fit(j, args.max_side)).collect::<Result<Vec<_>, _>>()?;
+        let count = jpegs.len();
+        let video = match args.video {
+            VideoChoice::Jpeg => Video::JpegFrames {
+                indices: (0..count as u64).collect(),
+                frames_base64: jpegs.iter().map(|j| base64::engine::general_purpose::STANDARD.encode(j)).collect(),
+                fps: args.fps,
+            },
+            VideoChoice::Mp4 => Video::Mp4 {
+                base64: base64::engine::general_purpose::STANDARD.encode(mp4_of(&jpegs, args.fps)?),
+                sample_fps: args.fps,
+            },
+        };
         let (kept, left_out) = examples_for(&self.examples, &task);
         for name in &left_out {
             let _ = writeln!(err, "note: {}: example {name} is of the episode's own task; left out", episode.id);
         }
         let duration_s = episode.frame_count() as f64 / episode.fps;
         let prompt = RenderedPrompt::new(&self.set, &kept, &task, duration_s);
-        let video =
-            Video::JpegFrames { indices: (0..frames_base64.len() as u64).collect(), frames_base64, fps: args.fps };
         let body = chat_request(&prompt, &vec![None; prompt.examples.len()], &video, &self.options);
         let entry = json!({
-            "episode": episode.id, "camera": camera, "video_fps": args.fps, "frames_sent": picks.len(),
+            "episode": episode.id, "camera": camera, "video_fps": args.fps, "frames_sent": count,
+            "video": clap::ValueEnum::to_possible_value(&args.video).unwrap().get_name(),
             "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.model,
             "sampling": self.options.sampling, "structured": args.structured, "request_key": request_key(&body),
             "left_out_examples": left_out,
