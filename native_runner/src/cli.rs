@@ -174,6 +174,10 @@ pub struct LabelArgs {
     /// VOLT: the task description of episodes that have none.
     #[arg(long)]
     pub task: Option<String>,
+    /// VOLT: task texts per episode, a JSON object {"<episode id>": "<task>"} (before the
+    /// dataset's own tasks and --task).
+    #[arg(long, value_name = "FILE.json")]
+    pub tasks: Option<PathBuf>,
     /// VOLT: ask for structured output (response_format json_schema).
     #[arg(long)]
     pub structured: bool,

@@ -169,3 +169,21 @@ fn the_video_can_go_as_an_mp4() {
     assert_eq!(body["mm_processor_kwargs"]["fps"], 2.0);
     assert_eq!(read_labels(&out, "episode_000000").provenance.parameters["camera"], "wrist");
 }
+
+#[test]
+fn task_texts_can_come_from_a_file() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = dir.path().join("tasks.json");
+    std::fs::write(&tasks, r#"{"episode_000001": "stack the red block on the blue one"}"#).unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--tasks", tasks.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let texts: Vec<String> = server.requests().iter().map(StandIn::user_text).collect();
+    assert!(texts.iter().any(|t| t.contains("stack the red block on the blue one")), "{texts:?}");
+    assert!(texts.iter().any(|t| t.contains("pick up the cube")), "the dataset's own task for the other episode");
+    std::fs::write(&tasks, "not json").unwrap();
+    let bad = label(&server.url, &dir.path().join("x"), &["--tasks", tasks.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("tasks.json") && stderr(&bad).contains("episode id"), "{}", stderr(&bad));
+}

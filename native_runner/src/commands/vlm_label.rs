@@ -118,6 +118,8 @@ struct RequestPlan {
     set: PromptSet,
     examples: Vec<(String, volt_core::prompts::Example)>,
     options: RequestOptions,
+    /// `--tasks FILE`: task text per episode id.
+    tasks: BTreeMap<String, String>,
 }
 
 impl RequestPlan {
@@ -136,7 +138,20 @@ impl RequestPlan {
         };
         let options =
             RequestOptions { model: args.model.clone(), sampling: sampling(args), structured: args.structured };
-        Ok(RequestPlan { set, examples, options })
+        let tasks = match &args.tasks {
+            None => BTreeMap::new(),
+            Some(path) => {
+                let text =
+                    std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+                serde_json::from_str(&text).map_err(|e| {
+                    CliError::file(
+                        path,
+                        format!("must be a JSON object of episode id → task text, e.g. {{\"episode_000000\": \"pick up the cube\"}}: {e}"),
+                    )
+                })?
+            }
+        };
+        Ok(RequestPlan { set, examples, options, tasks })
     }
 
     /// The request body of one episode and its manifest entry.
@@ -148,8 +163,14 @@ impl RequestPlan {
         episode: &Episode,
         err: &mut dyn Write,
     ) -> Result<(Value, Value), String> {
-        let task = if episode.task.is_empty() { args.task.clone() } else { Some(episode.task.clone()) };
-        let task = task.ok_or("has no task description; give one with --task")?;
+        // --tasks first, then the dataset's own task, then --task.
+        let task = self
+            .tasks
+            .get(&episode.id)
+            .cloned()
+            .or_else(|| Some(episode.task.clone()).filter(|t| !t.is_empty()))
+            .or_else(|| args.task.clone());
+        let task = task.ok_or("has no task description; give one with --task or --tasks FILE")?;
         let camera = camera_of(episode, args.camera.as_deref())?;
         let picks = picks_at(episode.frame_count(), episode.fps, args.fps);
         let jpegs = jpeg_frames(dataset, number, camera, &picks, 90).map_err(|e| e.message)?;
