@@ -187,3 +187,32 @@ fn task_texts_can_come_from_a_file() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("tasks.json") && stderr(&bad).contains("episode id"), "{}", stderr(&bad));
 }
+
+/// A body with its video data URLs masked (decoded pixels may differ between ffmpeg builds).
+fn masked(mut body: Value) -> Value {
+    for message in body["messages"].as_array_mut().unwrap() {
+        for part in message["content"].as_array_mut().into_iter().flatten() {
+            if let Some(url) = part.pointer_mut("/video_url/url") {
+                let kind = url.as_str().unwrap().split(',').next().unwrap().to_string();
+                *url = Value::String(format!("{kind},<data>"));
+            }
+        }
+    }
+    body
+}
+
+#[test]
+fn the_request_body_is_the_one_vllm_validated() {
+    // tests/fixtures/vlm/check_requests_with_vllm.py validated this body with vLLM's own
+    // ChatCompletionRequest (result in vllm_request_check.json).
+    let dir = tempfile::tempdir().unwrap();
+    let batch = dir.path().join("requests.jsonl");
+    let output =
+        volt(&["label", dataset().to_str().unwrap(), "--method", "volt", "--write-batch", batch.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let first: Value = serde_json::from_str(std::fs::read_to_string(&batch).unwrap().lines().next().unwrap()).unwrap();
+    let recorded: Value =
+        serde_json::from_str(&std::fs::read_to_string(repo().join("tests/fixtures/vlm/request_body.json")).unwrap())
+            .unwrap();
+    assert_eq!(masked(first["body"].clone()), masked(recorded));
+}
