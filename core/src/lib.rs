@@ -10,6 +10,7 @@
 //! - [`schema`]: segments, labels of one episode, their two JSON forms.
 //! - [`normalize`]: validation and repair of a segment list into a gap-free cover.
 //! - [`vlm`]: extracting and parsing segment lists from VLM replies.
+//! - [`vlm_chunks`]: long demos in overlapping chunks, and merging their labels.
 //! - [`vlm_request`]: the chat-completion request for a vLLM server, its cache key, batch lines.
 //! - [`resample`]: Demo-D, per-segment rates (VOLT), Action-D, ramps, index maps.
 //! - [`episode`]: the in-memory episode and applying an index map to it.
@@ -27,6 +28,7 @@ pub mod robot;
 pub mod schema;
 pub mod timecode;
 pub mod vlm;
+pub mod vlm_chunks;
 pub mod vlm_request;
 
 #[cfg(test)]
