@@ -71,11 +71,11 @@ pub fn merge_chunks(chunks: &[(ChunkSpan, Vec<Segment>)]) -> Vec<Segment> {
             0 => span.start_frame,
             _ => {
                 let previous = chunks[k - 1].0;
-                (span.start_frame + previous.end_frame + 1) / 2
+                (span.start_frame + previous.end_frame).div_ceil(2)
             }
         };
         let to = match chunks.get(k + 1) {
-            Some((next, _)) => (next.start_frame + span.end_frame + 1) / 2 - 1,
+            Some((next, _)) => (next.start_frame + span.end_frame).div_ceil(2) - 1,
             None => span.end_frame,
         };
         for segment in segments {

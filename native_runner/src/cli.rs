@@ -178,6 +178,13 @@ pub struct LabelArgs {
     /// dataset's own tasks and --task).
     #[arg(long, value_name = "FILE.json")]
     pub tasks: Option<PathBuf>,
+    /// VOLT: episodes longer than this many frames are labelled in overlapping chunks (sent in
+    /// parallel) whose labels are merged.
+    #[arg(long, default_value_t = 3000)]
+    pub chunk_frames: u64,
+    /// VOLT: frames shared by consecutive chunks.
+    #[arg(long, default_value_t = 200)]
+    pub chunk_overlap: u64,
     /// VOLT: ask for structured output (response_format json_schema).
     #[arg(long)]
     pub structured: bool,

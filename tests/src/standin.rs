@@ -46,7 +46,8 @@ pub struct StandIn {
 }
 
 /// The answer the stand-in gives when nothing is scripted: the whole video, speed-up, then
-/// its last second maintain-speed; times taken from the prompt's `mm:ss.ff - mm:ss.ff`.
+/// its last second (the second half of videos under 2 s) maintain-speed; times taken from the
+/// prompt's `mm:ss.ff - mm:ss.ff`.
 pub fn default_answer(user_text: &str) -> String {
     let end =
         user_text.split(" - ").nth(1).map(|rest| rest.chars().take(8).collect::<String>()).unwrap_or("00:01.00".into());
@@ -54,7 +55,7 @@ pub fn default_answer(user_text: &str) -> String {
         let (m, s) = end.split_once(':').unwrap_or(("0", "1"));
         m.parse::<f64>().unwrap_or(0.0) * 60.0 + s.parse::<f64>().unwrap_or(1.0)
     };
-    let cut = (seconds - 1.0).max(0.0);
+    let cut = if seconds > 2.0 { seconds - 1.0 } else { seconds / 2.0 };
     let code = |t: f64| format!("{:02}:{:05.2}", (t / 60.0) as u64, t % 60.0);
     json!([
         {"start_time": "00:00.00", "end_time": code((cut - 0.05).max(0.0)), "subtask": "approach", "reasoning": "free space", "segment_type": "speed-up"},

@@ -216,3 +216,74 @@ fn the_request_body_is_the_one_vllm_validated() {
             .unwrap();
     assert_eq!(masked(first["body"].clone()), masked(recorded));
 }
+
+#[test]
+fn long_episodes_go_in_overlapping_chunks_and_come_back_merged() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    // 40 frames in chunks of 16 sharing 4: 0-15, 12-27, 24-39; 30 frames: 0-15, 12-27, 24-29.
+    let output = label(&server.url, &out, &["--chunk-frames", "16", "--chunk-overlap", "4"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert_eq!(server.requests().len(), 6);
+    let lengths: Vec<String> =
+        server.requests().iter().map(|b| StandIn::user_text(b).split(" - ").nth(1).unwrap()[..8].to_string()).collect();
+    assert!(lengths.iter().all(|l| l == "00:00.80" || l == "00:00.30"), "{lengths:?}");
+    for (id, frames) in [("episode_000000", 40), ("episode_000001", 30)] {
+        let labels = read_labels(&out, id);
+        assert_eq!(labels.frame_count, frames);
+        assert_eq!(labels.provenance.parameters["chunks"].as_array().unwrap().len(), 3);
+        let check = volt(&["labels", "check", out.join(format!("{id}.labels.json")).to_str().unwrap()]);
+        assert_eq!(check.status.code(), Some(0), "{}", stderr(&check));
+        // Each chunk's answer ends maintain-speed and starts speed-up: the merge keeps both.
+        assert!(labels.segments.len() >= 3, "{:?}", labels.segments);
+    }
+    assert!(out.join("replies/episode_000000@chunk2.json").is_file());
+    // A rerun with the same chunking sends nothing; another chunking asks again.
+    assert_eq!(label(&server.url, &out, &["--chunk-frames", "16", "--chunk-overlap", "4"]).status.code(), Some(0));
+    assert_eq!(server.requests().len(), 6);
+
+    // Batches split the same way, with one custom id per chunk.
+    let batch = dir.path().join("requests.jsonl");
+    let data = dataset();
+    let args = ["label", data.to_str().unwrap(), "--method", "volt", "--chunk-frames", "16", "--chunk-overlap", "4"];
+    let written = volt(&[&args[..], &["--write-batch", batch.to_str().unwrap()]].concat());
+    assert_eq!(written.status.code(), Some(0), "{}", stderr(&written));
+    let ids: Vec<String> = std::fs::read_to_string(&batch)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["custom_id"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(ids[..3], ["episode_000000@chunk0", "episode_000000@chunk1", "episode_000000@chunk2"]);
+    let results: String = std::fs::read_to_string(&batch)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let request: Value = serde_json::from_str(l).unwrap();
+            let answer = default_answer(&StandIn::user_text(&request["body"]));
+            let line = serde_json::json!({"custom_id": request["custom_id"], "error": null, "response": {"status_code": 200,
+                "body": {"model": MODEL, "choices": [{"index": 0, "message": {"role": "assistant", "content": answer}, "finish_reason": "stop"}]}}});
+            format!("{line}\n")
+        })
+        .collect();
+    let results_path = dir.path().join("results.jsonl");
+    std::fs::write(&results_path, results).unwrap();
+    let manifest = format!("{}.manifest.json", batch.display());
+    let from_batch = dir.path().join("from_batch");
+    let read = volt(
+        &[
+            &args[..],
+            &[
+                "--read-batch",
+                results_path.to_str().unwrap(),
+                "--manifest",
+                &manifest,
+                "--out",
+                from_batch.to_str().unwrap(),
+            ],
+        ]
+        .concat(),
+    );
+    assert_eq!(read.status.code(), Some(0), "{}", stderr(&read));
+    assert_eq!(read_labels(&from_batch, "episode_000000").segments, read_labels(&out, "episode_000000").segments);
+}

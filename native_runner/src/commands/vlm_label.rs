@@ -25,6 +25,7 @@ use volt_core::normalize::NormalizeOptions;
 use volt_core::prompts::{examples_for, PromptSet, RenderedPrompt};
 use volt_core::schema::Provenance;
 use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
+use volt_core::vlm_chunks::{chunk_spans, merge_chunks, ChunkSpan};
 use volt_core::vlm_request::{batch_line, chat_request, request_key, RequestOptions, Sampling, Video};
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -154,7 +155,8 @@ impl RequestPlan {
         Ok(RequestPlan { set, examples, options, tasks })
     }
 
-    /// The request body of one episode and its manifest entry.
+    /// The requests of one episode, one per chunk (`--chunk-frames`), with their manifest
+    /// entries. The custom id is the episode id, or `<id>@chunk<k>` when it is split.
     fn prepare(
         &self,
         args: &LabelArgs,
@@ -162,7 +164,7 @@ impl RequestPlan {
         number: usize,
         episode: &Episode,
         err: &mut dyn Write,
-    ) -> Result<(Value, Value), String> {
+    ) -> Result<Vec<Request>, String> {
         // --tasks first, then the dataset's own task, then --task.
         let task = self
             .tasks
@@ -172,40 +174,74 @@ impl RequestPlan {
             .or_else(|| args.task.clone());
         let task = task.ok_or("has no task description; give one with --task or --tasks FILE")?;
         let camera = camera_of(episode, args.camera.as_deref())?;
-        let picks = picks_at(episode.frame_count(), episode.fps, args.fps);
-        let jpegs = jpeg_frames(dataset, number, camera, &picks, 90).map_err(|e| e.message)?;
-        let jpegs = jpegs.into_iter().map(|j| fit(j, args.max_side)).collect::<Result<Vec<_>, _>>()?;
-        let count = jpegs.len();
-        let video = match args.video {
-            VideoChoice::Jpeg => Video::JpegFrames {
-                indices: (0..count as u64).collect(),
-                frames_base64: jpegs.iter().map(|j| base64::engine::general_purpose::STANDARD.encode(j)).collect(),
-                fps: args.fps,
-            },
-            VideoChoice::Mp4 => Video::Mp4 {
-                base64: base64::engine::general_purpose::STANDARD.encode(mp4_of(&jpegs, args.fps)?),
-                sample_fps: args.fps,
-            },
-        };
         let (kept, left_out) = examples_for(&self.examples, &task);
         for name in &left_out {
             let _ = writeln!(err, "note: {}: example {name} is of the episode's own task; left out", episode.id);
         }
-        let duration_s = episode.frame_count() as f64 / episode.fps;
-        let prompt = RenderedPrompt::new(&self.set, &kept, &task, duration_s);
-        let body = chat_request(&prompt, &vec![None; prompt.examples.len()], &video, &self.options);
-        let entry = json!({
-            "episode": episode.id, "camera": camera, "video_fps": args.fps, "frames_sent": count,
-            "video": clap::ValueEnum::to_possible_value(&args.video).unwrap().get_name(),
-            "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.model,
-            "sampling": self.options.sampling, "structured": args.structured, "request_key": request_key(&body),
-            "left_out_examples": left_out,
-        });
-        Ok((body, entry))
+        let spans = chunk_spans(episode.frame_count() as u64, args.chunk_frames, args.chunk_overlap)?;
+        let count = spans.len();
+        let mut requests = Vec::with_capacity(count);
+        for (k, span) in spans.into_iter().enumerate() {
+            let length = span.len_frames() as usize;
+            let picks: Vec<usize> =
+                picks_at(length, episode.fps, args.fps).into_iter().map(|p| p + span.start_frame as usize).collect();
+            let jpegs = jpeg_frames(dataset, number, camera, &picks, 90).map_err(|e| e.message)?;
+            let jpegs = jpegs.into_iter().map(|j| fit(j, args.max_side)).collect::<Result<Vec<_>, _>>()?;
+            let sent = jpegs.len();
+            let video = match args.video {
+                VideoChoice::Jpeg => Video::JpegFrames {
+                    indices: (0..sent as u64).collect(),
+                    frames_base64: jpegs.iter().map(|j| base64::engine::general_purpose::STANDARD.encode(j)).collect(),
+                    fps: args.fps,
+                },
+                VideoChoice::Mp4 => Video::Mp4 {
+                    base64: base64::engine::general_purpose::STANDARD.encode(mp4_of(&jpegs, args.fps)?),
+                    sample_fps: args.fps,
+                },
+            };
+            let prompt = RenderedPrompt::new(&self.set, &kept, &task, length as f64 / episode.fps);
+            let body = chat_request(&prompt, &vec![None; prompt.examples.len()], &video, &self.options);
+            let custom_id = if count == 1 { episode.id.clone() } else { format!("{}@chunk{k}", episode.id) };
+            let entry = json!({
+                "episode": episode.id, "camera": camera, "video_fps": args.fps, "frames_sent": sent,
+                "video": clap::ValueEnum::to_possible_value(&args.video).unwrap().get_name(),
+                "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.model,
+                "sampling": self.options.sampling, "structured": args.structured, "request_key": request_key(&body),
+                "left_out_examples": left_out,
+                "chunk": {"index": k, "count": count, "start_frame": span.start_frame, "end_frame": span.end_frame},
+            });
+            requests.push(Request { custom_id, episode: episode.clone(), span, body, entry });
+        }
+        Ok(requests)
     }
 }
 
-/// `--write-batch`: one request line per episode, and the manifest.
+/// One request: an episode, or one chunk of it.
+struct Request {
+    custom_id: String,
+    episode: Episode,
+    span: ChunkSpan,
+    body: Value,
+    entry: Value,
+}
+
+/// The request key of a whole episode: its only request's, or a hash of its chunks' keys.
+fn episode_key(entries: &[&Value]) -> String {
+    match entries {
+        [one] => one["request_key"].as_str().unwrap_or_default().to_string(),
+        many => request_key(&Value::Array(many.iter().map(|e| e["request_key"].clone()).collect())),
+    }
+}
+
+fn span_of(entry: &Value, episode: &Episode) -> ChunkSpan {
+    let chunk = &entry["chunk"];
+    match (chunk["start_frame"].as_u64(), chunk["end_frame"].as_u64()) {
+        (Some(start_frame), Some(end_frame)) => ChunkSpan { start_frame, end_frame },
+        _ => ChunkSpan { start_frame: 0, end_frame: episode.frame_count() as u64 - 1 },
+    }
+}
+
+/// `--write-batch`: one request line per episode (or chunk), and the manifest.
 pub(crate) fn write_batch(
     args: &LabelArgs,
     batch: &Path,
@@ -219,10 +255,12 @@ pub(crate) fn write_batch(
     let mut failures = 0;
     for (number, episode) in dataset.episodes().into_iter().enumerate() {
         match plan.prepare(args, &dataset, number, episode, err) {
-            Ok((body, entry)) => {
-                lines.push_str(&batch_line(&episode.id, &body));
-                lines.push('\n');
-                manifest.insert(episode.id.clone(), entry);
+            Ok(requests) => {
+                for r in requests {
+                    lines.push_str(&batch_line(&r.custom_id, &r.body));
+                    lines.push('\n');
+                    manifest.insert(r.custom_id, r.entry);
+                }
             }
             Err(e) => {
                 failures += 1;
@@ -237,7 +275,7 @@ pub(crate) fn write_batch(
     write_json_atomic(&manifest_path(batch), &json!({"dataset": args.path, "episodes": manifest}))?;
     let _ = writeln!(
         out,
-        "{}: {} requests for vllm run-batch ({} failed); then: volt label {} --method volt --read-batch RESULTS.jsonl --out DIR",
+        "{}: {} requests for vllm run-batch ({} episodes failed); then: volt label {} --method volt --read-batch RESULTS.jsonl --out DIR",
         batch.display(),
         manifest.len(),
         failures,
@@ -246,7 +284,8 @@ pub(crate) fn write_batch(
     Ok(if failures > 0 { 1 } else { 0 })
 }
 
-/// The labels of one episode from a chat-completion response, and the repairs made.
+/// The labels of one request's span (chunk-local frames) from a chat-completion response, and
+/// the repairs made.
 fn labels_from_response(
     episode: &Episode,
     response: &Value,
@@ -256,9 +295,10 @@ fn labels_from_response(
 ) -> Result<(Labels, Vec<String>), String> {
     let normalize = NormalizeOptions { gap_tolerance_s, min_maintain_frames: 0, slowdown_margin_frames: 0 };
     let (reply, finish_reason) = completion_content(response).map_err(|e| e.to_string())?;
+    let span = span_of(entry, episode);
     let context = ReplyContext {
         fps: episode.fps,
-        frame_count: episode.frame_count() as u64,
+        frame_count: span.len_frames(),
         video_fps: entry["video_fps"].as_f64(),
         finish_reason,
     };
@@ -274,11 +314,87 @@ fn labels_from_response(
     let labels = Labels {
         episode_id: episode.id.clone(),
         fps: episode.fps,
-        frame_count: episode.frame_count() as u64,
+        frame_count: span.len_frames(),
         segments: parsed.labels,
         provenance,
     };
     Ok((labels, parsed.warnings.into_iter().map(|w| w.message).collect()))
+}
+
+/// The labels of a whole episode from its chunks' (chunk-local) labels, merged by
+/// `volt_core::vlm_chunks`'s rule.
+fn assemble(episode: &Episode, parts: Vec<(ChunkSpan, Labels)>, key: String) -> Labels {
+    if parts.len() == 1 {
+        let (_, mut labels) = parts.into_iter().next().unwrap();
+        labels.provenance.parameters.insert("request_key".into(), json!(key));
+        return labels;
+    }
+    let chunks: Vec<Value> = parts
+        .iter()
+        .map(|(span, l)| json!({"start_frame": span.start_frame, "end_frame": span.end_frame, "request_key": l.provenance.parameters.get("request_key")}))
+        .collect();
+    let shifted: Vec<(ChunkSpan, Vec<volt_core::schema::Segment>)> = parts
+        .iter()
+        .map(|(span, l)| {
+            let segments = l
+                .segments
+                .iter()
+                .map(|s| volt_core::schema::Segment {
+                    start_frame: s.start_frame + span.start_frame,
+                    end_frame: s.end_frame + span.start_frame,
+                    ..s.clone()
+                })
+                .collect();
+            (*span, segments)
+        })
+        .collect();
+    let mut provenance = parts[0].1.provenance.clone();
+    provenance.parameters.insert("request_key".into(), json!(key));
+    provenance.parameters.insert("chunks".into(), Value::Array(chunks));
+    Labels {
+        episode_id: episode.id.clone(),
+        fps: episode.fps,
+        frame_count: episode.frame_count() as u64,
+        segments: merge_chunks(&shifted),
+        provenance,
+    }
+}
+
+/// The parts of an episode, collected until all its chunks are in.
+struct Pending {
+    parts: Vec<Option<(ChunkSpan, Labels)>>,
+    warnings: Vec<String>,
+    /// Chunks that came back without usable labels, and why.
+    failed: usize,
+    errors: Vec<String>,
+    /// Every part came from a saved reply.
+    cached_all: bool,
+}
+
+impl Pending {
+    fn new(count: usize) -> Self {
+        Pending { parts: vec![None; count], warnings: vec![], failed: 0, errors: vec![], cached_all: true }
+    }
+
+    /// Every chunk has come back, with labels or not.
+    fn finished(&self) -> bool {
+        self.parts.iter().filter(|p| p.is_some()).count() + self.failed == self.parts.len()
+    }
+
+    /// The key of the whole episode from its parts' request keys.
+    fn key(&self) -> String {
+        let keys: Vec<Value> = self
+            .parts
+            .iter()
+            .flatten()
+            .map(|(_, l)| json!({"request_key": l.provenance.parameters.get("request_key").cloned().unwrap_or(Value::Null)}))
+            .collect();
+        episode_key(&keys.iter().collect::<Vec<_>>())
+    }
+}
+
+fn chunk_index(entry: &Value) -> (usize, usize) {
+    (entry["chunk"]["index"].as_u64().unwrap_or(0) as usize, entry["chunk"]["count"].as_u64().unwrap_or(1) as usize)
 }
 
 /// `--read-batch`: the results of `vllm run-batch` as label files.
@@ -308,43 +424,62 @@ pub(crate) fn read_batch(
     let text = std::fs::read_to_string(results).map_err(|e| CliError::file(results, format!("cannot read: {e}")))?;
     let episodes: BTreeMap<&str, &Episode> = dataset.episodes().into_iter().map(|e| (e.id.as_str(), e)).collect();
     let now = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
-    let mut labelled = Vec::new();
+    let mut pending: BTreeMap<String, Pending> = BTreeMap::new();
     let mut report = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let result = (|| -> Result<(Labels, Vec<String>), String> {
+        let result = (|| -> Result<(String, usize, ChunkSpan, Labels, Vec<String>), String> {
             let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
-            let id = value["custom_id"].as_str().ok_or("no custom_id")?.to_string();
-            let episode =
-                episodes.get(id.as_str()).ok_or_else(|| format!("custom_id {id}: no such episode in the dataset"))?;
+            let custom_id = value["custom_id"].as_str().ok_or("no custom_id")?.to_string();
+            let entry = &manifest["episodes"][&custom_id];
+            let id = entry["episode"].as_str().ok_or_else(|| format!("custom_id {custom_id}: not in the manifest"))?;
+            let episode = episodes.get(id).ok_or_else(|| format!("{custom_id}: no episode {id} in the dataset"))?;
             if !value["error"].is_null() {
-                return Err(format!("{id}: the batch reports an error: {}", value["error"]));
+                return Err(format!("{custom_id}: the batch reports an error: {}", value["error"]));
             }
             let status = value.pointer("/response/status_code").and_then(Value::as_u64).unwrap_or(200);
-            let body = value.pointer("/response/body").ok_or_else(|| format!("{id}: no response.body"))?;
+            let body = value.pointer("/response/body").ok_or_else(|| format!("{custom_id}: no response.body"))?;
             if status != 200 {
-                return Err(format!("{id}: HTTP {status}: {body}"));
+                return Err(format!("{custom_id}: HTTP {status}: {body}"));
             }
-            let entry = &manifest["episodes"][&id];
-            let (mut labels, warnings) = labels_from_response(episode, body, entry, args.gap_tolerance, &now)
-                .map_err(|e| format!("{id}: {e}"))?;
-            labels.provenance.parameters.insert("batch_results".into(), json!(results.display().to_string()));
-            Ok((labels, warnings))
+            let (labels, warnings) = labels_from_response(episode, body, entry, args.gap_tolerance, &now)
+                .map_err(|e| format!("{custom_id}: {e}"))?;
+            Ok((id.to_string(), chunk_index(entry).0, span_of(entry, episode), labels, warnings))
         })();
         match result {
-            Ok((labels, warnings)) => {
+            Ok((id, k, span, labels, warnings)) => {
                 for w in &warnings {
-                    let _ = writeln!(err, "warning: {}: {}", labels.episode_id, w);
+                    let _ = writeln!(err, "warning: {id}: {w}");
                 }
-                report.push(
-                    json!({"episode": labels.episode_id, "segments": labels.segments.len(), "repairs": warnings}),
-                );
-                labelled.push(labels);
+                let count = manifest["episodes"]
+                    .as_object()
+                    .map(|m| m.values().filter(|e| e["episode"] == json!(id)).count())
+                    .unwrap_or(1);
+                let p = pending.entry(id).or_insert_with(|| Pending::new(count));
+                if k < p.parts.len() {
+                    p.parts[k] = Some((span, labels));
+                }
+                p.warnings.extend(warnings);
             }
             Err(e) => {
                 let _ = writeln!(err, "error: {}: line {}: {e}", results.display(), n + 1);
                 report.push(json!({"line": n + 1, "failed": e}));
             }
         }
+    }
+    let mut labelled = Vec::new();
+    for (id, p) in pending {
+        let episode = episodes[id.as_str()];
+        if !p.parts.iter().all(Option::is_some) {
+            let missing: Vec<usize> = (0..p.parts.len()).filter(|k| p.parts[*k].is_none()).collect();
+            report.push(json!({"episode": id, "failed": format!("chunks {missing:?} have no usable answer")}));
+            continue;
+        }
+        let key = p.key();
+        let parts: Vec<(ChunkSpan, Labels)> = p.parts.into_iter().flatten().collect();
+        let mut labels = assemble(episode, parts, key);
+        labels.provenance.parameters.insert("batch_results".into(), json!(results.display().to_string()));
+        report.push(json!({"episode": id, "segments": labels.segments.len(), "repairs": p.warnings}));
+        labelled.push(labels);
     }
     let failed = report.iter().filter(|r| r.get("failed").is_some()).count();
     let output = OutputDir::create(super::label::out_dir(args)?, args.force)?;
@@ -361,16 +496,13 @@ pub(crate) fn read_batch(
     Ok(if failed > 0 { 1 } else { 0 })
 }
 
-/// One episode's request, sent live.
-struct Job {
-    episode: Episode,
-    body: Value,
-    entry: Value,
-}
-
-/// What came back for one episode.
+/// What came back for one request.
 struct Outcome {
+    custom_id: String,
     episode_id: String,
+    span: ChunkSpan,
+    chunk: (usize, usize),
+    request_key: String,
     labels: Option<Labels>,
     warnings: Vec<String>,
     error: Option<String>,
@@ -383,25 +515,35 @@ struct Outcome {
     cached: bool,
 }
 
+impl Outcome {
+    fn of(request: &Request) -> Self {
+        Outcome {
+            custom_id: request.custom_id.clone(),
+            episode_id: request.episode.id.clone(),
+            span: request.span,
+            chunk: chunk_index(&request.entry),
+            request_key: request.entry["request_key"].as_str().unwrap_or_default().to_string(),
+            labels: None,
+            warnings: vec![],
+            error: None,
+            raw_reply: None,
+            responses: vec![],
+            attempts: 0,
+            reasked: false,
+            latency_s: 0.0,
+            cached: false,
+        }
+    }
+}
+
 fn usage_tokens(responses: &[Value], field: &str) -> u64 {
     responses.iter().filter_map(|r| r["usage"][field].as_u64()).sum()
 }
 
-/// Sends one episode's request; asks again (up to `reasks` times) when the reply cannot be used.
-async fn send(client: Arc<VlmClient>, job: Job, reasks: u32, gap_tolerance_s: f64, now: String) -> Outcome {
-    let mut outcome = Outcome {
-        episode_id: job.episode.id.clone(),
-        labels: None,
-        warnings: vec![],
-        error: None,
-        raw_reply: None,
-        responses: vec![],
-        attempts: 0,
-        reasked: false,
-        latency_s: 0.0,
-        cached: false,
-    };
-    let mut body = job.body;
+/// Sends one request; asks again (up to `reasks` times) when the reply cannot be used.
+async fn send(client: Arc<VlmClient>, request: Request, reasks: u32, gap_tolerance_s: f64, now: String) -> Outcome {
+    let mut outcome = Outcome::of(&request);
+    let mut body = request.body;
     for ask in 0..=reasks {
         let completion = match client.complete(&body).await {
             Ok(c) => c,
@@ -415,7 +557,7 @@ async fn send(client: Arc<VlmClient>, job: Job, reasks: u32, gap_tolerance_s: f6
         let response = completion.response;
         outcome.raw_reply = completion_content(&response).ok().map(|(text, _)| text);
         outcome.responses.push(response.clone());
-        match labels_from_response(&job.episode, &response, &job.entry, gap_tolerance_s, &now) {
+        match labels_from_response(&request.episode, &response, &request.entry, gap_tolerance_s, &now) {
             Ok((labels, warnings)) => {
                 outcome.labels = Some(labels);
                 outcome.warnings = warnings;
@@ -438,6 +580,67 @@ async fn send(client: Arc<VlmClient>, job: Job, reasks: u32, gap_tolerance_s: f6
         }
     }
     outcome
+}
+
+/// Writes what one request brought (its reply, its log line) and, once every chunk of its
+/// episode is in, the episode's labels. Returns whether the episode finished, and with labels.
+struct Recorder {
+    out_dir: PathBuf,
+    replies_dir: PathBuf,
+    log_path: PathBuf,
+    log: std::fs::File,
+    pending: BTreeMap<String, Pending>,
+    episodes: BTreeMap<String, Episode>,
+    labelled: usize,
+    repaired: usize,
+    cached: usize,
+    failed: Vec<String>,
+}
+
+impl Recorder {
+    fn record(&mut self, o: Outcome) -> Result<(), CliError> {
+        if !o.responses.is_empty() && !o.cached {
+            let saved = json!({
+                "custom_id": o.custom_id, "episode": o.episode_id, "request_key": o.request_key,
+                "responses": o.responses, "error": o.error, "raw_reply": o.raw_reply,
+            });
+            write_json_atomic(&self.replies_dir.join(format!("{}.json", o.custom_id)), &saved)?;
+        }
+        let line = json!({
+            "episode": o.episode_id, "request": o.custom_id, "ok": o.labels.is_some(), "cached": o.cached,
+            "attempts": o.attempts, "reasked": o.reasked, "latency_s": o.latency_s, "warnings": o.warnings,
+            "error": o.error, "prompt_tokens": usage_tokens(&o.responses, "prompt_tokens"),
+            "completion_tokens": usage_tokens(&o.responses, "completion_tokens"), "request_key": o.request_key,
+        });
+        writeln!(self.log, "{line}").map_err(|e| CliError::file(&self.log_path, format!("cannot write: {e}")))?;
+        let p = self.pending.entry(o.episode_id.clone()).or_insert_with(|| Pending::new(o.chunk.1));
+        p.warnings.extend(o.warnings);
+        p.cached_all &= o.cached;
+        match o.labels {
+            Some(labels) if o.chunk.0 < p.parts.len() => p.parts[o.chunk.0] = Some((o.span, labels)),
+            _ => {
+                p.failed += 1;
+                p.errors.push(o.error.unwrap_or_else(|| "no answer".into()));
+            }
+        }
+        if !p.finished() {
+            return Ok(());
+        }
+        let p = self.pending.remove(&o.episode_id).unwrap();
+        if p.failed > 0 {
+            self.failed.push(format!("episode {}: {}", o.episode_id, p.errors.join("; ")));
+            return Ok(());
+        }
+        let key = p.key();
+        let episode = &self.episodes[&o.episode_id];
+        let labels = assemble(episode, p.parts.into_iter().flatten().collect(), key);
+        let name = labels_file_name(&labels.episode_id).expect("checked when prepared");
+        write_atomic(&self.out_dir.join(name), labels.to_json().as_bytes())?;
+        self.labelled += 1;
+        self.repaired += usize::from(!p.warnings.is_empty());
+        self.cached += usize::from(p.cached_all);
+        Ok(())
+    }
 }
 
 /// `--endpoint`: live labelling against vLLM servers.
@@ -467,7 +670,7 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
     let replies_dir = out_dir.join("replies");
     std::fs::create_dir_all(&replies_dir).map_err(|e| CliError::file(&replies_dir, format!("cannot create: {e}")))?;
     let log_path = out_dir.join("volt-run.jsonl");
-    let mut log = std::fs::OpenOptions::new()
+    let log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(&log_path)
@@ -475,19 +678,31 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
     let now = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
 
     let episodes = dataset.episodes();
-    let (mut jobs, mut outcomes, mut done_before) = (Vec::new(), Vec::new(), 0usize);
+    let mut recorder = Recorder {
+        out_dir: out_dir.clone(),
+        replies_dir: replies_dir.clone(),
+        log_path,
+        log,
+        pending: BTreeMap::new(),
+        episodes: episodes.iter().map(|e| (e.id.clone(), (*e).clone())).collect(),
+        labelled: 0,
+        repaired: 0,
+        cached: 0,
+        failed: vec![],
+    };
+    let (mut to_send, mut from_saved, mut done_before) = (Vec::new(), Vec::new(), 0usize);
     let (preparing, mut frames_prepared) = (Instant::now(), 0u64);
     for (number, episode) in episodes.iter().enumerate() {
-        let (body, entry) = match plan.prepare(args, &dataset, number, episode, err) {
-            Ok(prepared) => prepared,
+        let requests = match plan.prepare(args, &dataset, number, episode, err) {
+            Ok(requests) => requests,
             Err(e) => {
-                outcomes.push(Outcome { error: Some(e), ..failed(&episode.id) });
+                recorder.failed.push(format!("episode {}: {e}", episode.id));
                 continue;
             }
         };
-        let key = entry["request_key"].as_str().unwrap_or_default().to_string();
+        let key = episode_key(&requests.iter().map(|r| &r.entry).collect::<Vec<_>>());
         let name = labels_file_name(&episode.id).map_err(|e| CliError::file(&args.path, e))?;
-        // Done before with this very request: skip it.
+        // Done before with these very requests: skip the episode.
         let done =
             std::fs::read_to_string(out_dir.join(&name)).ok().and_then(|t| Labels::from_json(&t).ok()).is_some_and(
                 |l| l.labels.provenance.parameters.get("request_key").and_then(Value::as_str) == Some(key.as_str()),
@@ -496,105 +711,85 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
             done_before += 1;
             continue;
         }
-        // Answered before (the reply was saved) but not labelled: parse the saved answer.
-        let saved: Option<Value> = std::fs::read_to_string(replies_dir.join(format!("{}.json", episode.id)))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .filter(|v: &Value| v["request_key"] == json!(key) && v["error"].is_null());
-        if let Some(saved) = saved {
-            let response = saved["responses"].as_array().and_then(|r| r.last()).cloned().unwrap_or(Value::Null);
-            if let Ok((labels, warnings)) = labels_from_response(episode, &response, &entry, args.gap_tolerance, &now) {
-                outcomes.push(Outcome {
-                    labels: Some(labels),
-                    warnings,
-                    cached: true,
-                    responses: vec![response],
-                    ..failed(&episode.id)
-                });
-                continue;
+        for request in requests {
+            frames_prepared += request.entry["frames_sent"].as_u64().unwrap_or(0);
+            // Answered before (the reply was saved): parse the saved answer instead.
+            let saved: Option<Value> = std::fs::read_to_string(replies_dir.join(format!("{}.json", request.custom_id)))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .filter(|v: &Value| v["request_key"] == request.entry["request_key"] && v["error"].is_null());
+            let response = saved.and_then(|s| s["responses"].as_array().and_then(|r| r.last()).cloned());
+            let parsed = response
+                .as_ref()
+                .and_then(|r| labels_from_response(&request.episode, r, &request.entry, args.gap_tolerance, &now).ok());
+            match (parsed, response) {
+                (Some((labels, warnings)), Some(response)) => {
+                    let mut outcome = Outcome::of(&request);
+                    outcome.labels = Some(labels);
+                    outcome.warnings = warnings;
+                    outcome.responses = vec![response];
+                    outcome.cached = true;
+                    from_saved.push(outcome);
+                }
+                _ => to_send.push(request),
             }
         }
-        frames_prepared += entry["frames_sent"].as_u64().unwrap_or(0);
-        jobs.push(Job { episode: (*episode).clone(), body, entry });
     }
     let prepare_s = preparing.elapsed().as_secs_f64();
+    for outcome in from_saved {
+        recorder.record(outcome)?;
+    }
 
-    let bar = ProgressBar::new(jobs.len() as u64);
+    let bar = ProgressBar::new(to_send.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("labelling (volt) [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
             .unwrap()
             .progress_chars("=> "),
     );
-    let keys: BTreeMap<String, String> = jobs
-        .iter()
-        .map(|j| (j.episode.id.clone(), j.entry["request_key"].as_str().unwrap_or_default().to_string()))
-        .collect();
-    let record = |o: &Outcome, log: &mut std::fs::File| -> Result<(), CliError> {
-        let key = keys.get(&o.episode_id).cloned().unwrap_or_default();
-        if !o.responses.is_empty() && !o.cached {
-            let saved = json!({"episode": o.episode_id, "request_key": key, "responses": o.responses, "error": o.error, "raw_reply": o.raw_reply});
-            write_json_atomic(&replies_dir.join(format!("{}.json", o.episode_id)), &saved)?;
-        }
-        if let Some(labels) = &o.labels {
-            let name = labels_file_name(&labels.episode_id).expect("checked when prepared");
-            write_atomic(&out_dir.join(name), labels.to_json().as_bytes())?;
-        }
-        let line = json!({
-            "episode": o.episode_id, "ok": o.labels.is_some(), "cached": o.cached, "attempts": o.attempts,
-            "reasked": o.reasked, "latency_s": o.latency_s, "warnings": o.warnings, "error": o.error,
-            "prompt_tokens": usage_tokens(&o.responses, "prompt_tokens"),
-            "completion_tokens": usage_tokens(&o.responses, "completion_tokens"), "request_key": key,
-        });
-        writeln!(log, "{line}").map_err(|e| CliError::file(&log_path, format!("cannot write: {e}")))
-    };
-    for o in &outcomes {
-        record(o, &mut log)?;
-    }
     let concurrency = args.concurrency;
     let (reasks, gap) = (args.reasks, args.gap_tolerance);
-    let sent: Vec<Outcome> = runtime.block_on(async {
+    let (mut prompt_tokens, mut completion_tokens) = (0u64, 0u64);
+    let mut write_error = None;
+    runtime.block_on(async {
         let semaphore = Arc::new(tokio::sync::Semaphore::new(concurrency));
         let mut tasks = tokio::task::JoinSet::new();
-        for job in jobs {
+        let mut arrived = |outcome: Outcome, recorder: &mut Recorder| {
+            bar.inc(1);
+            bar.set_message(outcome.custom_id.clone());
+            prompt_tokens += usage_tokens(&outcome.responses, "prompt_tokens");
+            completion_tokens += usage_tokens(&outcome.responses, "completion_tokens");
+            if let Err(e) = recorder.record(outcome) {
+                write_error.get_or_insert(e);
+            }
+        };
+        for request in to_send {
             let permit = semaphore.clone().acquire_owned().await.expect("the semaphore stays open");
             let (client, now) = (client.clone(), now.clone());
             tasks.spawn(async move {
-                let outcome = send(client, job, reasks, gap, now).await;
+                let outcome = send(client, request, reasks, gap, now).await;
                 drop(permit);
                 outcome
             });
             // Record what has arrived while the queue fills.
             while let Some(Ok(outcome)) = tasks.try_join_next() {
-                bar.inc(1);
-                bar.set_message(outcome.episode_id.clone());
-                let _ = record(&outcome, &mut log);
-                outcomes.push(outcome);
+                arrived(outcome, &mut recorder);
             }
         }
         while let Some(joined) = tasks.join_next().await {
             if let Ok(outcome) = joined {
-                bar.inc(1);
-                bar.set_message(outcome.episode_id.clone());
-                let _ = record(&outcome, &mut log);
-                outcomes.push(outcome);
+                arrived(outcome, &mut recorder);
             }
         }
-        std::mem::take(&mut outcomes)
     });
     bar.finish_and_clear();
-
-    let labelled = sent.iter().filter(|o| o.labels.is_some()).count();
-    let repaired = sent.iter().filter(|o| o.labels.is_some() && !o.warnings.is_empty()).count();
-    let cached = sent.iter().filter(|o| o.cached).count();
-    let failed: Vec<&Outcome> = sent.iter().filter(|o| o.labels.is_none()).collect();
-    for o in &failed {
-        let _ = writeln!(err, "error: episode {}: {}", o.episode_id, o.error.as_deref().unwrap_or("no answer"));
+    if let Some(e) = write_error {
+        return Err(e);
     }
-    let (prompt_tokens, completion_tokens): (u64, u64) = sent
-        .iter()
-        .map(|o| (usage_tokens(&o.responses, "prompt_tokens"), usage_tokens(&o.responses, "completion_tokens")))
-        .fold((0, 0), |(a, b), (c, d)| (a + c, b + d));
+    for failure in &recorder.failed {
+        let _ = writeln!(err, "error: {failure}");
+    }
     let seconds = started.elapsed().as_secs_f64();
+    let r = &recorder;
     let _ = writeln!(
         out,
         "{}: volt labelling with {} on {} endpoint(s)",
@@ -603,9 +798,9 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
         args.endpoint.len()
     );
     let _ = writeln!(out, "  episodes   {:>6}", episodes.len());
-    let _ = writeln!(out, "  labelled   {:>6}  ({repaired} repaired, {cached} from saved replies)", labelled);
+    let _ = writeln!(out, "  labelled   {:>6}  ({} repaired, {} from saved replies)", r.labelled, r.repaired, r.cached);
     let _ = writeln!(out, "  done before{:>6}", done_before);
-    let _ = writeln!(out, "  failed     {:>6}", failed.len());
+    let _ = writeln!(out, "  failed     {:>6}", r.failed.len());
     let _ = writeln!(out, "  tokens     {prompt_tokens} prompt, {completion_tokens} completion");
     let _ = writeln!(
         out,
@@ -613,20 +808,5 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
         frames_prepared as f64 / prepare_s.max(1e-9)
     );
     let _ = writeln!(out, "  time       {seconds:.2} s");
-    Ok(if failed.is_empty() { 0 } else { 1 })
-}
-
-fn failed(id: &str) -> Outcome {
-    Outcome {
-        episode_id: id.to_string(),
-        labels: None,
-        warnings: vec![],
-        error: None,
-        raw_reply: None,
-        responses: vec![],
-        attempts: 0,
-        reasked: false,
-        latency_s: 0.0,
-        cached: false,
-    }
+    Ok(if r.failed.is_empty() { 0 } else { 1 })
 }
