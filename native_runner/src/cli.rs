@@ -150,7 +150,8 @@ pub struct LabelArgs {
     /// VOLT: the model the server serves.
     #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
     pub model: String,
-    /// VOLT: the camera the VLM sees (default: the first fixed camera).
+    /// VOLT: the camera the VLM sees (default: the first fixed camera); several, comma-separated,
+    /// are tiled side by side.
     #[arg(long)]
     pub camera: Option<String>,
     /// VOLT: frames per second sent to the VLM.

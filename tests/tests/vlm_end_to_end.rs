@@ -287,3 +287,35 @@ fn long_episodes_go_in_overlapping_chunks_and_come_back_merged() {
     assert_eq!(read.status.code(), Some(0), "{}", stderr(&read));
     assert_eq!(read_labels(&from_batch, "episode_000000").segments, read_labels(&out, "episode_000000").segments);
 }
+
+#[test]
+fn cameras_can_be_tiled_and_an_episode_without_the_camera_fails_alone() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--camera", "front,wrist"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let url = server.requests()[0]["messages"].as_array().unwrap().last().unwrap()["content"][0]["video_url"]["url"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    use base64::Engine;
+    let first = base64::engine::general_purpose::STANDARD
+        .decode(url.trim_start_matches("data:video/jpeg;base64,").split(',').next().unwrap())
+        .unwrap();
+    let image = image::load_from_memory(&first).unwrap();
+    assert_eq!((image.width(), image.height()), (192, 64), "two 96×64 cameras side by side");
+
+    // Two recordings with different cameras: only the one with cam_high can be labelled.
+    let data = dir.path().join("mixed");
+    std::fs::create_dir(&data).unwrap();
+    for name in ["ros2_fr3.mcap", "foxglove_json.mcap"] {
+        std::fs::copy(repo().join("tests/fixtures/datasets").join(name), data.join(name)).unwrap();
+    }
+    let out = dir.path().join("mixed_labels");
+    let args = ["label", data.to_str().unwrap(), "--method", "volt", "--endpoint", &server.url, "--camera", "cam_high"];
+    let output = volt(&[&args[..], &["--task", "pick up the cube", "--out", out.to_str().unwrap()]].concat());
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    assert!(stderr(&output).contains("foxglove_json: has no camera cam_high"), "{}", stderr(&output));
+    assert!(out.join("ros2_fr3.labels.json").is_file());
+}

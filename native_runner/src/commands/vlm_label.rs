@@ -95,23 +95,59 @@ fn mp4_of(jpegs: &[Vec<u8>], fps: f64) -> Result<Vec<u8>, String> {
     std::fs::read(file.path()).map_err(|e| e.to_string())
 }
 
-fn camera_of<'a>(episode: &'a Episode, wanted: Option<&str>) -> Result<&'a str, String> {
+/// The cameras the VLM sees: `--camera a,b` (tiled side by side), else the first fixed one.
+fn cameras_of(episode: &Episode, wanted: Option<&str>) -> Result<Vec<String>, String> {
     let names = || episode.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
     match wanted {
-        Some(name) => episode
-            .cameras
-            .iter()
-            .find(|c| c.name == name)
-            .map(|c| c.name.as_str())
-            .ok_or_else(|| format!("has no camera {name} (cameras: {})", names())),
+        Some(list) => list
+            .split(',')
+            .map(str::trim)
+            .filter(|n| !n.is_empty())
+            .map(|name| match episode.cameras.iter().find(|c| c.name == name) {
+                Some(c) => Ok(c.name.clone()),
+                None => Err(format!("has no camera {name} (cameras: {})", names())),
+            })
+            .collect(),
         None => episode
             .cameras
             .iter()
             .find(|c| c.role == CameraRole::Fixed)
             .or(episode.cameras.first())
-            .map(|c| c.name.as_str())
+            .map(|c| vec![c.name.clone()])
             .ok_or_else(|| "has no camera".to_string()),
     }
+}
+
+/// Frames of several cameras side by side, each scaled to the first one's height.
+fn tile(frames: &[Vec<u8>]) -> Result<Vec<u8>, String> {
+    let images = frames
+        .iter()
+        .map(|j| image::load_from_memory_with_format(j, image::ImageFormat::Jpeg).map(|i| i.to_rgb8()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("bad JPEG: {e}"))?;
+    let height = images[0].height();
+    let scaled: Vec<image::RgbImage> = images
+        .into_iter()
+        .map(|i| {
+            if i.height() == height {
+                i
+            } else {
+                let width = (i.width() as f64 * height as f64 / i.height() as f64).round().max(1.0) as u32;
+                image::imageops::resize(&i, width, height, image::imageops::FilterType::Triangle)
+            }
+        })
+        .collect();
+    let mut canvas = image::RgbImage::new(scaled.iter().map(|i| i.width()).sum(), height);
+    let mut x = 0;
+    for i in &scaled {
+        image::imageops::replace(&mut canvas, i, x as i64, 0);
+        x += i.width();
+    }
+    let mut out = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 90)
+        .encode_image(&canvas)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
 }
 
 /// What every request of a run shares.
@@ -173,7 +209,7 @@ impl RequestPlan {
             .or_else(|| Some(episode.task.clone()).filter(|t| !t.is_empty()))
             .or_else(|| args.task.clone());
         let task = task.ok_or("has no task description; give one with --task or --tasks FILE")?;
-        let camera = camera_of(episode, args.camera.as_deref())?;
+        let cameras = cameras_of(episode, args.camera.as_deref())?;
         let (kept, left_out) = examples_for(&self.examples, &task);
         for name in &left_out {
             let _ = writeln!(err, "note: {}: example {name} is of the episode's own task; left out", episode.id);
@@ -185,7 +221,16 @@ impl RequestPlan {
             let length = span.len_frames() as usize;
             let picks: Vec<usize> =
                 picks_at(length, episode.fps, args.fps).into_iter().map(|p| p + span.start_frame as usize).collect();
-            let jpegs = jpeg_frames(dataset, number, camera, &picks, 90).map_err(|e| e.message)?;
+            let per_camera = cameras
+                .iter()
+                .map(|c| jpeg_frames(dataset, number, c, &picks, 90).map_err(|e| e.message))
+                .collect::<Result<Vec<_>, _>>()?;
+            let jpegs = match per_camera.len() {
+                1 => per_camera.into_iter().next().unwrap(),
+                _ => (0..picks.len())
+                    .map(|i| tile(&per_camera.iter().map(|frames| frames[i].clone()).collect::<Vec<_>>()))
+                    .collect::<Result<Vec<_>, _>>()?,
+            };
             let jpegs = jpegs.into_iter().map(|j| fit(j, args.max_side)).collect::<Result<Vec<_>, _>>()?;
             let sent = jpegs.len();
             let video = match args.video {
@@ -203,7 +248,7 @@ impl RequestPlan {
             let body = chat_request(&prompt, &vec![None; prompt.examples.len()], &video, &self.options);
             let custom_id = if count == 1 { episode.id.clone() } else { format!("{}@chunk{k}", episode.id) };
             let entry = json!({
-                "episode": episode.id, "camera": camera, "video_fps": args.fps, "frames_sent": sent,
+                "episode": episode.id, "camera": cameras.join(","), "video_fps": args.fps, "frames_sent": sent,
                 "video": clap::ValueEnum::to_possible_value(&args.video).unwrap().get_name(),
                 "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.model,
                 "sampling": self.options.sampling, "structured": args.structured, "request_key": request_key(&body),
