@@ -462,6 +462,9 @@ pub enum PromptChoice {
 /// How in-context examples are shown.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ExamplesChoice {
+    /// Each example as a user turn with its video (an mp4 named by the example's "video",
+    /// relative to the examples folder) and its JSON answer; examples without one go as text.
+    Video,
     /// Each example as a user turn (text) and its JSON answer.
     Text,
     /// No examples.

@@ -319,3 +319,33 @@ fn cameras_can_be_tiled_and_an_episode_without_the_camera_fails_alone() {
     assert!(stderr(&output).contains("foxglove_json: has no camera cam_high"), "{}", stderr(&output));
     assert!(out.join("ros2_fr3.labels.json").is_file());
 }
+
+#[test]
+fn examples_can_carry_their_own_videos() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let prompts = dir.path().join("prompts");
+    std::fs::create_dir_all(prompts.join("examples")).unwrap();
+    for name in ["system.md", "user.md"] {
+        std::fs::copy(repo().join("prompts").join(name), prompts.join(name)).unwrap();
+    }
+    let mut example: Value =
+        serde_json::from_str(&std::fs::read_to_string(repo().join("prompts/examples/drawer.json")).unwrap()).unwrap();
+    example["video"] = Value::from("drawer.mp4");
+    std::fs::write(prompts.join("examples/drawer.json"), example.to_string()).unwrap();
+    let video =
+        repo().join("tests/fixtures/datasets/lerobot_v21/videos/chunk-000/observation.images.front/episode_000000.mp4");
+    std::fs::copy(video, prompts.join("examples/drawer.mp4")).unwrap();
+    let out = dir.path().join("labels");
+    let output = label(&server.url, &out, &["--examples", "video", "--prompts", prompts.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let messages = server.requests()[0]["messages"].as_array().unwrap().clone();
+    assert_eq!(messages.len(), 4, "system, example user + assistant, user");
+    assert!(messages[1]["content"][0]["video_url"]["url"].as_str().unwrap().starts_with("data:video/mp4;base64,"));
+    assert!(messages[1]["content"][1]["text"].as_str().unwrap().contains("drawer"));
+
+    // Without any example video, --examples video says what to do.
+    let none = label(&server.url, &dir.path().join("x"), &["--examples", "video"]);
+    assert_eq!(none.status.code(), Some(2));
+    assert!(stderr(&none).contains("--prompts DIR"), "{}", stderr(&none));
+}

@@ -13,7 +13,7 @@ pub(crate) fn run(args: &PromptArgs, out: &mut dyn Write, err: &mut dyn Write) -
         (None, PromptChoice::Simple) => volt_core::prompts::PromptSet::simple(),
     };
     let examples = match args.examples {
-        ExamplesChoice::Text => crate::prompt_dir::load_examples(args.prompts.as_deref())?,
+        ExamplesChoice::Text | ExamplesChoice::Video => crate::prompt_dir::load_examples(args.prompts.as_deref())?,
         ExamplesChoice::None => Vec::new(),
     };
     let (kept, left_out) = volt_core::prompts::examples_for(&examples, &args.task);

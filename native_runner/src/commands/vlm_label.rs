@@ -157,6 +157,8 @@ struct RequestPlan {
     options: RequestOptions,
     /// `--tasks FILE`: task text per episode id.
     tasks: BTreeMap<String, String>,
+    /// `--examples video`: the video of each example that has one, by example name.
+    example_videos: BTreeMap<String, Video>,
 }
 
 impl RequestPlan {
@@ -170,9 +172,27 @@ impl RequestPlan {
             (None, PromptChoice::Simple) => PromptSet::simple(),
         };
         let examples = match args.examples {
-            ExamplesChoice::Text => crate::prompt_dir::load_examples(args.prompts.as_deref())?,
+            ExamplesChoice::Text | ExamplesChoice::Video => crate::prompt_dir::load_examples(args.prompts.as_deref())?,
             ExamplesChoice::None => Vec::new(),
         };
+        // --examples video: each example's mp4, from the examples folder of --prompts.
+        let mut example_videos = BTreeMap::new();
+        if args.examples == ExamplesChoice::Video {
+            let folder = args.prompts.as_ref().map(|d| d.join("examples"));
+            for (name, example) in &examples {
+                let (Some(file), Some(folder)) = (&example.video, &folder) else { continue };
+                let path = folder.join(file);
+                let bytes = std::fs::read(&path)
+                    .map_err(|e| CliError::file(&path, format!("cannot read the video of example {name}: {e}")))?;
+                let base64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+                example_videos.insert(name.clone(), Video::Mp4 { base64, sample_fps: args.fps });
+            }
+            if example_videos.is_empty() {
+                return Err(CliError::usage(
+                    "--examples video: no example has a video; give --prompts DIR whose examples/*.json name an mp4 in \"video\"",
+                ));
+            }
+        }
         let options =
             RequestOptions { model: args.model.clone(), sampling: sampling(args), structured: args.structured };
         let tasks = match &args.tasks {
@@ -188,7 +208,7 @@ impl RequestPlan {
                 })?
             }
         };
-        Ok(RequestPlan { set, examples, options, tasks })
+        Ok(RequestPlan { set, examples, options, tasks, example_videos })
     }
 
     /// The requests of one episode, one per chunk (`--chunk-frames`), with their manifest
@@ -245,7 +265,9 @@ impl RequestPlan {
                 },
             };
             let prompt = RenderedPrompt::new(&self.set, &kept, &task, length as f64 / episode.fps);
-            let body = chat_request(&prompt, &vec![None; prompt.examples.len()], &video, &self.options);
+            let example_videos: Vec<Option<Video>> =
+                kept.iter().map(|(name, _)| self.example_videos.get(name).cloned()).collect();
+            let body = chat_request(&prompt, &example_videos, &video, &self.options);
             let custom_id = if count == 1 { episode.id.clone() } else { format!("{}@chunk{k}", episode.id) };
             let entry = json!({
                 "episode": episode.id, "camera": cameras.join(","), "video_fps": args.fps, "frames_sent": sent,
