@@ -349,3 +349,43 @@ fn examples_can_carry_their_own_videos() {
     assert_eq!(none.status.code(), Some(2));
     assert!(stderr(&none).contains("--prompts DIR"), "{}", stderr(&none));
 }
+
+#[test]
+fn a_killed_run_resumes_where_it_stopped() {
+    let server = StandIn::start(MODEL);
+    let answer = default_answer("Video: 00:00.00 - 00:01.50");
+    server.script("push the cup", vec![Behavior::Slow(Duration::from_secs(30), answer)]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let data = dataset();
+    let mut child = std::process::Command::new(volt_tests::volt_binary())
+        .args([
+            "label",
+            data.to_str().unwrap(),
+            "--method",
+            "volt",
+            "--endpoint",
+            &server.url,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = out.join("episode_000000.labels.json");
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while !first.exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(first.exists(), "the first episode was written before the kill");
+    assert!(!out.join("episode_000001.labels.json").exists());
+    let sent = server.requests().len();
+    let output = label(&server.url, &out, &[]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(stdout(&output).contains("done before     1"), "{}", stdout(&output));
+    assert_eq!(server.requests().len(), sent + 1, "only the unfinished episode is asked again");
+    assert!(out.join("episode_000001.labels.json").exists());
+}

@@ -570,6 +570,8 @@ struct Outcome {
     span: ChunkSpan,
     chunk: (usize, usize),
     request_key: String,
+    /// Examples left out because they are of the episode's own task.
+    left_out: Value,
     labels: Option<Labels>,
     warnings: Vec<String>,
     error: Option<String>,
@@ -590,6 +592,7 @@ impl Outcome {
             span: request.span,
             chunk: chunk_index(&request.entry),
             request_key: request.entry["request_key"].as_str().unwrap_or_default().to_string(),
+            left_out: request.entry["left_out_examples"].clone(),
             labels: None,
             warnings: vec![],
             error: None,
@@ -678,6 +681,7 @@ impl Recorder {
             "attempts": o.attempts, "reasked": o.reasked, "latency_s": o.latency_s, "warnings": o.warnings,
             "error": o.error, "prompt_tokens": usage_tokens(&o.responses, "prompt_tokens"),
             "completion_tokens": usage_tokens(&o.responses, "completion_tokens"), "request_key": o.request_key,
+            "left_out_examples": o.left_out,
         });
         writeln!(self.log, "{line}").map_err(|e| CliError::file(&self.log_path, format!("cannot write: {e}")))?;
         let p = self.pending.entry(o.episode_id.clone()).or_insert_with(|| Pending::new(o.chunk.1));
