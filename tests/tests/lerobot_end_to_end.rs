@@ -391,3 +391,29 @@ fn volt_batches_go_out_for_vllm_and_come_back_as_labels() {
     assert_eq!(labels.segments[1].start_frame, 20);
     assert!(!out.join("episode_000001.labels.json").exists());
 }
+
+#[test]
+fn other_numeric_columns_are_carried_at_the_kept_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = lerobot_read::read(&fixture("lerobot_v21")).unwrap();
+    assert!(input.other_columns.is_empty(), "next.reward and next.done are carried: {:?}", input.other_columns);
+    let reward = &input.episodes[0].extras["next.reward"];
+    assert_eq!(reward.rows(), 25);
+    labels_for(&input, &dir.path().join("labels"));
+    let out = dir.path().join("out");
+    resample(&fixture("lerobot_v21"), &dir.path().join("labels"), "speed-up=2,maintain-speed=2", &out);
+    let output = lerobot_read::read(&out).unwrap();
+    let plan: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/volt/resample.json")).unwrap()).unwrap();
+    let positions: Vec<f64> = serde_json::from_value(plan["episodes"][0]["source_positions"].clone()).unwrap();
+    let carried = &output.episodes[0].extras;
+    for (i, &p) in positions.iter().enumerate() {
+        let source = nearest_frame(p) as usize;
+        assert_eq!(carried["next.reward"].row(i), input.episodes[0].extras["next.reward"].row(source));
+        assert_eq!(carried["next.done"].row(i), input.episodes[0].extras["next.done"].row(source));
+    }
+    let info: Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    assert_eq!(info["features"]["next.done"]["dtype"], "bool");
+    let stats: Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap()).unwrap();
+    assert!(stats["next.reward"]["max"][0].as_f64().unwrap() > 0.9);
+}

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use volt_core::episode::Episode;
+use volt_core::episode::{Episode, Series};
 use volt_core::resample::{version_labels, IndexMap, Version};
 
 use super::dataset::ACTION_MEANING;
@@ -70,13 +70,14 @@ pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write)
     match (dataset, wanted) {
         (Dataset::Mcap(recordings), OutputFormat::Mcap) => mcap(args, rates, &recordings, out, err),
         (Dataset::LeRobot(d), OutputFormat::Lerobot) => {
-            let sources: Vec<Input> = d.episodes.iter().map(|e| (&e.episode, Some(&e.videos), 0)).collect();
+            let sources: Vec<Input> =
+                d.episodes.iter().map(|e| (&e.episode, Some(&e.videos), Some(&e.extras), 0)).collect();
             lerobot(args, rates, &Source::LeRobot(&d), &sources, &d.root, out, err)
         }
         (Dataset::Mcap(recordings), OutputFormat::Lerobot) => {
             let mut sources: Vec<Input> = Vec::new();
             for (k, r) in recordings.iter().enumerate() {
-                sources.extend(r.episodes.iter().map(|e| (&e.episode, None, k)));
+                sources.extend(r.episodes.iter().map(|e| (&e.episode, None, None, k)));
             }
             let source = Source::Mcap { recordings: &recordings, codec: args.video_codec.clone() };
             lerobot(args, rates, &source, &sources, &args.path, out, err)
@@ -210,7 +211,7 @@ fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
 
 /// LeRobot → LeRobot v3.0.
 /// A source episode: the episode, its videos (LeRobot) and its recording's number (MCAP).
-type Input<'a> = (&'a Episode, Option<&'a BTreeMap<String, VideoSpan>>, usize);
+type Input<'a> = (&'a Episode, Option<&'a BTreeMap<String, VideoSpan>>, Option<&'a BTreeMap<String, Series>>, usize);
 
 /// → LeRobot v3.0, from a LeRobot dataset or from MCAP recordings (`--format lerobot`).
 fn lerobot(
@@ -227,7 +228,7 @@ fn lerobot(
     }
     crate::dataset::video::encoder_for(&args.video_codec)
         .map_err(|e| CliError::usage(format!("--video-codec: {e}")))?;
-    let episodes: Vec<&Episode> = inputs.iter().map(|(e, _, _)| *e).collect();
+    let episodes: Vec<&Episode> = inputs.iter().map(|(e, ..)| *e).collect();
     if let Some(e) = episodes.iter().find(|e| e.task.is_empty()) {
         if args.task.is_none() {
             return Err(CliError::file(
@@ -247,7 +248,7 @@ fn lerobot(
     }
     let planned = plan_all(args, rates, &episodes)?;
     let mut outputs = Vec::new();
-    for ((e, videos, recording), (labels, map)) in inputs.iter().zip(&planned) {
+    for ((e, videos, extras, recording), (labels, map)) in inputs.iter().zip(&planned) {
         for version in chosen(args, map) {
             let mut resampled = e.resampled(version);
             if resampled.task.is_empty() {
@@ -256,7 +257,7 @@ fn lerobot(
             let labels = version_labels(labels, version);
             outputs.push((
                 version.offset,
-                LeRobotOutput { source: e, videos: *videos, recording: *recording, resampled, labels },
+                LeRobotOutput { source: e, videos: *videos, extras: *extras, recording: *recording, resampled, labels },
             ));
         }
     }

@@ -40,6 +40,8 @@ pub struct LeRobotEpisode {
     pub tasks: Vec<String>,
     /// Per video key (`observation.images.front`).
     pub videos: BTreeMap<String, VideoSpan>,
+    /// Other numeric columns (e.g. `next.reward`), one row per frame, carried through resampling.
+    pub extras: BTreeMap<String, Series>,
 }
 
 /// A LeRobot dataset, read.
@@ -52,7 +54,7 @@ pub struct LeRobotDataset {
     pub video_keys: Vec<String>,
     pub tasks: Vec<String>,
     pub episodes: Vec<LeRobotEpisode>,
-    /// Data columns VOLT does not carry over.
+    /// Data columns VOLT does not carry over (not numeric, or not one value or vector a frame).
     pub other_columns: Vec<String>,
 }
 
@@ -126,6 +128,8 @@ fn scalar_floats(col: &ArrayRef) -> Option<Vec<f64>> {
         DataType::Float32 => Some(col.as_primitive::<Float32Type>().values().iter().map(|v| *v as f64).collect()),
         DataType::Float64 => Some(col.as_primitive::<Float64Type>().values().to_vec()),
         DataType::Int64 => Some(col.as_primitive::<Int64Type>().values().iter().map(|v| *v as f64).collect()),
+        DataType::Int32 => Some(col.as_primitive::<Int32Type>().values().iter().map(|v| *v as f64).collect()),
+        DataType::Boolean => Some(col.as_boolean().iter().map(|v| if v == Some(true) { 1.0 } else { 0.0 }).collect()),
         _ => None,
     }
 }
@@ -196,12 +200,14 @@ fn feature_names(info: &serde_json::Value, key: &str, width: usize) -> Vec<Strin
 }
 
 /// Per episode: its rows, from all the data files.
+#[derive(Default)]
 struct EpisodeRows {
     timestamps: Vec<f64>,
     state: Vec<f64>,
     action: Vec<f64>,
     commanded: Vec<f64>,
     frame_index: Vec<i64>,
+    extras: BTreeMap<String, Vec<f64>>,
 }
 
 /// The widths of the vector columns.
@@ -210,9 +216,15 @@ struct Widths {
     state: usize,
     action: Option<usize>,
     commanded: Option<usize>,
+    extras: BTreeMap<String, usize>,
 }
 
-fn read_data_file(path: &Path, widths: &mut Widths, into: &mut BTreeMap<i64, EpisodeRows>) -> Result<(), CliError> {
+fn read_data_file(
+    path: &Path,
+    extra_keys: &[String],
+    widths: &mut Widths,
+    into: &mut BTreeMap<i64, EpisodeRows>,
+) -> Result<(), CliError> {
     for batch in read_parquet(path)? {
         let fail = |e: String| CliError::file(path, e);
         let episodes = ints(&batch, "episode_index").map_err(fail)?;
@@ -225,19 +237,19 @@ fn read_data_file(path: &Path, widths: &mut Widths, into: &mut BTreeMap<i64, Epi
         };
         let action = optional(ACTION_KEY).map_err(fail)?;
         let commanded = optional(COMMANDED_COLUMN).map_err(fail)?;
+        let extras: Vec<(&String, (usize, Vec<f64>))> =
+            extra_keys.iter().map(|k| vectors(&batch, k).map(|v| (k, v))).collect::<Result<_, _>>().map_err(fail)?;
         *widths = Widths {
             state: sw,
             action: action.as_ref().map(|(w, _)| *w),
             commanded: commanded.as_ref().map(|(w, _)| *w),
+            extras: extras.iter().map(|(k, (w, _))| ((*k).clone(), *w)).collect(),
         };
         for (row, &e) in episodes.iter().enumerate() {
-            let rows = into.entry(e).or_insert_with(|| EpisodeRows {
-                timestamps: vec![],
-                state: vec![],
-                action: vec![],
-                commanded: vec![],
-                frame_index: vec![],
-            });
+            let rows = into.entry(e).or_default();
+            for (key, (w, values)) in &extras {
+                rows.extras.entry((*key).clone()).or_default().extend_from_slice(&values[row * w..(row + 1) * w]);
+            }
             rows.timestamps.push(timestamps[row]);
             rows.frame_index.push(frames[row]);
             rows.state.extend_from_slice(&state[row * sw..(row + 1) * sw]);
@@ -449,7 +461,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
             format!("feature {key:?} is stored as images, not video; only video datasets are read"),
         ));
     }
-    let other_columns: Vec<String> = features
+    let others: Vec<&String> = features
         .keys()
         .filter(|k| {
             ![STATE_KEY, ACTION_KEY].contains(&k.as_str())
@@ -457,8 +469,15 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
                 && !video_keys.contains(k)
                 && !k.starts_with("volt.")
         })
-        .cloned()
         .collect();
+    // Numeric columns of one value or a vector per frame are carried along; the rest is not.
+    let carried = |k: &&String| {
+        let f = &features[k.as_str()];
+        ["float32", "float64", "int64", "int32", "bool"].contains(&f["dtype"].as_str().unwrap_or(""))
+            && f["shape"].as_array().is_some_and(|s| s.len() == 1)
+    };
+    let extra_keys: Vec<String> = others.iter().filter(|k| carried(k)).map(|k| (*k).clone()).collect();
+    let other_columns: Vec<String> = others.iter().filter(|k| !carried(k)).map(|k| (*k).clone()).collect();
     let (tasks, metas) = match version.as_str() {
         "v3.0" => episodes_v30(root, &info, &video_keys)?,
         "v2.1" | "v2.0" => episodes_v21(root, &info, &video_keys)?,
@@ -480,7 +499,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
         if !path.is_file() {
             return Err(CliError::file(&path, "is missing (named by the episode metadata)"));
         }
-        read_data_file(&path, &mut widths, &mut rows)?;
+        read_data_file(&path, &extra_keys, &mut widths, &mut rows)?;
     }
     let state_names = feature_names(&info, STATE_KEY, widths.state);
     let action_names = widths.action.map(|w| feature_names(&info, ACTION_KEY, w));
@@ -537,7 +556,15 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
             source_position: None,
         };
         episode.check().map_err(|e| CliError::file(&data_path, e))?;
-        episodes.push(LeRobotEpisode { episode, index: meta.index, tasks: meta.tasks, videos: meta.videos });
+        let extras = r
+            .extras
+            .into_iter()
+            .map(|(key, data)| {
+                let names = feature_names(&info, &key, widths.extras[&key]);
+                (key, Series { names, data })
+            })
+            .collect();
+        episodes.push(LeRobotEpisode { episode, index: meta.index, tasks: meta.tasks, videos: meta.videos, extras });
     }
     Ok(LeRobotDataset { root: root.to_path_buf(), version, info, fps, video_keys, tasks, episodes, other_columns })
 }

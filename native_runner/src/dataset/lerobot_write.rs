@@ -25,7 +25,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use serde_json::{json, Value};
-use volt_core::episode::Episode;
+use volt_core::episode::{Episode, Series};
 use volt_core::schema::{Labels, SegmentKind};
 use volt_core::timecode::nearest_frame;
 
@@ -56,6 +56,9 @@ pub struct LeRobotOutput<'a> {
     pub source: &'a Episode,
     /// The source episode's videos (LeRobot sources).
     pub videos: Option<&'a BTreeMap<String, VideoSpan>>,
+    /// The source episode's other numeric columns (LeRobot sources), taken at the nearest
+    /// source frame of every step.
+    pub extras: Option<&'a BTreeMap<String, Series>>,
     /// The recording holding the source episode (MCAP sources).
     pub recording: usize,
     pub resampled: Episode,
@@ -157,6 +160,30 @@ fn write_parquet(path: &Path, batch: RecordBatch, metadata: Option<(String, Stri
     writer.write(&batch).map_err(fail)?;
     writer.close().map_err(fail)?;
     Ok(())
+}
+
+/// A column of `values` (`width` per row) in a LeRobot dtype: a scalar column for width 1,
+/// else a fixed-size list.
+fn extra_column(dtype: &str, width: usize, values: &[f64]) -> (DataType, ArrayRef) {
+    let (item, flat): (DataType, ArrayRef) = match dtype {
+        "float64" => (DataType::Float64, Arc::new(Float64Array::from(values.to_vec()))),
+        "int64" | "int32" => {
+            (DataType::Int64, Arc::new(Int64Array::from(values.iter().map(|v| *v as i64).collect::<Vec<_>>())))
+        }
+        "bool" => (
+            DataType::Boolean,
+            Arc::new(arrow_array::BooleanArray::from(values.iter().map(|v| *v != 0.0).collect::<Vec<_>>())),
+        ),
+        _ => (DataType::Float32, Arc::new(Float32Array::from(values.iter().map(|v| *v as f32).collect::<Vec<_>>()))),
+    };
+    if width == 1 {
+        return (item, flat);
+    }
+    let field = Arc::new(Field::new("element", item.clone(), true));
+    (
+        DataType::FixedSizeList(field.clone(), width as i32),
+        Arc::new(FixedSizeListArray::new(field, width as i32, flat, None)),
+    )
 }
 
 fn batch(columns: Vec<(&str, DataType, ArrayRef)>) -> RecordBatch {
@@ -275,6 +302,26 @@ pub fn write(
         (SEGMENT_KIND_COLUMN, DataType::Int64, Arc::new(Int64Array::from(kinds.clone()))),
         (SOURCE_FRAME_COLUMN, DataType::Float32, Arc::new(Float32Array::from(source_frames.clone()))),
     ]);
+    // The source's other numeric columns, at the nearest source frame, in their own dtype.
+    let extra_info = |key: &str| match source {
+        Source::LeRobot(d) => d.info["features"][key].clone(),
+        Source::Mcap { .. } => Value::Null,
+    };
+    let mut extra_rows: BTreeMap<String, (usize, Vec<f64>)> = BTreeMap::new();
+    for o in outputs {
+        for (key, series) in o.extras.into_iter().flatten() {
+            let entry = extra_rows.entry(key.clone()).or_insert((series.width(), Vec::new()));
+            for frame in o.source_frames() {
+                entry.1.extend_from_slice(series.row(frame));
+            }
+        }
+    }
+    let extra_names: Vec<String> = extra_rows.keys().cloned().collect();
+    for (key, (width, values)) in &extra_rows {
+        let dtype = extra_info(key)["dtype"].as_str().unwrap_or("float32").to_string();
+        let (data_type, array) = extra_column(&dtype, *width, values);
+        columns.push((key.as_str(), data_type, array));
+    }
     write_parquet(&root.join("data/chunk-000/file-000.parquet"), batch(columns), None)?;
 
     // Videos.
@@ -399,6 +446,9 @@ pub fn write(
         all_stats.insert(name.into(), stats(&as_f64(values), 1));
     }
     all_stats.insert(SEGMENT_KIND_COLUMN.into(), stats(&as_f64(&kinds), 1));
+    for (key, (width, values)) in &extra_rows {
+        all_stats.insert(key.clone(), stats(values, *width));
+    }
     if let (Source::LeRobot(d), true) = (source, copy) {
         // The videos are the source's: so are their statistics.
         if let Ok(Value::Object(source_stats)) = read_json_file(&d.root.join("meta/stats.json")) {
@@ -437,7 +487,7 @@ pub fn write(
     }
     let features = info["features"].as_object_mut().expect("datasets have features");
     let keys: Vec<&String> = video_keys.iter().map(|(_, k)| k).collect();
-    features.retain(|k, _| keys.contains(&k) || k == STATE_KEY);
+    features.retain(|k, _| keys.contains(&k) || k == STATE_KEY || extra_names.contains(k));
     features.insert(STATE_KEY.into(), json!({"dtype": "float32", "shape": [width], "names": state_names}));
     features.insert("timestamp".into(), json!({"dtype": "float32", "shape": [1], "names": null}));
     for name in ["frame_index", "episode_index", "index", "task_index"] {
