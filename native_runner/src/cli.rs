@@ -40,8 +40,8 @@ pub enum Command {
     Resample(ResampleArgs),
     /// Export one camera of one episode as JPEG frames at a chosen rate (what the VLM sees).
     Frames(FramesArgs),
-    /// Label every episode of a dataset with a baseline labeller (SAIL, DemoSpeedup, uniform,
-    /// all-maintain): one <episode id>.labels.json per episode.
+    /// Label every episode of a dataset: with the VLM (volt) or a baseline (SAIL, DemoSpeedup,
+    /// uniform, all-maintain); one <episode id>.labels.json per episode.
     Label(Box<LabelArgs>),
 }
 
@@ -91,134 +91,159 @@ pub struct LabelArgs {
     /// Replace an existing output.
     #[arg(long)]
     pub force: bool,
-    /// SAIL: AWE reconstruction threshold on end-effector poses.
-    #[arg(long, default_value_t = 0.005)]
-    pub awe_threshold: f64,
-    /// SAIL: DBSCAN radius in metres (0.025 in simulation, 0.04 on the real robot).
-    #[arg(long, default_value_t = 0.025)]
-    pub eps: f64,
-    /// SAIL: DBSCAN core-point neighbourhood size.
-    #[arg(long, default_value_t = 3)]
-    pub min_samples: usize,
-    /// SAIL: which stretches between waypoints are precise.
-    #[arg(long, value_enum, default_value = "any-cluster")]
-    pub span_rule: SpanRuleChoice,
-    /// SAIL: the gripper column whose open/close changes force waypoints (default: the first
-    /// column named like gripper or finger, commands first), or "none".
-    #[arg(long, value_name = "NAME")]
-    pub gripper_column: Option<String>,
-    /// DemoSpeedup: proxy-policy action samples, a .npy of shape [T, S, A], or a directory of
-    /// <episode id>.npy files.
-    #[arg(long)]
-    pub samples: Option<PathBuf>,
-    /// DemoSpeedup: kernel bandwidth in normalised action space.
-    #[arg(long, default_value_t = 1.0)]
-    pub bandwidth: f64,
-    /// DemoSpeedup: HDBSCAN minimum cluster size.
-    #[arg(long, default_value_t = 5)]
-    pub min_cluster_size: usize,
-    /// DemoSpeedup: the first steps that are always casual.
-    #[arg(long, default_value_t = 50)]
-    pub casual_prefix: usize,
-    /// VOLT: a vLLM server's OpenAI-compatible URL, e.g. http://127.0.0.1:8000/v1; repeat
-    /// it for several servers (requests go to the one with the fewest in flight). The API key,
-    /// if the server wants one, comes from VOLT_API_KEY or OPENAI_API_KEY.
-    #[arg(long, value_name = "URL")]
-    pub endpoint: Vec<String>,
-    /// VOLT: requests in flight at once, over all endpoints.
-    #[arg(long, default_value_t = 8)]
-    pub concurrency: usize,
-    /// VOLT: seconds one request may take.
-    #[arg(long, default_value_t = 600.0)]
-    pub timeout: f64,
-    /// VOLT: retries of a request after connection errors, timeouts, 429 and 5xx.
-    #[arg(long, default_value_t = 5)]
-    pub retries: u32,
-    /// VOLT: how often a reply that cannot be used is asked for again.
-    #[arg(long, default_value_t = 1)]
-    pub reasks: u32,
-    /// VOLT: write one request per episode as an OpenAI batch file for `vllm run-batch`
-    /// (and FILE.manifest.json beside it) instead of labelling.
-    #[arg(long, value_name = "FILE.jsonl")]
-    pub write_batch: Option<PathBuf>,
-    /// VOLT: read the results file of `vllm run-batch` into label files (--out).
-    #[arg(long, value_name = "RESULTS.jsonl")]
-    pub read_batch: Option<PathBuf>,
-    /// VOLT: the manifest --write-batch wrote, when it is not beside the results file.
-    #[arg(long)]
-    pub manifest: Option<PathBuf>,
-    /// VOLT: the model the server serves.
-    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
-    pub model: String,
-    /// VOLT: the camera the VLM sees (default: the first fixed camera); several, comma-separated,
-    /// are tiled side by side.
-    #[arg(long)]
-    pub camera: Option<String>,
-    /// VOLT: frames per second sent to the VLM.
-    #[arg(long, default_value_t = 2.0)]
-    pub fps: f64,
-    /// VOLT: send the video as JPEG frames or as an H.264 mp4.
-    #[arg(long, value_enum, default_value = "jpeg")]
-    pub video: VideoChoice,
-    /// VOLT: frames are scaled down to at most this many pixels on their longer side.
-    #[arg(long, default_value_t = 640)]
-    pub max_side: u32,
-    /// VOLT: the prompt wording.
-    #[arg(long, value_enum, default_value = "paper")]
-    pub prompt: PromptChoice,
-    /// VOLT: a directory laid out like prompts/ to use instead.
-    #[arg(long, value_name = "DIR")]
-    pub prompts: Option<PathBuf>,
-    /// VOLT: in-context examples as text turns, or none.
-    #[arg(long, value_enum, default_value = "text")]
-    pub examples: ExamplesChoice,
-    /// VOLT: the task description of episodes that have none.
-    #[arg(long)]
-    pub task: Option<String>,
-    /// VOLT: task texts per episode, a JSON object {"<episode id>": "<task>"} (before the
-    /// dataset's own tasks and --task).
-    #[arg(long, value_name = "FILE.json")]
-    pub tasks: Option<PathBuf>,
-    /// VOLT: episodes longer than this many frames are labelled in overlapping chunks (sent in
-    /// parallel) whose labels are merged.
-    #[arg(long, default_value_t = 3000)]
-    pub chunk_frames: u64,
-    /// VOLT: frames shared by consecutive chunks.
-    #[arg(long, default_value_t = 200)]
-    pub chunk_overlap: u64,
-    /// VOLT: ask for structured output (response_format json_schema).
-    #[arg(long)]
-    pub structured: bool,
-    /// VOLT sampling (default: the paper's 3047).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// VOLT sampling (default 0.8).
-    #[arg(long)]
-    pub top_p: Option<f64>,
-    /// VOLT sampling (default 20).
-    #[arg(long)]
-    pub top_k: Option<i64>,
-    /// VOLT sampling (default 0.4).
-    #[arg(long)]
-    pub temperature: Option<f64>,
-    /// VOLT sampling (default 1.0).
-    #[arg(long)]
-    pub repetition_penalty: Option<f64>,
-    /// VOLT sampling (default 0.5).
-    #[arg(long)]
-    pub presence_penalty: Option<f64>,
-    /// VOLT: the longest reply, in tokens (default 4096).
-    #[arg(long)]
-    pub max_tokens: Option<u32>,
-    /// VOLT: gaps in a reply up to this many seconds are closed silently.
-    #[arg(long, default_value_t = 0.5)]
-    pub gap_tolerance: f64,
+    #[command(flatten)]
+    pub sail: SailArgs,
+    #[command(flatten)]
+    pub demospeedup: DemoSpeedupArgs,
+    #[command(flatten)]
+    pub volt: VoltArgs,
     #[command(flatten)]
     pub recording: RecordingArgs,
 }
 
+/// SAIL's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "SAIL (--method sail)")]
+pub struct SailArgs {
+    /// AWE reconstruction threshold on end-effector poses.
+    #[arg(long, default_value_t = 0.005)]
+    pub awe_threshold: f64,
+    /// DBSCAN radius in metres (0.025 in simulation, 0.04 on the real robot).
+    #[arg(long, default_value_t = 0.025)]
+    pub eps: f64,
+    /// DBSCAN core-point neighbourhood size.
+    #[arg(long, default_value_t = 3)]
+    pub min_samples: usize,
+    /// Which stretches between waypoints are precise.
+    #[arg(long, value_enum, default_value = "any-cluster")]
+    pub span_rule: SpanRuleChoice,
+    /// The gripper column whose open/close changes force waypoints (default: the first
+    /// column named like gripper or finger, commands first), or "none".
+    #[arg(long, value_name = "NAME")]
+    pub gripper_column: Option<String>,
+}
+
+/// DemoSpeedup's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "DemoSpeedup (--method demospeedup)")]
+pub struct DemoSpeedupArgs {
+    /// Proxy-policy action samples, a .npy of shape [T, S, A], or a directory of
+    /// <episode id>.npy files.
+    #[arg(long)]
+    pub samples: Option<PathBuf>,
+    /// Kernel bandwidth in normalised action space.
+    #[arg(long, default_value_t = 1.0)]
+    pub bandwidth: f64,
+    /// HDBSCAN minimum cluster size.
+    #[arg(long, default_value_t = 5)]
+    pub min_cluster_size: usize,
+    /// The first steps that are always casual.
+    #[arg(long, default_value_t = 50)]
+    pub casual_prefix: usize,
+}
+
+/// The VOLT labeller's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "VOLT labeller (--method volt)")]
+pub struct VoltArgs {
+    /// A vLLM server's OpenAI-compatible URL, e.g. http://127.0.0.1:8000/v1; repeat
+    /// it for several servers (requests go to the one with the fewest in flight). The API key,
+    /// if the server wants one, comes from VOLT_API_KEY or OPENAI_API_KEY.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Vec<String>,
+    /// Requests in flight at once, over all endpoints.
+    #[arg(long, default_value_t = 8)]
+    pub concurrency: usize,
+    /// Seconds one request may take.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout: f64,
+    /// Retries of a request after connection errors, timeouts, 429 and 5xx.
+    #[arg(long, default_value_t = 5)]
+    pub retries: u32,
+    /// How often a reply that cannot be used is asked for again.
+    #[arg(long, default_value_t = 1)]
+    pub reasks: u32,
+    /// Write one request per episode as an OpenAI batch file for `vllm run-batch`
+    /// (and FILE.manifest.json beside it) instead of labelling.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub write_batch: Option<PathBuf>,
+    /// Read the results file of `vllm run-batch` into label files (--out).
+    #[arg(long, value_name = "RESULTS.jsonl")]
+    pub read_batch: Option<PathBuf>,
+    /// The manifest --write-batch wrote, when it is not beside the results file.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// The model the server serves.
+    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
+    pub model: String,
+    /// The camera the VLM sees (default: the first fixed camera); several, comma-separated,
+    /// are tiled side by side.
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second sent to the VLM.
+    #[arg(long, default_value_t = 2.0)]
+    pub fps: f64,
+    /// Send the video as JPEG frames or as an H.264 mp4.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub video: VideoChoice,
+    /// Frames are scaled down to at most this many pixels on their longer side.
+    #[arg(long, default_value_t = 640)]
+    pub max_side: u32,
+    /// The prompt wording.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub prompt: PromptChoice,
+    /// A directory laid out like prompts/ to use instead.
+    #[arg(long, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
+    /// How in-context examples are sent: with their videos, as text, or not at all.
+    #[arg(long, value_enum, default_value = "text")]
+    pub examples: ExamplesChoice,
+    /// The task description of episodes that have none.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Task texts per episode, a JSON object {"<episode id>": "<task>"} (before the
+    /// dataset's own tasks and --task).
+    #[arg(long, value_name = "FILE.json")]
+    pub tasks: Option<PathBuf>,
+    /// Episodes longer than this many frames are labelled in overlapping chunks (sent in
+    /// parallel) whose labels are merged.
+    #[arg(long, default_value_t = 3000)]
+    pub chunk_frames: u64,
+    /// Frames shared by consecutive chunks.
+    #[arg(long, default_value_t = 200)]
+    pub chunk_overlap: u64,
+    /// Ask for structured output (response_format json_schema).
+    #[arg(long)]
+    pub structured: bool,
+    /// Sampling (default: the paper's 3047).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Sampling (default 0.8).
+    #[arg(long)]
+    pub top_p: Option<f64>,
+    /// Sampling (default 20).
+    #[arg(long)]
+    pub top_k: Option<i64>,
+    /// Sampling (default 0.4).
+    #[arg(long)]
+    pub temperature: Option<f64>,
+    /// Sampling (default 1.0).
+    #[arg(long)]
+    pub repetition_penalty: Option<f64>,
+    /// Sampling (default 0.5).
+    #[arg(long)]
+    pub presence_penalty: Option<f64>,
+    /// The longest reply, in tokens (default 4096).
+    #[arg(long)]
+    pub max_tokens: Option<u32>,
+    /// Gaps in a reply up to this many seconds are closed silently.
+    #[arg(long, default_value_t = 0.5)]
+    pub gap_tolerance: f64,
+}
+
 /// How to read a recording: the control rate, the clock, and which topic is what.
 #[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Reading MCAP recordings")]
 pub struct RecordingArgs {
     /// The control rate every stream is aligned onto, in Hz.
     #[arg(long, default_value_t = 20.0)]

@@ -58,12 +58,12 @@ fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(
     }
     let joints: Vec<Vec<f64>> = (0..episode.frame_count()).map(|r| episode.state.row(r)[..JOINTS].to_vec()).collect();
     let poses = tcp_rows_from_joints(&joints).map_err(|e| e.to_string())?;
-    let gripper = gripper_signal(episode, args.gripper_column.as_deref())?;
+    let gripper = gripper_signal(episode, args.sail.gripper_column.as_deref())?;
     let params = SailParams {
-        awe_threshold: args.awe_threshold,
-        dbscan_eps_m: args.eps,
-        dbscan_min_samples: args.min_samples,
-        span_rule: match args.span_rule {
+        awe_threshold: args.sail.awe_threshold,
+        dbscan_eps_m: args.sail.eps,
+        dbscan_min_samples: args.sail.min_samples,
+        span_rule: match args.sail.span_rule {
             SpanRuleChoice::AnyCluster => SpanRule::AnyCluster,
             SpanRuleChoice::SameCluster => SpanRule::SameCluster,
         },
@@ -79,7 +79,7 @@ fn label_demospeedup(
     args: &LabelArgs,
     created_at: &str,
 ) -> Result<(Labels, serde_json::Value), CliError> {
-    let Some(samples_path) = &args.samples else {
+    let Some(samples_path) = &args.demospeedup.samples else {
         return Err(CliError::usage(
             "--method demospeedup needs --samples: action samples of a proxy policy, .npy of shape [T, S, A] per episode (the proxy policy itself comes with the Policy issue)",
         ));
@@ -97,9 +97,9 @@ fn label_demospeedup(
         ));
     }
     let params = DemoSpeedupParams {
-        bandwidth: args.bandwidth,
-        min_cluster_size: args.min_cluster_size,
-        casual_prefix_steps: args.casual_prefix,
+        bandwidth: args.demospeedup.bandwidth,
+        min_cluster_size: args.demospeedup.min_cluster_size,
+        casual_prefix_steps: args.demospeedup.casual_prefix,
     };
     let result = demospeedup_labels(
         &episode.id,
@@ -122,7 +122,7 @@ pub(crate) fn out_dir(args: &LabelArgs) -> Result<&Path, CliError> {
 /// `volt label`.
 pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     if args.method == LabelMethod::Volt {
-        return match (&args.write_batch, &args.read_batch, args.endpoint.is_empty()) {
+        return match (&args.volt.write_batch, &args.volt.read_batch, args.volt.endpoint.is_empty()) {
             (Some(batch), None, true) => super::vlm_label::write_batch(args, batch, out, err),
             (None, Some(results), true) => super::vlm_label::read_batch(args, results, out, err),
             (None, None, false) => super::vlm_label::run_live(args, out, err),

@@ -43,13 +43,13 @@ fn manifest_path(batch: &Path) -> PathBuf {
 fn sampling(args: &LabelArgs) -> Sampling {
     let d = Sampling::default();
     Sampling {
-        seed: args.seed.unwrap_or(d.seed),
-        top_p: args.top_p.unwrap_or(d.top_p),
-        top_k: args.top_k.unwrap_or(d.top_k),
-        temperature: args.temperature.unwrap_or(d.temperature),
-        repetition_penalty: args.repetition_penalty.unwrap_or(d.repetition_penalty),
-        presence_penalty: args.presence_penalty.unwrap_or(d.presence_penalty),
-        max_tokens: args.max_tokens.unwrap_or(d.max_tokens),
+        seed: args.volt.seed.unwrap_or(d.seed),
+        top_p: args.volt.top_p.unwrap_or(d.top_p),
+        top_k: args.volt.top_k.unwrap_or(d.top_k),
+        temperature: args.volt.temperature.unwrap_or(d.temperature),
+        repetition_penalty: args.volt.repetition_penalty.unwrap_or(d.repetition_penalty),
+        presence_penalty: args.volt.presence_penalty.unwrap_or(d.presence_penalty),
+        max_tokens: args.volt.max_tokens.unwrap_or(d.max_tokens),
     }
 }
 
@@ -163,29 +163,31 @@ struct RequestPlan {
 
 impl RequestPlan {
     fn new(args: &LabelArgs) -> Result<Self, CliError> {
-        if !(args.fps.is_finite() && args.fps > 0.0) {
+        if !(args.volt.fps.is_finite() && args.volt.fps > 0.0) {
             return Err(CliError::usage("--fps must be a positive frame rate, e.g. 2"));
         }
-        let set = match (&args.prompts, args.prompt) {
+        let set = match (&args.volt.prompts, args.volt.prompt) {
             (Some(dir), _) => crate::prompt_dir::load_prompt_set(dir)?,
             (None, PromptChoice::Paper) => PromptSet::paper(),
             (None, PromptChoice::Simple) => PromptSet::simple(),
         };
-        let examples = match args.examples {
-            ExamplesChoice::Text | ExamplesChoice::Video => crate::prompt_dir::load_examples(args.prompts.as_deref())?,
+        let examples = match args.volt.examples {
+            ExamplesChoice::Text | ExamplesChoice::Video => {
+                crate::prompt_dir::load_examples(args.volt.prompts.as_deref())?
+            }
             ExamplesChoice::None => Vec::new(),
         };
         // --examples video: each example's mp4, from the examples folder of --prompts.
         let mut example_videos = BTreeMap::new();
-        if args.examples == ExamplesChoice::Video {
-            let folder = args.prompts.as_ref().map(|d| d.join("examples"));
+        if args.volt.examples == ExamplesChoice::Video {
+            let folder = args.volt.prompts.as_ref().map(|d| d.join("examples"));
             for (name, example) in &examples {
                 let (Some(file), Some(folder)) = (&example.video, &folder) else { continue };
                 let path = folder.join(file);
                 let bytes = std::fs::read(&path)
                     .map_err(|e| CliError::file(&path, format!("cannot read the video of example {name}: {e}")))?;
                 let base64 = base64::engine::general_purpose::STANDARD.encode(bytes);
-                example_videos.insert(name.clone(), Video::Mp4 { base64, sample_fps: args.fps });
+                example_videos.insert(name.clone(), Video::Mp4 { base64, sample_fps: args.volt.fps });
             }
             if example_videos.is_empty() {
                 return Err(CliError::usage(
@@ -193,9 +195,12 @@ impl RequestPlan {
                 ));
             }
         }
-        let options =
-            RequestOptions { model: args.model.clone(), sampling: sampling(args), structured: args.structured };
-        let tasks = match &args.tasks {
+        let options = RequestOptions {
+            model: args.volt.model.clone(),
+            sampling: sampling(args),
+            structured: args.volt.structured,
+        };
+        let tasks = match &args.volt.tasks {
             None => BTreeMap::new(),
             Some(path) => {
                 let text =
@@ -227,20 +232,22 @@ impl RequestPlan {
             .get(&episode.id)
             .cloned()
             .or_else(|| Some(episode.task.clone()).filter(|t| !t.is_empty()))
-            .or_else(|| args.task.clone());
+            .or_else(|| args.volt.task.clone());
         let task = task.ok_or("has no task description; give one with --task or --tasks FILE")?;
-        let cameras = cameras_of(episode, args.camera.as_deref())?;
+        let cameras = cameras_of(episode, args.volt.camera.as_deref())?;
         let (kept, left_out) = examples_for(&self.examples, &task);
         for name in &left_out {
             let _ = writeln!(err, "note: {}: example {name} is of the episode's own task; left out", episode.id);
         }
-        let spans = chunk_spans(episode.frame_count() as u64, args.chunk_frames, args.chunk_overlap)?;
+        let spans = chunk_spans(episode.frame_count() as u64, args.volt.chunk_frames, args.volt.chunk_overlap)?;
         let count = spans.len();
         let mut requests = Vec::with_capacity(count);
         for (k, span) in spans.into_iter().enumerate() {
             let length = span.len_frames() as usize;
-            let picks: Vec<usize> =
-                picks_at(length, episode.fps, args.fps).into_iter().map(|p| p + span.start_frame as usize).collect();
+            let picks: Vec<usize> = picks_at(length, episode.fps, args.volt.fps)
+                .into_iter()
+                .map(|p| p + span.start_frame as usize)
+                .collect();
             let per_camera = cameras
                 .iter()
                 .map(|c| jpeg_frames(dataset, number, c, &picks, 90).map_err(|e| e.message))
@@ -251,17 +258,17 @@ impl RequestPlan {
                     .map(|i| tile(&per_camera.iter().map(|frames| frames[i].clone()).collect::<Vec<_>>()))
                     .collect::<Result<Vec<_>, _>>()?,
             };
-            let jpegs = jpegs.into_iter().map(|j| fit(j, args.max_side)).collect::<Result<Vec<_>, _>>()?;
+            let jpegs = jpegs.into_iter().map(|j| fit(j, args.volt.max_side)).collect::<Result<Vec<_>, _>>()?;
             let sent = jpegs.len();
-            let video = match args.video {
+            let video = match args.volt.video {
                 VideoChoice::Jpeg => Video::JpegFrames {
                     indices: (0..sent as u64).collect(),
                     frames_base64: jpegs.iter().map(|j| base64::engine::general_purpose::STANDARD.encode(j)).collect(),
-                    fps: args.fps,
+                    fps: args.volt.fps,
                 },
                 VideoChoice::Mp4 => Video::Mp4 {
-                    base64: base64::engine::general_purpose::STANDARD.encode(mp4_of(&jpegs, args.fps)?),
-                    sample_fps: args.fps,
+                    base64: base64::engine::general_purpose::STANDARD.encode(mp4_of(&jpegs, args.volt.fps)?),
+                    sample_fps: args.volt.fps,
                 },
             };
             let prompt = RenderedPrompt::new(&self.set, &kept, &task, length as f64 / episode.fps);
@@ -270,10 +277,10 @@ impl RequestPlan {
             let body = chat_request(&prompt, &example_videos, &video, &self.options);
             let custom_id = if count == 1 { episode.id.clone() } else { format!("{}@chunk{k}", episode.id) };
             let entry = json!({
-                "episode": episode.id, "camera": cameras.join(","), "video_fps": args.fps, "frames_sent": sent,
-                "video": clap::ValueEnum::to_possible_value(&args.video).unwrap().get_name(),
-                "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.model,
-                "sampling": self.options.sampling, "structured": args.structured, "request_key": request_key(&body),
+                "episode": episode.id, "camera": cameras.join(","), "video_fps": args.volt.fps, "frames_sent": sent,
+                "video": clap::ValueEnum::to_possible_value(&args.volt.video).unwrap().get_name(),
+                "prompt": self.set.name, "prompt_hash": prompt.hash(), "task": task, "model": args.volt.model,
+                "sampling": self.options.sampling, "structured": args.volt.structured, "request_key": request_key(&body),
                 "left_out_examples": left_out,
                 "chunk": {"index": k, "count": count, "start_frame": span.start_frame, "end_frame": span.end_frame},
             });
@@ -476,7 +483,7 @@ pub(crate) fn read_batch(
     let manifest: Value = match std::fs::read_to_string(manifest_path(results)) {
         Ok(text) => serde_json::from_str(&text)
             .map_err(|e| CliError::file(&manifest_path(results), format!("not JSON: {e}")))?,
-        Err(_) => match &args.manifest {
+        Err(_) => match &args.volt.manifest {
             Some(path) => {
                 let text =
                     std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
@@ -508,7 +515,7 @@ pub(crate) fn read_batch(
             if status != 200 {
                 return Err(format!("{custom_id}: HTTP {status}: {body}"));
             }
-            let (labels, warnings) = labels_from_response(episode, body, entry, args.gap_tolerance, &now)
+            let (labels, warnings) = labels_from_response(episode, body, entry, args.volt.gap_tolerance, &now)
                 .map_err(|e| format!("{custom_id}: {e}"))?;
             Ok((id.to_string(), chunk_index(entry).0, span_of(entry, episode), labels, warnings))
         })();
@@ -717,23 +724,23 @@ impl Recorder {
 /// `--endpoint`: live labelling against vLLM servers.
 pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let out_dir = super::label::out_dir(args)?.to_path_buf();
-    if args.concurrency == 0 {
+    if args.volt.concurrency == 0 {
         return Err(CliError::usage("--concurrency must be at least 1"));
     }
     let api_key = std::env::var("VOLT_API_KEY").or_else(|_| std::env::var("OPENAI_API_KEY")).ok();
     let options = ClientOptions {
         api_key,
-        timeout: Duration::from_secs_f64(args.timeout),
-        retries: args.retries,
+        timeout: Duration::from_secs_f64(args.volt.timeout),
+        retries: args.volt.retries,
         ..ClientOptions::default()
     };
-    let client = Arc::new(VlmClient::new(&args.endpoint, options).map_err(CliError::usage)?);
+    let client = Arc::new(VlmClient::new(&args.volt.endpoint, options).map_err(CliError::usage)?);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .map_err(|e| CliError::usage(format!("cannot start the async runtime: {e}")))?;
     // The servers must answer, and serve the model, before any work.
-    runtime.block_on(client.check(&args.model)).map_err(CliError::usage)?;
+    runtime.block_on(client.check(&args.volt.model)).map_err(CliError::usage)?;
 
     let started = Instant::now();
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
@@ -790,9 +797,9 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
                 .and_then(|t| serde_json::from_str(&t).ok())
                 .filter(|v: &Value| v["request_key"] == request.entry["request_key"] && v["error"].is_null());
             let response = saved.and_then(|s| s["responses"].as_array().and_then(|r| r.last()).cloned());
-            let parsed = response
-                .as_ref()
-                .and_then(|r| labels_from_response(&request.episode, r, &request.entry, args.gap_tolerance, &now).ok());
+            let parsed = response.as_ref().and_then(|r| {
+                labels_from_response(&request.episode, r, &request.entry, args.volt.gap_tolerance, &now).ok()
+            });
             match (parsed, response) {
                 (Some((labels, warnings)), Some(response)) => {
                     let mut outcome = Outcome::of(&request);
@@ -817,8 +824,8 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
             .unwrap()
             .progress_chars("=> "),
     );
-    let concurrency = args.concurrency;
-    let (reasks, gap) = (args.reasks, args.gap_tolerance);
+    let concurrency = args.volt.concurrency;
+    let (reasks, gap) = (args.volt.reasks, args.volt.gap_tolerance);
     let (mut prompt_tokens, mut completion_tokens) = (0u64, 0u64);
     let mut write_error = None;
     runtime.block_on(async {
@@ -865,8 +872,8 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
         out,
         "{}: volt labelling with {} on {} endpoint(s)",
         out_dir.display(),
-        args.model,
-        args.endpoint.len()
+        args.volt.model,
+        args.volt.endpoint.len()
     );
     let _ = writeln!(out, "  episodes   {:>6}", episodes.len());
     let _ = writeln!(out, "  labelled   {:>6}  ({} repaired, {} from saved replies)", r.labelled, r.repaired, r.cached);
