@@ -119,6 +119,12 @@ impl Episode {
         }
     }
 
+    /// For a resampled episode, the source frame of each step (the nearest one, as its images
+    /// are taken); empty for a recorded episode.
+    pub fn source_frames(&self) -> Vec<usize> {
+        self.source_position.iter().flatten().map(|p| nearest_frame(*p) as usize).collect()
+    }
+
     /// The episode as one version of an index map would make it: observations at the kept
     /// positions, the state at the next kept position as the action, the commanded targets
     /// interpolated alongside, images from the nearest frame, and a fresh timeline at `fps`.
@@ -187,6 +193,8 @@ mod tests {
         assert_eq!(r.state.data, vec![1.0, 10.0, 5.0, 50.0, 9.0, 90.0]);
         assert_eq!(r.action.as_ref().unwrap().data, vec![5.0, 50.0, 9.0, 90.0, 9.0, 90.0]);
         assert_eq!(r.cameras[0].frames, vec!["img1", "img5", "img9"]);
+        assert_eq!(r.source_frames(), vec![1, 5, 9]);
+        assert!(e.source_frames().is_empty());
         assert_eq!(r.timestamps_s, vec![0.0, 0.05, 0.1]);
     }
 

@@ -1,5 +1,6 @@
 //! Writing outputs without ever leaving a half-written file: write a temporary file beside
-//! the target, flush it to disk, then rename it over the target.
+//! the target, flush it to disk, then rename it over the target. Also the one reader of JSON
+//! files, so every command names the file the same way when one is bad.
 
 use std::io::Write;
 use std::path::Path;
@@ -32,6 +33,12 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), CliError> {
     }
     temporary.persist(path).map_err(|e| CliError::file(path, format!("cannot write: {}", e.error)))?;
     Ok(())
+}
+
+/// Reads a JSON file; an error names the file.
+pub fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+    serde_json::from_str(&text).map_err(|e| CliError::file(path, format!("not JSON: {e}")))
 }
 
 /// Writes `value` as pretty-printed JSON to `path`, atomically.

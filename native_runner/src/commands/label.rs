@@ -13,10 +13,6 @@ use super::dataset::read_episodes;
 use super::prelude::*;
 use crate::dataset::output_dir::OutputDir;
 
-fn now() -> String {
-    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
-}
-
 /// The gripper signal SAIL forces waypoints at: the named (or first gripper-like) column of
 /// the commands, else of the state, made binary at the middle of its range (open / closed),
 /// since a measured finger width changes a little on every frame.

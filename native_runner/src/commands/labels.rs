@@ -2,10 +2,6 @@
 
 use super::prelude::*;
 
-fn now() -> String {
-    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
-}
-
 /// Reads a label file or a reply as the input options say; label files get the requested
 /// slow-down margin and minimum maintain-speed length too.
 pub(crate) fn load_input(path: &Path, input: &InputArgs) -> Result<(Normalized<Labels>, InputKind), CliError> {

@@ -10,6 +10,11 @@ pub(crate) mod resample;
 pub(crate) mod vlm_label;
 pub(crate) mod waypoints;
 
+/// The creation time written into provenance (RFC 3339, seconds).
+pub(crate) fn now() -> String {
+    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
+}
+
 /// What the command modules use.
 mod prelude {
     pub(crate) use std::io::Write;
@@ -21,6 +26,7 @@ mod prelude {
     pub(crate) use volt_core::schema::{labels_file_name, Labels, SegmentKind};
     pub(crate) use volt_core::timecode::{format_frame, format_timecode};
 
+    pub(crate) use super::now;
     pub(crate) use crate::cli::*;
     pub(crate) use crate::error::CliError;
     pub(crate) use crate::labels_input::{

@@ -141,14 +141,7 @@ fn lerobot_to_mcap(
         ("episodes".to_string(), serde_json::to_string(&summaries).unwrap()),
     ]);
     let exports = outputs.into_iter().map(|(_, number, resampled, labels)| {
-        let last = episodes[number].frame_count() - 1;
-        let picks: Vec<usize> = resampled
-            .source_position
-            .as_ref()
-            .expect("resampled")
-            .iter()
-            .map(|p| (volt_core::timecode::nearest_frame(*p) as usize).min(last))
-            .collect();
+        let picks = resampled.source_frames();
         let jpegs = cameras
             .iter()
             .map(|c| crate::dataset::frames::jpeg_frames(dataset, number, c, &picks, 90))
@@ -158,7 +151,7 @@ fn lerobot_to_mcap(
             "  {} (from {}): {} → {} frames",
             resampled.id,
             episodes[number].id,
-            last + 1,
+            episodes[number].frame_count(),
             resampled.frame_count()
         );
         Ok(ExportEpisode { episode: resampled, labels, jpegs })

@@ -22,6 +22,7 @@ use volt_core::episode::{Camera, Episode, Series};
 
 use super::topics::guess_role;
 use crate::error::CliError;
+use crate::output::read_json;
 
 /// Where one camera's frames of one episode are.
 #[derive(Clone, Debug, PartialEq)]
@@ -271,11 +272,6 @@ struct EpisodeMeta {
     length: usize,
     data_file: PathBuf,
     videos: BTreeMap<String, VideoSpan>,
-}
-
-fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
-    serde_json::from_str(&text).map_err(|e| CliError::file(path, format!("not JSON: {e}")))
 }
 
 fn read_jsonl(path: &Path) -> Result<Vec<serde_json::Value>, CliError> {

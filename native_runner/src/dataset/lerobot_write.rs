@@ -27,7 +27,6 @@ use parquet::file::properties::WriterProperties;
 use serde_json::{json, Value};
 use volt_core::episode::{Episode, Series};
 use volt_core::schema::{Labels, SegmentKind};
-use volt_core::timecode::nearest_frame;
 
 use super::frames::to_rgb;
 use super::lerobot_read::{
@@ -70,13 +69,6 @@ impl LeRobotOutput<'_> {
         let n = self.source.frame_count();
         let positions = self.resampled.source_position.as_deref().unwrap_or(&[]);
         positions.len() == n && positions.iter().enumerate().all(|(i, p)| *p == i as f64)
-    }
-
-    /// The source frame of each output step.
-    fn source_frames(&self) -> Vec<usize> {
-        let last = self.source.frame_count() - 1;
-        let positions = self.resampled.source_position.as_ref().expect("resampled episodes know their positions");
-        positions.iter().map(|p| (nearest_frame(*p) as usize).min(last)).collect()
     }
 }
 
@@ -265,7 +257,7 @@ pub fn write(
     let (mut state, mut action, mut commanded) = (Vec::new(), Vec::new(), Vec::new());
     let (mut timestamp, mut frame_index, mut episode_index, mut index, mut task_index) =
         (vec![], vec![], vec![], vec![], vec![]);
-    let (mut kinds, mut source_frames) = (Vec::new(), Vec::new());
+    let (mut kinds, mut source_positions) = (Vec::new(), Vec::new());
     for (k, output) in outputs.iter().enumerate() {
         let e = &output.resampled;
         let task = tasks.iter().position(|t| *t == e.task).unwrap_or(0) as i64;
@@ -283,7 +275,7 @@ pub fn write(
         if let Some(c) = &e.commanded {
             commanded.extend_from_slice(&c.data);
         }
-        source_frames.extend(e.source_position.as_ref().expect("resampled").iter().map(|p| *p as f32));
+        source_positions.extend(e.source_position.as_ref().expect("resampled").iter().map(|p| *p as f32));
     }
     let frames = timestamp.len();
     let mut columns: Vec<(&str, DataType, ArrayRef)> = vec![
@@ -300,7 +292,7 @@ pub fn write(
         ("index", DataType::Int64, Arc::new(Int64Array::from(index.clone()))),
         ("task_index", DataType::Int64, Arc::new(Int64Array::from(task_index.clone()))),
         (SEGMENT_KIND_COLUMN, DataType::Int64, Arc::new(Int64Array::from(kinds.clone()))),
-        (SOURCE_FRAME_COLUMN, DataType::Float32, Arc::new(Float32Array::from(source_frames.clone()))),
+        (SOURCE_FRAME_COLUMN, DataType::Float32, Arc::new(Float32Array::from(source_positions.clone()))),
     ]);
     // The source's other numeric columns, at the nearest source frame, in their own dtype.
     let extra_info = |key: &str| match source {
@@ -311,7 +303,7 @@ pub fn write(
     for o in outputs {
         for (key, series) in o.extras.into_iter().flatten() {
             let entry = extra_rows.entry(key.clone()).or_insert((series.width(), Vec::new()));
-            for frame in o.source_frames() {
+            for frame in o.resampled.source_frames() {
                 entry.1.extend_from_slice(series.row(frame));
             }
         }
@@ -451,7 +443,7 @@ pub fn write(
     }
     if let (Source::LeRobot(d), true) = (source, copy) {
         // The videos are the source's: so are their statistics.
-        if let Ok(Value::Object(source_stats)) = read_json_file(&d.root.join("meta/stats.json")) {
+        if let Ok(Value::Object(source_stats)) = crate::output::read_json(&d.root.join("meta/stats.json")) {
             for key in &d.video_keys {
                 if let Some(s) = source_stats.get(key) {
                     all_stats.insert(key.clone(), s.clone());
@@ -521,11 +513,6 @@ pub fn write(
     Ok(LeRobotReport { episodes: count, frames, videos_copied: copy })
 }
 
-fn read_json_file(path: &Path) -> Result<Value, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
-    serde_json::from_str(&text).map_err(|e| e.to_string())
-}
-
 /// The source's video files joined without re-encoding (every output is its source at ×1).
 fn copy_videos(
     d: &LeRobotDataset,
@@ -569,7 +556,7 @@ fn reencode_videos(
         let from = writer.frames as f64 / d.fps;
         let source_camera = o.source.cameras.iter().find(|c| c.name == camera).expect("every episode has the camera");
         let (file, first) = parse_video_ref(&source_camera.frames[0]).expect("video references");
-        let wanted = o.source_frames();
+        let wanted = o.resampled.source_frames();
         let last = wanted.iter().copied().max().unwrap_or(0);
         let mut reader = FrameReader::open(&d.root.join(file), &info, first as f64 / d.fps, last + 1)?;
         let mut next = wanted.iter().peekable();
@@ -604,6 +591,7 @@ fn encode_images(
             CliError::file(&recording.path, format!("episode {} has no camera {camera}", o.source.id))
         })?;
         let refs: Vec<(String, u64)> = o
+            .resampled
             .source_frames()
             .into_iter()
             .map(|f| {

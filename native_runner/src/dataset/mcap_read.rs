@@ -60,7 +60,8 @@ pub struct JointPart {
 #[derive(Clone, Debug)]
 pub struct McapEpisode {
     pub episode: Episode,
-    pub grid_ns: Vec<u64>,
+    /// Time of the episode's first frame.
+    pub start_ns: u64,
     /// The state columns: the state topic, then the gripper topic if there is one.
     pub state_parts: Vec<JointPart>,
     pub commanded_part: Option<JointPart>,
@@ -423,7 +424,7 @@ fn build_episode(
         source_position: None,
     };
     episode.check()?;
-    Ok(McapEpisode { episode, grid_ns: grid, state_parts, commanded_part: commanded.map(|(_, p)| p), alignment })
+    Ok(McapEpisode { episode, start_ns: grid[0], state_parts, commanded_part: commanded.map(|(_, p)| p), alignment })
 }
 
 fn concat_columns(a: &Series, b: &Series) -> Series {

@@ -126,7 +126,7 @@ pub fn write(
 
     // Where each output episode starts on the output timeline.
     let mut starts_ns = Vec::with_capacity(outputs.len());
-    let mut next_start = recording.episodes.first().map(|e| e.grid_ns[0]).unwrap_or(0);
+    let mut next_start = recording.episodes.first().map(|e| e.start_ns).unwrap_or(0);
     for output in outputs {
         starts_ns.push(next_start);
         next_start += step_ns(output.resampled.fps, output.resampled.frame_count()) + EPISODE_GAP_NS;

@@ -66,28 +66,23 @@ pub(crate) fn read_batch(
 ) -> Result<i32, CliError> {
     crate::commands::label::out_dir(args)?;
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
-    let manifest: Value = match std::fs::read_to_string(manifest_path(results)) {
-        Ok(text) => serde_json::from_str(&text)
-            .map_err(|e| CliError::file(&manifest_path(results), format!("not JSON: {e}")))?,
-        Err(_) => match &args.volt.manifest {
-            Some(path) => {
-                let text =
-                    std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
-                serde_json::from_str(&text).map_err(|e| CliError::file(path, format!("not JSON: {e}")))?
-            }
-            None => return Err(CliError::file(
+    let beside = manifest_path(results);
+    let manifest =
+        match (&args.volt.manifest, beside.is_file()) {
+            (Some(path), _) => crate::output::read_json(path)?,
+            (None, true) => crate::output::read_json(&beside)?,
+            (None, false) => return Err(CliError::file(
                 results,
                 "has no manifest beside it; give the one --write-batch wrote with --manifest FILE.jsonl.manifest.json",
             )),
-        },
-    };
+        };
     let text = std::fs::read_to_string(results).map_err(|e| CliError::file(results, format!("cannot read: {e}")))?;
     let episodes: BTreeMap<&str, &Episode> = dataset.episodes().into_iter().map(|e| (e.id.as_str(), e)).collect();
-    let now = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    let now = now();
     let mut pending: BTreeMap<String, Pending> = BTreeMap::new();
     let mut report = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let result = (|| -> Result<(String, usize, ChunkSpan, Labels, Vec<String>), String> {
+        let result = (|| -> Result<(String, (usize, usize), ChunkSpan, Labels, Vec<String>), String> {
             let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
             let custom_id = value["custom_id"].as_str().ok_or("no custom_id")?.to_string();
             let entry = &manifest["episodes"][&custom_id];
@@ -103,17 +98,13 @@ pub(crate) fn read_batch(
             }
             let (labels, warnings) = labels_from_response(episode, body, entry, args.volt.gap_tolerance, &now)
                 .map_err(|e| format!("{custom_id}: {e}"))?;
-            Ok((id.to_string(), chunk_index(entry).0, span_of(entry, episode), labels, warnings))
+            Ok((id.to_string(), chunk_index(entry), span_of(entry, episode), labels, warnings))
         })();
         match result {
-            Ok((id, k, span, labels, warnings)) => {
+            Ok((id, (k, count), span, labels, warnings)) => {
                 for w in &warnings {
                     let _ = writeln!(err, "warning: {id}: {w}");
                 }
-                let count = manifest["episodes"]
-                    .as_object()
-                    .map(|m| m.values().filter(|e| e["episode"] == json!(id)).count())
-                    .unwrap_or(1);
                 let p = pending.entry(id).or_insert_with(|| Pending::new(count));
                 if k < p.parts.len() {
                     p.parts[k] = Some((span, labels));

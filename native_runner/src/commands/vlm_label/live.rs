@@ -200,7 +200,7 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
         .append(true)
         .open(&log_path)
         .map_err(|e| CliError::file(&log_path, format!("cannot write: {e}")))?;
-    let now = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    let now = now();
 
     let episodes = dataset.episodes();
     let mut recorder = Recorder {
@@ -225,7 +225,7 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
                 continue;
             }
         };
-        let key = episode_key(&requests.iter().map(|r| &r.entry).collect::<Vec<_>>());
+        let key = episode_key(&requests.iter().map(|r| r.entry["request_key"].clone()).collect::<Vec<_>>());
         let name = labels_file_name(&episode.id).map_err(|e| CliError::file(&args.path, e))?;
         // Done before with these very requests: skip the episode.
         let done =

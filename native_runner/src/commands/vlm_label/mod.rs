@@ -298,10 +298,10 @@ struct Request {
 }
 
 /// The request key of a whole episode: its only request's, or a hash of its chunks' keys.
-fn episode_key(entries: &[&Value]) -> String {
-    match entries {
-        [one] => one["request_key"].as_str().unwrap_or_default().to_string(),
-        many => request_key(&Value::Array(many.iter().map(|e| e["request_key"].clone()).collect())),
+fn episode_key(request_keys: &[Value]) -> String {
+    match request_keys {
+        [one] => one.as_str().unwrap_or_default().to_string(),
+        many => request_key(&Value::Array(many.to_vec())),
     }
 }
 
@@ -416,9 +416,9 @@ impl Pending {
             .parts
             .iter()
             .flatten()
-            .map(|(_, l)| json!({"request_key": l.provenance.parameters.get("request_key").cloned().unwrap_or(Value::Null)}))
+            .map(|(_, l)| l.provenance.parameters.get("request_key").cloned().unwrap_or(Value::Null))
             .collect();
-        episode_key(&keys.iter().collect::<Vec<_>>())
+        episode_key(&keys)
     }
 }
 
