@@ -57,6 +57,16 @@ pub(crate) fn write_batch(
     Ok(if failures > 0 { 1 } else { 0 })
 }
 
+/// One usable line of the results: the labels of one episode or chunk.
+struct Answer {
+    episode: String,
+    /// (index, count) of the chunk.
+    chunk: (usize, usize),
+    span: ChunkSpan,
+    labels: Labels,
+    warnings: Vec<String>,
+}
+
 /// `--read-batch`: the results of `vllm run-batch` as label files.
 pub(crate) fn read_batch(
     args: &LabelArgs,
@@ -82,7 +92,7 @@ pub(crate) fn read_batch(
     let mut pending: BTreeMap<String, Pending> = BTreeMap::new();
     let mut report = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let result = (|| -> Result<(String, (usize, usize), ChunkSpan, Labels, Vec<String>), String> {
+        let result = (|| -> Result<Answer, String> {
             let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
             let custom_id = value["custom_id"].as_str().ok_or("no custom_id")?.to_string();
             let entry = &manifest["episodes"][&custom_id];
@@ -98,18 +108,20 @@ pub(crate) fn read_batch(
             }
             let (labels, warnings) = labels_from_response(episode, body, entry, args.volt.gap_tolerance, &now)
                 .map_err(|e| format!("{custom_id}: {e}"))?;
-            Ok((id.to_string(), chunk_index(entry), span_of(entry, episode), labels, warnings))
+            let span = span_of(entry, episode);
+            Ok(Answer { episode: id.to_string(), chunk: chunk_index(entry), span, labels, warnings })
         })();
         match result {
-            Ok((id, (k, count), span, labels, warnings)) => {
-                for w in &warnings {
-                    let _ = writeln!(err, "warning: {id}: {w}");
+            Ok(answer) => {
+                for w in &answer.warnings {
+                    let _ = writeln!(err, "warning: {}: {w}", answer.episode);
                 }
-                let p = pending.entry(id).or_insert_with(|| Pending::new(count));
+                let (k, count) = answer.chunk;
+                let p = pending.entry(answer.episode).or_insert_with(|| Pending::new(count));
                 if k < p.parts.len() {
-                    p.parts[k] = Some((span, labels));
+                    p.parts[k] = Some((answer.span, answer.labels));
                 }
-                p.warnings.extend(warnings);
+                p.warnings.extend(answer.warnings);
             }
             Err(e) => {
                 let _ = writeln!(err, "error: {}: line {}: {e}", results.display(), n + 1);
