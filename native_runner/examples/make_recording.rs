@@ -7,11 +7,7 @@
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 
-use volt::dataset::cdr::{CompressedImage, JointState, Time};
-
-const JOINT_STATE_DEF: &str =
-    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n";
-const IMAGE_DEF: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
+use volt::dataset::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_STATE_MSG};
 
 /// A noisy 320×240 JPEG of roughly 40 KB, different for every seed.
 fn jpeg(seed: u64) -> Vec<u8> {
@@ -43,8 +39,8 @@ fn main() {
         .profile("ros2")
         .create(BufWriter::new(file))
         .unwrap();
-    let js = writer.add_schema("sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_DEF.as_bytes()).unwrap();
-    let img = writer.add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", IMAGE_DEF.as_bytes()).unwrap();
+    let js = writer.add_schema("sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_MSG.as_bytes()).unwrap();
+    let img = writer.add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", COMPRESSED_IMAGE_MSG.as_bytes()).unwrap();
     let state_ch = writer.add_channel(js, "/joint_states", "cdr", &BTreeMap::new()).unwrap();
     let command_ch = writer.add_channel(js, "/joint_command", "cdr", &BTreeMap::new()).unwrap();
     let camera_ch: Vec<u16> =

@@ -6,6 +6,25 @@
 //! length a corrupt message claims (up to 4 GiB) before checking it; here every count is
 //! checked against the bytes that are left first.
 
+/// The `ros2msg` schema text of `sensor_msgs/msg/JointState`, with the definitions it uses,
+/// as ROS 2 bags store it.
+pub const JOINT_STATE_MSG: &str = concat!(
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
+    "================================================================================\n",
+    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n",
+    "================================================================================\n",
+    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n",
+);
+
+/// The `ros2msg` schema text of `sensor_msgs/msg/CompressedImage`, with the definitions it uses.
+pub const COMPRESSED_IMAGE_MSG: &str = concat!(
+    "std_msgs/Header header\nstring format\nuint8[] data\n",
+    "================================================================================\n",
+    "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n",
+    "================================================================================\n",
+    "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n",
+);
+
 /// `builtin_interfaces/Time`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Time {

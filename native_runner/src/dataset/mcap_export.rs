@@ -7,22 +7,15 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use mcap::records::{MessageHeader, Metadata};
+use mcap::records::Metadata;
 use volt_core::episode::{Episode, Series};
 use volt_core::schema::Labels;
 
-use super::cdr::{CompressedImage, JointState, Time};
-use super::messages::{event_json, EVENT_SCHEMA};
-use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
+use super::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_STATE_MSG};
+use super::mcap_write::{volt_channels, Sequenced};
+use super::messages::segment_event;
+use super::topics::ACTION_TOPIC;
 use crate::error::CliError;
-
-const SEPARATOR: &str = "================================================================================\n";
-
-fn with_header(body: &str) -> String {
-    format!(
-        "{body}{SEPARATOR}MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n{SEPARATOR}MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-    )
-}
 
 /// One episode to write, with its cameras' frames as JPEG (one per step, in camera order).
 pub struct ExportEpisode {
@@ -64,13 +57,10 @@ pub fn write(
         .library(concat!("volt-rs ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(fail)?;
-    let joint_def = with_header(
-        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
-    );
-    let image_def = with_header("std_msgs/Header header\nstring format\nuint8[] data\n");
-    let js = writer.add_schema("sensor_msgs/msg/JointState", "ros2msg", joint_def.as_bytes()).map_err(fail)?;
-    let img = writer.add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", image_def.as_bytes()).map_err(fail)?;
-    let event = writer.add_schema("foxglove.Event", "jsonschema", EVENT_SCHEMA.as_bytes()).map_err(fail)?;
+    let js = writer.add_schema("sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_MSG.as_bytes()).map_err(fail)?;
+    let img = writer
+        .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", COMPRESSED_IMAGE_MSG.as_bytes())
+        .map_err(fail)?;
     let none = BTreeMap::new();
     let state_ch = writer.add_channel(js, "/joint_states", "cdr", &none).map_err(fail)?;
     let command_ch = writer.add_channel(js, "/joint_command", "cdr", &none).map_err(fail)?;
@@ -80,20 +70,11 @@ pub fn write(
         .map(|c| writer.add_channel(img, &format!("/{c}/image_raw/compressed"), "cdr", &none))
         .collect::<Result<_, _>>()
         .map_err(fail)?;
-    let segments_ch = writer.add_channel(event, SEGMENTS_TOPIC, "json", &none).map_err(fail)?;
-    let marker_ch = if several {
-        let schema = writer.add_schema("volt.EpisodeStart", "jsonschema", br#"{"type":"object"}"#).map_err(fail)?;
-        Some(writer.add_channel(schema, MARKER_TOPIC, "json", &none).map_err(fail)?)
-    } else {
-        None
-    };
-
-    let mut sequence: BTreeMap<u16, u32> = BTreeMap::new();
+    let (segments_ch, marker_ch) = volt_channels(&mut writer, true, several).map_err(fail)?;
+    let segments_ch = segments_ch.expect("asked for");
+    let mut sequenced = Sequenced::default();
     let mut put = |writer: &mut mcap::Writer<_>, channel: u16, at: u64, data: &[u8]| -> Result<(), CliError> {
-        let s = sequence.entry(channel).or_insert(0);
-        *s += 1;
-        let header = MessageHeader { channel_id: channel, sequence: *s, log_time: at, publish_time: at };
-        writer.write_to_known_channel(&header, data).map_err(fail)
+        sequenced.write(writer, channel, at, data).map_err(fail)
     };
     let mut start = START_NS;
     for export in episodes {
@@ -109,16 +90,8 @@ pub fn write(
             .iter()
             .map(|segment| {
                 let at = stamp(segment.start_frame as usize);
-                let properties = [
-                    ("episode", e.id.clone()),
-                    ("kind", segment.kind.as_str().to_string()),
-                    ("subtask", segment.subtask.clone()),
-                    ("reasoning", segment.reasoning.clone()),
-                    ("start_frame", segment.start_frame.to_string()),
-                    ("end_frame", segment.end_frame.to_string()),
-                ];
                 let duration = stamp(segment.end_frame as usize + 1) - at;
-                (at, event_json(at, duration, segment.kind.as_str(), &properties))
+                (at, segment_event(&e.id, segment, at, duration))
             })
             .collect();
         events.reverse();

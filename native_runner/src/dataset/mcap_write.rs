@@ -20,7 +20,7 @@ use volt_core::schema::Labels;
 use volt_core::timecode::nearest_frame;
 
 use super::mcap_read::{corrupt, message_reader, parse_frame_ref, JointPart, McapEpisode, McapRecording};
-use super::messages::{event_json, Codec, JointSample, EVENT_SCHEMA};
+use super::messages::{segment_event, Codec, JointSample, EVENT_SCHEMA};
 use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
 use crate::error::CliError;
 
@@ -59,17 +59,48 @@ pub fn compression(name: &str) -> Result<Option<mcap::Compression>, String> {
     }
 }
 
-struct Channels {
-    ids: HashMap<String, u16>,
+/// Writes messages with a sequence number per channel (1, 2, …), log and publish time alike.
+#[derive(Default)]
+pub(super) struct Sequenced {
     sequence: HashMap<u16, u32>,
 }
 
-impl Channels {
-    fn next(&mut self, channel: u16) -> u32 {
-        let s = self.sequence.entry(channel).or_insert(0);
-        *s += 1;
-        *s
+impl Sequenced {
+    pub(super) fn write<W: Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        channel_id: u16,
+        at_ns: u64,
+        data: &[u8],
+    ) -> Result<(), mcap::McapError> {
+        let sequence = self.sequence.entry(channel_id).or_insert(0);
+        *sequence += 1;
+        let header = MessageHeader { channel_id, sequence: *sequence, log_time: at_ns, publish_time: at_ns };
+        writer.write_to_known_channel(&header, data)
     }
+}
+
+/// VOLT's own channels: `/volt/segments` (when there are labels) and `/volt/episode_start`
+/// (when the file holds several episodes).
+pub(super) fn volt_channels<W: Write + std::io::Seek>(
+    writer: &mut mcap::Writer<W>,
+    segments: bool,
+    several: bool,
+) -> Result<(Option<u16>, Option<u16>), mcap::McapError> {
+    let none = BTreeMap::new();
+    let segments_id = if segments {
+        let schema = writer.add_schema("foxglove.Event", "jsonschema", EVENT_SCHEMA.as_bytes())?;
+        Some(writer.add_channel(schema, SEGMENTS_TOPIC, "json", &none)?)
+    } else {
+        None
+    };
+    let marker_id = if several {
+        let schema = writer.add_schema("volt.EpisodeStart", "jsonschema", br#"{"type":"object"}"#)?;
+        Some(writer.add_channel(schema, MARKER_TOPIC, "json", &none)?)
+    } else {
+        None
+    };
+    Ok((segments_id, marker_id))
 }
 
 /// Writes `outputs` (in order) to `path`, streaming the images from `recording`'s file.
@@ -92,7 +123,8 @@ pub fn write(
         .map_err(fail)?;
 
     // Channels: the mapped input topics with their schemas, then VOLT's own.
-    let mut channels = Channels { ids: HashMap::new(), sequence: HashMap::new() };
+    let mut ids: HashMap<String, u16> = HashMap::new();
+    let mut sequenced = Sequenced::default();
     let map = &recording.map;
     let mut copied: Vec<&str> = vec![map.state.as_str()];
     copied.extend(map.gripper.as_deref());
@@ -102,7 +134,7 @@ pub fn write(
         let info = recording.channel(topic).expect("mapped topics exist");
         let schema = writer.add_schema(&info.schema_name, &info.schema_encoding, &info.schema_data).map_err(fail)?;
         let id = writer.add_channel(schema, topic, &info.message_encoding, &BTreeMap::new()).map_err(fail)?;
-        channels.ids.insert(topic.to_string(), id);
+        ids.insert(topic.to_string(), id);
     }
     let state_info = recording.channel(&map.state).unwrap();
     let schema = writer
@@ -110,18 +142,8 @@ pub fn write(
         .map_err(fail)?;
     let action_id =
         writer.add_channel(schema, ACTION_TOPIC, &state_info.message_encoding, &BTreeMap::new()).map_err(fail)?;
-    let event_schema = writer.add_schema("foxglove.Event", "jsonschema", EVENT_SCHEMA.as_bytes()).map_err(fail)?;
-    let segments_id = if outputs.iter().any(|o| o.labels.is_some()) {
-        Some(writer.add_channel(event_schema, SEGMENTS_TOPIC, "json", &BTreeMap::new()).map_err(fail)?)
-    } else {
-        None
-    };
-    let marker_id = if outputs.len() > 1 {
-        let schema = writer.add_schema("volt.EpisodeStart", "jsonschema", br#"{"type":"object"}"#).map_err(fail)?;
-        Some(writer.add_channel(schema, MARKER_TOPIC, "json", &BTreeMap::new()).map_err(fail)?)
-    } else {
-        None
-    };
+    let (segments_id, marker_id) =
+        volt_channels(&mut writer, outputs.iter().any(|o| o.labels.is_some()), outputs.len() > 1).map_err(fail)?;
     let state_codec = &recording.joints[&map.state].codec;
 
     // Where each output episode starts on the output timeline.
@@ -156,7 +178,7 @@ pub fn write(
             for part in &output.source.state_parts {
                 let width = part.names.len();
                 let codec = &recording.joints[&part.topic].codec;
-                let id = channels.ids[&part.topic];
+                let id = ids[&part.topic];
                 for (i, &p) in positions.iter().enumerate() {
                     let row = &episode.state.row(i)[column..column + width];
                     let sample = joint_message(recording, part, nearest_frame(p), stamp(i), row);
@@ -166,7 +188,7 @@ pub fn write(
             }
             if let (Some(part), Some(commanded)) = (&output.source.commanded_part, &episode.commanded) {
                 let codec = &recording.joints[&part.topic].codec;
-                let id = channels.ids[&part.topic];
+                let id = ids[&part.topic];
                 for (i, &p) in positions.iter().enumerate() {
                     let sample = joint_message(recording, part, nearest_frame(p), stamp(i), commanded.row(i));
                     synthetic.push((stamp(i), id, codec.encode_joints(&sample).map_err(fail_encode)?));
@@ -189,16 +211,8 @@ pub fn write(
             if let (Some(id), Some(labels)) = (segments_id, &output.labels) {
                 for segment in &labels.segments {
                     let duration = step_ns(episode.fps, segment.len_frames() as usize);
-                    let properties = [
-                        ("episode", episode.id.clone()),
-                        ("kind", segment.kind.as_str().to_string()),
-                        ("subtask", segment.subtask.clone()),
-                        ("reasoning", segment.reasoning.clone()),
-                        ("start_frame", segment.start_frame.to_string()),
-                        ("end_frame", segment.end_frame.to_string()),
-                    ];
                     let at = stamp(segment.start_frame as usize);
-                    synthetic.push((at, id, event_json(at, duration, segment.kind.as_str(), &properties)));
+                    synthetic.push((at, id, segment_event(&episode.id, segment, at, duration)));
                 }
             }
             for camera in &episode.cameras {
@@ -230,18 +244,12 @@ pub fn write(
             *ordinal += 1;
             let Some(codec) = camera_codec.get(message.channel.topic.as_str()) else { continue };
             let Some(stamps) = wanted.get(message.channel.topic.as_str()).and_then(|w| w.get(&this)) else { continue };
-            let id = channels.ids[&message.channel.topic];
+            let id = ids[&message.channel.topic];
             let mut data = Some(message.data.into_owned());
             for (k, &t) in stamps.iter().enumerate() {
-                while let Some((_, _, _)) = pending.peek().filter(|(at, _, _)| *at <= t) {
+                while pending.peek().is_some_and(|(at, _, _)| *at <= t) {
                     let (at, channel, data) = pending.next().unwrap();
-                    let header = MessageHeader {
-                        channel_id: channel,
-                        sequence: channels.next(channel),
-                        log_time: at,
-                        publish_time: at,
-                    };
-                    writer.write_to_known_channel(&header, &data).map_err(fail)?;
+                    sequenced.write(&mut writer, channel, at, &data).map_err(fail)?;
                     report.messages += 1;
                 }
                 // The last use takes the message's own buffer; earlier ones a copy.
@@ -249,17 +257,13 @@ pub fn write(
                 let data = codec.restamp_image(bytes, t).map_err(|e| {
                     CliError::file(&recording.path, format!("topic {}, message {this}: {e}", message.channel.topic))
                 })?;
-                let header =
-                    MessageHeader { channel_id: id, sequence: channels.next(id), log_time: t, publish_time: t };
-                writer.write_to_known_channel(&header, &data).map_err(fail)?;
+                sequenced.write(&mut writer, id, t, &data).map_err(fail)?;
                 report.messages += 1;
                 report.image_messages += 1;
             }
         }
         for (at, channel, data) in pending {
-            let header =
-                MessageHeader { channel_id: channel, sequence: channels.next(channel), log_time: at, publish_time: at };
-            writer.write_to_known_channel(&header, &data).map_err(fail)?;
+            sequenced.write(&mut writer, channel, at, &data).map_err(fail)?;
             report.messages += 1;
         }
     }

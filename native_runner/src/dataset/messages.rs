@@ -331,17 +331,28 @@ struct FoxgloveRawImage {
     data: String,
 }
 
-/// A `foxglove.Event` in JSON: one labelled segment on the timeline.
-pub fn event_json(start_ns: u64, duration_ns: u64, event_type: &str, properties: &[(&str, String)]) -> Vec<u8> {
-    let properties: serde_json::Map<String, serde_json::Value> =
-        properties.iter().map(|(k, v)| (k.to_string(), serde_json::Value::String(v.clone()))).collect();
+/// A label segment as a `foxglove.Event` in JSON, from `start_ns` for `duration_ns`: its kind
+/// is the event type; episode, kind, subtask, reasoning and frames are its properties.
+pub fn segment_event(
+    episode_id: &str,
+    segment: &volt_core::schema::Segment,
+    start_ns: u64,
+    duration_ns: u64,
+) -> Vec<u8> {
     serde_json::to_vec(&serde_json::json!({
         "timestamp": FoxgloveTime::from_ns(start_ns),
         "duration": FoxgloveTime::from_ns(duration_ns),
-        "event_type": event_type,
-        "event_properties": properties,
+        "event_type": segment.kind.as_str(),
+        "event_properties": {
+            "episode": episode_id,
+            "kind": segment.kind.as_str(),
+            "subtask": segment.subtask,
+            "reasoning": segment.reasoning,
+            "start_frame": segment.start_frame.to_string(),
+            "end_frame": segment.end_frame.to_string(),
+        },
     }))
-    .unwrap()
+    .expect("JSON values serialise")
 }
 
 /// The JSON schema of `foxglove.Event` as written beside the events.
