@@ -100,47 +100,21 @@ fn lerobot_to_mcap(
         None => Some(mcap::Compression::Zstd),
     };
     let episodes: Vec<&Episode> = d.episodes.iter().map(|e| &e.episode).collect();
-    let planned = plan_all(args, rates, &episodes)?;
-    let mut outputs = Vec::new();
-    for (number, (e, (labels, map))) in episodes.iter().zip(&planned).enumerate() {
-        for version in chosen(args, map) {
-            outputs.push((version.offset, number, e.resampled(version), version_labels(labels, version)));
-        }
-    }
-    outputs.sort_by_key(|(v, ..)| *v);
+    let outputs = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
     let cameras: Vec<String> = episodes[0].cameras.iter().map(|c| c.name.clone()).collect();
     let output = OutputDir::create(&args.out, args.force)?;
-    let name = format!(
-        "{}.mcap",
-        d.root.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into())
-    );
-    let stem = name.trim_end_matches(".mcap").to_string();
+    let stem = d.root.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into());
+    let name = format!("{stem}.mcap");
     let several = outputs.len() > 1;
     let summaries: Vec<serde_json::Value> = outputs
         .iter()
         .enumerate()
-        .map(|(k, (version, number, resampled, _))| {
-            json!({
-                "id": if several { format!("{stem}#{k}") } else { stem.clone() },
-                "source_episode": episodes[*number].id,
-                "version": version,
-                "frames": resampled.frame_count(),
-                "duration_s": resampled.frame_count() as f64 / resampled.fps,
-                "source_frames": episodes[*number].frame_count(),
-                "source_positions": resampled.source_position,
-            })
+        .map(|(k, o)| {
+            episode_summary(mcap_episode_id(&stem, k, outputs.len()), episodes[o.number], o.version, &o.resampled)
         })
         .collect();
-    let metadata = BTreeMap::from([
-        ("action".to_string(), ACTION_MEANING.to_string()),
-        ("action_topic".to_string(), ACTION_TOPIC.to_string()),
-        ("commanded_topic".to_string(), "/joint_command".to_string()),
-        ("rates".to_string(), args.rates.clone()),
-        ("source".to_string(), d.root.display().to_string()),
-        ("labels".to_string(), args.labels.display().to_string()),
-        ("episodes".to_string(), serde_json::to_string(&summaries).unwrap()),
-    ]);
-    let exports = outputs.into_iter().map(|(_, number, resampled, labels)| {
+    let metadata = mcap_metadata(args, &d.root, "/joint_command", "", &summaries);
+    let exports = outputs.into_iter().map(|Planned { number, resampled, labels, .. }| {
         let picks = resampled.source_frames();
         let jpegs = cameras
             .iter()
@@ -157,7 +131,8 @@ fn lerobot_to_mcap(
         Ok(ExportEpisode { episode: resampled, labels, jpegs })
     });
     let bytes = mcap_export::write(&output.path().join(&name), exports, &cameras, compression, several, metadata)?;
-    let summary = json!({"action": ACTION_MEANING, "rates": args.rates, "labels": args.labels, "files": [{"source": d.root, "output": name, "episodes": summaries}]});
+    let mut summary = volt_metadata(args, &d.root);
+    summary["files"] = json!([{"source": d.root, "output": name, "episodes": summaries}]);
     write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     let target = output.commit()?;
     let _ = writeln!(
@@ -168,6 +143,81 @@ fn lerobot_to_mcap(
         summaries.len()
     );
     Ok(0)
+}
+
+/// One output episode: its id, its source, its version and where its steps come from, as
+/// `volt-resample.json` and the output's metadata list them.
+fn episode_summary(id: String, source: &Episode, version: usize, resampled: &Episode) -> serde_json::Value {
+    json!({
+        "id": id,
+        "source_episode": source.id,
+        "version": version,
+        "frames": resampled.frame_count(),
+        "duration_s": resampled.frame_count() as f64 / resampled.fps,
+        "source_frames": source.frame_count(),
+        "source_positions": resampled.source_position,
+    })
+}
+
+/// The id of output episode `k` of `count` in an MCAP file named `stem`.
+fn mcap_episode_id(stem: &str, k: usize, count: usize) -> String {
+    if count == 1 {
+        stem.to_string()
+    } else {
+        format!("{stem}#{k}")
+    }
+}
+
+/// One planned output episode.
+struct Planned {
+    /// The source episode's place in the list planned from.
+    number: usize,
+    version: usize,
+    resampled: Episode,
+    labels: Labels,
+}
+
+/// Every output episode in write order: version 0 of all episodes, then version 1, …
+fn planned_outputs(args: &ResampleArgs, episodes: &[&Episode], plans: &[(Labels, IndexMap)]) -> Vec<Planned> {
+    let mut outputs = Vec::new();
+    for (number, (episode, (labels, map))) in episodes.iter().zip(plans).enumerate() {
+        for version in chosen(args, map) {
+            outputs.push(Planned {
+                number,
+                version: version.offset,
+                resampled: episode.resampled(version),
+                labels: version_labels(labels, version),
+            });
+        }
+    }
+    outputs.sort_by_key(|o| o.version);
+    outputs
+}
+
+/// The `volt` metadata record of an MCAP output.
+fn mcap_metadata(
+    args: &ResampleArgs,
+    source: &Path,
+    commanded_topic: &str,
+    task: &str,
+    episodes: &[serde_json::Value],
+) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("action".to_string(), ACTION_MEANING.to_string()),
+        ("action_topic".to_string(), ACTION_TOPIC.to_string()),
+        ("commanded_topic".to_string(), commanded_topic.to_string()),
+        ("rates".to_string(), args.rates.clone()),
+        ("ramp_steps".to_string(), args.ramp.to_string()),
+        ("versions".to_string(), versions_name(args)),
+        ("source".to_string(), source.display().to_string()),
+        ("labels".to_string(), args.labels.display().to_string()),
+        ("task".to_string(), task.to_string()),
+        ("episodes".to_string(), serde_json::to_string(episodes).expect("JSON values serialise")),
+    ])
+}
+
+fn versions_name(args: &ResampleArgs) -> String {
+    clap::ValueEnum::to_possible_value(&args.versions).expect("no skipped variants").get_name().to_string()
 }
 
 /// Plans every episode from its labels; nothing is written yet.
@@ -195,7 +245,7 @@ fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
         "action": ACTION_MEANING,
         "rates": args.rates,
         "ramp_steps": args.ramp,
-        "versions": clap::ValueEnum::to_possible_value(&args.versions).unwrap().get_name(),
+        "versions": versions_name(args),
         "labels": args.labels,
         "source": source,
         "segment_kind": "volt.segment_kind: 1 = speed-up, 0 = maintain-speed (the opposite polarity of SAIL's precise flag)",
@@ -239,31 +289,25 @@ fn lerobot(
             ),
         ));
     }
-    let planned = plan_all(args, rates, &episodes)?;
-    let mut outputs = Vec::new();
-    for ((e, videos, extras, recording), (labels, map)) in inputs.iter().zip(&planned) {
-        for version in chosen(args, map) {
-            let mut resampled = e.resampled(version);
+    let planned = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
+    let summaries: Vec<serde_json::Value> = planned
+        .iter()
+        .enumerate()
+        .map(|(k, p)| episode_summary(format!("episode_{k:06}"), episodes[p.number], p.version, &p.resampled))
+        .collect();
+    let outputs: Vec<LeRobotOutput> = planned
+        .into_iter()
+        .map(|Planned { number, mut resampled, labels, .. }| {
+            let (source, videos, extras, recording) = inputs[number];
             if resampled.task.is_empty() {
                 resampled.task = args.task.clone().unwrap_or_default();
             }
-            let labels = version_labels(labels, version);
-            outputs.push((
-                version.offset,
-                LeRobotOutput { source: e, videos: *videos, extras: *extras, recording: *recording, resampled, labels },
-            ));
-        }
-    }
-    // Version 0 of every episode first, then version 1, … (as the MCAP writer orders them).
-    outputs.sort_by_key(|(v, _)| *v);
-    let outputs: Vec<LeRobotOutput> = outputs.into_iter().map(|(_, o)| o).collect();
+            LeRobotOutput { source, videos, extras, recording, resampled, labels }
+        })
+        .collect();
     let output = OutputDir::create(&args.out, args.force)?;
     let mut meta = volt_metadata(args, source_path);
-    meta["episodes"] = outputs
-        .iter()
-        .enumerate()
-        .map(|(k, o)| json!({"id": format!("episode_{k:06}"), "source_episode": o.source.id, "frames": o.resampled.frame_count(), "source_positions": o.resampled.source_position}))
-        .collect();
+    meta["episodes"] = json!(summaries);
     let report = lerobot_write::write(source, &outputs, output.path(), meta.clone())?;
     for (k, o) in outputs.iter().enumerate() {
         let _ = writeln!(
@@ -304,26 +348,22 @@ fn mcap(
         .transpose()
         .map_err(|e| CliError::usage(format!("--compression: {e}")))?;
     let episodes: Vec<&Episode> = recordings.iter().flat_map(|r| r.episodes.iter().map(|e| &e.episode)).collect();
-    let mut planned_all = plan_all(args, rates, &episodes)?.into_iter();
-    let planned: Vec<Vec<(Labels, IndexMap)>> =
-        recordings.iter().map(|r| planned_all.by_ref().take(r.episodes.len()).collect()).collect();
+    let mut plans = plan_all(args, rates, &episodes)?.into_iter();
 
     let output = OutputDir::create(&args.out, args.force)?;
     let mut report = Vec::new();
-    for (r, plans) in recordings.iter().zip(&planned) {
-        let mut outputs = Vec::new();
-        for (e, (labels, map)) in r.episodes.iter().zip(plans) {
-            for version in chosen(args, map) {
-                outputs.push(OutputEpisode {
-                    source: e,
-                    resampled: e.episode.resampled(version),
-                    version: version.offset,
-                    labels: Some(version_labels(labels, version)),
-                });
-            }
-        }
-        // Output episodes go in pass order: all of version 0, then version 1, …
-        outputs.sort_by_key(|o| o.version);
+    for r in recordings {
+        let own: Vec<&Episode> = r.episodes.iter().map(|e| &e.episode).collect();
+        let own_plans: Vec<(Labels, IndexMap)> = plans.by_ref().take(own.len()).collect();
+        let outputs: Vec<OutputEpisode> = planned_outputs(args, &own, &own_plans)
+            .into_iter()
+            .map(|p| OutputEpisode {
+                source: &r.episodes[p.number],
+                resampled: p.resampled,
+                version: p.version,
+                labels: Some(p.labels),
+            })
+            .collect();
         let file_name = r.path.file_name().expect("MCAP inputs are files");
         let target = output.path().join(file_name);
         let compression = match &compression_override {
@@ -336,29 +376,11 @@ fn mcap(
             .iter()
             .enumerate()
             .map(|(k, o)| {
-                json!({
-                    "id": if outputs.len() == 1 { stem.clone() } else { format!("{stem}#{k}") },
-                    "source_episode": o.source.episode.id,
-                    "version": o.version,
-                    "frames": o.resampled.frame_count(),
-                    "duration_s": o.resampled.frame_count() as f64 / o.resampled.fps,
-                    "source_frames": o.source.episode.frame_count(),
-                    "source_positions": o.resampled.source_position,
-                })
+                episode_summary(mcap_episode_id(&stem, k, outputs.len()), &o.source.episode, o.version, &o.resampled)
             })
             .collect();
-        let metadata = BTreeMap::from([
-            ("action".to_string(), ACTION_MEANING.to_string()),
-            ("action_topic".to_string(), ACTION_TOPIC.to_string()),
-            ("commanded_topic".to_string(), r.map.commanded.clone().unwrap_or_default()),
-            ("rates".to_string(), args.rates.clone()),
-            ("ramp_steps".to_string(), args.ramp.to_string()),
-            ("versions".to_string(), format!("{:?}", args.versions).to_lowercase()),
-            ("source".to_string(), r.path.display().to_string()),
-            ("labels".to_string(), args.labels.display().to_string()),
-            ("task".to_string(), r.episodes.first().map(|e| e.episode.task.clone()).unwrap_or_default()),
-            ("episodes".to_string(), serde_json::to_string(&episodes).unwrap()),
-        ]);
+        let task = r.episodes.first().map(|e| e.episode.task.as_str()).unwrap_or_default();
+        let metadata = mcap_metadata(args, &r.path, r.map.commanded.as_deref().unwrap_or_default(), task, &episodes);
         let written = mcap_write::write(r, &outputs, &target, compression, metadata)?;
         let _ = writeln!(
             out,
@@ -385,14 +407,8 @@ fn mcap(
             json!({"source": r.path, "output": file_name.to_string_lossy(), "written": written, "episodes": episodes}),
         );
     }
-    let summary = json!({
-        "action": ACTION_MEANING,
-        "rates": args.rates,
-        "ramp_steps": args.ramp,
-        "versions": format!("{:?}", args.versions).to_lowercase(),
-        "labels": args.labels,
-        "files": report,
-    });
+    let mut summary = volt_metadata(args, &args.path);
+    summary["files"] = json!(report);
     write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     output.commit()?;
     Ok(0)
