@@ -6,6 +6,7 @@
 //! - [`align`]: recorded streams onto the control-rate grid, with the alignment error.
 //! - [`agreement`]: how far two labellings of an episode agree.
 //! - [`baselines`]: AWE waypoints and the rival labellers.
+//! - [`control`]: 20 Hz targets to 1 kHz references within the Franka's limits.
 //! - [`timecode`]: `mm:ss.ff` time codes and the time ↔ frame rule.
 //! - [`schema`]: segments, labels of one episode, their two JSON forms.
 //! - [`normalize`]: validation and repair of a segment list into a gap-free cover.
@@ -16,16 +17,19 @@
 //! - [`episode`]: the in-memory episode and applying an index map to it.
 //! - [`prompts`]: prompt templates and examples, rendering and hashing.
 //! - [`robot`]: Franka Panda kinematics and limits.
+//! - [`sim`]: the rapier3d simulation of the arm, the tasks, demonstrations and replay.
 
 pub mod agreement;
 pub mod align;
 pub mod baselines;
+pub mod control;
 pub mod episode;
 pub mod normalize;
 pub mod prompts;
 pub mod resample;
 pub mod robot;
 pub mod schema;
+pub mod sim;
 pub mod timecode;
 pub mod vlm;
 pub mod vlm_chunks;

@@ -1,0 +1,201 @@
+//! The simulated Franka Panda: the URDF in `assets/franka/` loaded with rapier3d-urdf into one
+//! multibody (7 revolute joints, 2 prismatic fingers), with joint motors, reading and setting the
+//! configuration, and the pose of the hand.
+//!
+//! Units: metres, radians, seconds. The base stands at the world origin on the table top, z up.
+
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+
+use crate::robot::JOINTS;
+use crate::sim::SimError;
+
+/// The Panda's URDF, embedded at build time.
+pub const PANDA_URDF: &str = include_str!("../../../assets/franka/panda.urdf");
+
+/// URDF names of the arm joints, in order.
+pub const ARM_JOINT_NAMES: [&str; JOINTS] =
+    ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", "panda_joint6", "panda_joint7"];
+/// URDF names of the two finger joints.
+pub const FINGER_JOINT_NAMES: [&str; 2] = ["panda_finger_joint1", "panda_finger_joint2"];
+/// Widest opening of the hand (both fingers at 0.04 m).
+pub const GRIPPER_MAX_WIDTH_M: f64 = 0.08;
+/// The tool centre point relative to the hand link.
+pub const TCP_IN_HAND_M: f64 = 0.1034;
+
+/// Gains of the joint motors (rapier's acceleration-based model: stiffness in 1/s², damping in
+/// 1/s), and the finger force.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotorGains {
+    pub arm_stiffness: f32,
+    pub arm_damping: f32,
+    pub finger_stiffness: f32,
+    pub finger_damping: f32,
+    /// The Franka Hand's continuous grasp force is 70 N (shared by two fingers).
+    pub finger_max_force_n: f32,
+}
+
+impl Default for MotorGains {
+    fn default() -> Self {
+        // ω = 2π·25 Hz, critically damped: stiff enough to track 20 Hz targets closely.
+        let omega = 2.0 * std::f32::consts::PI * 25.0;
+        MotorGains {
+            arm_stiffness: omega * omega,
+            arm_damping: 2.0 * omega,
+            finger_stiffness: 2500.0,
+            finger_damping: 100.0,
+            finger_max_force_n: 35.0,
+        }
+    }
+}
+
+/// Handles of the arm in a physics world.
+#[derive(Clone, Debug)]
+pub struct Arm {
+    /// Multibody link ids of joints 1–7 and of the two fingers.
+    joint_links: [usize; JOINTS + 2],
+    /// One handle of the multibody (any of its joints).
+    multibody: MultibodyJointHandle,
+    pub hand: RigidBodyHandle,
+    pub fingers: [RigidBodyHandle; 2],
+    /// Every link's body, with its URDF name.
+    pub links: Vec<(String, RigidBodyHandle)>,
+    /// Colliders of the hand and the finger pads.
+    pub hand_colliders: Vec<ColliderHandle>,
+    pub finger_colliders: [ColliderHandle; 2],
+    pub torque_limits_nm: [f32; JOINTS],
+}
+
+impl Arm {
+    /// Loads `urdf_text` into `world` as a multibody whose root is fixed at the world origin.
+    pub fn insert(world: &mut PhysicsWorld, urdf_text: &str, collision_groups: InteractionGroups) -> Result<Arm, SimError> {
+        let options = UrdfLoaderOptions {
+            make_roots_fixed: true,
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
+            collider_blueprint: ColliderBuilder::default()
+                .density(0.0)
+                .friction(1.0)
+                .collision_groups(collision_groups),
+            ..Default::default()
+        };
+        let (robot, urdf) = UrdfRobot::from_str(urdf_text, options, std::path::Path::new(""))
+            .map_err(|e| SimError::Urdf(format!("{e:#}")))?;
+        let link_names: Vec<String> = robot.links.iter().map(|l| urdf.links[l.urdf_link_index].name.clone()).collect();
+        let joint_names: Vec<String> = robot.joints.iter().map(|j| urdf.joints[j.urdf_joint_index].name.clone()).collect();
+        let torque_limits_nm = ARM_JOINT_NAMES.map(|name| {
+            urdf.joints.iter().find(|j| j.name == name).map(|j| j.limit.effort as f32).unwrap_or(0.0)
+        });
+        let handles = robot.insert_using_multibody_joints(
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.multibody_joints,
+            UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+        );
+        let link_body = |name: &str| -> Result<(RigidBodyHandle, &[rapier3d_urdf::UrdfColliderHandle]), SimError> {
+            let i = link_names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| SimError::Urdf(format!("the URDF has no link `{name}`")))?;
+            Ok((handles.links[i].body, &handles.links[i].colliders))
+        };
+        let joint = |name: &str| -> Result<(MultibodyJointHandle, usize), SimError> {
+            let i = joint_names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| SimError::Urdf(format!("the URDF has no joint `{name}`")))?;
+            let handle = handles.joints[i]
+                .joint
+                .ok_or_else(|| SimError::Urdf(format!("joint `{name}` could not become a multibody joint")))?;
+            let (_, link) = world.multibody_joints.get(handle).ok_or_else(|| SimError::Urdf(format!("joint `{name}` is missing")))?;
+            Ok((handle, link))
+        };
+        let mut joint_links = [0; JOINTS + 2];
+        let mut multibody = None;
+        for (slot, name) in joint_links.iter_mut().zip(ARM_JOINT_NAMES.iter().chain(FINGER_JOINT_NAMES.iter())) {
+            let (handle, link) = joint(name)?;
+            *slot = link;
+            multibody.get_or_insert(handle);
+        }
+        let (hand, hand_colliders) = link_body("panda_hand")?;
+        let hand_colliders: Vec<ColliderHandle> = hand_colliders.iter().map(|c| c.handle).collect();
+        let (left, left_colliders) = link_body("panda_leftfinger")?;
+        let (right, right_colliders) = link_body("panda_rightfinger")?;
+        let pad = |colliders: &[rapier3d_urdf::UrdfColliderHandle], name: &str| {
+            colliders.first().map(|c| c.handle).ok_or_else(|| SimError::Urdf(format!("link `{name}` has no collision shape")))
+        };
+        let finger_colliders = [pad(left_colliders, "panda_leftfinger")?, pad(right_colliders, "panda_rightfinger")?];
+        let links = link_names.iter().cloned().zip(handles.links.iter().map(|l| l.body)).collect();
+        Ok(Arm {
+            joint_links,
+            multibody: multibody.expect("nine joints were found"),
+            hand,
+            fingers: [left, right],
+            links,
+            hand_colliders,
+            finger_colliders,
+            torque_limits_nm,
+        })
+    }
+
+    fn multibody<'w>(&self, world: &'w PhysicsWorld) -> &'w Multibody {
+        world.multibody_joints.get(self.multibody).expect("the arm's multibody is in its world").0
+    }
+
+    /// Joint angles (rad) and the gripper width (m, both fingers together).
+    pub fn configuration(&self, world: &PhysicsWorld) -> ([f64; JOINTS], f64) {
+        let mb = self.multibody(world);
+        let coord = |slot: usize, axis: usize| mb.link(self.joint_links[slot]).expect("arm link").joint.coords()[axis] as f64;
+        let q = std::array::from_fn(|j| coord(j, 3));
+        (q, coord(JOINTS, 0) + coord(JOINTS + 1, 0))
+    }
+
+    /// Joint velocities (rad/s).
+    pub fn joint_velocities(&self, world: &PhysicsWorld) -> [f64; JOINTS] {
+        let mb = self.multibody(world);
+        std::array::from_fn(|j| {
+            let link = mb.link(self.joint_links[j]).expect("arm link");
+            mb.joint_velocity(link)[0] as f64
+        })
+    }
+
+    /// Places the arm at `q_rad` with the gripper `width_m` open, at rest, and holds it there.
+    pub fn set_configuration(&self, world: &mut PhysicsWorld, q_rad: &[f64; JOINTS], width_m: f64, gains: &MotorGains) {
+        let (q_now, width_now) = self.configuration(world);
+        let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");
+        let mut displacement = vec![0.0 as Real; mb.ndofs()];
+        let finger = (width_m / 2.0).clamp(0.0, GRIPPER_MAX_WIDTH_M / 2.0);
+        for (slot, &link_id) in self.joint_links.iter().enumerate() {
+            let link = mb.link(link_id).expect("arm link");
+            let delta = if slot < JOINTS { q_rad[slot] - q_now[slot] } else { finger - width_now / 2.0 };
+            displacement[link.assembly_id()] = delta as Real;
+        }
+        mb.apply_displacements(&displacement);
+        mb.generalized_velocity_mut().fill(0.0);
+        mb.forward_kinematics(&world.bodies, false);
+        mb.update_rigid_bodies(&mut world.bodies, true);
+        self.command(world, q_rad, &[0.0; JOINTS], width_m, gains);
+    }
+
+    /// Sets the joint motors' targets: positions and feed-forward velocities of the arm, and the
+    /// gripper width.
+    pub fn command(&self, world: &mut PhysicsWorld, q_rad: &[f64; JOINTS], dq_rad_s: &[f64; JOINTS], width_m: f64, gains: &MotorGains) {
+        let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");
+        for j in 0..JOINTS {
+            let data = &mut mb.link_mut(self.joint_links[j]).expect("arm link").joint.data;
+            data.set_motor(JointAxis::AngX, q_rad[j] as Real, dq_rad_s[j] as Real, gains.arm_stiffness, gains.arm_damping);
+            data.set_motor_max_force(JointAxis::AngX, self.torque_limits_nm[j]);
+        }
+        let finger = (width_m / 2.0).clamp(0.0, GRIPPER_MAX_WIDTH_M / 2.0) as Real;
+        for slot in [JOINTS, JOINTS + 1] {
+            let data = &mut mb.link_mut(self.joint_links[slot]).expect("finger link").joint.data;
+            data.set_motor(JointAxis::LinX, finger, 0.0, gains.finger_stiffness, gains.finger_damping);
+            data.set_motor_model(JointAxis::LinX, MotorModel::ForceBased);
+            data.set_motor_max_force(JointAxis::LinX, gains.finger_max_force_n);
+        }
+    }
+
+    /// The pose of the tool centre point in the world.
+    pub fn tcp_pose(&self, world: &PhysicsWorld) -> Pose {
+        world.bodies[self.hand].position() * Pose::from_translation(Vector::new(0.0, 0.0, TCP_IN_HAND_M as Real))
+    }
+}
