@@ -14,10 +14,13 @@ use crate::robot::{JointLimits, JOINTS};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Interpolation {
-    /// Constant velocity from the previous target to the new one over one period.
+    /// Constant velocity from the previous target to the newest one over one period. No
+    /// latency, but the velocity steps at every target (the limit shaper smooths the steps and
+    /// counts them when they exceed the acceleration limits).
     Linear,
-    /// Causal cubic Hermite: the velocity is continuous at every target (the previous
-    /// period's mean velocity at the start, this period's at the end). No look-ahead.
+    /// Catmull–Rom cubic through the targets: continuous velocity, accelerations equal to the
+    /// targets' own (exact for constant acceleration). Needs one target of look-ahead, so it
+    /// runs one period (50 ms at 20 Hz) behind.
     #[default]
     Cubic,
 }
@@ -73,53 +76,46 @@ impl ControlConfig {
 pub struct TargetInterpolator {
     interpolation: Interpolation,
     period_s: f64,
-    start: [f64; JOINTS],
-    end: [f64; JOINTS],
-    start_velocity: [f64; JOINTS],
-    end_velocity: [f64; JOINTS],
+    /// The last four targets, oldest first. Linear runs from `window[2]` to `window[3]`;
+    /// cubic from `window[1]` to `window[2]`, with `window[0]` and `window[3]` for tangents.
+    window: [[f64; JOINTS]; 4],
 }
 
 impl TargetInterpolator {
     /// Starts at rest at `q_rad`.
     pub fn new(config: &ControlConfig, q_rad: [f64; JOINTS]) -> Self {
-        TargetInterpolator {
-            interpolation: config.interpolation,
-            period_s: 1.0 / config.target_hz,
-            start: q_rad,
-            end: q_rad,
-            start_velocity: [0.0; JOINTS],
-            end_velocity: [0.0; JOINTS],
-        }
+        TargetInterpolator { interpolation: config.interpolation, period_s: 1.0 / config.target_hz, window: [q_rad; 4] }
     }
 
-    /// A new target: the next period runs from the previous target to this one.
+    /// A new target: the next period interpolates towards it (linear) or towards the one
+    /// before it (cubic).
     pub fn push(&mut self, target_rad: [f64; JOINTS]) {
-        self.start_velocity = self.end_velocity;
-        self.start = self.end;
-        self.end = target_rad;
-        for j in 0..JOINTS {
-            self.end_velocity[j] = (self.end[j] - self.start[j]) / self.period_s;
-        }
-        if self.interpolation == Interpolation::Linear {
-            self.start_velocity = self.end_velocity;
-        }
+        self.window.rotate_left(1);
+        self.window[3] = target_rad;
+    }
+
+    /// The newest target pushed.
+    pub fn latest(&self) -> [f64; JOINTS] {
+        self.window[3]
     }
 
     /// Position and velocity at `elapsed_s` into the current period.
     pub fn sample(&self, elapsed_s: f64) -> ([f64; JOINTS], [f64; JOINTS]) {
         let t = self.period_s;
         let s = (elapsed_s / t).clamp(0.0, 1.0);
+        let [a, b, c, d] = &self.window;
         let mut q = [0.0; JOINTS];
         let mut dq = [0.0; JOINTS];
         for j in 0..JOINTS {
-            let (p0, p1) = (self.start[j], self.end[j]);
             match self.interpolation {
                 Interpolation::Linear => {
-                    q[j] = p0 + (p1 - p0) * s;
-                    dq[j] = (p1 - p0) / t;
+                    q[j] = c[j] + (d[j] - c[j]) * s;
+                    dq[j] = (d[j] - c[j]) / t;
                 }
                 Interpolation::Cubic => {
-                    let (m0, m1) = (self.start_velocity[j] * t, self.end_velocity[j] * t);
+                    let (p0, p1) = (b[j], c[j]);
+                    // Tangents per unit s.
+                    let (m0, m1) = ((c[j] - a[j]) / 2.0, (d[j] - b[j]) / 2.0);
                     let (s2, s3) = (s * s, s * s * s);
                     q[j] = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
                         + (s3 - 2.0 * s2 + s) * m0
@@ -291,24 +287,41 @@ mod tests {
     }
 
     #[wasm_bindgen_test(unsupported = test)]
-    fn interpolators_reach_each_target_at_the_end_of_its_period() {
-        for interpolation in [Interpolation::Linear, Interpolation::Cubic] {
-            let config = ControlConfig { interpolation, ..Default::default() };
-            let mut interpolator = TargetInterpolator::new(&config, [0.0; JOINTS]);
-            let mut previous_end_velocity = 0.0;
-            for k in 1..6 {
-                let target = [0.01 * (k * k) as f64; JOINTS];
-                interpolator.push(target);
-                let (q_start, dq_start) = interpolator.sample(0.0);
-                let (q_end, dq_end) = interpolator.sample(0.05);
-                assert!((q_end[0] - target[0]).abs() < 1e-12);
-                assert!((q_start[0] - 0.01 * ((k - 1) * (k - 1)) as f64).abs() < 1e-12);
-                if interpolation == Interpolation::Cubic {
-                    // Velocity is continuous across targets.
-                    assert!((dq_start[0] - previous_end_velocity).abs() < 1e-9);
-                }
-                previous_end_velocity = dq_end[0];
+    fn linear_reaches_each_target_at_the_end_of_its_period() {
+        let config = ControlConfig { interpolation: Interpolation::Linear, ..Default::default() };
+        let mut interpolator = TargetInterpolator::new(&config, [0.0; JOINTS]);
+        for k in 1..6 {
+            let target = [0.01 * (k * k) as f64; JOINTS];
+            interpolator.push(target);
+            assert!((interpolator.sample(0.0).0[0] - 0.01 * ((k - 1) * (k - 1)) as f64).abs() < 1e-12);
+            assert!((interpolator.sample(0.05).0[0] - target[0]).abs() < 1e-12);
+        }
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn cubic_runs_one_period_behind_with_the_targets_own_acceleration() {
+        let config = ControlConfig::default();
+        let period = 1.0 / config.target_hz;
+        let acceleration = 2.0;
+        let at = |k: usize| 0.5 * acceleration * (k as f64 * period).powi(2);
+        let mut interpolator = TargetInterpolator::new(&config, [0.0; JOINTS]);
+        let mut previous_end_velocity: Option<f64> = None;
+        for k in 0..8 {
+            interpolator.push([at(k); JOINTS]);
+            if k < 3 {
+                continue; // the window still holds the start
             }
+            // This period runs from target k − 2 to target k − 1.
+            assert!((interpolator.sample(0.0).0[0] - at(k - 2)).abs() < 1e-12);
+            assert!((interpolator.sample(period).0[0] - at(k - 1)).abs() < 1e-12);
+            // Quadratic targets are reproduced exactly: velocity a·t mid-period.
+            let (_, dq_mid) = interpolator.sample(period / 2.0);
+            assert!((dq_mid[0] - acceleration * (k as f64 - 1.5) * period).abs() < 1e-9);
+            let (_, dq_start) = interpolator.sample(0.0);
+            if let Some(v) = previous_end_velocity {
+                assert!((dq_start[0] - v).abs() < 1e-9, "velocity is continuous across targets");
+            }
+            previous_end_velocity = Some(interpolator.sample(period).1[0]);
         }
     }
 

@@ -127,6 +127,87 @@ impl JointLimits {
     }
 }
 
+/// The configuration the arm rests in: hand down in front of the base.
+pub const PANDA_READY_RAD: [f64; JOINTS] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+/// Inverse kinematics did not reach the pose.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("inverse kinematics: {position_error_m:.4} m / {rotation_error_rad:.4} rad from the target after {iterations} iterations (out of reach or at a joint limit)")]
+pub struct IkError {
+    pub position_error_m: f64,
+    pub rotation_error_rad: f64,
+    pub iterations: usize,
+}
+
+/// The 6-vector (position; rotation as a scaled axis) that moves `from` onto `to`.
+fn pose_error(from: &Isometry3<f64>, to: &Isometry3<f64>) -> nalgebra::Vector6<f64> {
+    let dp = to.translation.vector - from.translation.vector;
+    let dr = (to.rotation * from.rotation.inverse()).scaled_axis();
+    nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+/// The geometric Jacobian of the tool centre point (6 × 7), by central differences.
+pub fn hand_jacobian(q_rad: &[f64; JOINTS]) -> nalgebra::SMatrix<f64, 6, JOINTS> {
+    const STEP_RAD: f64 = 1e-6;
+    let mut jacobian = nalgebra::SMatrix::<f64, 6, JOINTS>::zeros();
+    for j in 0..JOINTS {
+        let (mut plus, mut minus) = (*q_rad, *q_rad);
+        plus[j] += STEP_RAD;
+        minus[j] -= STEP_RAD;
+        let column = pose_error(&hand_pose(&minus), &hand_pose(&plus)) / (2.0 * STEP_RAD);
+        jacobian.set_column(j, &column);
+    }
+    jacobian
+}
+
+/// Joint angles that put the tool centre point at `target`, starting from `seed_rad`:
+/// damped least squares, the redundancy pulled towards `seed_rad`, joints kept in range.
+/// Tolerances: 10 µm and 50 µrad (tight, so that consecutive solutions along a path are smooth).
+///
+/// ```
+/// use volt_core::robot::{hand_pose, solve_ik, PANDA_READY_RAD};
+/// let mut target = hand_pose(&PANDA_READY_RAD);
+/// target.translation.vector.x += 0.1;
+/// let q = solve_ik(&target, &PANDA_READY_RAD).unwrap();
+/// assert!((hand_pose(&q).translation.vector - target.translation.vector).norm() < 1e-4);
+/// ```
+pub fn solve_ik(target: &Isometry3<f64>, seed_rad: &[f64; JOINTS]) -> Result<[f64; JOINTS], IkError> {
+    const MAX_ITERATIONS: usize = 500;
+    const MAX_STEP_RAD: f64 = 0.1;
+    const DAMPING: f64 = 1e-3;
+    const NULLSPACE_GAIN: f64 = 0.2;
+    let mut q = *seed_rad;
+    let mut error = pose_error(&hand_pose(&q), target);
+    for iteration in 0..MAX_ITERATIONS {
+        let (position_error_m, rotation_error_rad) = (error.fixed_rows::<3>(0).norm(), error.fixed_rows::<3>(3).norm());
+        if position_error_m < 1e-5 && rotation_error_rad < 5e-5 {
+            return Ok(q);
+        }
+        if iteration + 1 == MAX_ITERATIONS {
+            return Err(IkError { position_error_m, rotation_error_rad, iterations: MAX_ITERATIONS });
+        }
+        let jacobian = hand_jacobian(&q);
+        let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix6::identity() * DAMPING * DAMPING;
+        let Some(jjt_inverse) = jjt.try_inverse() else {
+            return Err(IkError { position_error_m, rotation_error_rad, iterations: iteration });
+        };
+        let pseudo_inverse = jacobian.transpose() * jjt_inverse;
+        let towards_seed = nalgebra::SVector::<f64, JOINTS>::from_fn(|j, _| seed_rad[j] - q[j]) * NULLSPACE_GAIN;
+        let nullspace = nalgebra::SMatrix::<f64, JOINTS, JOINTS>::identity() - pseudo_inverse * jacobian;
+        let mut step = pseudo_inverse * error + nullspace * towards_seed;
+        // Small steps: a full Newton step far from the solution runs into the joint limits.
+        let largest = step.amax();
+        if largest > MAX_STEP_RAD {
+            step *= MAX_STEP_RAD / largest;
+        }
+        for j in 0..JOINTS {
+            q[j] = (q[j] + step[j]).clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]);
+        }
+        error = pose_error(&hand_pose(&q), target);
+    }
+    unreachable!("the loop returns on its last iteration")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,6 +259,24 @@ mod tests {
             let origin = m * Vector4::new(0.0, 0.0, 0.0, 1.0);
             assert!((origin.xyz() - flange_pose(&q).translation.vector).norm() < 1e-12);
         }
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn ik_reaches_poses_around_the_table_and_refuses_unreachable_ones() {
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let mut seed = PANDA_READY_RAD;
+        for (x, y, z, yaw) in [(0.4, 0.0, 0.2, 0.0), (0.6, 0.25, 0.05, 0.5), (0.35, -0.3, 0.1, -0.8), (0.5, 0.1, 0.02, 1.2)] {
+            let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * down;
+            let target = Isometry3::from_parts(Translation3::new(x, y, z), rotation);
+            let q = solve_ik(&target, &seed).unwrap();
+            let reached = hand_pose(&q);
+            assert!((reached.translation.vector - target.translation.vector).norm() < 1e-4);
+            assert!(reached.rotation.angle_to(&target.rotation) < 1e-3);
+            assert_eq!(PANDA_LIMITS.position_violation(&q), None);
+            seed = q;
+        }
+        let far = Isometry3::from_parts(Translation3::new(1.5, 0.0, 0.2), down);
+        assert!(solve_ik(&far, &PANDA_READY_RAD).is_err());
     }
 
     #[wasm_bindgen_test(unsupported = test)]

@@ -31,7 +31,8 @@ pub struct MotorGains {
     pub arm_damping: f32,
     pub finger_stiffness: f32,
     pub finger_damping: f32,
-    /// The Franka Hand's continuous grasp force is 70 N (shared by two fingers).
+    /// Squeeze per finger (the Franka Hand manages 70 N continuous in all; 2 × 20 N holds
+    /// every object here without crushing the soft contacts).
     pub finger_max_force_n: f32,
 }
 
@@ -44,7 +45,7 @@ impl Default for MotorGains {
             arm_damping: 2.0 * omega,
             finger_stiffness: 2500.0,
             finger_damping: 100.0,
-            finger_max_force_n: 35.0,
+            finger_max_force_n: 20.0,
         }
     }
 }

@@ -2,14 +2,28 @@
 //! human-paced demonstrator, and open-loop replay of (accelerated) demonstrations.
 //!
 //! - [`franka`]: the URDF-loaded arm in a physics world.
+//! - [`scene`]: the tabletop world and the 20 Hz → 1 kHz control loop running in it.
+//! - [`tasks`]: the five tasks: object layouts, the demonstrator's plans, success predicates.
+//! - [`demonstrator`]: human-paced demonstrations with ground-truth phases.
+//! - [`replay`]: open-loop replay of (sped-up) demonstrations, with metrics.
 
+pub mod demonstrator;
 pub mod franka;
+pub mod replay;
+pub mod scene;
+pub mod tasks;
 
 /// Why a simulation cannot be built or run.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SimError {
     #[error("Franka URDF: {0}")]
     Urdf(String),
+    #[error("simulation settings: {0}")]
+    Config(String),
+    #[error("demonstrator: {0}")]
+    Demo(String),
+    #[error("replay: {0}")]
+    Replay(String),
 }
 
 #[cfg(test)]
@@ -58,37 +72,4 @@ mod tests {
             }
         }
     }
-}
-#[cfg(test)]
-mod timing_probe {
-    use super::franka::*;
-    use rapier3d::prelude::*;
-    #[test]
-    fn probe() { for it in [1usize,2,4] {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -9.81);
-        world.integration_parameters.dt = 0.001; world.integration_parameters.num_solver_iterations = it; eprintln!("it {it}");
-        let arm = Arm::insert(&mut world, PANDA_URDF, InteractionGroups::all()).unwrap();
-        let table = world.insert_body(RigidBodyBuilder::fixed());
-        world.insert_collider(ColliderBuilder::cuboid(1.0, 1.0, 0.02).translation(Vector::new(0.5, 0.0, -0.02)), Some(table));
-        for i in 0..5 {
-            let b = world.insert_body(RigidBodyBuilder::dynamic().translation(Vector::new(0.4 + 0.06 * i as f32, 0.2, 0.021)));
-            world.insert_collider(ColliderBuilder::cuboid(0.02, 0.02, 0.02), Some(b));
-        }
-        let q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-        let g = MotorGains::default();
-        arm.set_configuration(&mut world, &q, 0.08, &g);
-        let t = std::time::Instant::now();
-        for k in 0..5000 {
-            let mut qq = q;
-            qq[0] = 0.5 * (k as f64 * 0.001).sin();
-            arm.command(&mut world, &qq, &[0.0; 7], 0.08, &g);
-            world.step();
-        }
-        let (qr, w) = arm.configuration(&world);
-        eprintln!("5000 steps {:?}; q {:?} w {w}", t.elapsed(), qr);
-        let t = std::time::Instant::now();
-        for _ in 0..5000 { world.step(); }
-        eprintln!("5000 steps {:?}; q {:?} w {w}", t.elapsed(), arm.configuration(&world).0);
-    }}
 }

@@ -1,0 +1,171 @@
+//! Open-loop replay of a (resampled) demonstration in physics: its actions, one per 20 Hz
+//! step, go through the controller to the simulated arm, with the objects placed as in the
+//! recording. Reports success, completion time, tracking error, limit hits and how much the
+//! objects that should stay put were disturbed.
+
+use serde::Serialize;
+
+use crate::control::{check_targets, LimitHits};
+use crate::episode::Episode;
+use crate::resample::{demo_d, plan, IndexMap, Rates};
+use crate::robot::{PANDA_LIMITS, JOINTS};
+use crate::schema::Labels;
+use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
+use crate::sim::scene::{Scene, SimConfig};
+use crate::sim::tasks::{Layout, TaskMonitor};
+use crate::sim::SimError;
+
+/// The gripper is position-controlled with a force limit: replay commands the recorded width
+/// less this much, so a closed hand keeps squeezing what it holds.
+pub const GRIP_SQUEEZE_M: f64 = 0.01;
+/// Seconds the last action is held before the task is judged.
+pub const SETTLE_S: f64 = 1.0;
+
+/// What a replay did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReplayReport {
+    pub success: bool,
+    pub detail: String,
+    /// Seconds from the start until the task was done and stayed done (None: never).
+    pub completion_time_s: Option<f64>,
+    /// Seconds of actions replayed.
+    pub duration_s: f64,
+    pub steps: usize,
+    pub tcp_error_mean_mm: f64,
+    pub tcp_error_max_mm: f64,
+    pub joint_error_max_rad: f64,
+    pub limit_hits: LimitHits,
+    pub limit_hits_total: u64,
+    /// Targets outside the joint ranges (clamped before the physics), per joint.
+    pub clamped_targets: [u64; JOINTS],
+    pub disturbance_mm: f64,
+}
+
+/// The column holding the gripper width, or an error naming the columns there are.
+fn gripper_column(names: &[String]) -> Result<usize, SimError> {
+    names
+        .iter()
+        .position(|n| n.to_ascii_lowercase().contains("gripper") || n.to_ascii_lowercase().contains("finger"))
+        .ok_or_else(|| SimError::Replay(format!("no gripper column among {}", names.join(", "))))
+}
+
+/// Joint targets and gripper widths of each step: the action column, or (for a raw recording)
+/// the next state.
+fn targets(episode: &Episode) -> Result<Vec<([f64; JOINTS], f64)>, SimError> {
+    let (series, shift) = match &episode.action {
+        Some(action) => (action, 0),
+        None => (&episode.state, 1),
+    };
+    if series.width() < JOINTS + 1 {
+        return Err(SimError::Replay(format!(
+            "episode {}: actions have {} columns ({}); replay needs 7 joints and a gripper",
+            episode.id,
+            series.width(),
+            series.names.join(", ")
+        )));
+    }
+    let gripper = gripper_column(&series.names)?;
+    let rows = series.rows();
+    let out: Vec<([f64; JOINTS], f64)> = (0..rows)
+        .map(|i| {
+            let row = series.row((i + shift).min(rows - 1));
+            (std::array::from_fn(|j| row[j]), row[gripper])
+        })
+        .collect();
+    let joints: Vec<[f64; JOINTS]> = out.iter().map(|(q, _)| *q).collect();
+    check_targets(&joints).map_err(|e| SimError::Replay(format!("episode {}: {e}", episode.id)))?;
+    if let Some(i) = out.iter().position(|(_, w)| !w.is_finite()) {
+        return Err(SimError::Replay(format!("episode {}: target {i}: the gripper width is not a finite number", episode.id)));
+    }
+    Ok(out)
+}
+
+/// Replays `episode`'s actions in a scene laid out by `layout`.
+pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<ReplayReport, SimError> {
+    episode.check().map_err(SimError::Replay)?;
+    let steps = targets(episode)?;
+    let first = episode.state.row(0);
+    let gripper = gripper_column(&episode.state.names)?;
+    let q0: [f64; JOINTS] = std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
+    let mut scene = Scene::new(sim, &layout.objects, q0, first[gripper].clamp(0.0, GRIPPER_MAX_WIDTH_M))?;
+    let mut monitor = TaskMonitor::new(layout);
+    let period_s = 1.0 / sim.control.target_hz;
+    let mut clamped_targets = [0u64; JOINTS];
+    let mut done_since: Option<f64> = None;
+    let judge = |scene: &Scene, monitor: &TaskMonitor, done_since: &mut Option<f64>| {
+        if monitor.outcome(scene).success {
+            done_since.get_or_insert(scene.time_s);
+        } else {
+            *done_since = None;
+        }
+    };
+    for (q, width) in &steps {
+        for j in 0..JOINTS {
+            if !(PANDA_LIMITS.q_min_rad[j]..=PANDA_LIMITS.q_max_rad[j]).contains(&q[j]) {
+                clamped_targets[j] += 1;
+            }
+        }
+        scene.step_target(*q, width - GRIP_SQUEEZE_M);
+        monitor.observe(&scene, period_s);
+        judge(&scene, &monitor, &mut done_since);
+    }
+    let duration_s = scene.time_s;
+    let settle_periods = (SETTLE_S / period_s).ceil() as usize;
+    for _ in 0..settle_periods {
+        scene.hold(period_s);
+        monitor.observe(&scene, period_s);
+        judge(&scene, &monitor, &mut done_since);
+    }
+    let outcome = monitor.outcome(&scene);
+    let stats = scene.stats;
+    Ok(ReplayReport {
+        success: outcome.success,
+        detail: outcome.detail,
+        completion_time_s: if outcome.success { done_since } else { None },
+        duration_s,
+        steps: steps.len(),
+        tcp_error_mean_mm: stats.tcp_error_mean_m() * 1e3,
+        tcp_error_max_mm: stats.tcp_error_max_m * 1e3,
+        joint_error_max_rad: stats.joint_error_max_rad,
+        limit_hits: stats.limit_hits,
+        limit_hits_total: stats.limit_hits.total(),
+        clamped_targets,
+        disturbance_mm: outcome.disturbance_m * 1e3,
+    })
+}
+
+/// How a demo is sped up before replay.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Speedup<'a> {
+    /// Every step, as recorded.
+    Original,
+    /// Demo-D: every n-th step everywhere.
+    Uniform(usize),
+    /// VOLT: per-segment rates from labels.
+    Labels(&'a Labels, Rates),
+}
+
+/// The index map of a speed-up applied to an episode.
+pub fn index_map(episode: &Episode, speedup: &Speedup) -> Result<IndexMap, SimError> {
+    let frames = episode.frame_count() as u64;
+    let map = match speedup {
+        Speedup::Original => demo_d(frames, 1, episode.fps),
+        Speedup::Uniform(n) => demo_d(frames, *n, episode.fps),
+        Speedup::Labels(labels, rates) => {
+            if labels.frame_count != frames {
+                return Err(SimError::Replay(format!(
+                    "labels for {} cover {} frames but the episode has {frames}",
+                    labels.episode_id, labels.frame_count
+                )));
+            }
+            plan(labels, *rates, 0)
+        }
+    };
+    map.map_err(|e| SimError::Replay(e.to_string()))
+}
+
+/// Replays the first version (offset 0) of `episode` sped up as asked.
+pub fn replay_sped_up(layout: &Layout, episode: &Episode, speedup: &Speedup, sim: &SimConfig) -> Result<ReplayReport, SimError> {
+    let map = index_map(episode, speedup)?;
+    replay(layout, &episode.resampled(&map.versions[0]), sim)
+}
