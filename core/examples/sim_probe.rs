@@ -8,7 +8,8 @@ fn main() {
     let task: TaskKind = args[1].parse().unwrap();
     let seeds: u64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(3);
     let sim = SimConfig::default();
-    for seed in 0..seeds {
+    let first: u64 = std::env::var("FIRST").map_or(0, |v| v.parse().unwrap());
+    for seed in first..first + seeds {
         let t = std::time::Instant::now();
         let demo = match demonstrate(task, seed, &sim, &DemoConfig::default(), "now") {
             Ok(d) => d,
@@ -19,6 +20,7 @@ fn main() {
         println!("seed {seed}: demo {} frames {:.1}s ok={} ({}) in {:?}; gt segs {}", frames, frames as f64 / 20.0, demo.outcome.success, demo.outcome.detail, t.elapsed(), demo.ground_truth.segments.len());
         let rates = task.paper_rates();
         for (name, s) in [("x1", Speedup::Original), ("x4", Speedup::Uniform(4)), ("gt", Speedup::Labels(&demo.ground_truth, rates))] {
+            if std::env::var("ONLY").map_or(false, |o| o != name) { continue; }
             let r = replay_sped_up(&demo.layout, &demo.episode, &s, &sim).unwrap();
             if name == "x1" { println!("      hits {:?}", r.limit_hits); }
             println!("   {name}: ok={} {:.1}s done={:?} tcp mean {:.2} max {:.1} mm hits {} clamp {:?} dist {:.1} | {}", r.success, r.duration_s, r.completion_time_s.map(|t| (t * 10.0).round() / 10.0), r.tcp_error_mean_mm, r.tcp_error_max_mm, r.limit_hits_total, r.clamped_targets.iter().sum::<u64>(), r.disturbance_mm, r.detail);

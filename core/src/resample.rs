@@ -156,6 +156,27 @@ pub fn plan(labels: &Labels, rates: Rates, ramp_steps: usize) -> Result<IndexMap
     walk_all(&rate_profile(labels, rates, ramp_steps), labels.fps)
 }
 
+/// Per-segment rates (one per segment of `labels`, e.g. tuned in simulation) instead of one
+/// per kind.
+pub fn plan_segment_rates(labels: &Labels, segment_rates: &[f64]) -> Result<IndexMap, ResampleError> {
+    if segment_rates.len() != labels.segments.len() {
+        return Err(ResampleError::BadRate(format!(
+            "{} rates for {} segments: give one rate per segment",
+            segment_rates.len(),
+            labels.segments.len()
+        )));
+    }
+    if let Some((i, rate)) = segment_rates.iter().enumerate().find(|(_, r)| !(r.is_finite() && **r >= 1.0)) {
+        return Err(ResampleError::BadRate(format!("segment {i}: {rate}: a rate must be a number ≥ 1 (1 keeps every frame)")));
+    }
+    let mut profile = vec![1.0; labels.frame_count as usize];
+    for (segment, &rate) in labels.segments.iter().zip(segment_rates) {
+        let end = (segment.end_frame as usize + 1).min(profile.len());
+        profile[(segment.start_frame as usize).min(end)..end].iter_mut().for_each(|r| *r = rate);
+    }
+    walk_all(&profile, labels.fps)
+}
+
 /// Action-D: the indices `0, n, 2n, …` of a chunk of `chunk_len` actions (`a_1, a_{1+n}, …`).
 pub fn action_d_indices(chunk_len: usize, n: usize) -> Result<Vec<usize>, ResampleError> {
     if n == 0 || n + 1 > chunk_len {
@@ -337,6 +358,25 @@ pub fn summarize(labels: &Labels, rates: Rates, ramp_steps: usize, map: &IndexMa
         max_speedup: (lower_bound_duration_s > 0.0).then(|| source_duration_s / lower_bound_duration_s),
         steps_per_version,
         per_kind,
+    }
+}
+
+#[cfg(test)]
+mod segment_rate_tests {
+    use super::*;
+    use crate::schema::SegmentKind::{MaintainSpeed, SpeedUp};
+    use crate::test_support::labels;
+    use wasm_bindgen_test::wasm_bindgen_test;
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn each_segment_walks_at_its_own_rate() {
+        let l = labels(&[(0, 9, SpeedUp), (10, 13, MaintainSpeed), (14, 23, SpeedUp)]);
+        let map = plan_segment_rates(&l, &[5.0, 1.0, 2.0]).unwrap();
+        let kept: Vec<f64> = map.versions[0].steps.iter().map(|s| s.position).collect();
+        assert_eq!(kept, vec![0.0, 5.0, 10.0, 11.0, 12.0, 13.0, 14.0, 16.0, 18.0, 20.0, 22.0]);
+        assert_eq!(map.versions.len(), 5);
+        assert!(plan_segment_rates(&l, &[5.0, 1.0]).unwrap_err().to_string().contains("one rate per segment"));
+        assert!(plan_segment_rates(&l, &[5.0, 0.5, 1.0]).unwrap_err().to_string().contains("segment 1"));
     }
 }
 

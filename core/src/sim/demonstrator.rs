@@ -230,35 +230,49 @@ fn sample_frames(stretches: &[Stretch], fps: f64, wobble: &Wobble, noise: f64) -
     frames
 }
 
+/// How far ahead of a precise phase its ground-truth label starts: the paper's rule for
+/// labellers, "allow enough frames on slow segments when switching type so the robot can
+/// decelerate smoothly".
+pub const PRECISION_LEAD_S: f64 = 0.5;
+
 /// Ground-truth labels from per-frame phases.
 fn ground_truth(id: &str, fps: f64, frames: &[PlannedFrame], stretches: &[Stretch], task: TaskKind, seed: u64, created_at: &str) -> Labels {
-    let mut segments: Vec<Segment> = Vec::new();
     // Frame 0 is the start pose; it belongs to the first stretch.
-    let kinds: Vec<(SegmentKind, usize)> = std::iter::once(frames.first())
-        .flatten()
-        .chain(frames.iter())
-        .map(|f| (if f.precise { SegmentKind::MaintainSpeed } else { SegmentKind::SpeedUp }, f.stretch))
-        .collect();
-    for (i, (kind, stretch)) in kinds.iter().enumerate() {
+    let planned: Vec<&PlannedFrame> = std::iter::once(frames.first()).flatten().chain(frames.iter()).collect();
+    let mut precise: Vec<bool> = planned.iter().map(|f| f.precise).collect();
+    let lead = (PRECISION_LEAD_S * fps).round() as usize;
+    for i in 0..planned.len() {
+        if planned[i].precise && i > 0 && !planned[i - 1].precise {
+            precise[i.saturating_sub(lead)..i].iter_mut().for_each(|p| *p = true);
+        }
+    }
+    let mut segments: Vec<Segment> = Vec::new();
+    for (i, (frame, &is_precise)) in planned.iter().zip(&precise).enumerate() {
+        let kind = if is_precise { SegmentKind::MaintainSpeed } else { SegmentKind::SpeedUp };
         match segments.last_mut() {
-            Some(last) if last.kind == *kind => last.end_frame = i as u64,
-            _ => segments.push(Segment {
-                start_frame: i as u64,
-                end_frame: i as u64,
-                kind: *kind,
-                subtask: stretches[*stretch].subtask.clone(),
-                reasoning: if *kind == SegmentKind::MaintainSpeed {
-                    "ground truth: this part needs precision".into()
-                } else {
-                    "ground truth: free motion".into()
-                },
-            }),
+            Some(last) if last.kind == kind => last.end_frame = i as u64,
+            _ => {
+                // A maintain segment is named after the precise stretch it leads into.
+                let stretch = if is_precise { planned[i..].iter().find(|f| f.precise).map_or(frame.stretch, |f| f.stretch) } else { frame.stretch };
+                segments.push(Segment {
+                    start_frame: i as u64,
+                    end_frame: i as u64,
+                    kind,
+                    subtask: stretches[stretch].subtask.clone(),
+                    reasoning: if is_precise {
+                        "ground truth: this part needs precision".into()
+                    } else {
+                        "ground truth: free motion".into()
+                    },
+                })
+            }
         }
     }
     let mut provenance = Provenance::new("ground-truth", env!("CARGO_PKG_VERSION"), created_at);
     provenance.parameters.insert("task".into(), task.name().into());
     provenance.parameters.insert("seed".into(), seed.into());
-    Labels { episode_id: id.into(), fps, frame_count: kinds.len() as u64, segments, provenance }
+    provenance.parameters.insert("precision_lead_s".into(), PRECISION_LEAD_S.into());
+    Labels { episode_id: id.into(), fps, frame_count: planned.len() as u64, segments, provenance }
 }
 
 /// Records one demonstration of `task` with `seed` (which places the objects and shapes the
@@ -308,11 +322,6 @@ pub fn demonstrate(task: TaskKind, seed: u64, sim: &SimConfig, config: &DemoConf
         commanded.push(command);
         scene.step_target(q, frame.gripper_m);
         monitor.observe(&scene, period_s);
-        if std::env::var("VOLT_SIM_DEBUG").is_ok() && states.len() % 5 == 0 {
-            let tcp = scene.arm.tcp_pose(&scene.world).translation;
-            let names: Vec<String> = scene.objects.iter().map(|o| { let p = scene.position_of(&o.spec.name); format!("{}:{:.3},{:.3},{:.3}", &o.spec.name[..3.min(o.spec.name.len())], p.x, p.y, p.z) }).collect();
-            eprintln!("{} {} w {:.4} tcp {:.3} {:.3} {:.3} | {} | tilt {:.2} hits {}", states.len(), stretches[frame.stretch].subtask, scene.measured().1, tcp.x, tcp.y, tcp.z, names.join(" "), scene.tilt_of(&scene.objects[0].spec.name), scene.stats.limit_hits.total());
-        }
     }
     // The last frame: the final state, commanding to stay.
     states.push(record(&scene));

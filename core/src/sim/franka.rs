@@ -23,12 +23,17 @@ pub const GRIPPER_MAX_WIDTH_M: f64 = 0.08;
 /// The tool centre point relative to the hand link.
 pub const TCP_IN_HAND_M: f64 = 0.1034;
 
-/// Gains of the joint motors (rapier's acceleration-based model: stiffness in 1/s², damping in
-/// 1/s), and the finger force.
+/// Gains of the joint motors and the finger force.
+///
+/// Each arm joint is a PD controller through a rapier motor (force-based: N·m/rad and
+/// N·m·s/rad) whose gains follow the joint's current reflected inertia (the diagonal of the
+/// mass matrix M(q)), so every joint tracks like a mass-spring-damper of the same natural
+/// frequency. Rapier's own acceleration-based scaling uses the diagonal of M⁻¹ instead, which
+/// goes soft where two joint axes line up (joints 1 and 3 near q2 = 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotorGains {
-    pub arm_stiffness: f32,
-    pub arm_damping: f32,
+    pub arm_natural_frequency_hz: f64,
+    pub arm_damping_ratio: f64,
     pub finger_stiffness: f32,
     pub finger_damping: f32,
     /// Squeeze per finger (the Franka Hand manages 70 N continuous in all; 2 × 20 N holds
@@ -38,11 +43,10 @@ pub struct MotorGains {
 
 impl Default for MotorGains {
     fn default() -> Self {
-        // ω = 2π·25 Hz, critically damped: stiff enough to track 20 Hz targets closely.
-        let omega = 2.0 * std::f32::consts::PI * 25.0;
+        // 25 Hz, critically damped: stiff enough to track 20 Hz targets closely.
         MotorGains {
-            arm_stiffness: omega * omega,
-            arm_damping: 2.0 * omega,
+            arm_natural_frequency_hz: 25.0,
+            arm_damping_ratio: 1.0,
             finger_stiffness: 2500.0,
             finger_damping: 100.0,
             finger_max_force_n: 20.0,
@@ -117,6 +121,19 @@ impl Arm {
             *slot = link;
             multibody.get_or_insert(handle);
         }
+        // The Franka Hand drives both fingers through one rack and pinion: they move together,
+        // which keeps a grasped object centred between them.
+        let (mb, _) = world.multibody_joints.get_mut(multibody.expect("nine joints were found")).expect("just inserted");
+        mb.add_dof_coupling(MultibodyDofCoupling {
+            link1: joint_links[JOINTS],
+            dof1: 0,
+            axis1: 0,
+            link2: joint_links[JOINTS + 1],
+            dof2: 0,
+            axis2: 0,
+            coeff: 1.0,
+            offset: 0.0,
+        });
         let (hand, hand_colliders) = link_body("panda_hand")?;
         let hand_colliders: Vec<ColliderHandle> = hand_colliders.iter().map(|c| c.handle).collect();
         let (left, left_colliders) = link_body("panda_leftfinger")?;
@@ -177,13 +194,47 @@ impl Arm {
         self.command(world, q_rad, &[0.0; JOINTS], width_m, gains);
     }
 
+    /// Each arm joint's reflected inertia about its axis (kg·m²): the links beyond it, rigidly
+    /// held, seen from the joint — the diagonal of the mass matrix at the current configuration.
+    pub fn reflected_inertias(&self, world: &PhysicsWorld) -> [f64; JOINTS] {
+        let mb = self.multibody(world);
+        std::array::from_fn(|j| {
+            let first = self.joint_links[j];
+            let link = mb.link(first).expect("arm link");
+            let frame = link.local_to_world() * link.joint().data.local_frame2;
+            let axis = frame.rotation * Vector::X;
+            let on_axis = frame.translation;
+            mb.links()
+                .filter(|l| l.link_id() >= first)
+                .map(|l| {
+                    let body = &world.bodies[l.rigid_body_handle()];
+                    let props = body.mass_properties();
+                    let axis_local = body.rotation().inverse() * axis;
+                    let spin = axis_local.dot(props.local_mprops.reconstruct_inertia_matrix() * axis_local);
+                    let lever = (props.world_com - on_axis).cross(axis);
+                    (spin + body.mass() * lever.length_squared()) as f64
+                })
+                .sum()
+        })
+    }
+
     /// Sets the joint motors' targets: positions and feed-forward velocities of the arm, and the
     /// gripper width.
     pub fn command(&self, world: &mut PhysicsWorld, q_rad: &[f64; JOINTS], dq_rad_s: &[f64; JOINTS], width_m: f64, gains: &MotorGains) {
+        let inertias = self.reflected_inertias(world);
+        let omega = std::f64::consts::TAU * gains.arm_natural_frequency_hz;
         let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");
         for j in 0..JOINTS {
+            let inertia = inertias[j].max(1e-3);
             let data = &mut mb.link_mut(self.joint_links[j]).expect("arm link").joint.data;
-            data.set_motor(JointAxis::AngX, q_rad[j] as Real, dq_rad_s[j] as Real, gains.arm_stiffness, gains.arm_damping);
+            data.set_motor_model(JointAxis::AngX, MotorModel::ForceBased);
+            data.set_motor(
+                JointAxis::AngX,
+                q_rad[j] as Real,
+                dq_rad_s[j] as Real,
+                (inertia * omega * omega) as Real,
+                (2.0 * gains.arm_damping_ratio * inertia * omega) as Real,
+            );
             data.set_motor_max_force(JointAxis::AngX, self.torque_limits_nm[j]);
         }
         let finger = (width_m / 2.0).clamp(0.0, GRIPPER_MAX_WIDTH_M / 2.0) as Real;

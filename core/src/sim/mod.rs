@@ -6,12 +6,14 @@
 //! - [`tasks`]: the five tasks: object layouts, the demonstrator's plans, success predicates.
 //! - [`demonstrator`]: human-paced demonstrations with ground-truth phases.
 //! - [`replay`]: open-loop replay of (sped-up) demonstrations, with metrics.
+//! - [`tune`]: automatic per-segment rate selection by replay.
 
 pub mod demonstrator;
 pub mod franka;
 pub mod replay;
 pub mod scene;
 pub mod tasks;
+pub mod tune;
 
 /// Why a simulation cannot be built or run.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

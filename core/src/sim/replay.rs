@@ -39,6 +39,19 @@ pub struct ReplayReport {
     /// Targets outside the joint ranges (clamped before the physics), per joint.
     pub clamped_targets: [u64; JOINTS],
     pub disturbance_mm: f64,
+    /// Per replayed step: its source frame, the largest tracking error and the limit hits
+    /// during it (for plots and for attributing trouble to segments).
+    pub trace: Vec<StepTrace>,
+}
+
+/// What happened during one replayed step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct StepTrace {
+    /// The step's source frame (fractional with fractional rates); the step itself for an
+    /// episode that is not resampled.
+    pub source_position: f64,
+    pub tcp_error_max_mm: f64,
+    pub limit_hits: u64,
 }
 
 /// The column holding the gripper width, or an error naming the columns there are.
@@ -99,7 +112,9 @@ pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Rep
             *done_since = None;
         }
     };
-    for (q, width) in &steps {
+    let mut trace = Vec::with_capacity(steps.len());
+    for (i, (q, width)) in steps.iter().enumerate() {
+        let hits_before = scene.stats.limit_hits.total();
         for j in 0..JOINTS {
             if !(PANDA_LIMITS.q_min_rad[j]..=PANDA_LIMITS.q_max_rad[j]).contains(&q[j]) {
                 clamped_targets[j] += 1;
@@ -108,6 +123,11 @@ pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Rep
         scene.step_target(*q, width - GRIP_SQUEEZE_M);
         monitor.observe(&scene, period_s);
         judge(&scene, &monitor, &mut done_since);
+        trace.push(StepTrace {
+            source_position: episode.source_position.as_ref().map_or(i as f64, |p| p[i]),
+            tcp_error_max_mm: scene.stats.last_period_tcp_error_max_m * 1e3,
+            limit_hits: scene.stats.limit_hits.total() - hits_before,
+        });
     }
     let duration_s = scene.time_s;
     let settle_periods = (SETTLE_S / period_s).ceil() as usize;
@@ -131,6 +151,7 @@ pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Rep
         limit_hits_total: stats.limit_hits.total(),
         clamped_targets,
         disturbance_mm: outcome.disturbance_m * 1e3,
+        trace,
     })
 }
 

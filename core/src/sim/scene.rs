@@ -120,6 +120,8 @@ pub struct TrackingStats {
     /// Largest joint error between the interpolated target and the measured angle (rad).
     pub joint_error_max_rad: f64,
     pub limit_hits: LimitHits,
+    /// The largest tool-centre-point error during the last high-level period (m).
+    pub last_period_tcp_error_max_m: f64,
 }
 
 impl TrackingStats {
@@ -294,6 +296,7 @@ impl Scene {
         self.gripper_target_m = gripper_width_m.clamp(0.0, GRIPPER_MAX_WIDTH_M);
         let control = self.config.control;
         let physics_per_tick = (self.config.physics_hz / control.control_hz).round().max(1.0) as usize;
+        self.stats.last_period_tcp_error_max_m = 0.0;
         for tick in 1..=control.ticks_per_target() {
             let (q_wanted, dq_wanted) = self.interpolator.sample(tick as f64 * control.control_dt_s());
             let (q_ref, dq_ref) = self.shaper.step(&q_wanted, &dq_wanted);
@@ -309,9 +312,15 @@ impl Scene {
             stats.ticks += 1;
             stats.tcp_error_sum_m += tcp_error_m;
             stats.tcp_error_max_m = stats.tcp_error_max_m.max(tcp_error_m);
+            stats.last_period_tcp_error_max_m = stats.last_period_tcp_error_max_m.max(tcp_error_m);
             stats.joint_error_max_rad = stats.joint_error_max_rad.max(joint_error);
         }
         self.stats.limit_hits = self.shaper.hits;
+    }
+
+    /// The shaped joint reference the motors are following now (rad).
+    pub fn reference(&self) -> [f64; JOINTS] {
+        self.shaper.position()
     }
 
     /// Holds the last target for `seconds`.

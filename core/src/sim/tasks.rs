@@ -185,7 +185,7 @@ const PLATE_RADIUS_M: f64 = 0.08;
 const PLATE_HEIGHT_M: f64 = 0.012;
 const BOWL_RADIUS_M: f64 = 0.075;
 const BLOCK_BOTTOM_M: [f64; 3] = [0.04, 0.04, 0.05];
-const BLOCK_UPPER_M: [f64; 3] = [0.03, 0.03, 0.04];
+const BLOCK_UPPER_M: [f64; 3] = [0.025, 0.025, 0.045];
 const PLATFORM_M: [f64; 3] = [0.12, 0.12, 0.02];
 const PEG_RADIUS_M: f64 = 0.01;
 const PEG_HEIGHT_M: f64 = 0.07;
@@ -357,7 +357,8 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
                 l.pitch_rad = pitch;
                 l
             };
-            legs.push(sideways(free(back(tower, 0.12, 0.12), yaw, OPEN, "move beside the tower")));
+            // Come down beside the tower from above its top (14 cm).
+            legs.push(sideways(free(back(tower, 0.12, 0.18), yaw, OPEN, "move beside the tower")));
             legs.push(sideways(leg(back(tower, 0.12, grasp_z), yaw, OPEN, APPROACH_SPEED_M_S * 1.5, true, "lower the hand beside the tower")));
             legs.push(sideways(leg(back(tower, 0.0, grasp_z), yaw, OPEN, APPROACH_SPEED_M_S, true, "reach around the bottom block")));
             legs.push(sideways(dwell(back(tower, 0.0, grasp_z), yaw, CLOSED, 0.8, "grasp the bottom block of the tower")));
@@ -441,7 +442,8 @@ pub struct Outcome {
 #[derive(Clone, Debug)]
 pub struct TaskMonitor {
     layout: Layout,
-    previous_velocity: Option<Vector3<f64>>,
+    /// The cup's last two positions while carried (for its 50 ms mean acceleration).
+    cup_track: Vec<Vector3<f64>>,
     peak_cup_acceleration_m_s2: f64,
     spilled: bool,
 }
@@ -453,7 +455,7 @@ pub fn spill_acceleration_m_s2() -> f64 {
 
 impl TaskMonitor {
     pub fn new(layout: &Layout) -> Self {
-        TaskMonitor { layout: layout.clone(), previous_velocity: None, peak_cup_acceleration_m_s2: 0.0, spilled: false }
+        TaskMonitor { layout: layout.clone(), cup_track: Vec::new(), peak_cup_acceleration_m_s2: 0.0, spilled: false }
     }
 
     /// Called once per high-level period (`period_s`).
@@ -461,19 +463,27 @@ impl TaskMonitor {
         if self.layout.task != TaskKind::PickAndPlace {
             return;
         }
-        let v = scene.velocity_of("cup");
-        if let Some(previous) = self.previous_velocity {
-            let a = (v - previous) / period_s;
-            let horizontal = (a.x * a.x + a.y * a.y).sqrt();
-            let lifted = scene.position_of("cup").z > 0.003;
-            if lifted {
-                self.peak_cup_acceleration_m_s2 = self.peak_cup_acceleration_m_s2.max(horizontal);
-                if horizontal > spill_acceleration_m_s2() || scene.tilt_of("cup") > 0.35 {
-                    self.spilled = true;
-                }
+        // The cup is carried while both fingers hold it and it touches neither the table nor
+        // the plate; its mean acceleration over one period is the second difference of its
+        // positions.
+        let cup = scene.object("cup").collider;
+        let carried = scene.grasped("cup") && !scene.touching(cup, scene.table) && !scene.touching(cup, scene.object("plate").collider);
+        if !carried {
+            self.cup_track.clear();
+            return;
+        }
+        self.cup_track.push(scene.position_of("cup"));
+        if self.cup_track.len() > 3 {
+            self.cup_track.remove(0);
+        }
+        if let [a, b, c] = self.cup_track[..] {
+            let acceleration = (c - 2.0 * b + a) / (period_s * period_s);
+            let horizontal = (acceleration.x.powi(2) + acceleration.y.powi(2)).sqrt();
+            self.peak_cup_acceleration_m_s2 = self.peak_cup_acceleration_m_s2.max(horizontal);
+            if horizontal > spill_acceleration_m_s2() || scene.tilt_of("cup") > 0.35 {
+                self.spilled = true;
             }
         }
-        self.previous_velocity = Some(v);
     }
 
     fn moved(&self, scene: &Scene, name: &str) -> f64 {
