@@ -19,7 +19,7 @@ fn main() {
         let frames = demo.episode.frame_count();
         println!("seed {seed}: demo {} frames {:.1}s ok={} ({}) in {:?}; gt segs {}", frames, frames as f64 / 20.0, demo.outcome.success, demo.outcome.detail, t.elapsed(), demo.ground_truth.segments.len());
         let rates = task.paper_rates();
-        for (name, s) in [("x1", Speedup::Original), ("x4", Speedup::Uniform(4)), ("gt", Speedup::Labels(&demo.ground_truth, rates))] {
+        for (name, s) in [("x1", Speedup::Original), ("x4", Speedup::Uniform(4)), ("gt", Speedup::Labels(&demo.ground_truth, rates, 0))] {
             if std::env::var("ONLY").map_or(false, |o| o != name) { continue; }
             let r = replay_sped_up(&demo.layout, &demo.episode, &s, &sim).unwrap();
             if name == "x1" { println!("      hits {:?}", r.limit_hits); }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
-use crate::commands::{dataset, label, labels, plan, prompt, resample, waypoints};
+use crate::commands::{dataset, label, labels, plan, prompt, resample, sim, waypoints};
 pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
 use crate::labels_input::ReplyOptions;
@@ -43,6 +43,145 @@ pub enum Command {
     /// Label every episode of a dataset: with the VLM (volt) or a baseline (SAIL, DemoSpeedup,
     /// uniform, all-maintain); one <episode id>.labels.json per episode.
     Label(Box<LabelArgs>),
+    /// The simulated Franka tabletop (rapier): record human-paced demos of the paper's tasks,
+    /// replay them sped up in physics, tune per-segment rates, check the calibration.
+    #[command(subcommand)]
+    Sim(SimCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum SimCommand {
+    /// Record scripted human-paced demonstrations: one ROS 2 MCAP file per episode, their
+    /// ground-truth labels in ground_truth/, and sim.json (task, seed, object layout).
+    Demos(SimDemosArgs),
+    /// Replay the demos of a `volt sim demos` directory in physics, as recorded or sped up.
+    Replay(SimReplayArgs),
+    /// Choose per segment the largest rate that still succeeds in replay within the Franka's
+    /// limits.
+    TuneRates(SimTuneArgs),
+    /// Success rates per task at ×1, uniform Demo-D and ground-truth labels, over many seeds.
+    Calibrate(SimCalibrateArgs),
+}
+
+/// How the simulation runs.
+#[derive(Args, Debug, Clone)]
+pub struct SimSettings {
+    /// Physics steps per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub physics_hz: f64,
+    /// Rapier solver iterations per physics step.
+    #[arg(long, default_value_t = 2)]
+    pub solver_iterations: usize,
+    /// How 20 Hz targets are filled in at 1 kHz: cubic (Catmull–Rom, one period behind) or
+    /// linear.
+    #[arg(long, default_value = "cubic")]
+    pub interpolation: String,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct SimDemosArgs {
+    /// The task: pick-and-place, push-cup, tower-transfer, plug-insertion, table-sorting, or all.
+    #[arg(long)]
+    pub task: String,
+    /// Demonstrations per task.
+    #[arg(long, default_value_t = 5)]
+    pub n: usize,
+    /// The first seed; demo k uses seed S + k (a seed whose demo fails is skipped and said so).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// The person's pace (1 = typical; 0.5 = twice as slow).
+    #[arg(long, default_value_t = 1.0)]
+    pub pace: f64,
+    /// The person's wobble and tremor (1 = typical, 0 = none).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise: f64,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+#[derive(Args, Debug)]
+pub struct SimSpeedArgs {
+    /// Labels directory (or file, for one episode): replay the VOLT resampling with --rates.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Downsampling rate per kind with --labels.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: String,
+    /// Steps over which the rate changes at a boundary (with --labels).
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// Demo-D: keep every n-th step everywhere (instead of --labels).
+    #[arg(long, value_name = "N", conflicts_with = "labels")]
+    pub uniform: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct SimReplayArgs {
+    /// A `volt sim demos` output directory.
+    pub path: PathBuf,
+    #[command(flatten)]
+    pub speed: SimSpeedArgs,
+    /// Write the full report (with every step's tracking error and limit hits) here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+#[derive(Args, Debug)]
+pub struct SimTuneArgs {
+    /// A `volt sim demos` output directory.
+    pub path: PathBuf,
+    /// The labels whose segments get a rate each (directory, or file for one episode).
+    #[arg(long)]
+    pub labels: PathBuf,
+    /// Candidate rates.
+    #[arg(long, default_value = "1.5,2,3,4,5,6")]
+    pub candidates: String,
+    /// Share of a segment's control ticks the limit shaper may clip beyond the ×1 replay's.
+    #[arg(long, default_value_t = 0.05)]
+    pub limit_hit_share: f64,
+    /// Extra tracking error (mm) a segment may show over the ×1 replay.
+    #[arg(long, default_value_t = 10.0)]
+    pub tracking_budget_mm: f64,
+    /// Write the tuning (per-segment rates and both replays) here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+#[derive(Args, Debug)]
+pub struct SimCalibrateArgs {
+    /// Tasks to calibrate (comma-separated, or all).
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// Seeds per task (0, 1, …).
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u64,
+    /// Demo-D rate of the uniform replay.
+    #[arg(long, default_value_t = 4)]
+    pub uniform: usize,
+    /// Rates of the ground-truth-label replay.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: String,
+    /// Write every run's result here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimSettings,
 }
 
 /// The labellers.
@@ -578,6 +717,10 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Resample(args) => resample::run(&args, out, err),
         Command::Frames(args) => dataset::frames(&args, out),
         Command::Label(args) => label::run(&args, out, err),
+        Command::Sim(SimCommand::Demos(args)) => sim::demos(&args, out, err),
+        Command::Sim(SimCommand::Replay(args)) => sim::replay(&args, out, err),
+        Command::Sim(SimCommand::TuneRates(args)) => sim::tune_rates(&args, out, err),
+        Command::Sim(SimCommand::Calibrate(args)) => sim::calibrate(&args, out, err),
     };
     match result {
         Ok(code) => code,

@@ -162,8 +162,8 @@ pub enum Speedup<'a> {
     Original,
     /// Demo-D: every n-th step everywhere.
     Uniform(usize),
-    /// VOLT: per-segment rates from labels.
-    Labels(&'a Labels, Rates),
+    /// VOLT: per-kind rates from labels, with a ramp of this many steps at rate changes.
+    Labels(&'a Labels, Rates, usize),
 }
 
 /// The index map of a speed-up applied to an episode.
@@ -172,14 +172,14 @@ pub fn index_map(episode: &Episode, speedup: &Speedup) -> Result<IndexMap, SimEr
     let map = match speedup {
         Speedup::Original => demo_d(frames, 1, episode.fps),
         Speedup::Uniform(n) => demo_d(frames, *n, episode.fps),
-        Speedup::Labels(labels, rates) => {
+        Speedup::Labels(labels, rates, ramp_steps) => {
             if labels.frame_count != frames {
                 return Err(SimError::Replay(format!(
                     "labels for {} cover {} frames but the episode has {frames}",
                     labels.episode_id, labels.frame_count
                 )));
             }
-            plan(labels, *rates, 0)
+            plan(labels, *rates, *ramp_steps)
         }
     };
     map.map_err(|e| SimError::Replay(e.to_string()))

@@ -11,7 +11,7 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::{ControlConfig, LimitHits, LimitShaper, TargetInterpolator};
 use crate::robot::{hand_pose, PANDA_LIMITS, JOINTS};
@@ -45,7 +45,7 @@ impl Default for SimConfig {
 }
 
 /// A primitive shape. Cylinders stand along z.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "kebab-case")]
 pub enum PartShape {
     Cuboid { half_extents_m: [f64; 3] },
@@ -80,7 +80,7 @@ impl PartShape {
 }
 
 /// One primitive of an object, placed in the object's frame.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Part {
     #[serde(flatten)]
     pub shape: PartShape,
@@ -88,7 +88,7 @@ pub struct Part {
 }
 
 /// An object of a task: its shape, mass and initial pose.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectSpec {
     pub name: String,
     pub parts: Vec<Part>,

@@ -77,7 +77,7 @@ impl std::str::FromStr for TaskKind {
 }
 
 /// A task's objects, placed for one seed.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Layout {
     pub task: TaskKind,
     pub seed: u64,

@@ -19,7 +19,7 @@ use crate::dataset::topics::ACTION_TOPIC;
 use crate::dataset::Dataset;
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
-fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
+pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
     let file = if path.is_dir() {
         let name = labels_file_name(&ep.id).map_err(|e| CliError::file(path, e))?;
         let file = path.join(name);
@@ -128,7 +128,7 @@ fn lerobot_to_mcap(
             episodes[number].frame_count(),
             resampled.frame_count()
         );
-        Ok(ExportEpisode { episode: resampled, labels, jpegs })
+        Ok(ExportEpisode { episode: resampled, labels: Some(labels), jpegs })
     });
     let bytes = mcap_export::write(&output.path().join(&name), exports, &cameras, compression, several, metadata)?;
     let mut summary = volt_metadata(args, &d.root);

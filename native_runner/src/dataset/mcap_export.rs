@@ -17,10 +17,11 @@ use super::messages::segment_event;
 use super::topics::ACTION_TOPIC;
 use crate::error::CliError;
 
-/// One episode to write, with its cameras' frames as JPEG (one per step, in camera order).
+/// One episode to write, with its cameras' frames as JPEG (one per step, in camera order),
+/// and its labels as `/volt/segments` events when it has them.
 pub struct ExportEpisode {
     pub episode: Episode,
-    pub labels: Labels,
+    pub labels: Option<Labels>,
     pub jpegs: Vec<Vec<Vec<u8>>>,
 }
 
@@ -86,8 +87,8 @@ pub fn write(
         }
         let mut events: Vec<(u64, Vec<u8>)> = export
             .labels
-            .segments
             .iter()
+            .flat_map(|labels| labels.segments.iter())
             .map(|segment| {
                 let at = stamp(segment.start_frame as usize);
                 let duration = stamp(segment.end_frame as usize + 1) - at;

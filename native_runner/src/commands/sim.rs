@@ -1,0 +1,394 @@
+//! `volt sim`: the rapier tabletop of volt-core driven from the command line — recording
+//! demos into datasets, replaying a demo directory (as recorded, Demo-D, or resampled by
+//! labels), tuning per-segment rates, and the calibration table over many seeds.
+//!
+//! A demo directory holds one ROS 2 MCAP file per episode (`<task>-<seed>.mcap`: joint states
+//! with the gripper width, the commanded targets), `ground_truth/<id>.labels.json` and
+//! `sim.json` (the simulator settings and each episode's task, seed and object layout).
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::Value;
+use volt_core::episode::Episode;
+use volt_core::sim::demonstrator::{demonstrate, Demo, DemoConfig};
+use volt_core::sim::replay::{replay_sped_up, ReplayReport, Speedup};
+use volt_core::sim::scene::SimConfig;
+use volt_core::sim::tasks::{Layout, TaskKind};
+use volt_core::sim::tune::{tune_rates as tune, TuneOptions};
+
+use super::prelude::*;
+use super::resample::labels_for;
+use crate::dataset::mcap_export::{self, ExportEpisode};
+use crate::dataset::mcap_read::{ReadOptions, TimeBase};
+use crate::dataset::output_dir::OutputDir;
+use crate::dataset::Dataset;
+
+/// The file naming the tasks, seeds and layouts of a demo directory.
+pub const SIM_FILE: &str = "sim.json";
+/// Where a demo directory keeps its ground-truth labels.
+pub const GROUND_TRUTH_DIR: &str = "ground_truth";
+
+impl SimSettings {
+    fn config(&self) -> Result<SimConfig, CliError> {
+        let interpolation = self.interpolation.parse().map_err(|e| CliError::usage(format!("--interpolation: {e}")))?;
+        if !(self.physics_hz.is_finite() && self.physics_hz >= 1000.0) {
+            return Err(CliError::usage(format!(
+                "--physics-hz {}: the physics must run at least at the 1 kHz control rate",
+                self.physics_hz
+            )));
+        }
+        if self.solver_iterations == 0 {
+            return Err(CliError::usage("--solver-iterations 0: give at least 1"));
+        }
+        let mut config = SimConfig { physics_hz: self.physics_hz, solver_iterations: self.solver_iterations, ..Default::default() };
+        config.control.interpolation = interpolation;
+        Ok(config)
+    }
+
+    fn threads(&self) -> usize {
+        self.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1)
+    }
+}
+
+/// Runs `job` on every item on `threads` threads, keeping the input order.
+fn parallel<T: Sync, R: Send>(items: &[T], threads: usize, bar: &ProgressBar, job: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.min(items.len()).max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                let result = job(item);
+                results.lock().expect("no worker panicked")[i] = Some(result);
+                bar.inc(1);
+            });
+        }
+    });
+    results.into_inner().expect("no worker panicked").into_iter().map(|r| r.expect("every item ran")).collect()
+}
+
+fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{{bar:30}} {{pos}}/{{len}} {what} ({{elapsed}}, {{eta}} left)"))
+            .expect("a valid template"),
+    );
+    bar
+}
+
+fn parse_tasks(text: &str) -> Result<Vec<TaskKind>, CliError> {
+    if text == "all" {
+        return Ok(TaskKind::ALL.to_vec());
+    }
+    text.split(',').map(|t| t.trim().parse().map_err(|e| CliError::usage(format!("--task: {e}")))).collect()
+}
+
+/// `volt sim demos`.
+pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let tasks = parse_tasks(&args.task)?;
+    let sim = args.sim.config()?;
+    if args.n == 0 {
+        return Err(CliError::usage("--n 0: ask for at least one demo"));
+    }
+    let demo_config = DemoConfig { pace: args.pace, noise: args.noise, ..Default::default() };
+    let output = OutputDir::create(&args.out, args.force)?;
+    std::fs::create_dir_all(output.path().join(GROUND_TRUTH_DIR))
+        .map_err(|e| CliError::file(output.path(), format!("cannot create {GROUND_TRUTH_DIR}/: {e}")))?;
+    let created_at = now();
+    let mut episodes = Vec::new();
+    let mut skipped = Vec::new();
+    for task in tasks {
+        // Seeds in rounds of n until n demos succeeded (at most 3n seeds).
+        let mut kept: Vec<Demo> = Vec::new();
+        let mut next_seed = args.seed;
+        while kept.len() < args.n && next_seed < args.seed + 3 * args.n as u64 {
+            let seeds: Vec<u64> = (next_seed..next_seed + (args.n - kept.len()) as u64).collect();
+            next_seed += seeds.len() as u64;
+            let bar = progress(seeds.len(), &format!("{} demos", task.name()));
+            let results = parallel(&seeds, args.sim.threads(), &bar, |&seed| demonstrate(task, seed, &sim, &demo_config, &created_at));
+            bar.finish_and_clear();
+            for (seed, result) in seeds.iter().zip(results) {
+                let demo = result.map_err(|e| CliError::usage(format!("{} seed {seed}: {e}", task.name())))?;
+                if demo.outcome.success {
+                    kept.push(demo);
+                } else {
+                    let _ = writeln!(err, "note: {} seed {seed}: the demonstrator failed ({}); skipped", task.name(), demo.outcome.detail);
+                    skipped.push(json!({"task": task.name(), "seed": seed, "detail": demo.outcome.detail}));
+                }
+            }
+        }
+        for demo in kept {
+            write_demo(output.path(), &demo)?;
+            let _ = writeln!(
+                out,
+                "{}: {} frames, {:.1} s, {} ground-truth segments",
+                demo.episode.id,
+                demo.episode.frame_count(),
+                demo.episode.frame_count() as f64 / demo.episode.fps,
+                demo.ground_truth.segments.len()
+            );
+            episodes.push(json!({
+                "id": demo.episode.id,
+                "task": demo.layout.task,
+                "seed": demo.layout.seed,
+                "frames": demo.episode.frame_count(),
+                "layout": demo.layout,
+                "outcome": demo.outcome,
+            }));
+        }
+    }
+    let sim_json = json!({
+        "generator": concat!("volt-rs ", env!("CARGO_PKG_VERSION")),
+        "created_at": created_at,
+        "sim": sim,
+        "demonstrator": demo_config,
+        "episodes": episodes,
+        "skipped": skipped,
+    });
+    write_json_atomic(&output.path().join(SIM_FILE), &sim_json)?;
+    let target = output.commit()?;
+    let _ = writeln!(out, "{} demos in {}", episodes.len(), target.display());
+    Ok(0)
+}
+
+fn write_demo(dir: &Path, demo: &Demo) -> Result<(), CliError> {
+    let id = &demo.episode.id;
+    let mut metadata = BTreeMap::new();
+    metadata.insert("sim".to_string(), json!({"task": demo.layout.task, "seed": demo.layout.seed}).to_string());
+    metadata.insert("task".to_string(), demo.episode.task.clone());
+    let export = ExportEpisode { episode: demo.episode.clone(), labels: None, jpegs: Vec::new() };
+    mcap_export::write(&dir.join(format!("{id}.mcap")), std::iter::once(Ok(export)), &[], Some(mcap::Compression::Zstd), false, metadata)?;
+    let name = labels_file_name(id).map_err(|e| CliError::file(dir, e))?;
+    write_atomic(&dir.join(GROUND_TRUTH_DIR).join(name), demo.ground_truth.to_json().as_bytes())
+}
+
+/// A demo directory read back: its episodes with their layouts.
+struct DemoDir {
+    episodes: Vec<(Episode, Layout)>,
+}
+
+fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
+    let sim_file = path.join(SIM_FILE);
+    if !sim_file.is_file() {
+        return Err(CliError::file(path, format!("has no {SIM_FILE}: give a directory written by `volt sim demos`")));
+    }
+    let sim = crate::output::read_json(&sim_file)?;
+    let mut layouts: BTreeMap<String, Layout> = BTreeMap::new();
+    for entry in sim["episodes"].as_array().into_iter().flatten() {
+        let id = entry["id"].as_str().ok_or_else(|| CliError::file(&sim_file, "an episode has no \"id\""))?;
+        let layout: Layout = serde_json::from_value(entry["layout"].clone())
+            .map_err(|e| CliError::file(&sim_file, format!("episode {id}: field \"layout\": {e}")))?;
+        layouts.insert(id.to_string(), layout);
+    }
+    let options = ReadOptions { rate_hz: 20.0, time_base: TimeBase::Log, overrides: Default::default() };
+    let dataset = Dataset::open(path, &options)?;
+    let mut episodes = Vec::new();
+    for episode in dataset.episodes() {
+        let layout = layouts.get(&episode.id).ok_or_else(|| {
+            CliError::file(&sim_file, format!("says nothing of episode {} (was the directory changed by hand?)", episode.id))
+        })?;
+        episodes.push((episode.clone(), layout.clone()));
+    }
+    Ok(DemoDir { episodes })
+}
+
+/// The speed-up each episode is replayed with.
+fn speedups(args: &SimSpeedArgs, episodes: &[(Episode, Layout)]) -> Result<Vec<(Option<Labels>, Option<usize>)>, CliError> {
+    episodes
+        .iter()
+        .map(|(episode, _)| match (&args.labels, args.uniform) {
+            (Some(dir), _) => Ok((Some(labels_for(dir, episode, episodes.len() == 1)?), None)),
+            (None, Some(n)) if n >= 1 => Ok((None, Some(n))),
+            (None, Some(_)) => Err(CliError::usage("--uniform 0: keep every n-th step with n ≥ 1")),
+            (None, None) => Ok((None, None)),
+        })
+        .collect()
+}
+
+fn summary_row(id: &str, r: &ReplayReport) -> Value {
+    json!({
+        "episode": id,
+        "success": r.success,
+        "detail": r.detail,
+        "duration_s": r.duration_s,
+        "completion_time_s": r.completion_time_s,
+        "tcp_error_mean_mm": r.tcp_error_mean_mm,
+        "tcp_error_max_mm": r.tcp_error_max_mm,
+        "limit_hits": r.limit_hits_total,
+        "clamped_targets": r.clamped_targets.iter().sum::<u64>(),
+        "disturbance_mm": r.disturbance_mm,
+    })
+}
+
+/// `volt sim replay`.
+pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
+    let sim = args.sim.config()?;
+    let dir = read_demo_dir(&args.path)?;
+    let rates: Rates = args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
+    let plans = speedups(&args.speed, &dir.episodes)?;
+    let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
+    let bar = progress(jobs.len(), "replays");
+    let results = parallel(&jobs, args.sim.threads(), &bar, |&i| {
+        let (episode, layout) = &dir.episodes[i];
+        let speedup = match &plans[i] {
+            (Some(labels), _) => Speedup::Labels(labels, rates, args.speed.ramp),
+            (None, Some(n)) => Speedup::Uniform(*n),
+            (None, None) => Speedup::Original,
+        };
+        replay_sped_up(layout, episode, &speedup, &sim)
+    });
+    bar.finish_and_clear();
+    let mut rows = Vec::new();
+    let mut full = Vec::new();
+    for ((episode, _), result) in dir.episodes.iter().zip(results) {
+        let report = result.map_err(|e| CliError::file(&args.path, format!("episode {}: {e}", episode.id)))?;
+        rows.push(summary_row(&episode.id, &report));
+        full.push(json!({"episode": episode.id, "source_duration_s": episode.frame_count() as f64 / episode.fps, "report": report}));
+    }
+    let successes = rows.iter().filter(|r| r["success"] == true).count();
+    if let Some(path) = &args.report {
+        write_json_atomic(path, &json!({"replays": full}))?;
+    }
+    if args.json {
+        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&json!({"replays": rows, "successes": successes})).expect("JSON"));
+        return Ok(0);
+    }
+    let _ = writeln!(out, "{:<24} {:>7} {:>9} {:>9} {:>9} {:>9} {:>7}  detail", "episode", "success", "duration", "done at", "tcp mean", "tcp max", "hits");
+    for row in &rows {
+        let _ = writeln!(
+            out,
+            "{:<24} {:>7} {:>8.1}s {:>9} {:>7.1}mm {:>7.1}mm {:>7}  {}",
+            row["episode"].as_str().unwrap_or(""),
+            if row["success"] == true { "yes" } else { "no" },
+            row["duration_s"].as_f64().unwrap_or(0.0),
+            row["completion_time_s"].as_f64().map_or("-".to_string(), |t| format!("{t:.1}s")),
+            row["tcp_error_mean_mm"].as_f64().unwrap_or(0.0),
+            row["tcp_error_max_mm"].as_f64().unwrap_or(0.0),
+            row["limit_hits"],
+            row["detail"].as_str().unwrap_or(""),
+        );
+    }
+    let _ = writeln!(out, "{successes} of {} succeeded", rows.len());
+    Ok(0)
+}
+
+/// `volt sim tune-rates`.
+pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
+    let sim = args.sim.config()?;
+    let candidates: Vec<f64> = args
+        .candidates
+        .split(',')
+        .map(|c| c.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r >= 1.0))
+        .collect::<Option<_>>()
+        .ok_or_else(|| CliError::usage(format!("--candidates {}: give rates ≥ 1 separated by commas, e.g. 1.5,2,3,4", args.candidates)))?;
+    if !(0.0..=1.0).contains(&args.limit_hit_share) || !(args.tracking_budget_mm >= 0.0) {
+        return Err(CliError::usage("--limit-hit-share must lie in [0, 1] and --tracking-budget-mm be ≥ 0"));
+    }
+    let options = TuneOptions { candidates, limit_hit_share: args.limit_hit_share, tracking_budget_mm: args.tracking_budget_mm };
+    let dir = read_demo_dir(&args.path)?;
+    let labels: Vec<Labels> =
+        dir.episodes.iter().map(|(e, _)| labels_for(&args.labels, e, dir.episodes.len() == 1)).collect::<Result<_, _>>()?;
+    let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
+    let bar = progress(jobs.len(), "episodes tuned");
+    let results = parallel(&jobs, args.sim.threads(), &bar, |&i| {
+        let (episode, layout) = &dir.episodes[i];
+        tune(layout, episode, &labels[i], &sim, &options)
+    });
+    bar.finish_and_clear();
+    let mut tunings = Vec::new();
+    for ((episode, _), result) in dir.episodes.iter().zip(results) {
+        let tuning = result.map_err(|e| CliError::file(&args.path, format!("episode {}: {e}", episode.id)))?;
+        let _ = writeln!(out, "{}: ×{:.2} overall ({} replays)", episode.id, tuning.speedup, tuning.replays);
+        for s in &tuning.segments {
+            let _ = writeln!(out, "  {:>5}–{:<5} {:<15} ×{:<4} {}", s.start_frame, s.end_frame, s.kind.as_str(), s.rate, s.subtask);
+        }
+        tunings.push(tuning);
+    }
+    if let Some(path) = &args.out {
+        write_json_atomic(path, &json!({"options": options, "tunings": tunings}))?;
+    }
+    Ok(0)
+}
+
+/// One calibration run's results.
+struct CalibrationRun {
+    task: TaskKind,
+    seed: u64,
+    demo_ok: bool,
+    reports: Result<[ReplayReport; 3], String>,
+    source_duration_s: f64,
+}
+
+/// `volt sim calibrate`.
+pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
+    let sim = args.sim.config()?;
+    let tasks = parse_tasks(&args.tasks)?;
+    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    if args.uniform == 0 || args.seeds == 0 {
+        return Err(CliError::usage("--uniform and --seeds must be at least 1"));
+    }
+    let jobs: Vec<(TaskKind, u64)> = tasks.iter().flat_map(|&t| (0..args.seeds).map(move |s| (t, s))).collect();
+    let created_at = now();
+    let bar = progress(jobs.len(), "demos recorded and replayed three ways");
+    let runs = parallel(&jobs, args.sim.threads(), &bar, |&(task, seed)| {
+        let demo = match demonstrate(task, seed, &sim, &DemoConfig::default(), &created_at) {
+            Ok(demo) => demo,
+            Err(e) => return CalibrationRun { task, seed, demo_ok: false, reports: Err(e.to_string()), source_duration_s: 0.0 },
+        };
+        let replays = [Speedup::Original, Speedup::Uniform(args.uniform), Speedup::Labels(&demo.ground_truth, rates, 0)]
+            .map(|s| replay_sped_up(&demo.layout, &demo.episode, &s, &sim));
+        let reports = match replays {
+            [Ok(a), Ok(b), Ok(c)] => Ok([a, b, c]),
+            [a, b, c] => Err([a.err(), b.err(), c.err()].into_iter().flatten().map(|e| e.to_string()).collect::<Vec<_>>().join("; ")),
+        };
+        CalibrationRun {
+            task,
+            seed,
+            demo_ok: demo.outcome.success,
+            reports,
+            source_duration_s: demo.episode.frame_count() as f64 / demo.episode.fps,
+        }
+    });
+    bar.finish_and_clear();
+    let columns = ["×1", &format!("Demo-D ×{}", args.uniform), &format!("ground truth {}/{}", rates.speed_up, rates.maintain_speed)];
+    let _ = writeln!(out, "{} seeds per task; success rate (mean replayed duration)", args.seeds);
+    let _ = writeln!(out, "{:<16} {:>8} {:>16} {:>16} {:>24}", "task", "demo ok", columns[0], columns[1], columns[2]);
+    let mut table = Vec::new();
+    for &task in &tasks {
+        let mine: Vec<&CalibrationRun> = runs.iter().filter(|r| r.task == task).collect();
+        let demos_ok = mine.iter().filter(|r| r.demo_ok).count();
+        let mut cells = Vec::new();
+        let mut entry = json!({"task": task.name(), "seeds": mine.len(), "demos_ok": demos_ok});
+        for (k, name) in ["x1", "demo_d", "ground_truth"].iter().enumerate() {
+            let reports: Vec<&ReplayReport> = mine.iter().filter_map(|r| r.reports.as_ref().ok().map(|rs| &rs[k])).collect();
+            let ok = reports.iter().filter(|r| r.success).count();
+            let mean_duration = reports.iter().map(|r| r.duration_s).sum::<f64>() / reports.len().max(1) as f64;
+            cells.push(format!("{:>5.0}% ({:>4.1}s)", 100.0 * ok as f64 / mine.len() as f64, mean_duration));
+            entry[*name] = json!({"success_rate": ok as f64 / mine.len() as f64, "mean_duration_s": mean_duration});
+        }
+        let source = mine.iter().map(|r| r.source_duration_s).sum::<f64>() / mine.len().max(1) as f64;
+        entry["mean_source_duration_s"] = json!(source);
+        let _ = writeln!(out, "{:<16} {:>7.0}% {:>16} {:>16} {:>24}", task.name(), 100.0 * demos_ok as f64 / mine.len() as f64, cells[0], cells[1], cells[2]);
+        table.push(entry);
+    }
+    let failures: Vec<String> =
+        runs.iter().filter_map(|r| r.reports.as_ref().err().map(|e| format!("{} seed {}: {e}", r.task.name(), r.seed))).collect();
+    for failure in &failures {
+        let _ = writeln!(out, "error: {failure}");
+    }
+    if let Some(path) = &args.json {
+        let per_run: Vec<Value> = runs
+            .iter()
+            .map(|r| {
+                let reports = r.reports.as_ref().map(|rs| rs.iter().map(|x| summary_row(&format!("{}-{:04}", r.task.name(), r.seed), x)).collect::<Vec<_>>());
+                json!({"task": r.task.name(), "seed": r.seed, "demo_ok": r.demo_ok, "replays": reports.as_ref().ok(), "error": reports.err()})
+            })
+            .collect();
+        write_json_atomic(path, &json!({"sim": sim, "uniform": args.uniform, "rates": args.rates, "tasks": table, "runs": per_run}))?;
+    }
+    Ok(if failures.is_empty() { 0 } else { 1 })
+}
