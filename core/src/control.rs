@@ -205,33 +205,36 @@ impl LimitShaper {
 
     /// One control tick towards the target position and velocity; returns the reference
     /// position and velocity to hand to the joint controller.
+    ///
+    /// Limits are applied to the joints together: when one joint would exceed its velocity,
+    /// acceleration or jerk limit, the whole vector is scaled down, so the arm slows along its
+    /// path instead of leaving it (clipping joints one by one bends the Cartesian path).
+    /// Hits count the joints whose own limit was exceeded.
     pub fn step(&mut self, q_target: &[f64; JOINTS], dq_target: &[f64; JOINTS]) -> ([f64; JOINTS], [f64; JOINTS]) {
         let dt = self.dt_s;
+        let mut velocity = [0.0; JOINTS];
         for j in 0..JOINTS {
             let target = q_target[j].clamp(self.q_min[j], self.q_max[j]);
             if target != q_target[j] {
                 self.hits.position[j] += 1;
             }
             let error = target - self.q[j];
-            // Feed-forward plus a correction no faster than what still lets the joint stop.
-            let correction = error.signum() * (self.gain_per_s * error.abs()).min((2.0 * self.ddq_max[j] * error.abs()).sqrt());
-            let mut velocity = dq_target[j] + correction;
-            if velocity.abs() > self.dq_max[j] {
-                velocity = velocity.clamp(-self.dq_max[j], self.dq_max[j]);
-                self.hits.velocity[j] += 1;
-            }
-            let mut acceleration = (velocity - self.dq[j]) / dt;
-            if acceleration.abs() > self.ddq_max[j] {
-                acceleration = acceleration.clamp(-self.ddq_max[j], self.ddq_max[j]);
-                self.hits.acceleration[j] += 1;
-            }
-            let jerk_step = self.dddq_max[j] * dt;
-            if (acceleration - self.ddq[j]).abs() > jerk_step {
-                acceleration = acceleration.clamp(self.ddq[j] - jerk_step, self.ddq[j] + jerk_step);
-                self.hits.jerk[j] += 1;
-            }
-            self.ddq[j] = acceleration;
-            self.dq[j] += acceleration * dt;
+            // Feed-forward plus a correction no faster than what still lets the joint stop
+            // (braking at half its limit: the joints share the scaled-down acceleration).
+            let correction =
+                error.signum() * (self.gain_per_s * error.abs()).min((self.ddq_max[j] * error.abs()).sqrt());
+            velocity[j] = dq_target[j] + correction;
+        }
+        let scale_v = scale_within(&velocity, &self.dq_max, &mut self.hits.velocity);
+        let mut acceleration: [f64; JOINTS] = std::array::from_fn(|j| (velocity[j] * scale_v - self.dq[j]) / dt);
+        let scale_a = scale_within(&acceleration, &self.ddq_max, &mut self.hits.acceleration);
+        acceleration.iter_mut().for_each(|a| *a *= scale_a);
+        let jerk_steps: [f64; JOINTS] = std::array::from_fn(|j| acceleration[j] - self.ddq[j]);
+        let jerk_limits: [f64; JOINTS] = std::array::from_fn(|j| self.dddq_max[j] * dt);
+        let scale_j = scale_within(&jerk_steps, &jerk_limits, &mut self.hits.jerk);
+        for j in 0..JOINTS {
+            self.ddq[j] += jerk_steps[j] * scale_j;
+            self.dq[j] += self.ddq[j] * dt;
             self.q[j] += self.dq[j] * dt;
             if self.q[j] < self.q_min[j] || self.q[j] > self.q_max[j] {
                 self.q[j] = self.q[j].clamp(self.q_min[j], self.q_max[j]);
@@ -245,6 +248,19 @@ impl LimitShaper {
     pub fn position(&self) -> [f64; JOINTS] {
         self.q
     }
+}
+
+/// The largest factor ≤ 1 that brings every component of `values` within `limits`; counts a
+/// hit for each joint over its limit.
+fn scale_within(values: &[f64; JOINTS], limits: &[f64; JOINTS], hits: &mut [u64; JOINTS]) -> f64 {
+    let mut scale: f64 = 1.0;
+    for j in 0..JOINTS {
+        if values[j].abs() > limits[j] {
+            hits[j] += 1;
+            scale = scale.min(limits[j] / values[j].abs());
+        }
+    }
+    scale
 }
 
 /// A 20 Hz target was unusable.
@@ -331,7 +347,9 @@ mod tests {
         // Starts at rest: 0.2 (1 − cos) around a mid-range pose.
         let nominal = [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8];
         let targets: Vec<[f64; JOINTS]> = (0..40)
-            .map(|k| std::array::from_fn(|j| nominal[j] + 0.2 * (1.0 - (k as f64 * 0.1).cos()) * (j as f64 * 0.1 + 0.5)))
+            .map(|k| {
+                std::array::from_fn(|j| nominal[j] + 0.2 * (1.0 - (k as f64 * 0.1).cos()) * (j as f64 * 0.1 + 0.5))
+            })
             .collect();
         let (out, shaper) = run(&config, &targets);
         assert_eq!(shaper.hits.total(), 0, "{:?}", shaper.hits);

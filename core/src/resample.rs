@@ -167,7 +167,9 @@ pub fn plan_segment_rates(labels: &Labels, segment_rates: &[f64]) -> Result<Inde
         )));
     }
     if let Some((i, rate)) = segment_rates.iter().enumerate().find(|(_, r)| !(r.is_finite() && **r >= 1.0)) {
-        return Err(ResampleError::BadRate(format!("segment {i}: {rate}: a rate must be a number ≥ 1 (1 keeps every frame)")));
+        return Err(ResampleError::BadRate(format!(
+            "segment {i}: {rate}: a rate must be a number ≥ 1 (1 keeps every frame)"
+        )));
     }
     let mut profile = vec![1.0; labels.frame_count as usize];
     for (segment, &rate) in labels.segments.iter().zip(segment_rates) {

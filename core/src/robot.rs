@@ -265,7 +265,9 @@ mod tests {
     fn ik_reaches_poses_around_the_table_and_refuses_unreachable_ones() {
         let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let mut seed = PANDA_READY_RAD;
-        for (x, y, z, yaw) in [(0.4, 0.0, 0.2, 0.0), (0.6, 0.25, 0.05, 0.5), (0.35, -0.3, 0.1, -0.8), (0.5, 0.1, 0.02, 1.2)] {
+        for (x, y, z, yaw) in
+            [(0.4, 0.0, 0.2, 0.0), (0.6, 0.25, 0.05, 0.5), (0.35, -0.3, 0.1, -0.8), (0.5, 0.1, 0.02, 1.2)]
+        {
             let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * down;
             let target = Isometry3::from_parts(Translation3::new(x, y, z), rotation);
             let q = solve_ik(&target, &seed).unwrap();

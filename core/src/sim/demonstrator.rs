@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::episode::{Episode, Series};
-use crate::robot::{solve_ik, PANDA_READY_RAD, JOINTS};
+use crate::robot::{solve_ik, JOINTS, PANDA_READY_RAD};
 use crate::schema::{Labels, Provenance, Segment, SegmentKind};
 use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
 use crate::sim::scene::{Scene, SimConfig};
@@ -236,7 +236,15 @@ fn sample_frames(stretches: &[Stretch], fps: f64, wobble: &Wobble, noise: f64) -
 pub const PRECISION_LEAD_S: f64 = 0.5;
 
 /// Ground-truth labels from per-frame phases.
-fn ground_truth(id: &str, fps: f64, frames: &[PlannedFrame], stretches: &[Stretch], task: TaskKind, seed: u64, created_at: &str) -> Labels {
+fn ground_truth(
+    id: &str,
+    fps: f64,
+    frames: &[PlannedFrame],
+    stretches: &[Stretch],
+    task: TaskKind,
+    seed: u64,
+    created_at: &str,
+) -> Labels {
     // Frame 0 is the start pose; it belongs to the first stretch.
     let planned: Vec<&PlannedFrame> = std::iter::once(frames.first()).flatten().chain(frames.iter()).collect();
     let mut precise: Vec<bool> = planned.iter().map(|f| f.precise).collect();
@@ -253,7 +261,11 @@ fn ground_truth(id: &str, fps: f64, frames: &[PlannedFrame], stretches: &[Stretc
             Some(last) if last.kind == kind => last.end_frame = i as u64,
             _ => {
                 // A maintain segment is named after the precise stretch it leads into.
-                let stretch = if is_precise { planned[i..].iter().find(|f| f.precise).map_or(frame.stretch, |f| f.stretch) } else { frame.stretch };
+                let stretch = if is_precise {
+                    planned[i..].iter().find(|f| f.precise).map_or(frame.stretch, |f| f.stretch)
+                } else {
+                    frame.stretch
+                };
                 segments.push(Segment {
                     start_frame: i as u64,
                     end_frame: i as u64,
@@ -277,9 +289,18 @@ fn ground_truth(id: &str, fps: f64, frames: &[PlannedFrame], stretches: &[Stretc
 
 /// Records one demonstration of `task` with `seed` (which places the objects and shapes the
 /// person's behaviour).
-pub fn demonstrate(task: TaskKind, seed: u64, sim: &SimConfig, config: &DemoConfig, created_at: &str) -> Result<Demo, SimError> {
+pub fn demonstrate(
+    task: TaskKind,
+    seed: u64,
+    sim: &SimConfig,
+    config: &DemoConfig,
+    created_at: &str,
+) -> Result<Demo, SimError> {
     if !(config.fps > 0.0 && config.pace > 0.0 && config.noise >= 0.0) {
-        return Err(SimError::Config(format!("demonstrator: fps {}, pace {} and noise {} must be positive", config.fps, config.pace, config.noise)));
+        return Err(SimError::Config(format!(
+            "demonstrator: fps {}, pace {} and noise {} must be positive",
+            config.fps, config.pace, config.noise
+        )));
     }
     let layout = layout(task, seed);
     let mut rng = fastrand::Rng::with_seed(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ task as u64);
@@ -315,7 +336,8 @@ pub fn demonstrate(task: TaskKind, seed: u64, sim: &SimConfig, config: &DemoConf
             correction += error.map(|e| e.clamp(-0.004, 0.004)) * 0.25;
         }
         pose.translation.vector += correction;
-        let q = solve_ik(&pose, &seed_q).map_err(|e| SimError::Demo(format!("{} frame {}: {e}", task.name(), i + 1)))?;
+        let q =
+            solve_ik(&pose, &seed_q).map_err(|e| SimError::Demo(format!("{} frame {}: {e}", task.name(), i + 1)))?;
         seed_q = q;
         let mut command = q.to_vec();
         command.push(frame.gripper_m);

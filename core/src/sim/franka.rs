@@ -73,7 +73,11 @@ pub struct Arm {
 
 impl Arm {
     /// Loads `urdf_text` into `world` as a multibody whose root is fixed at the world origin.
-    pub fn insert(world: &mut PhysicsWorld, urdf_text: &str, collision_groups: InteractionGroups) -> Result<Arm, SimError> {
+    pub fn insert(
+        world: &mut PhysicsWorld,
+        urdf_text: &str,
+        collision_groups: InteractionGroups,
+    ) -> Result<Arm, SimError> {
         let options = UrdfLoaderOptions {
             make_roots_fixed: true,
             rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
@@ -86,10 +90,10 @@ impl Arm {
         let (robot, urdf) = UrdfRobot::from_str(urdf_text, options, std::path::Path::new(""))
             .map_err(|e| SimError::Urdf(format!("{e:#}")))?;
         let link_names: Vec<String> = robot.links.iter().map(|l| urdf.links[l.urdf_link_index].name.clone()).collect();
-        let joint_names: Vec<String> = robot.joints.iter().map(|j| urdf.joints[j.urdf_joint_index].name.clone()).collect();
-        let torque_limits_nm = ARM_JOINT_NAMES.map(|name| {
-            urdf.joints.iter().find(|j| j.name == name).map(|j| j.limit.effort as f32).unwrap_or(0.0)
-        });
+        let joint_names: Vec<String> =
+            robot.joints.iter().map(|j| urdf.joints[j.urdf_joint_index].name.clone()).collect();
+        let torque_limits_nm = ARM_JOINT_NAMES
+            .map(|name| urdf.joints.iter().find(|j| j.name == name).map(|j| j.limit.effort as f32).unwrap_or(0.0));
         let handles = robot.insert_using_multibody_joints(
             &mut world.bodies,
             &mut world.colliders,
@@ -111,7 +115,10 @@ impl Arm {
             let handle = handles.joints[i]
                 .joint
                 .ok_or_else(|| SimError::Urdf(format!("joint `{name}` could not become a multibody joint")))?;
-            let (_, link) = world.multibody_joints.get(handle).ok_or_else(|| SimError::Urdf(format!("joint `{name}` is missing")))?;
+            let (_, link) = world
+                .multibody_joints
+                .get(handle)
+                .ok_or_else(|| SimError::Urdf(format!("joint `{name}` is missing")))?;
             Ok((handle, link))
         };
         let mut joint_links = [0; JOINTS + 2];
@@ -123,7 +130,8 @@ impl Arm {
         }
         // The Franka Hand drives both fingers through one rack and pinion: they move together,
         // which keeps a grasped object centred between them.
-        let (mb, _) = world.multibody_joints.get_mut(multibody.expect("nine joints were found")).expect("just inserted");
+        let (mb, _) =
+            world.multibody_joints.get_mut(multibody.expect("nine joints were found")).expect("just inserted");
         mb.add_dof_coupling(MultibodyDofCoupling {
             link1: joint_links[JOINTS],
             dof1: 0,
@@ -139,7 +147,10 @@ impl Arm {
         let (left, left_colliders) = link_body("panda_leftfinger")?;
         let (right, right_colliders) = link_body("panda_rightfinger")?;
         let pad = |colliders: &[rapier3d_urdf::UrdfColliderHandle], name: &str| {
-            colliders.first().map(|c| c.handle).ok_or_else(|| SimError::Urdf(format!("link `{name}` has no collision shape")))
+            colliders
+                .first()
+                .map(|c| c.handle)
+                .ok_or_else(|| SimError::Urdf(format!("link `{name}` has no collision shape")))
         };
         let finger_colliders = [pad(left_colliders, "panda_leftfinger")?, pad(right_colliders, "panda_rightfinger")?];
         let links = link_names.iter().cloned().zip(handles.links.iter().map(|l| l.body)).collect();
@@ -162,7 +173,8 @@ impl Arm {
     /// Joint angles (rad) and the gripper width (m, both fingers together).
     pub fn configuration(&self, world: &PhysicsWorld) -> ([f64; JOINTS], f64) {
         let mb = self.multibody(world);
-        let coord = |slot: usize, axis: usize| mb.link(self.joint_links[slot]).expect("arm link").joint.coords()[axis] as f64;
+        let coord =
+            |slot: usize, axis: usize| mb.link(self.joint_links[slot]).expect("arm link").joint.coords()[axis] as f64;
         let q = std::array::from_fn(|j| coord(j, 3));
         (q, coord(JOINTS, 0) + coord(JOINTS + 1, 0))
     }
@@ -220,7 +232,14 @@ impl Arm {
 
     /// Sets the joint motors' targets: positions and feed-forward velocities of the arm, and the
     /// gripper width.
-    pub fn command(&self, world: &mut PhysicsWorld, q_rad: &[f64; JOINTS], dq_rad_s: &[f64; JOINTS], width_m: f64, gains: &MotorGains) {
+    pub fn command(
+        &self,
+        world: &mut PhysicsWorld,
+        q_rad: &[f64; JOINTS],
+        dq_rad_s: &[f64; JOINTS],
+        width_m: f64,
+        gains: &MotorGains,
+    ) {
         let inertias = self.reflected_inertias(world);
         let omega = std::f64::consts::TAU * gains.arm_natural_frequency_hz;
         let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");

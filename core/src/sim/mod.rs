@@ -29,6 +29,9 @@ pub enum SimError {
 }
 
 #[cfg(test)]
+mod task_tests;
+
+#[cfg(test)]
 mod tests {
     use super::franka::*;
     use crate::robot::{hand_pose, JOINTS, PANDA_LIMITS};
@@ -41,6 +44,29 @@ mod tests {
         world.integration_parameters.dt = 0.001;
         let arm = Arm::insert(&mut world, PANDA_URDF, InteractionGroups::all()).unwrap();
         (world, arm)
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn broken_urdfs_are_refused_with_what_is_wrong() {
+        let mut world = PhysicsWorld::new();
+        let error = Arm::insert(&mut world, "<robot name=\"x\"><link name=\"a\"/></robot>", InteractionGroups::all())
+            .unwrap_err();
+        assert!(error.to_string().contains("no joint `panda_joint1`"), "{error}");
+        let error = Arm::insert(&mut world, "not xml at all <", InteractionGroups::all()).unwrap_err();
+        assert!(error.to_string().starts_with("Franka URDF:"), "{error}");
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn the_arm_holds_a_pose_under_gravity_within_a_millimetre() {
+        use crate::sim::scene::{Scene, SimConfig};
+        let q = crate::robot::PANDA_READY_RAD;
+        let mut scene = Scene::new(&SimConfig::default(), &[], q, 0.08).unwrap();
+        scene.hold(0.5);
+        let (measured, width) = scene.measured();
+        let drift_m = (hand_pose(&measured).translation.vector - hand_pose(&q).translation.vector).norm();
+        assert!(drift_m < 1e-3, "the hand sagged {drift_m} m");
+        assert!((width - 0.08).abs() < 1e-3);
+        assert_eq!(scene.stats.limit_hits.total(), 0);
     }
 
     #[wasm_bindgen_test(unsupported = test)]
@@ -61,14 +87,21 @@ mod tests {
             let sim = arm.tcp_pose(&world);
             let dh = hand_pose(&q);
             let p = dh.translation.vector;
-            let err_m = ((sim.translation.x as f64 - p.x).powi(2) + (sim.translation.y as f64 - p.y).powi(2) + (sim.translation.z as f64 - p.z).powi(2)).sqrt();
+            let err_m = ((sim.translation.x as f64 - p.x).powi(2)
+                + (sim.translation.y as f64 - p.y).powi(2)
+                + (sim.translation.z as f64 - p.z).powi(2))
+            .sqrt();
             assert!(err_m < 1e-5, "TCP position differs by {err_m} m at {q:?}");
             let r = dh.rotation.to_rotation_matrix();
             let sim_r = sim.rotation;
             for (axis, column) in [(Vector::X, 0), (Vector::Y, 1), (Vector::Z, 2)] {
                 let s = sim_r * axis;
                 let d = r.matrix().column(column);
-                let cross = [s.y as f64 * d[2] - s.z as f64 * d[1], s.z as f64 * d[0] - s.x as f64 * d[2], s.x as f64 * d[1] - s.y as f64 * d[0]];
+                let cross = [
+                    s.y as f64 * d[2] - s.z as f64 * d[1],
+                    s.z as f64 * d[0] - s.x as f64 * d[2],
+                    s.x as f64 * d[1] - s.y as f64 * d[0],
+                ];
                 let angle_rad = cross.iter().map(|c| c * c).sum::<f64>().sqrt();
                 assert!(angle_rad < 1e-5, "TCP axis {column} is {angle_rad} rad off at {q:?}");
             }

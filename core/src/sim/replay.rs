@@ -8,7 +8,7 @@ use serde::Serialize;
 use crate::control::{check_targets, LimitHits};
 use crate::episode::Episode;
 use crate::resample::{demo_d, plan, IndexMap, Rates};
-use crate::robot::{PANDA_LIMITS, JOINTS};
+use crate::robot::{JOINTS, PANDA_LIMITS};
 use crate::schema::Labels;
 use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
 use crate::sim::scene::{Scene, SimConfig};
@@ -88,7 +88,10 @@ fn targets(episode: &Episode) -> Result<Vec<([f64; JOINTS], f64)>, SimError> {
     let joints: Vec<[f64; JOINTS]> = out.iter().map(|(q, _)| *q).collect();
     check_targets(&joints).map_err(|e| SimError::Replay(format!("episode {}: {e}", episode.id)))?;
     if let Some(i) = out.iter().position(|(_, w)| !w.is_finite()) {
-        return Err(SimError::Replay(format!("episode {}: target {i}: the gripper width is not a finite number", episode.id)));
+        return Err(SimError::Replay(format!(
+            "episode {}: target {i}: the gripper width is not a finite number",
+            episode.id
+        )));
     }
     Ok(out)
 }
@@ -99,7 +102,8 @@ pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Rep
     let steps = targets(episode)?;
     let first = episode.state.row(0);
     let gripper = gripper_column(&episode.state.names)?;
-    let q0: [f64; JOINTS] = std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
+    let q0: [f64; JOINTS] =
+        std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
     let mut scene = Scene::new(sim, &layout.objects, q0, first[gripper].clamp(0.0, GRIPPER_MAX_WIDTH_M))?;
     let mut monitor = TaskMonitor::new(layout);
     let period_s = 1.0 / sim.control.target_hz;
@@ -186,7 +190,12 @@ pub fn index_map(episode: &Episode, speedup: &Speedup) -> Result<IndexMap, SimEr
 }
 
 /// Replays the first version (offset 0) of `episode` sped up as asked.
-pub fn replay_sped_up(layout: &Layout, episode: &Episode, speedup: &Speedup, sim: &SimConfig) -> Result<ReplayReport, SimError> {
+pub fn replay_sped_up(
+    layout: &Layout,
+    episode: &Episode,
+    speedup: &Speedup,
+    sim: &SimConfig,
+) -> Result<ReplayReport, SimError> {
     let map = index_map(episode, speedup)?;
     replay(layout, &episode.resampled(&map.versions[0]), sim)
 }

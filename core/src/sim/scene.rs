@@ -14,7 +14,7 @@ use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::control::{ControlConfig, LimitHits, LimitShaper, TargetInterpolator};
-use crate::robot::{hand_pose, PANDA_LIMITS, JOINTS};
+use crate::robot::{hand_pose, JOINTS, PANDA_LIMITS};
 use crate::sim::franka::{Arm, MotorGains, GRIPPER_MAX_WIDTH_M, PANDA_URDF};
 use crate::sim::SimError;
 
@@ -57,7 +57,9 @@ impl PartShape {
     fn volume_m3(&self) -> f64 {
         match *self {
             PartShape::Cuboid { half_extents_m: [x, y, z] } => 8.0 * x * y * z,
-            PartShape::Cylinder { radius_m, half_height_m } => std::f64::consts::PI * radius_m * radius_m * 2.0 * half_height_m,
+            PartShape::Cylinder { radius_m, half_height_m } => {
+                std::f64::consts::PI * radius_m * radius_m * 2.0 * half_height_m
+            }
             PartShape::Ball { radius_m } => 4.0 / 3.0 * std::f64::consts::PI * radius_m.powi(3),
         }
     }
@@ -65,7 +67,9 @@ impl PartShape {
     fn shared_shape(&self) -> SharedShape {
         match *self {
             PartShape::Cuboid { half_extents_m: [x, y, z] } => SharedShape::cuboid(x as Real, y as Real, z as Real),
-            PartShape::Cylinder { radius_m, half_height_m } => SharedShape::cylinder(half_height_m as Real, radius_m as Real),
+            PartShape::Cylinder { radius_m, half_height_m } => {
+                SharedShape::cylinder(half_height_m as Real, radius_m as Real)
+            }
             PartShape::Ball { radius_m } => SharedShape::ball(radius_m as Real),
         }
     }
@@ -170,7 +174,12 @@ pub fn to_isometry(pose: &Pose) -> Isometry3<f64> {
 
 impl Scene {
     /// Builds the world with the arm at `q_rad` (gripper `width_m` open) and `objects`.
-    pub fn new(config: &SimConfig, objects: &[ObjectSpec], q_rad: [f64; JOINTS], width_m: f64) -> Result<Scene, SimError> {
+    pub fn new(
+        config: &SimConfig,
+        objects: &[ObjectSpec],
+        q_rad: [f64; JOINTS],
+        width_m: f64,
+    ) -> Result<Scene, SimError> {
         if !(config.physics_hz >= config.control.control_hz && config.physics_hz.is_finite()) {
             return Err(SimError::Config(format!(
                 "physics rate {} Hz: it must be finite and at least the control rate ({} Hz)",

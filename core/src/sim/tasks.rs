@@ -10,8 +10,9 @@
 //! - push-cup: lowering behind the cup and the push until it touches the bowl's outside.
 //! - tower-transfer: everything from the grasp of the bottom block until the released tower
 //!   stands on the platform (the two upper blocks are free and topple under hard accelerations).
-//! - plug-insertion: the grasp, the alignment above the socket and the insertion (1.5 mm
-//!   clearance per side).
+//! - plug-insertion: the grasp, the alignment above the socket and the insertion of a square
+//!   plug (3 mm clearance per side; square, because a round one pivots between flat finger
+//!   pads, which touch it in one point each).
 //! - table-sorting: each grasp and each placement; the carries in between are free.
 
 use nalgebra::Vector3;
@@ -33,8 +34,13 @@ pub enum TaskKind {
 }
 
 impl TaskKind {
-    pub const ALL: [TaskKind; 5] =
-        [TaskKind::PickAndPlace, TaskKind::PushCup, TaskKind::TowerTransfer, TaskKind::PlugInsertion, TaskKind::TableSorting];
+    pub const ALL: [TaskKind; 5] = [
+        TaskKind::PickAndPlace,
+        TaskKind::PushCup,
+        TaskKind::TowerTransfer,
+        TaskKind::PlugInsertion,
+        TaskKind::TableSorting,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -51,7 +57,9 @@ impl TaskKind {
         match self {
             TaskKind::PickAndPlace => "Pick up the cup full of water and place it on the plate without spilling.",
             TaskKind::PushCup => "Push the cup until it touches the outside of the bowl, without pushing the bowl.",
-            TaskKind::TowerTransfer => "Move the tower of three stacked blocks onto the platform without knocking it over.",
+            TaskKind::TowerTransfer => {
+                "Move the tower of three stacked blocks onto the platform without knocking it over."
+            }
             TaskKind::PlugInsertion => "Pick up the plug and insert it into the socket.",
             TaskKind::TableSorting => "Put the two fruits on the plate and the two containers into the basket.",
         }
@@ -112,31 +120,76 @@ const OPEN: f64 = GRIPPER_MAX_WIDTH_M;
 const CLOSED: f64 = 0.0;
 
 fn leg(to_m: [f64; 3], yaw_rad: f64, gripper_m: f64, speed_m_s: f64, precise: bool, subtask: &'static str) -> Leg {
-    Leg { to_m, yaw_rad, pitch_rad: 0.0, gripper_m, speed_m_s, min_duration_s: 0.3, precise, subtask, may_hesitate: false, guide: None }
+    Leg {
+        to_m,
+        yaw_rad,
+        pitch_rad: 0.0,
+        gripper_m,
+        speed_m_s,
+        min_duration_s: 0.3,
+        precise,
+        subtask,
+        may_hesitate: false,
+        guide: None,
+    }
 }
 
 fn dwell(at: [f64; 3], yaw_rad: f64, gripper_m: f64, seconds: f64, subtask: &'static str) -> Leg {
-    Leg { to_m: at, yaw_rad, pitch_rad: 0.0, gripper_m, speed_m_s: 1.0, min_duration_s: seconds, precise: true, subtask, may_hesitate: false, guide: None }
+    Leg {
+        to_m: at,
+        yaw_rad,
+        pitch_rad: 0.0,
+        gripper_m,
+        speed_m_s: 1.0,
+        min_duration_s: seconds,
+        precise: true,
+        subtask,
+        may_hesitate: false,
+        guide: None,
+    }
 }
 
 fn free(to_m: [f64; 3], yaw_rad: f64, gripper_m: f64, subtask: &'static str) -> Leg {
-    Leg { to_m, yaw_rad, pitch_rad: 0.0, gripper_m, speed_m_s: FREE_SPEED_M_S, min_duration_s: 0.5, precise: false, subtask, may_hesitate: true, guide: None }
+    Leg {
+        to_m,
+        yaw_rad,
+        pitch_rad: 0.0,
+        gripper_m,
+        speed_m_s: FREE_SPEED_M_S,
+        min_duration_s: 0.5,
+        precise: false,
+        subtask,
+        may_hesitate: true,
+        guide: None,
+    }
 }
 
-/// Typical teleoperation speeds (m/s).
-const FREE_SPEED_M_S: f64 = 0.14;
-const APPROACH_SPEED_M_S: f64 = 0.04;
-const CARRY_SPEED_M_S: f64 = 0.09;
+/// Typical teleoperation speeds (m/s): slow, as GELLO sessions are (the paper's plug
+/// insertion took 46 s at normal speed).
+const FREE_SPEED_M_S: f64 = 0.09;
+const APPROACH_SPEED_M_S: f64 = 0.03;
+const CARRY_SPEED_M_S: f64 = 0.07;
+const TOWER_CARRY_SPEED_M_S: f64 = 0.11;
 
 fn cylinder(radius_m: f64, height_m: f64) -> Part {
-    Part { shape: PartShape::Cylinder { radius_m, half_height_m: height_m / 2.0 }, offset_m: [0.0, 0.0, height_m / 2.0] }
+    Part {
+        shape: PartShape::Cylinder { radius_m, half_height_m: height_m / 2.0 },
+        offset_m: [0.0, 0.0, height_m / 2.0],
+    }
 }
 
 fn cuboid(size_m: [f64; 3], offset_m: [f64; 3]) -> Part {
     Part { shape: PartShape::Cuboid { half_extents_m: size_m.map(|s| s / 2.0) }, offset_m }
 }
 
-fn object(name: &str, parts: Vec<Part>, mass_kg: f64, position_m: [f64; 3], yaw_rad: f64, color: [f32; 3]) -> ObjectSpec {
+fn object(
+    name: &str,
+    parts: Vec<Part>,
+    mass_kg: f64,
+    position_m: [f64; 3],
+    yaw_rad: f64,
+    color: [f32; 3],
+) -> ObjectSpec {
     ObjectSpec { name: name.into(), parts, mass_kg, fixed: false, position_m, yaw_rad, friction: 0.6, color }
 }
 
@@ -187,9 +240,9 @@ const BOWL_RADIUS_M: f64 = 0.075;
 const BLOCK_BOTTOM_M: [f64; 3] = [0.04, 0.04, 0.05];
 const BLOCK_UPPER_M: [f64; 3] = [0.025, 0.025, 0.045];
 const PLATFORM_M: [f64; 3] = [0.12, 0.12, 0.02];
-const PEG_RADIUS_M: f64 = 0.01;
+const PEG_WIDTH_M: f64 = 0.02;
 const PEG_HEIGHT_M: f64 = 0.07;
-const SOCKET_HOLE_M: f64 = 0.023;
+const SOCKET_HOLE_M: f64 = 0.026;
 const SOCKET_HEIGHT_M: f64 = 0.03;
 const FRUIT_RADIUS_M: f64 = 0.028;
 const FRUIT_HEIGHT_M: f64 = 0.05;
@@ -204,13 +257,34 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
     let white = [0.9, 0.9, 0.88];
     let objects = match task {
         TaskKind::PickAndPlace => vec![
-            object("cup", vec![cylinder(CUP_RADIUS_M, CUP_HEIGHT_M)], 0.25, [uniform(0.42, 0.55), uniform(0.12, 0.22), 0.0], 0.0, [0.2, 0.45, 0.85]),
-            object("plate", vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)], 0.4, [uniform(0.45, 0.58), uniform(-0.22, -0.1), 0.0], 0.0, white),
+            object(
+                "cup",
+                vec![cylinder(CUP_RADIUS_M, CUP_HEIGHT_M)],
+                0.25,
+                [uniform(0.42, 0.55), uniform(0.12, 0.22), 0.0],
+                0.0,
+                [0.2, 0.45, 0.85],
+            ),
+            object(
+                "plate",
+                vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)],
+                0.4,
+                [uniform(0.45, 0.58), uniform(-0.22, -0.1), 0.0],
+                0.0,
+                white,
+            ),
         ],
         TaskKind::PushCup => {
             let bowl = [uniform(0.5, 0.6), uniform(-0.2, -0.1), 0.0];
             vec![
-                object("cup", vec![cylinder(CUP_RADIUS_M, CUP_HEIGHT_M)], 0.1, [bowl[0] + uniform(-0.03, 0.03), bowl[1] + uniform(0.25, 0.3), 0.0], 0.0, [0.85, 0.35, 0.2]),
+                object(
+                    "cup",
+                    vec![cylinder(CUP_RADIUS_M, CUP_HEIGHT_M)],
+                    0.1,
+                    [bowl[0] + uniform(-0.03, 0.03), bowl[1] + uniform(0.25, 0.3), 0.0],
+                    0.0,
+                    [0.85, 0.35, 0.2],
+                ),
                 object("bowl", bowl_parts(BOWL_RADIUS_M, 0.05, 0.006), 0.35, bowl, 0.0, white),
             ]
         }
@@ -219,10 +293,38 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
             let yaw = uniform(-0.3, 0.3);
             let bottom_top = BLOCK_BOTTOM_M[2];
             vec![
-                object("block-bottom", vec![cuboid(BLOCK_BOTTOM_M, [0.0, 0.0, BLOCK_BOTTOM_M[2] / 2.0])], 0.08, at, yaw, [0.8, 0.2, 0.2]),
-                object("block-middle", vec![cuboid(BLOCK_UPPER_M, [0.0, 0.0, BLOCK_UPPER_M[2] / 2.0])], 0.03, [at[0], at[1], bottom_top], yaw, [0.2, 0.7, 0.3]),
-                object("block-top", vec![cuboid(BLOCK_UPPER_M, [0.0, 0.0, BLOCK_UPPER_M[2] / 2.0])], 0.03, [at[0], at[1], bottom_top + BLOCK_UPPER_M[2]], yaw, [0.2, 0.3, 0.8]),
-                fixture(object("platform", vec![cuboid(PLATFORM_M, [0.0, 0.0, PLATFORM_M[2] / 2.0])], 1.0, [uniform(0.38, 0.46), uniform(-0.2, -0.12), 0.0], 0.0, white)),
+                object(
+                    "block-bottom",
+                    vec![cuboid(BLOCK_BOTTOM_M, [0.0, 0.0, BLOCK_BOTTOM_M[2] / 2.0])],
+                    0.08,
+                    at,
+                    yaw,
+                    [0.8, 0.2, 0.2],
+                ),
+                object(
+                    "block-middle",
+                    vec![cuboid(BLOCK_UPPER_M, [0.0, 0.0, BLOCK_UPPER_M[2] / 2.0])],
+                    0.03,
+                    [at[0], at[1], bottom_top],
+                    yaw,
+                    [0.2, 0.7, 0.3],
+                ),
+                object(
+                    "block-top",
+                    vec![cuboid(BLOCK_UPPER_M, [0.0, 0.0, BLOCK_UPPER_M[2] / 2.0])],
+                    0.03,
+                    [at[0], at[1], bottom_top + BLOCK_UPPER_M[2]],
+                    yaw,
+                    [0.2, 0.3, 0.8],
+                ),
+                fixture(object(
+                    "platform",
+                    vec![cuboid(PLATFORM_M, [0.0, 0.0, PLATFORM_M[2] / 2.0])],
+                    1.0,
+                    [uniform(0.38, 0.46), uniform(-0.2, -0.12), 0.0],
+                    0.0,
+                    white,
+                )),
             ]
         }
         TaskKind::PlugInsertion => {
@@ -237,12 +339,28 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
                 cuboid([SOCKET_HOLE_M, wall, h], [0.0, -o, h / 2.0]),
             ];
             vec![
-                object("plug", vec![cylinder(PEG_RADIUS_M, PEG_HEIGHT_M)], 0.04, [uniform(0.42, 0.52), uniform(0.1, 0.2), 0.0], 0.0, [0.95, 0.75, 0.1]),
-                fixture(object("socket", socket, 1.0, [uniform(0.5, 0.58), uniform(-0.18, -0.08), 0.0], 0.0, [0.3, 0.3, 0.32])),
+                object(
+                    "plug",
+                    vec![cuboid([PEG_WIDTH_M, PEG_WIDTH_M, PEG_HEIGHT_M], [0.0, 0.0, PEG_HEIGHT_M / 2.0])],
+                    0.04,
+                    [uniform(0.42, 0.52), uniform(0.1, 0.2), 0.0],
+                    0.0,
+                    [0.95, 0.75, 0.1],
+                ),
+                fixture(object(
+                    "socket",
+                    socket,
+                    1.0,
+                    [uniform(0.5, 0.58), uniform(-0.18, -0.08), 0.0],
+                    0.0,
+                    [0.3, 0.3, 0.32],
+                )),
             ]
         }
         TaskKind::TableSorting => {
-            let fruit = |name: &str, at: [f64; 3], color| object(name, vec![cylinder(FRUIT_RADIUS_M, FRUIT_HEIGHT_M)], 0.1, at, 0.0, color);
+            let fruit = |name: &str, at: [f64; 3], color| {
+                object(name, vec![cylinder(FRUIT_RADIUS_M, FRUIT_HEIGHT_M)], 0.1, at, 0.0, color)
+            };
             let container = |name: &str, at: [f64; 3], yaw, color| {
                 object(name, vec![cuboid(CONTAINER_M, [0.0, 0.0, CONTAINER_M[2] / 2.0])], 0.08, at, yaw, color)
             };
@@ -250,10 +368,34 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
             vec![
                 fruit("apple", [xs[0] + uniform(-0.02, 0.02), uniform(0.08, 0.12), 0.0], [0.8, 0.1, 0.1]),
                 fruit("orange", [xs[1] + uniform(-0.02, 0.02), uniform(0.2, 0.25), 0.0], [0.95, 0.55, 0.1]),
-                container("jar", [xs[2] + uniform(-0.02, 0.02), uniform(0.08, 0.12), 0.0], uniform(-0.3, 0.3), [0.6, 0.6, 0.9]),
-                container("box", [xs[0] + uniform(-0.02, 0.02), uniform(0.25, 0.3), 0.0], uniform(-0.3, 0.3), [0.6, 0.4, 0.2]),
-                object("plate", vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)], 0.4, [uniform(0.4, 0.46), uniform(-0.2, -0.15), 0.0], 0.0, white),
-                fixture(object("basket", open_box(BASKET_INNER_M, BASKET_WALL_HEIGHT_M, 0.01), 1.0, [uniform(0.58, 0.62), uniform(-0.22, -0.16), 0.0], 0.0, [0.55, 0.4, 0.25])),
+                container(
+                    "jar",
+                    [xs[2] + uniform(-0.02, 0.02), uniform(0.08, 0.12), 0.0],
+                    uniform(-0.3, 0.3),
+                    [0.6, 0.6, 0.9],
+                ),
+                container(
+                    "box",
+                    [xs[0] + uniform(-0.02, 0.02), uniform(0.25, 0.3), 0.0],
+                    uniform(-0.3, 0.3),
+                    [0.6, 0.4, 0.2],
+                ),
+                object(
+                    "plate",
+                    vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)],
+                    0.4,
+                    [uniform(0.4, 0.46), uniform(-0.2, -0.15), 0.0],
+                    0.0,
+                    white,
+                ),
+                fixture(object(
+                    "basket",
+                    open_box(BASKET_INNER_M, BASKET_WALL_HEIGHT_M, 0.01),
+                    1.0,
+                    [uniform(0.58, 0.62), uniform(-0.22, -0.16), 0.0],
+                    0.0,
+                    [0.55, 0.4, 0.25],
+                )),
             ]
         }
     };
@@ -310,19 +452,34 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
             let place_z = PLATE_HEIGHT_M + grasp_z + 0.004;
             legs.push(leg(above(cup, 0.14), 0.0, CLOSED, CARRY_SPEED_M_S * 0.6, true, "lift the full cup"));
             legs.push(leg(above(plate, 0.14), 0.0, CLOSED, CARRY_SPEED_M_S, true, "carry the full cup to the plate"));
-            legs.push(leg(above(plate, place_z + 0.02), 0.0, CLOSED, APPROACH_SPEED_M_S, true, "lower the cup onto the plate"));
+            legs.push(leg(
+                above(plate, place_z + 0.02),
+                0.0,
+                CLOSED,
+                APPROACH_SPEED_M_S,
+                true,
+                "lower the cup onto the plate",
+            ));
             legs.push(leg(above(plate, place_z), 0.0, CLOSED, APPROACH_SPEED_M_S * 0.5, true, "set the cup down"));
             legs.push(dwell(above(plate, place_z), 0.0, OPEN, 0.7, "release the cup"));
-            legs.push(leg(above(plate, place_z + 0.05), 0.0, OPEN, APPROACH_SPEED_M_S, true, "lift the hand off the cup"));
+            legs.push(leg(
+                above(plate, place_z + 0.05),
+                0.0,
+                OPEN,
+                APPROACH_SPEED_M_S,
+                true,
+                "lift the hand off the cup",
+            ));
             legs.push(free(above(plate, TRANSIT_Z_M), 0.0, OPEN, "retreat"));
         }
         TaskKind::PushCup => {
             let (cup, bowl) = (layout.at("cup"), layout.at("bowl"));
             let towards = Vector3::new(bowl[0] - cup[0], bowl[1] - cup[1], 0.0).normalize();
-            // The hand is symmetric under a half turn: the yaw nearest 0 with the hand's x axis
-            // along the push.
-            let yaw = symmetric_yaw(towards.y.atan2(towards.x));
-            let push_z = 0.04;
+            // The closed fingers push with the hand's y axis along the push (the cup lies
+            // across the table from the bowl, so this yaw stays near 0; the hand looks the same
+            // turned half round), low enough for the palm to pass over the cup's rim.
+            let yaw = symmetric_yaw(towards.y.atan2(towards.x) + std::f64::consts::FRAC_PI_2);
+            let push_z = 0.045;
             // Behind the cup: the closed fingertips 1 cm from its far side.
             let behind = |extra_m: f64| {
                 let d = CUP_RADIUS_M + 0.012 + extra_m;
@@ -333,10 +490,24 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
             let end = behind(-travel);
             let b = behind(0.03);
             legs.push(free([b[0], b[1], 0.12], yaw, CLOSED, "move behind the cup"));
-            legs.push(leg([b[0], b[1], push_z], yaw, CLOSED, APPROACH_SPEED_M_S, true, "lower the fingers behind the cup"));
+            legs.push(leg(
+                [b[0], b[1], push_z],
+                yaw,
+                CLOSED,
+                APPROACH_SPEED_M_S,
+                true,
+                "lower the fingers behind the cup",
+            ));
             let start = behind(0.0);
             legs.push(leg([start[0], start[1], push_z], yaw, CLOSED, APPROACH_SPEED_M_S * 0.5, true, "touch the cup"));
-            legs.push(leg([end[0], end[1], push_z], yaw, CLOSED, APPROACH_SPEED_M_S, true, "push the cup against the bowl"));
+            legs.push(leg(
+                [end[0], end[1], push_z],
+                yaw,
+                CLOSED,
+                APPROACH_SPEED_M_S,
+                true,
+                "push the cup against the bowl",
+            ));
             legs.push(dwell([end[0], end[1], push_z], yaw, CLOSED, 0.4, "check the cup touches the bowl"));
             let back = behind(0.05 - travel);
             legs.push(leg([back[0], back[1], push_z], yaw, CLOSED, APPROACH_SPEED_M_S, true, "back away from the cup"));
@@ -352,23 +523,81 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
             let grasp_z = 0.025;
             let lift_z = 0.06;
             // `distance_m` back against the approach direction (the hand points along −(cos yaw, sin yaw)).
-            let back = |at: [f64; 3], distance_m: f64, z_m: f64| [at[0] + distance_m * yaw.cos(), at[1] + distance_m * yaw.sin(), z_m];
+            let back = |at: [f64; 3], distance_m: f64, z_m: f64| {
+                [at[0] + distance_m * yaw.cos(), at[1] + distance_m * yaw.sin(), z_m]
+            };
             let sideways = |mut l: Leg| {
                 l.pitch_rad = pitch;
                 l
             };
             // Come down beside the tower from above its top (14 cm).
             legs.push(sideways(free(back(tower, 0.12, 0.18), yaw, OPEN, "move beside the tower")));
-            legs.push(sideways(leg(back(tower, 0.12, grasp_z), yaw, OPEN, APPROACH_SPEED_M_S * 1.5, true, "lower the hand beside the tower")));
-            legs.push(sideways(leg(back(tower, 0.0, grasp_z), yaw, OPEN, APPROACH_SPEED_M_S, true, "reach around the bottom block")));
-            legs.push(sideways(dwell(back(tower, 0.0, grasp_z), yaw, CLOSED, 0.8, "grasp the bottom block of the tower")));
+            legs.push(sideways(leg(
+                back(tower, 0.12, grasp_z),
+                yaw,
+                OPEN,
+                APPROACH_SPEED_M_S * 1.5,
+                true,
+                "lower the hand beside the tower",
+            )));
+            legs.push(sideways(leg(
+                back(tower, 0.0, grasp_z),
+                yaw,
+                OPEN,
+                APPROACH_SPEED_M_S,
+                true,
+                "reach around the bottom block",
+            )));
+            legs.push(sideways(dwell(
+                back(tower, 0.0, grasp_z),
+                yaw,
+                CLOSED,
+                0.8,
+                "grasp the bottom block of the tower",
+            )));
             let place_z = PLATFORM_M[2] + grasp_z + 0.003;
-            legs.push(sideways(leg(back(tower, 0.0, lift_z), yaw, CLOSED, CARRY_SPEED_M_S * 0.5, true, "lift the tower")));
-            legs.push(sideways(leg(back(platform, 0.0, lift_z + PLATFORM_M[2]), yaw, CLOSED, CARRY_SPEED_M_S, true, "carry the tower to the platform")));
-            legs.push(sideways(leg(back(platform, 0.0, place_z + 0.01), yaw, CLOSED, APPROACH_SPEED_M_S, true, "lower the tower onto the platform")));
-            legs.push(sideways(leg(back(platform, 0.0, place_z), yaw, CLOSED, APPROACH_SPEED_M_S * 0.5, true, "set the tower down")));
+            legs.push(sideways(leg(
+                back(tower, 0.0, lift_z),
+                yaw,
+                CLOSED,
+                CARRY_SPEED_M_S * 0.5,
+                true,
+                "lift the tower",
+            )));
+            legs.push(sideways(leg(
+                back(platform, 0.0, lift_z + PLATFORM_M[2]),
+                yaw,
+                CLOSED,
+                // Carried smoothly and not slowly: precision here is about acceleration.
+                TOWER_CARRY_SPEED_M_S,
+                true,
+                "carry the tower to the platform",
+            )));
+            legs.push(sideways(leg(
+                back(platform, 0.0, place_z + 0.01),
+                yaw,
+                CLOSED,
+                APPROACH_SPEED_M_S,
+                true,
+                "lower the tower onto the platform",
+            )));
+            legs.push(sideways(leg(
+                back(platform, 0.0, place_z),
+                yaw,
+                CLOSED,
+                APPROACH_SPEED_M_S * 0.5,
+                true,
+                "set the tower down",
+            )));
             legs.push(sideways(dwell(back(platform, 0.0, place_z), yaw, OPEN, 0.7, "release the tower")));
-            legs.push(sideways(leg(back(platform, 0.1, place_z), yaw, OPEN, APPROACH_SPEED_M_S * 1.5, true, "pull the hand back from the tower")));
+            legs.push(sideways(leg(
+                back(platform, 0.1, place_z),
+                yaw,
+                OPEN,
+                APPROACH_SPEED_M_S * 1.5,
+                true,
+                "pull the hand back from the tower",
+            )));
             legs.push(sideways(free(back(platform, 0.1, 0.2), yaw, OPEN, "retreat")));
         }
         TaskKind::PlugInsertion => {
@@ -382,14 +611,41 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
                 l.guide = Some("plug");
                 l
             };
-            legs.push(guided(leg(above(socket, SOCKET_HEIGHT_M + 0.012 + offset), 0.0, CLOSED, APPROACH_SPEED_M_S, true, "align the plug with the socket")));
-            legs.push(guided(dwell(above(socket, SOCKET_HEIGHT_M + 0.012 + offset), 0.0, CLOSED, 0.8, "align the plug with the socket")));
+            legs.push(guided(leg(
+                above(socket, SOCKET_HEIGHT_M + 0.012 + offset),
+                0.0,
+                CLOSED,
+                APPROACH_SPEED_M_S,
+                true,
+                "align the plug with the socket",
+            )));
+            legs.push(guided(dwell(
+                above(socket, SOCKET_HEIGHT_M + 0.012 + offset),
+                0.0,
+                CLOSED,
+                0.8,
+                "align the plug with the socket",
+            )));
             // Inserted to 6 mm above the table, then let go: pressing the plug into the table
             // would only squeeze the contacts.
             let inserted_z = 0.006 + offset;
-            legs.push(guided(leg(above(socket, inserted_z), 0.0, CLOSED, APPROACH_SPEED_M_S * 0.5, true, "insert the plug")));
+            legs.push(guided(leg(
+                above(socket, inserted_z),
+                0.0,
+                CLOSED,
+                APPROACH_SPEED_M_S * 0.5,
+                true,
+                "insert the plug",
+            )));
             legs.push(dwell(above(socket, inserted_z), 0.0, OPEN, 0.7, "release the plug"));
-            legs.push(leg(above(socket, inserted_z + 0.06), 0.0, OPEN, APPROACH_SPEED_M_S, true, "pull the fingers off the plug"));
+            legs.push(leg(
+                above(socket, inserted_z + 0.06),
+                0.0,
+                OPEN,
+                APPROACH_SPEED_M_S,
+                true,
+                "pull the fingers off the plug",
+            ));
             legs.push(free(above(socket, TRANSIT_Z_M), 0.0, OPEN, "retreat"));
         }
         TaskKind::TableSorting => {
@@ -408,7 +664,14 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
                 let put_z = PLATE_HEIGHT_M + fruit_z + 0.004;
                 legs.push(leg(above(spot, put_z), 0.0, CLOSED, APPROACH_SPEED_M_S, true, "put the fruit on the plate"));
                 legs.push(dwell(above(spot, put_z), 0.0, OPEN, 0.6, "release the fruit"));
-                legs.push(leg(above(spot, put_z + 0.05), 0.0, OPEN, APPROACH_SPEED_M_S, true, "lift the hand off the fruit"));
+                legs.push(leg(
+                    above(spot, put_z + 0.05),
+                    0.0,
+                    OPEN,
+                    APPROACH_SPEED_M_S,
+                    true,
+                    "lift the hand off the fruit",
+                ));
             }
             for (i, name) in ["jar", "box"].iter().enumerate() {
                 let at = layout.at(name);
@@ -418,9 +681,23 @@ pub fn plan(layout: &Layout) -> Vec<Leg> {
                 let spot = [basket_spots[i][0], basket_spots[i][1], 0.0];
                 legs.push(free(above(spot, 0.16), 0.0, CLOSED, "carry the container to the basket"));
                 let put_z = 0.01 + container_z + 0.01;
-                legs.push(leg(above(spot, put_z), 0.0, CLOSED, APPROACH_SPEED_M_S * 1.5, true, "lower the container into the basket"));
+                legs.push(leg(
+                    above(spot, put_z),
+                    0.0,
+                    CLOSED,
+                    APPROACH_SPEED_M_S * 1.5,
+                    true,
+                    "lower the container into the basket",
+                ));
                 legs.push(dwell(above(spot, put_z), 0.0, OPEN, 0.6, "release the container"));
-                legs.push(leg(above(spot, 0.16), 0.0, OPEN, APPROACH_SPEED_M_S * 2.0, true, "lift the hand out of the basket"));
+                legs.push(leg(
+                    above(spot, 0.16),
+                    0.0,
+                    OPEN,
+                    APPROACH_SPEED_M_S * 2.0,
+                    true,
+                    "lift the hand out of the basket",
+                ));
             }
             legs.push(free([0.4, 0.0, TRANSIT_Z_M], 0.0, OPEN, "retreat"));
         }
@@ -467,7 +744,9 @@ impl TaskMonitor {
         // the plate; its mean acceleration over one period is the second difference of its
         // positions.
         let cup = scene.object("cup").collider;
-        let carried = scene.grasped("cup") && !scene.touching(cup, scene.table) && !scene.touching(cup, scene.object("plate").collider);
+        let carried = scene.grasped("cup")
+            && !scene.touching(cup, scene.table)
+            && !scene.touching(cup, scene.object("plate").collider);
         if !carried {
             self.cup_track.clear();
             return;
@@ -519,12 +798,25 @@ impl TaskMonitor {
                 let bowl_moved = self.moved(scene, "bowl");
                 let upright = scene.tilt_of("cup") < 0.15 && cup.z.abs() < 0.005;
                 let ok = (-0.004..0.012).contains(&gap) && bowl_moved < 0.015 && upright;
-                (ok, format!("cup {:.1} mm from the bowl's side, bowl moved {:.1} mm, cup {}", gap * 1e3, bowl_moved * 1e3, if upright { "upright" } else { "tipped" }), bowl_moved)
+                (
+                    ok,
+                    format!(
+                        "cup {:.1} mm from the bowl's side, bowl moved {:.1} mm, cup {}",
+                        gap * 1e3,
+                        bowl_moved * 1e3,
+                        if upright { "upright" } else { "tipped" }
+                    ),
+                    bowl_moved,
+                )
             }
             TaskKind::TowerTransfer => {
                 let platform = scene.position_of("platform");
                 let blocks = ["block-bottom", "block-middle", "block-top"].map(|n| scene.position_of(n));
-                let levels = [PLATFORM_M[2], PLATFORM_M[2] + BLOCK_BOTTOM_M[2], PLATFORM_M[2] + BLOCK_BOTTOM_M[2] + BLOCK_UPPER_M[2]];
+                let levels = [
+                    PLATFORM_M[2],
+                    PLATFORM_M[2] + BLOCK_BOTTOM_M[2],
+                    PLATFORM_M[2] + BLOCK_BOTTOM_M[2] + BLOCK_UPPER_M[2],
+                ];
                 let stacked = (0..3).all(|i| (blocks[i].z - (platform.z + levels[i])).abs() < 0.006)
                     && horizontal(blocks[1], blocks[0]) < 0.015
                     && horizontal(blocks[2], blocks[1]) < 0.015;
@@ -533,7 +825,10 @@ impl TaskMonitor {
                 let detail = if stacked && on_platform {
                     "the tower stands on the platform".to_string()
                 } else if !stacked {
-                    format!("the tower fell (block heights {:.3}, {:.3}, {:.3} m)", blocks[0].z, blocks[1].z, blocks[2].z)
+                    format!(
+                        "the tower fell (block heights {:.3}, {:.3}, {:.3} m)",
+                        blocks[0].z, blocks[1].z, blocks[2].z
+                    )
                 } else {
                     "the tower is not on the platform".to_string()
                 };

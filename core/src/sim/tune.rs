@@ -58,7 +58,13 @@ pub struct Tuning {
     pub replays: usize,
 }
 
-fn run(layout: &Layout, episode: &Episode, labels: &Labels, rates: &[f64], sim: &SimConfig) -> Result<ReplayReport, SimError> {
+fn run(
+    layout: &Layout,
+    episode: &Episode,
+    labels: &Labels,
+    rates: &[f64],
+    sim: &SimConfig,
+) -> Result<ReplayReport, SimError> {
     let map = plan_segment_rates(labels, rates).map_err(|e| SimError::Replay(e.to_string()))?;
     replay(layout, &episode.resampled(&map.versions[0]), sim)
 }
@@ -87,7 +93,13 @@ fn load_per_segment(labels: &Labels, report: &ReplayReport, ticks_per_step: u64)
 }
 
 /// Chooses a rate per segment of `labels` for `episode`, replayed in `layout`.
-pub fn tune_rates(layout: &Layout, episode: &Episode, labels: &Labels, sim: &SimConfig, options: &TuneOptions) -> Result<Tuning, SimError> {
+pub fn tune_rates(
+    layout: &Layout,
+    episode: &Episode,
+    labels: &Labels,
+    sim: &SimConfig,
+    options: &TuneOptions,
+) -> Result<Tuning, SimError> {
     if labels.frame_count != episode.frame_count() as u64 {
         return Err(SimError::Replay(format!(
             "labels for {} cover {} frames but the episode has {}",
@@ -151,7 +163,13 @@ pub fn tune_rates(layout: &Layout, episode: &Episode, labels: &Labels, sim: &Sim
         .segments
         .iter()
         .zip(&rates)
-        .map(|(s, &rate)| SegmentRate { start_frame: s.start_frame, end_frame: s.end_frame, kind: s.kind, subtask: s.subtask.clone(), rate })
+        .map(|(s, &rate)| SegmentRate {
+            start_frame: s.start_frame,
+            end_frame: s.end_frame,
+            kind: s.kind,
+            subtask: s.subtask.clone(),
+            rate,
+        })
         .collect();
     let speedup = if tuned.duration_s > 0.0 { baseline.duration_s / tuned.duration_s } else { 1.0 };
     Ok(Tuning { episode_id: episode.id.clone(), segments, speedup, baseline, tuned, replays })

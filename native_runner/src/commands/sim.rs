@@ -43,7 +43,8 @@ impl SimSettings {
         if self.solver_iterations == 0 {
             return Err(CliError::usage("--solver-iterations 0: give at least 1"));
         }
-        let mut config = SimConfig { physics_hz: self.physics_hz, solver_iterations: self.solver_iterations, ..Default::default() };
+        let mut config =
+            SimConfig { physics_hz: self.physics_hz, solver_iterations: self.solver_iterations, ..Default::default() };
         config.control.interpolation = interpolation;
         Ok(config)
     }
@@ -109,14 +110,21 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
             let seeds: Vec<u64> = (next_seed..next_seed + (args.n - kept.len()) as u64).collect();
             next_seed += seeds.len() as u64;
             let bar = progress(seeds.len(), &format!("{} demos", task.name()));
-            let results = parallel(&seeds, args.sim.threads(), &bar, |&seed| demonstrate(task, seed, &sim, &demo_config, &created_at));
+            let results = parallel(&seeds, args.sim.threads(), &bar, |&seed| {
+                demonstrate(task, seed, &sim, &demo_config, &created_at)
+            });
             bar.finish_and_clear();
             for (seed, result) in seeds.iter().zip(results) {
                 let demo = result.map_err(|e| CliError::usage(format!("{} seed {seed}: {e}", task.name())))?;
                 if demo.outcome.success {
                     kept.push(demo);
                 } else {
-                    let _ = writeln!(err, "note: {} seed {seed}: the demonstrator failed ({}); skipped", task.name(), demo.outcome.detail);
+                    let _ = writeln!(
+                        err,
+                        "note: {} seed {seed}: the demonstrator failed ({}); skipped",
+                        task.name(),
+                        demo.outcome.detail
+                    );
                     skipped.push(json!({"task": task.name(), "seed": seed, "detail": demo.outcome.detail}));
                 }
             }
@@ -161,7 +169,14 @@ fn write_demo(dir: &Path, demo: &Demo) -> Result<(), CliError> {
     metadata.insert("sim".to_string(), json!({"task": demo.layout.task, "seed": demo.layout.seed}).to_string());
     metadata.insert("task".to_string(), demo.episode.task.clone());
     let export = ExportEpisode { episode: demo.episode.clone(), labels: None, jpegs: Vec::new() };
-    mcap_export::write(&dir.join(format!("{id}.mcap")), std::iter::once(Ok(export)), &[], Some(mcap::Compression::Zstd), false, metadata)?;
+    mcap_export::write(
+        &dir.join(format!("{id}.mcap")),
+        std::iter::once(Ok(export)),
+        &[],
+        Some(mcap::Compression::Zstd),
+        false,
+        metadata,
+    )?;
     let name = labels_file_name(id).map_err(|e| CliError::file(dir, e))?;
     write_atomic(&dir.join(GROUND_TRUTH_DIR).join(name), demo.ground_truth.to_json().as_bytes())
 }
@@ -189,7 +204,10 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
     let mut episodes = Vec::new();
     for episode in dataset.episodes() {
         let layout = layouts.get(&episode.id).ok_or_else(|| {
-            CliError::file(&sim_file, format!("says nothing of episode {} (was the directory changed by hand?)", episode.id))
+            CliError::file(
+                &sim_file,
+                format!("says nothing of episode {} (was the directory changed by hand?)", episode.id),
+            )
         })?;
         episodes.push((episode.clone(), layout.clone()));
     }
@@ -197,7 +215,10 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
 }
 
 /// The speed-up each episode is replayed with.
-fn speedups(args: &SimSpeedArgs, episodes: &[(Episode, Layout)]) -> Result<Vec<(Option<Labels>, Option<usize>)>, CliError> {
+fn speedups(
+    args: &SimSpeedArgs,
+    episodes: &[(Episode, Layout)],
+) -> Result<Vec<(Option<Labels>, Option<usize>)>, CliError> {
     episodes
         .iter()
         .map(|(episode, _)| match (&args.labels, args.uniform) {
@@ -228,7 +249,8 @@ fn summary_row(id: &str, r: &ReplayReport) -> Value {
 pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
     let sim = args.sim.config()?;
     let dir = read_demo_dir(&args.path)?;
-    let rates: Rates = args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
+    let rates: Rates =
+        args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
     let plans = speedups(&args.speed, &dir.episodes)?;
     let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
     let bar = progress(jobs.len(), "replays");
@@ -254,10 +276,18 @@ pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn W
         write_json_atomic(path, &json!({"replays": full}))?;
     }
     if args.json {
-        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&json!({"replays": rows, "successes": successes})).expect("JSON"));
+        let _ = writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&json!({"replays": rows, "successes": successes})).expect("JSON")
+        );
         return Ok(0);
     }
-    let _ = writeln!(out, "{:<24} {:>7} {:>9} {:>9} {:>9} {:>9} {:>7}  detail", "episode", "success", "duration", "done at", "tcp mean", "tcp max", "hits");
+    let _ = writeln!(
+        out,
+        "{:<24} {:>7} {:>9} {:>9} {:>9} {:>9} {:>7}  detail",
+        "episode", "success", "duration", "done at", "tcp mean", "tcp max", "hits"
+    );
     for row in &rows {
         let _ = writeln!(
             out,
@@ -284,14 +314,23 @@ pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn
         .split(',')
         .map(|c| c.trim().parse::<f64>().ok().filter(|r| r.is_finite() && *r >= 1.0))
         .collect::<Option<_>>()
-        .ok_or_else(|| CliError::usage(format!("--candidates {}: give rates ≥ 1 separated by commas, e.g. 1.5,2,3,4", args.candidates)))?;
+        .ok_or_else(|| {
+            CliError::usage(format!(
+                "--candidates {}: give rates ≥ 1 separated by commas, e.g. 1.5,2,3,4",
+                args.candidates
+            ))
+        })?;
     if !(0.0..=1.0).contains(&args.limit_hit_share) || !(args.tracking_budget_mm >= 0.0) {
         return Err(CliError::usage("--limit-hit-share must lie in [0, 1] and --tracking-budget-mm be ≥ 0"));
     }
-    let options = TuneOptions { candidates, limit_hit_share: args.limit_hit_share, tracking_budget_mm: args.tracking_budget_mm };
+    let options =
+        TuneOptions { candidates, limit_hit_share: args.limit_hit_share, tracking_budget_mm: args.tracking_budget_mm };
     let dir = read_demo_dir(&args.path)?;
-    let labels: Vec<Labels> =
-        dir.episodes.iter().map(|(e, _)| labels_for(&args.labels, e, dir.episodes.len() == 1)).collect::<Result<_, _>>()?;
+    let labels: Vec<Labels> = dir
+        .episodes
+        .iter()
+        .map(|(e, _)| labels_for(&args.labels, e, dir.episodes.len() == 1))
+        .collect::<Result<_, _>>()?;
     let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
     let bar = progress(jobs.len(), "episodes tuned");
     let results = parallel(&jobs, args.sim.threads(), &bar, |&i| {
@@ -304,7 +343,15 @@ pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn
         let tuning = result.map_err(|e| CliError::file(&args.path, format!("episode {}: {e}", episode.id)))?;
         let _ = writeln!(out, "{}: ×{:.2} overall ({} replays)", episode.id, tuning.speedup, tuning.replays);
         for s in &tuning.segments {
-            let _ = writeln!(out, "  {:>5}–{:<5} {:<15} ×{:<4} {}", s.start_frame, s.end_frame, s.kind.as_str(), s.rate, s.subtask);
+            let _ = writeln!(
+                out,
+                "  {:>5}–{:<5} {:<15} ×{:<4} {}",
+                s.start_frame,
+                s.end_frame,
+                s.kind.as_str(),
+                s.rate,
+                s.subtask
+            );
         }
         tunings.push(tuning);
     }
@@ -319,7 +366,7 @@ struct CalibrationRun {
     task: TaskKind,
     seed: u64,
     demo_ok: bool,
-    reports: Result<[ReplayReport; 3], String>,
+    reports: Result<[ReplayReport; 4], String>,
     source_duration_s: f64,
 }
 
@@ -333,17 +380,30 @@ pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut
     }
     let jobs: Vec<(TaskKind, u64)> = tasks.iter().flat_map(|&t| (0..args.seeds).map(move |s| (t, s))).collect();
     let created_at = now();
-    let bar = progress(jobs.len(), "demos recorded and replayed three ways");
+    let bar = progress(jobs.len(), "demos recorded and replayed four ways");
     let runs = parallel(&jobs, args.sim.threads(), &bar, |&(task, seed)| {
         let demo = match demonstrate(task, seed, &sim, &DemoConfig::default(), &created_at) {
             Ok(demo) => demo,
-            Err(e) => return CalibrationRun { task, seed, demo_ok: false, reports: Err(e.to_string()), source_duration_s: 0.0 },
+            Err(e) => {
+                return CalibrationRun {
+                    task,
+                    seed,
+                    demo_ok: false,
+                    reports: Err(e.to_string()),
+                    source_duration_s: 0.0,
+                }
+            }
         };
-        let replays = [Speedup::Original, Speedup::Uniform(args.uniform), Speedup::Labels(&demo.ground_truth, rates, 0)]
-            .map(|s| replay_sped_up(&demo.layout, &demo.episode, &s, &sim));
+        let replays = [
+            Speedup::Original,
+            Speedup::Uniform(args.uniform),
+            Speedup::Labels(&demo.ground_truth, rates, 0),
+            Speedup::Labels(&demo.ground_truth, task.paper_rates(), 0),
+        ]
+        .map(|s| replay_sped_up(&demo.layout, &demo.episode, &s, &sim));
         let reports = match replays {
-            [Ok(a), Ok(b), Ok(c)] => Ok([a, b, c]),
-            [a, b, c] => Err([a.err(), b.err(), c.err()].into_iter().flatten().map(|e| e.to_string()).collect::<Vec<_>>().join("; ")),
+            [Ok(a), Ok(b), Ok(c), Ok(d)] => Ok([a, b, c, d]),
+            all => Err(all.into_iter().filter_map(|r| r.err()).map(|e| e.to_string()).collect::<Vec<_>>().join("; ")),
         };
         CalibrationRun {
             task,
@@ -354,17 +414,31 @@ pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut
         }
     });
     bar.finish_and_clear();
-    let columns = ["×1", &format!("Demo-D ×{}", args.uniform), &format!("ground truth {}/{}", rates.speed_up, rates.maintain_speed)];
-    let _ = writeln!(out, "{} seeds per task; success rate (mean replayed duration)", args.seeds);
-    let _ = writeln!(out, "{:<16} {:>8} {:>16} {:>16} {:>24}", "task", "demo ok", columns[0], columns[1], columns[2]);
+    let columns = [
+        "×1",
+        &format!("Demo-D ×{}", args.uniform),
+        &format!("truth {}/{}", rates.speed_up, rates.maintain_speed),
+        "truth, paper's",
+    ];
+    let _ = writeln!(
+        out,
+        "{} seeds per task; success rate (mean replayed duration); truth: ground-truth labels at those rates",
+        args.seeds
+    );
+    let _ = writeln!(
+        out,
+        "{:<16} {:>8} {:>16} {:>16} {:>16} {:>16}",
+        "task", "demo ok", columns[0], columns[1], columns[2], columns[3]
+    );
     let mut table = Vec::new();
     for &task in &tasks {
         let mine: Vec<&CalibrationRun> = runs.iter().filter(|r| r.task == task).collect();
         let demos_ok = mine.iter().filter(|r| r.demo_ok).count();
         let mut cells = Vec::new();
         let mut entry = json!({"task": task.name(), "seeds": mine.len(), "demos_ok": demos_ok});
-        for (k, name) in ["x1", "demo_d", "ground_truth"].iter().enumerate() {
-            let reports: Vec<&ReplayReport> = mine.iter().filter_map(|r| r.reports.as_ref().ok().map(|rs| &rs[k])).collect();
+        for (k, name) in ["x1", "demo_d", "ground_truth", "ground_truth_paper_rates"].iter().enumerate() {
+            let reports: Vec<&ReplayReport> =
+                mine.iter().filter_map(|r| r.reports.as_ref().ok().map(|rs| &rs[k])).collect();
             let ok = reports.iter().filter(|r| r.success).count();
             let mean_duration = reports.iter().map(|r| r.duration_s).sum::<f64>() / reports.len().max(1) as f64;
             cells.push(format!("{:>5.0}% ({:>4.1}s)", 100.0 * ok as f64 / mine.len() as f64, mean_duration));
@@ -372,11 +446,23 @@ pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut
         }
         let source = mine.iter().map(|r| r.source_duration_s).sum::<f64>() / mine.len().max(1) as f64;
         entry["mean_source_duration_s"] = json!(source);
-        let _ = writeln!(out, "{:<16} {:>7.0}% {:>16} {:>16} {:>24}", task.name(), 100.0 * demos_ok as f64 / mine.len() as f64, cells[0], cells[1], cells[2]);
+        entry["paper_rates"] = json!(task.paper_rates());
+        let _ = writeln!(
+            out,
+            "{:<16} {:>7.0}% {:>16} {:>16} {:>16} {:>16}",
+            task.name(),
+            100.0 * demos_ok as f64 / mine.len() as f64,
+            cells[0],
+            cells[1],
+            cells[2],
+            cells[3]
+        );
         table.push(entry);
     }
-    let failures: Vec<String> =
-        runs.iter().filter_map(|r| r.reports.as_ref().err().map(|e| format!("{} seed {}: {e}", r.task.name(), r.seed))).collect();
+    let failures: Vec<String> = runs
+        .iter()
+        .filter_map(|r| r.reports.as_ref().err().map(|e| format!("{} seed {}: {e}", r.task.name(), r.seed)))
+        .collect();
     for failure in &failures {
         let _ = writeln!(out, "error: {failure}");
     }
@@ -388,7 +474,10 @@ pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut
                 json!({"task": r.task.name(), "seed": r.seed, "demo_ok": r.demo_ok, "replays": reports.as_ref().ok(), "error": reports.err()})
             })
             .collect();
-        write_json_atomic(path, &json!({"sim": sim, "uniform": args.uniform, "rates": args.rates, "tasks": table, "runs": per_run}))?;
+        write_json_atomic(
+            path,
+            &json!({"sim": sim, "uniform": args.uniform, "rates": args.rates, "tasks": table, "runs": per_run}),
+        )?;
     }
     Ok(if failures.is_empty() { 0 } else { 1 })
 }

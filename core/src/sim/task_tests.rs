@@ -1,0 +1,68 @@
+//! End-to-end checks of the simulation: demonstrations, replay, bad input, determinism and
+//! one calibration point per kind of failure. Native only: each records a whole demo.
+
+use super::demonstrator::{demonstrate, DemoConfig};
+use super::replay::{replay, replay_sped_up, Speedup};
+use super::scene::SimConfig;
+use super::tasks::TaskKind;
+use crate::resample::Rates;
+use crate::schema::Labels;
+
+fn demo(task: TaskKind, seed: u64) -> super::demonstrator::Demo {
+    demonstrate(task, seed, &SimConfig::default(), &DemoConfig::default(), "2026-12-14T00:00:00Z").unwrap()
+}
+
+#[test]
+fn a_demo_is_deterministic_labelled_and_replays_at_x1() {
+    let first = demo(TaskKind::PushCup, 1);
+    let again = demo(TaskKind::PushCup, 1);
+    assert_eq!(first.episode.state.data, again.episode.state.data, "same seed, same demo");
+    assert!(first.outcome.success, "{}", first.outcome.detail);
+    first.episode.check().unwrap();
+    assert_eq!(first.episode.state.names.last().map(String::as_str), Some("gripper_width"));
+    // The ground truth is a valid labelling of the whole episode, with both kinds in it.
+    let gt = &first.ground_truth;
+    assert_eq!(gt.frame_count, first.episode.frame_count() as u64);
+    let reread = Labels::from_json(&gt.to_json()).unwrap();
+    assert!(reread.warnings.is_empty(), "{:?}", reread.warnings);
+    assert!(gt.segments.len() >= 3);
+    let report = replay_sped_up(&first.layout, &first.episode, &Speedup::Original, &SimConfig::default()).unwrap();
+    assert!(report.success, "{}", report.detail);
+    assert!(report.tcp_error_max_mm < 5.0, "tracking at ×1: {} mm", report.tcp_error_max_mm);
+    assert_eq!(report.steps, first.episode.frame_count());
+    assert_eq!(report.trace.len(), report.steps);
+}
+
+#[test]
+fn the_tower_falls_at_uniform_x4_but_not_with_ground_truth_labels() {
+    let d = demo(TaskKind::TowerTransfer, 1);
+    let sim = SimConfig::default();
+    let uniform = replay_sped_up(&d.layout, &d.episode, &Speedup::Uniform(4), &sim).unwrap();
+    assert!(!uniform.success && uniform.detail.contains("fell"), "{}", uniform.detail);
+    let rates = Rates { speed_up: 4.0, maintain_speed: 2.0 };
+    let labelled = replay_sped_up(&d.layout, &d.episode, &Speedup::Labels(&d.ground_truth, rates, 0), &sim).unwrap();
+    assert!(labelled.success, "{}", labelled.detail);
+    assert!(labelled.duration_s < 0.5 * d.episode.frame_count() as f64 / d.episode.fps);
+    assert!(uniform.limit_hits_total > labelled.limit_hits_total);
+}
+
+#[test]
+fn bad_targets_are_refused_or_clamped_before_the_physics() {
+    let d = demo(TaskKind::PlugInsertion, 2);
+    let sim = SimConfig::default();
+    let mut broken = d.episode.clone();
+    let width = broken.state.width();
+    broken.state.data[7 * width + 2] = f64::NAN;
+    let error = replay(&d.layout, &broken, &sim).unwrap_err().to_string();
+    assert!(error.contains("target 6: joint 3") && error.contains("finite"), "{error}");
+    let mut beyond = d.episode.clone();
+    let width = beyond.state.width();
+    for row in 20..30 {
+        beyond.state.data[row * width + 3] = 0.5; // joint 4 may not exceed −0.0698 rad
+    }
+    let report = replay(&d.layout, &beyond, &sim).unwrap();
+    assert_eq!(report.clamped_targets[3], 10);
+    assert!(report.limit_hits.position[3] > 0);
+    let unknown = "stack-cups".parse::<TaskKind>().unwrap_err();
+    assert!(unknown.contains("pick-and-place, push-cup, tower-transfer, plug-insertion, table-sorting"), "{unknown}");
+}

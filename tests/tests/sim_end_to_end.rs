@@ -1,0 +1,118 @@
+//! `volt sim`: recording demos into a dataset, reading them back with the dataset readers,
+//! replaying them as recorded, Demo-D and by labels, tuning rates, and the errors a user gets
+//! for bad input.
+
+use volt_tests::{stderr, stdout, volt};
+
+fn record(dir: &std::path::Path, task: &str, n: &str, seed: &str) -> String {
+    let output = volt(&["sim", "demos", "--task", task, "--n", n, "--seed", seed, "--out", dir.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    stdout(&output)
+}
+
+#[test]
+fn demos_are_a_dataset_with_ground_truth_that_replays() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demos");
+    let printed = record(&dir, "push-cup", "2", "1");
+    assert!(printed.contains("push-cup-0001") && printed.contains("2 demos in"), "{printed}");
+    for id in ["push-cup-0001", "push-cup-0002"] {
+        assert!(dir.join(format!("{id}.mcap")).is_file());
+        let gt = dir.join("ground_truth").join(format!("{id}.labels.json"));
+        let check = volt(&["labels", "check", gt.to_str().unwrap()]);
+        assert_eq!(check.status.code(), Some(0), "{}{}", stdout(&check), stderr(&check));
+    }
+    let sim: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("sim.json")).unwrap()).unwrap();
+    assert_eq!(sim["episodes"].as_array().unwrap().len(), 2);
+    assert_eq!(sim["episodes"][0]["task"], "push-cup");
+    assert!(sim["episodes"][0]["layout"]["objects"].as_array().unwrap().iter().any(|o| o["name"] == "bowl"));
+
+    // The dataset readers see joints, gripper and commanded targets.
+    let info = volt(&["info", dir.to_str().unwrap(), "--json"]);
+    assert_eq!(info.status.code(), Some(0), "{}", stderr(&info));
+    let info = stdout(&info);
+    assert!(info.contains("gripper_width") && info.contains("/joint_command"), "{info}");
+
+    // As recorded, every demo succeeds and the arm tracks within millimetres.
+    let replay = volt(&["sim", "replay", dir.to_str().unwrap(), "--json"]);
+    assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
+    assert_eq!(summary["successes"], 2, "{summary}");
+    assert!(summary["replays"][0]["tcp_error_max_mm"].as_f64().unwrap() < 5.0);
+
+    // Sped up by the ground truth: shorter, with a full report per step.
+    let report = tmp.path().join("report.json");
+    let gt = dir.join("ground_truth");
+    let args = [
+        "sim",
+        "replay",
+        dir.to_str().unwrap(),
+        "--labels",
+        gt.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ];
+    let sped = volt(&args);
+    assert_eq!(sped.status.code(), Some(0), "{}", stderr(&sped));
+    assert!(stdout(&sped).contains("of 2 succeeded"));
+    let full: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let first = &full["replays"][0];
+    assert!(first["report"]["duration_s"].as_f64().unwrap() < 0.6 * first["source_duration_s"].as_f64().unwrap());
+    assert_eq!(first["report"]["trace"].as_array().unwrap().len(), first["report"]["steps"].as_u64().unwrap() as usize);
+
+    // SAIL labels the simulated demos like any dataset.
+    let sail = tmp.path().join("sail");
+    let labelled = volt(&["label", dir.to_str().unwrap(), "--method", "sail", "--out", sail.to_str().unwrap()]);
+    assert_eq!(labelled.status.code(), Some(0), "{}", stderr(&labelled));
+    assert!(sail.join("push-cup-0001.labels.json").is_file());
+}
+
+#[test]
+fn rates_are_tuned_per_segment() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demos");
+    record(&dir, "plug-insertion", "1", "0");
+    let out = tmp.path().join("tuning.json");
+    let gt = dir.join("ground_truth");
+    let args =
+        ["sim", "tune-rates", dir.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--candidates", "2", "--out"];
+    let tuned = volt(&[&args[..], &[out.to_str().unwrap()]].concat());
+    assert_eq!(tuned.status.code(), Some(0), "{}", stderr(&tuned));
+    assert!(stdout(&tuned).contains("plug-insertion-0000: ×"), "{}", stdout(&tuned));
+    let tuning: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let first = &tuning["tunings"][0];
+    let segments = first["segments"].as_array().unwrap();
+    assert_eq!(segments.len(), 5);
+    assert!(segments.iter().all(|s| s["rate"] == 1.0 || s["rate"] == 2.0));
+    assert!(segments.iter().any(|s| s["rate"] == 2.0), "{segments:?}");
+    assert_eq!(first["tuned"]["success"], true);
+}
+
+#[test]
+fn bad_input_gets_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demos");
+    let unknown = volt(&["sim", "demos", "--task", "stack-cups", "--out", dir.to_str().unwrap()]);
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(
+        stderr(&unknown).contains("unknown task `stack-cups` (expected one of: pick-and-place"),
+        "{}",
+        stderr(&unknown)
+    );
+    assert!(!dir.exists(), "nothing is written for a refused command");
+
+    let not_demos = volt(&["sim", "replay", tmp.path().to_str().unwrap()]);
+    assert_eq!(not_demos.status.code(), Some(2));
+    assert!(stderr(&not_demos).contains("has no sim.json: give a directory written by `volt sim demos`"));
+
+    record(&dir, "push-cup", "1", "3");
+    let again = volt(&["sim", "demos", "--task", "push-cup", "--n", "1", "--out", dir.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(stderr(&again).contains("--force"), "{}", stderr(&again));
+    let no_labels = tmp.path().join("none");
+    let missing = volt(&["sim", "replay", dir.to_str().unwrap(), "--labels", no_labels.to_str().unwrap()]);
+    assert_eq!(missing.status.code(), Some(2));
+    let bad_rate = volt(&["sim", "replay", dir.to_str().unwrap(), "--physics-hz", "100"]);
+    assert_eq!(bad_rate.status.code(), Some(2));
+    assert!(stderr(&bad_rate).contains("at least the 1 kHz control rate"));
+}
