@@ -6,6 +6,9 @@
 //! → `LimitShaper` (what the joints may do) → the joint controller of the robot (here: the
 //! rapier joint motors of [`crate::sim::franka`]).
 
+// Per-joint arithmetic over several arrays at once reads best indexed by joint.
+#![allow(clippy::needless_range_loop)]
+
 use serde::Serialize;
 
 use crate::robot::{JointLimits, JOINTS};

@@ -114,5 +114,5 @@ fn bad_input_gets_a_clear_error() {
     assert_eq!(missing.status.code(), Some(2));
     let bad_rate = volt(&["sim", "replay", dir.to_str().unwrap(), "--physics-hz", "100"]);
     assert_eq!(bad_rate.status.code(), Some(2));
-    assert!(stderr(&bad_rate).contains("at least the 1 kHz control rate"));
+    assert!(stderr(&bad_rate).contains("--physics-hz 100: the physics must run at least at the 1 kHz control rate"));
 }

@@ -192,7 +192,7 @@ impl Arm {
     pub fn set_configuration(&self, world: &mut PhysicsWorld, q_rad: &[f64; JOINTS], width_m: f64, gains: &MotorGains) {
         let (q_now, width_now) = self.configuration(world);
         let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");
-        let mut displacement = vec![0.0 as Real; mb.ndofs()];
+        let mut displacement: Vec<Real> = vec![0.0; mb.ndofs()];
         let finger = (width_m / 2.0).clamp(0.0, GRIPPER_MAX_WIDTH_M / 2.0);
         for (slot, &link_id) in self.joint_links.iter().enumerate() {
             let link = mb.link(link_id).expect("arm link");

@@ -28,7 +28,7 @@ pub enum SimError {
     Replay(String),
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(target_arch = "wasm32")))]
 mod task_tests;
 
 #[cfg(test)]

@@ -214,18 +214,22 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
     Ok(DemoDir { episodes })
 }
 
-/// The speed-up each episode is replayed with.
-fn speedups(
-    args: &SimSpeedArgs,
-    episodes: &[(Episode, Layout)],
-) -> Result<Vec<(Option<Labels>, Option<usize>)>, CliError> {
+/// How one episode is replayed.
+enum ReplayPlan {
+    Recorded,
+    Uniform(usize),
+    Labelled(Labels),
+}
+
+/// The replay plan of each episode.
+fn replay_plans(args: &SimSpeedArgs, episodes: &[(Episode, Layout)]) -> Result<Vec<ReplayPlan>, CliError> {
     episodes
         .iter()
         .map(|(episode, _)| match (&args.labels, args.uniform) {
-            (Some(dir), _) => Ok((Some(labels_for(dir, episode, episodes.len() == 1)?), None)),
-            (None, Some(n)) if n >= 1 => Ok((None, Some(n))),
+            (Some(dir), _) => Ok(ReplayPlan::Labelled(labels_for(dir, episode, episodes.len() == 1)?)),
+            (None, Some(n)) if n >= 1 => Ok(ReplayPlan::Uniform(n)),
             (None, Some(_)) => Err(CliError::usage("--uniform 0: keep every n-th step with n ≥ 1")),
-            (None, None) => Ok((None, None)),
+            (None, None) => Ok(ReplayPlan::Recorded),
         })
         .collect()
 }
@@ -251,15 +255,15 @@ pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn W
     let dir = read_demo_dir(&args.path)?;
     let rates: Rates =
         args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
-    let plans = speedups(&args.speed, &dir.episodes)?;
+    let plans = replay_plans(&args.speed, &dir.episodes)?;
     let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
     let bar = progress(jobs.len(), "replays");
     let results = parallel(&jobs, args.sim.threads(), &bar, |&i| {
         let (episode, layout) = &dir.episodes[i];
         let speedup = match &plans[i] {
-            (Some(labels), _) => Speedup::Labels(labels, rates, args.speed.ramp),
-            (None, Some(n)) => Speedup::Uniform(*n),
-            (None, None) => Speedup::Original,
+            ReplayPlan::Labelled(labels) => Speedup::Labels(labels, rates, args.speed.ramp),
+            ReplayPlan::Uniform(n) => Speedup::Uniform(*n),
+            ReplayPlan::Recorded => Speedup::Original,
         };
         replay_sped_up(layout, episode, &speedup, &sim)
     });
@@ -320,7 +324,7 @@ pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn
                 args.candidates
             ))
         })?;
-    if !(0.0..=1.0).contains(&args.limit_hit_share) || !(args.tracking_budget_mm >= 0.0) {
+    if !(0.0..=1.0).contains(&args.limit_hit_share) || !(0.0..=f64::MAX).contains(&args.tracking_budget_mm) {
         return Err(CliError::usage("--limit-hit-share must lie in [0, 1] and --tracking-budget-mm be ≥ 0"));
     }
     let options =
