@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The main job on the bundled data: check, show and plan the bundled example labels, repair
 # the bundled sample VLM reply, label the bundled demos (a ROS 2 MCAP recording and a LeRobot
-# v3.0 dataset) with SAIL and resample them by those labels, then build the browser app and
-# serve it at http://127.0.0.1:8080 (Ctrl-C stops it). --no-serve stops after the build.
+# v3.0 dataset) with SAIL and resample them by those labels, record simulated tower-transfer
+# demos and replay them in physics as recorded, at uniform ×4 and resampled by SAIL's and by
+# the ground-truth labels, then build the browser app and serve it at http://127.0.0.1:8080
+# (Ctrl-C stops it). --no-serve stops after the build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
@@ -38,6 +40,16 @@ for dataset in tests/fixtures/datasets/ros2_fr3.mcap tests/fixtures/datasets/ler
   run "$volt" resample "$dataset" --labels "$out/$name.sail" --rates speed-up=4,maintain-speed=2 --out "$out/$name.fast" --force
   run "$volt" info "$out/$name.fast"
 done
+
+# The simulated Franka tabletop: human-paced demos, then what acceleration does to them.
+sim="$out/sim_tower"
+run "$volt" sim demos --task tower-transfer --n 3 --seed 0 --out "$sim" --force
+run "$volt" sim replay "$sim"
+run "$volt" sim replay "$sim" --uniform 4
+run "$volt" label "$sim" --method sail --out "$out/sim_tower.sail" --force
+run "$volt" labels compare "$out/sim_tower.sail" "$sim/ground_truth"
+run "$volt" sim replay "$sim" --labels "$out/sim_tower.sail" --rates speed-up=4,maintain-speed=2
+run "$volt" sim replay "$sim" --labels "$sim/ground_truth" --rates speed-up=4,maintain-speed=2
 
 run trunk --config trunk.toml build --offline
 if $serve; then

@@ -69,6 +69,18 @@ pub struct Arm {
     pub hand_colliders: Vec<ColliderHandle>,
     pub finger_colliders: [ColliderHandle; 2],
     pub torque_limits_nm: [f32; JOINTS],
+    /// Every link's mass properties, read once (they do not change).
+    link_masses: Vec<LinkMass>,
+}
+
+/// A link's mass, centre of mass and inertia in its own frame.
+#[derive(Clone, Debug)]
+struct LinkMass {
+    link_id: usize,
+    body: RigidBodyHandle,
+    mass_kg: Real,
+    local_com: Vector,
+    inertia: rapier3d::math::Matrix,
 }
 
 impl Arm {
@@ -154,6 +166,26 @@ impl Arm {
         };
         let finger_colliders = [pad(left_colliders, "panda_leftfinger")?, pad(right_colliders, "panda_rightfinger")?];
         let links = link_names.iter().cloned().zip(handles.links.iter().map(|l| l.body)).collect();
+        // Rapier folds the URDF's inertials into the bodies on the next step; do it now, so the
+        // masses read here (and the first step's gains) are the real ones.
+        for link in &handles.links {
+            world.bodies[link.body].recompute_mass_properties_from_colliders(&world.colliders);
+        }
+        let (mb, _) = world.multibody_joints.get(multibody.expect("nine joints were found")).expect("just inserted");
+        let link_masses = mb
+            .links()
+            .map(|l| {
+                let body = &world.bodies[l.rigid_body_handle()];
+                let props = &body.mass_properties().local_mprops;
+                LinkMass {
+                    link_id: l.link_id(),
+                    body: l.rigid_body_handle(),
+                    mass_kg: body.mass(),
+                    local_com: props.local_com,
+                    inertia: props.reconstruct_inertia_matrix(),
+                }
+            })
+            .collect();
         Ok(Arm {
             joint_links,
             multibody: multibody.expect("nine joints were found"),
@@ -163,6 +195,7 @@ impl Arm {
             hand_colliders,
             finger_colliders,
             torque_limits_nm,
+            link_masses,
         })
     }
 
@@ -203,7 +236,8 @@ impl Arm {
         mb.generalized_velocity_mut().fill(0.0);
         mb.forward_kinematics(&world.bodies, false);
         mb.update_rigid_bodies(&mut world.bodies, true);
-        self.command(world, q_rad, &[0.0; JOINTS], width_m, gains);
+        let inertias = self.reflected_inertias(world);
+        self.command(world, q_rad, &[0.0; JOINTS], width_m, gains, &inertias);
     }
 
     /// Each arm joint's reflected inertia about its axis (kg·m²): the links beyond it, rigidly
@@ -216,22 +250,23 @@ impl Arm {
             let frame = link.local_to_world() * link.joint().data.local_frame2;
             let axis = frame.rotation * Vector::X;
             let on_axis = frame.translation;
-            mb.links()
-                .filter(|l| l.link_id() >= first)
-                .map(|l| {
-                    let body = &world.bodies[l.rigid_body_handle()];
-                    let props = body.mass_properties();
-                    let axis_local = body.rotation().inverse() * axis;
-                    let spin = axis_local.dot(props.local_mprops.reconstruct_inertia_matrix() * axis_local);
-                    let lever = (props.world_com - on_axis).cross(axis);
-                    (spin + body.mass() * lever.length_squared()) as f64
+            self.link_masses
+                .iter()
+                .filter(|m| m.link_id >= first)
+                .map(|m| {
+                    let pose = world.bodies[m.body].position();
+                    let axis_local = pose.rotation.inverse() * axis;
+                    let spin = axis_local.dot(m.inertia * axis_local);
+                    let lever = (pose * m.local_com - on_axis).cross(axis);
+                    (spin + m.mass_kg * lever.length_squared()) as f64
                 })
                 .sum()
         })
     }
 
     /// Sets the joint motors' targets: positions and feed-forward velocities of the arm, and the
-    /// gripper width.
+    /// gripper width; the arm's gains follow `inertias` (from [`Arm::reflected_inertias`],
+    /// which change slowly enough to be refreshed once per high-level period).
     pub fn command(
         &self,
         world: &mut PhysicsWorld,
@@ -239,8 +274,8 @@ impl Arm {
         dq_rad_s: &[f64; JOINTS],
         width_m: f64,
         gains: &MotorGains,
+        inertias: &[f64; JOINTS],
     ) {
-        let inertias = self.reflected_inertias(world);
         let omega = std::f64::consts::TAU * gains.arm_natural_frequency_hz;
         let (mb, _) = world.multibody_joints.get_mut(self.multibody).expect("the arm's multibody is in its world");
         for j in 0..JOINTS {

@@ -309,7 +309,8 @@ impl Scene {
         for tick in 1..=control.ticks_per_target() {
             let (q_wanted, dq_wanted) = self.interpolator.sample(tick as f64 * control.control_dt_s());
             let (q_ref, dq_ref) = self.shaper.step(&q_wanted, &dq_wanted);
-            self.arm.command(&mut self.world, &q_ref, &dq_ref, self.gripper_target_m, &self.config.gains);
+            let inertias = self.arm.reflected_inertias(&self.world);
+            self.arm.command(&mut self.world, &q_ref, &dq_ref, self.gripper_target_m, &self.config.gains, &inertias);
             for _ in 0..physics_per_tick {
                 self.world.step();
             }
