@@ -250,6 +250,11 @@ const CONTAINER_M: [f64; 3] = [0.04, 0.04, 0.07];
 const BASKET_INNER_M: [f64; 2] = [0.16, 0.16];
 const BASKET_WALL_HEIGHT_M: f64 = 0.06;
 
+/// A dinner plate (free, but heavy enough to stay put when something is set on it).
+fn plate(at: [f64; 3]) -> ObjectSpec {
+    object("plate", vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)], 0.4, at, 0.0, [0.9, 0.9, 0.88])
+}
+
 /// Seeded placement of a task's objects.
 pub fn layout(task: TaskKind, seed: u64) -> Layout {
     let mut rng = fastrand::Rng::with_seed(seed ^ 0x766f_6c74_7369_6d00);
@@ -265,14 +270,7 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
                 0.0,
                 [0.2, 0.45, 0.85],
             ),
-            object(
-                "plate",
-                vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)],
-                0.4,
-                [uniform(0.45, 0.58), uniform(-0.22, -0.1), 0.0],
-                0.0,
-                white,
-            ),
+            plate([uniform(0.45, 0.58), uniform(-0.22, -0.1), 0.0]),
         ],
         TaskKind::PushCup => {
             let bowl = [uniform(0.5, 0.6), uniform(-0.2, -0.1), 0.0];
@@ -380,14 +378,7 @@ pub fn layout(task: TaskKind, seed: u64) -> Layout {
                     uniform(-0.3, 0.3),
                     [0.6, 0.4, 0.2],
                 ),
-                object(
-                    "plate",
-                    vec![cylinder(PLATE_RADIUS_M, PLATE_HEIGHT_M)],
-                    0.4,
-                    [uniform(0.4, 0.46), uniform(-0.2, -0.15), 0.0],
-                    0.0,
-                    white,
-                ),
+                plate([uniform(0.4, 0.46), uniform(-0.2, -0.15), 0.0]),
                 fixture(object(
                     "basket",
                     open_box(BASKET_INNER_M, BASKET_WALL_HEIGHT_M, 0.01),
