@@ -425,7 +425,8 @@ const TRANSIT_Z_M: f64 = 0.2;
 /// Reach above an object, lower the open hand to `grasp_z_m` and close it.
 fn pick(at: [f64; 3], yaw: f64, grasp_z_m: f64, subtask: &'static str) -> Vec<Leg> {
     vec![
-        free(above(at, grasp_z_m + 0.08), yaw, OPEN, "move above the object"),
+        // Hovering well above the object first, as people do, leaves room for an arm that lags.
+        free(above(at, grasp_z_m + 0.12), yaw, OPEN, "move above the object"),
         leg(above(at, grasp_z_m + 0.02), yaw, OPEN, APPROACH_SPEED_M_S, true, subtask),
         leg(above(at, grasp_z_m), yaw, OPEN, APPROACH_SPEED_M_S * 0.6, true, subtask),
         dwell(above(at, grasp_z_m), yaw, CLOSED, 0.8, subtask),
