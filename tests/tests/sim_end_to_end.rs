@@ -112,6 +112,13 @@ fn bad_input_gets_a_clear_error() {
     let no_labels = tmp.path().join("none");
     let missing = volt(&["sim", "replay", dir.to_str().unwrap(), "--labels", no_labels.to_str().unwrap()]);
     assert_eq!(missing.status.code(), Some(2));
+    let sim_json = dir.join("sim.json");
+    let original = std::fs::read_to_string(&sim_json).unwrap();
+    std::fs::write(&sim_json, original.replace("\"bowl\"", "\"vase\"")).unwrap();
+    let renamed = volt(&["sim", "replay", dir.to_str().unwrap()]);
+    assert_eq!(renamed.status.code(), Some(2));
+    assert!(stderr(&renamed).contains("field \"layout\" has no object \"bowl\""), "{}", stderr(&renamed));
+    std::fs::write(&sim_json, original).unwrap();
     let bad_rate = volt(&["sim", "replay", dir.to_str().unwrap(), "--physics-hz", "100"]);
     assert_eq!(bad_rate.status.code(), Some(2));
     assert!(stderr(&bad_rate).contains("--physics-hz 100: the physics must run at least at the 1 kHz control rate"));

@@ -245,10 +245,6 @@ impl Scene {
         })
     }
 
-    pub fn config(&self) -> &SimConfig {
-        &self.config
-    }
-
     /// The object called `name`.
     pub fn object(&self, name: &str) -> &SceneObject {
         self.objects.iter().find(|o| o.spec.name == name).unwrap_or_else(|| panic!("the scene has no object `{name}`"))
@@ -262,12 +258,6 @@ impl Scene {
     /// An object's position in the world (m).
     pub fn position_of(&self, name: &str) -> Vector3<f64> {
         self.pose_of(name).translation.vector
-    }
-
-    /// An object's linear velocity (m/s).
-    pub fn velocity_of(&self, name: &str) -> Vector3<f64> {
-        let v = self.world.bodies[self.object(name).body].linvel();
-        Vector3::new(v.x as f64, v.y as f64, v.z as f64)
     }
 
     /// How far an object's up axis is tilted from the world's (rad).
@@ -326,11 +316,6 @@ impl Scene {
             stats.joint_error_max_rad = stats.joint_error_max_rad.max(joint_error);
         }
         self.stats.limit_hits = self.shaper.hits;
-    }
-
-    /// The shaped joint reference the motors are following now (rad).
-    pub fn reference(&self) -> [f64; JOINTS] {
-        self.shaper.position()
     }
 
     /// Holds the last target for `seconds`.

@@ -197,6 +197,19 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
         let id = entry["id"].as_str().ok_or_else(|| CliError::file(&sim_file, "an episode has no \"id\""))?;
         let layout: Layout = serde_json::from_value(entry["layout"].clone())
             .map_err(|e| CliError::file(&sim_file, format!("episode {id}: field \"layout\": {e}")))?;
+        // The success predicates look objects up by name: a layout must have its task's.
+        let wanted: Vec<String> =
+            volt_core::sim::tasks::layout(layout.task, layout.seed).objects.into_iter().map(|o| o.name).collect();
+        let named: Vec<&str> = layout.objects.iter().map(|o| o.name.as_str()).collect();
+        if let Some(missing) = wanted.iter().find(|w| !named.contains(&w.as_str())) {
+            return Err(CliError::file(
+                &sim_file,
+                format!(
+                    "episode {id}: field \"layout\" has no object \"{missing}\", which a {} layout needs",
+                    layout.task.name()
+                ),
+            ));
+        }
         layouts.insert(id.to_string(), layout);
     }
     let options = ReadOptions { rate_hz: 20.0, time_base: TimeBase::Log, overrides: Default::default() };
