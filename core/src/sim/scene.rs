@@ -4,10 +4,10 @@
 //!
 //! Frames: world z up, the table top at z = 0, the arm's base at the origin, x forward.
 //!
-//! Contact model (rapier's defaults otherwise): friction table 0.5, objects 0.6, finger pads
-//! 1.2 (rubber-like), combined by averaging; restitution 0; the Franka Hand squeezes with up to
-//! 20 N per finger. Objects are compounds of boxes, cylinders and
-//! balls with their mass spread by volume.
+//! Contact model (rapier's defaults otherwise): friction table 0.5, objects 0.6, the hand and
+//! finger pads 1.0, combined by averaging; no restitution; 0.5 mm allowed penetration and
+//! 120 Hz contact stiffness (centimetre-sized objects); the Franka Hand squeezes with up to 20 N
+//! per finger. Objects are compounds of boxes, cylinders and balls, their mass spread by volume.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
