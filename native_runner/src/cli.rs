@@ -69,8 +69,9 @@ pub struct SimSettings {
     /// Physics steps per second.
     #[arg(long, default_value_t = 1000.0)]
     pub physics_hz: f64,
-    /// Rapier solver iterations per physics step.
-    #[arg(long, default_value_t = 2)]
+    /// Rapier solver iterations per physics step (fewer run faster but let grasped objects
+    /// creep).
+    #[arg(long, default_value_t = 4)]
     pub solver_iterations: usize,
     /// How 20 Hz targets are filled in at 1 kHz: cubic (Catmull–Rom, one period behind) or
     /// linear.

@@ -22,7 +22,8 @@ use crate::sim::SimError;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SimConfig {
     pub physics_hz: f64,
-    /// Rapier solver iterations per physics step (at 1 kHz, 2 are enough for stacks).
+    /// Rapier solver iterations per physics step: 4, because with 2 a grasped object creeps
+    /// (turns slowly between the finger pads), which open-loop replay cannot follow.
     pub solver_iterations: usize,
     pub control: ControlConfig,
     #[serde(skip)]
@@ -36,7 +37,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             physics_hz: 1000.0,
-            solver_iterations: 2,
+            solver_iterations: 4,
             control: ControlConfig::default(),
             gains: MotorGains::default(),
             urdf: PANDA_URDF.to_string(),
