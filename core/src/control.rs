@@ -247,10 +247,6 @@ impl LimitShaper {
         }
         (self.q, self.dq)
     }
-
-    pub fn position(&self) -> [f64; JOINTS] {
-        self.q
-    }
 }
 
 /// The largest factor ≤ 1 that brings every component of `values` within `limits`; counts a

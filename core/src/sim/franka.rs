@@ -63,8 +63,6 @@ pub struct Arm {
     multibody: MultibodyJointHandle,
     pub hand: RigidBodyHandle,
     pub fingers: [RigidBodyHandle; 2],
-    /// Every link's body, with its URDF name.
-    pub links: Vec<(String, RigidBodyHandle)>,
     /// Colliders of the hand and the finger pads.
     pub hand_colliders: Vec<ColliderHandle>,
     pub finger_colliders: [ColliderHandle; 2],
@@ -165,7 +163,6 @@ impl Arm {
                 .ok_or_else(|| SimError::Urdf(format!("link `{name}` has no collision shape")))
         };
         let finger_colliders = [pad(left_colliders, "panda_leftfinger")?, pad(right_colliders, "panda_rightfinger")?];
-        let links = link_names.iter().cloned().zip(handles.links.iter().map(|l| l.body)).collect();
         // Rapier folds the URDF's inertials into the bodies on the next step; do it now, so the
         // masses read here (and the first step's gains) are the real ones.
         for link in &handles.links {
@@ -191,7 +188,6 @@ impl Arm {
             multibody: multibody.expect("nine joints were found"),
             hand,
             fingers: [left, right],
-            links,
             hand_colliders,
             finger_colliders,
             torque_limits_nm,
@@ -210,15 +206,6 @@ impl Arm {
             |slot: usize, axis: usize| mb.link(self.joint_links[slot]).expect("arm link").joint.coords()[axis] as f64;
         let q = std::array::from_fn(|j| coord(j, 3));
         (q, coord(JOINTS, 0) + coord(JOINTS + 1, 0))
-    }
-
-    /// Joint velocities (rad/s).
-    pub fn joint_velocities(&self, world: &PhysicsWorld) -> [f64; JOINTS] {
-        let mb = self.multibody(world);
-        std::array::from_fn(|j| {
-            let link = mb.link(self.joint_links[j]).expect("arm link");
-            mb.joint_velocity(link)[0] as f64
-        })
     }
 
     /// Places the arm at `q_rad` with the gripper `width_m` open, at rest, and holds it there.
