@@ -7,6 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
 export CARGO_TERM_COLOR=never
+# CI builds from a clean clone: incremental caches would only cost time and disk.
+export CARGO_INCREMENTAL=0
 
 started=$(date +%s)
 timings=()
