@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what building and testing VOLT-rs needs, skipping whatever is already there:
 # the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, ffmpeg
-# from Debian (LeRobot videos are decoded and encoded with it), and with
+# from Debian (LeRobot videos are decoded and encoded with it), libhdf5-dev (robomimic and
+# ALOHA datasets), and with
 # --test also what the tests need: wasm-pack, and from Debian Chromium and ChromeDriver (browser
 # tests), Xvfb, Mesa's software Vulkan driver and ImageMagick (the desktop window test).
 set -euo pipefail
@@ -52,8 +53,12 @@ apt_install() {
   apt-get install -y -q "$@"
 }
 
-if ! command -v ffmpeg >/dev/null || ! command -v ffprobe >/dev/null; then
-  apt_install ffmpeg
+base=()
+command -v ffmpeg >/dev/null && command -v ffprobe >/dev/null || base+=(ffmpeg)
+# robomimic and ALOHA HDF5 go through the system's libhdf5 (the hdf5-metno crate finds it with pkg-config).
+pkg-config --exists hdf5 2>/dev/null || base+=(libhdf5-dev pkg-config)
+if [ ${#base[@]} -gt 0 ]; then
+  apt_install "${base[@]}"
 fi
 
 if $for_tests; then

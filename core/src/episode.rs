@@ -89,6 +89,9 @@ pub struct Episode {
     /// The commanded targets `a_t` as recorded (teleoperation commands), when the source has
     /// them. Kept apart from `action`: the paper trains on reached poses, not commands.
     pub commanded: Option<Series>,
+    /// The end-effector pose as recorded, `[x, y, z, qx, qy, qz, qw]` (m, unit quaternion),
+    /// when the source has it (robomimic's `robot0_eef_pos` and `robot0_eef_quat`).
+    pub tcp_pose: Option<Series>,
     pub cameras: Vec<Camera>,
     /// For a resampled episode, the source position of each step.
     pub source_position: Option<Vec<f64>>,
@@ -108,6 +111,7 @@ impl Episode {
         let mut lengths = vec![("state", self.state.rows())];
         lengths.extend(self.action.as_ref().map(|a| ("action", a.rows())));
         lengths.extend(self.commanded.as_ref().map(|c| ("commanded", c.rows())));
+        lengths.extend(self.tcp_pose.as_ref().map(|p| ("tcp_pose", p.rows())));
         for camera in &self.cameras {
             lengths.push(("camera", camera.frames.len()));
         }
@@ -150,10 +154,26 @@ impl Episode {
             state: self.state.sampled(positions()),
             action: Some(self.state.sampled(version.steps.iter().map(|s| s.action_position))),
             commanded: self.commanded.as_ref().map(|c| c.sampled(positions())),
+            tcp_pose: self.tcp_pose.as_ref().map(|p| normalized_quaternions(p.sampled(positions()))),
             cameras,
             source_position: Some(positions().collect()),
         }
     }
+}
+
+/// Pose rows `[x, y, z, qx, qy, qz, qw]` with their quaternions made unit again (linear
+/// interpolation between two frames shortens them slightly).
+fn normalized_quaternions(mut poses: Series) -> Series {
+    let width = poses.width();
+    if width == 7 {
+        for row in poses.data.chunks_exact_mut(width) {
+            let norm = row[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm > 1e-12 && (norm - 1.0).abs() > 1e-12 {
+                row[3..].iter_mut().for_each(|v| *v /= norm);
+            }
+        }
+    }
+    poses
 }
 
 #[cfg(test)]
@@ -174,6 +194,7 @@ mod tests {
             state: Series::from_rows(vec!["j1".into(), "gripper".into()], &rows).unwrap(),
             action: None,
             commanded: Some(Series::from_rows(vec!["j1".into(), "gripper".into()], &rows).unwrap()),
+            tcp_pose: None,
             cameras: vec![Camera {
                 name: "front".into(),
                 role: CameraRole::Fixed,

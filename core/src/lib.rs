@@ -15,6 +15,7 @@
 //! - [`vlm_request`]: the chat-completion request for a vLLM server, its cache key, batch lines.
 //! - [`resample`]: Demo-D, per-segment rates (VOLT), Action-D, ramps, index maps.
 //! - [`episode`]: the in-memory episode and applying an index map to it.
+//! - [`step_actions`]: recorded actions of resampled steps (absolute targets, composed deltas).
 //! - [`prompts`]: prompt templates and examples, rendering and hashing.
 //! - [`robot`]: Franka Panda kinematics and limits.
 //! - [`sim`]: the rapier3d simulation of the arm, the tasks, demonstrations and replay.
@@ -30,6 +31,7 @@ pub mod resample;
 pub mod robot;
 pub mod schema;
 pub mod sim;
+pub mod step_actions;
 pub mod timecode;
 pub mod vlm;
 pub mod vlm_chunks;

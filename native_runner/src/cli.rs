@@ -385,9 +385,11 @@ pub struct VoltArgs {
 #[derive(Args, Debug, Clone)]
 #[command(next_help_heading = "Reading MCAP recordings")]
 pub struct RecordingArgs {
-    /// The control rate every stream is aligned onto, in Hz.
-    #[arg(long, default_value_t = 20.0)]
-    pub rate: f64,
+    /// The control rate in Hz: MCAP streams are aligned onto it (default 20); for HDF5 it
+    /// overrides the file's (robomimic: env_args control_freq, else 20; ALOHA: 50, as ACT
+    /// records). LeRobot datasets keep their own fps.
+    #[arg(long)]
+    pub rate: Option<f64>,
     /// The clock that places messages: the MCAP log time or the header stamps.
     #[arg(long, value_enum, default_value = "log")]
     pub time: TimeBase,
@@ -424,13 +426,19 @@ pub enum VersionChoice {
 /// A dataset format.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputFormat {
+    /// ROS 2 MCAP (one file per input file; converted inputs: one file).
     Mcap,
+    /// LeRobot v3.0.
     Lerobot,
+    /// One robomimic HDF5 file (`<name>.hdf5`).
+    Robomimic,
+    /// ALOHA HDF5: one `episode_N.hdf5` per output episode.
+    Aloha,
 }
 
 #[derive(Args, Debug)]
 pub struct ResampleArgs {
-    /// The dataset: an .mcap file or a directory of them.
+    /// The dataset: MCAP (a file or a directory of them), LeRobot, robomimic or ALOHA.
     pub path: PathBuf,
     /// A labels directory (`<episode id>.labels.json` per episode) or, for a one-episode
     /// dataset, one label file.

@@ -69,6 +69,11 @@ pub fn painted_index(encoded: &[u8]) -> u32 {
 /// Writes labels in thirds (speed-up, maintain-speed, speed-up) for each `(id, frames)` into
 /// `dir` as `<id>.labels.json`, at 20 fps.
 pub fn write_thirds_labels(episodes: &[(String, u64)], dir: &Path) {
+    write_thirds_labels_at(episodes, 20.0, dir)
+}
+
+/// [`write_thirds_labels`] for episodes recorded at `fps`.
+pub fn write_thirds_labels_at(episodes: &[(String, u64)], fps: f64, dir: &Path) {
     use volt_core::schema::{labels_file_name, Labels, Provenance, Segment, SegmentKind};
     std::fs::create_dir_all(dir).unwrap();
     for (id, n) in episodes {
@@ -84,11 +89,24 @@ pub fn write_thirds_labels(episodes: &[(String, u64)], dir: &Path) {
             .collect();
         let labels = Labels {
             episode_id: id.clone(),
-            fps: 20.0,
+            fps,
             frame_count: *n,
             segments,
             provenance: Provenance::new("human", "0", "2026-12-14T00:00:00Z"),
         };
         std::fs::write(dir.join(labels_file_name(id).unwrap()), labels.to_json()).unwrap();
     }
+}
+
+/// A float64 .npy file of the given shape.
+pub fn npy(shape: &[usize], values: &[f64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({},), }}", dims.join(", "));
+    let padding = 64 - (10 + header.len() + 1) % 64;
+    let header = format!("{header}{}\n", " ".repeat(padding));
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    values.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
+    bytes
 }

@@ -11,14 +11,14 @@ use volt::dataset::messages::Picture;
 use volt::dataset::topics::TopicOverrides;
 use volt_core::schema::{Labels, SegmentKind};
 use volt_core::timecode::nearest_frame;
-use volt_tests::{painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
+use volt_tests::{npy, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
 
 fn fixture(name: &str) -> PathBuf {
     repo().join("tests/fixtures/datasets").join(name)
 }
 
 fn read(path: &Path, time_base: TimeBase) -> McapRecording {
-    let options = ReadOptions { rate_hz: 20.0, time_base, overrides: TopicOverrides::default() };
+    let options = ReadOptions { rate_hz: Some(20.0), time_base, overrides: TopicOverrides::default() };
     mcap_read::read(path, &options).unwrap()
 }
 
@@ -314,19 +314,6 @@ fn bad_recordings_are_named_and_leave_no_output() {
         out.to_str().unwrap(),
     ]);
     assert!(stderr(&missing).contains("ros2_two_episodes#0.labels.json"), "{}", stderr(&missing));
-}
-
-/// A float64 .npy file of the given shape.
-fn npy(shape: &[usize], values: &[f64]) -> Vec<u8> {
-    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({},), }}", dims.join(", "));
-    let padding = 64 - (10 + header.len() + 1) % 64;
-    let header = format!("{header}{}\n", " ".repeat(padding));
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend((header.len() as u16).to_le_bytes());
-    bytes.extend(header.as_bytes());
-    values.iter().for_each(|v| bytes.extend(v.to_le_bytes()));
-    bytes
 }
 
 #[test]

@@ -290,7 +290,7 @@ fn lerobot_converts_to_ros2_mcap() {
     let output = volt(&args);
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
     let options = volt::dataset::mcap_read::ReadOptions {
-        rate_hz: 20.0,
+        rate_hz: Some(20.0),
         time_base: volt::dataset::mcap_read::TimeBase::Log,
         overrides: Default::default(),
     };

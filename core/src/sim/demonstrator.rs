@@ -361,6 +361,7 @@ pub fn demonstrate(
         state: Series::from_rows(names.clone(), &states).map_err(SimError::Demo)?,
         action: None,
         commanded: Some(Series::from_rows(names, &commanded).map_err(SimError::Demo)?),
+        tcp_pose: None,
         cameras: Vec::new(),
         source_position: None,
     };

@@ -1,11 +1,14 @@
-//! `volt info`, `volt resample` and `volt frames`: looking into a dataset, writing its
-//! resampled copy, and exporting one camera's frames as JPEG files.
+//! `volt info` and `volt frames`: looking into a dataset of any format, and exporting one
+//! camera's frames as JPEG files.
 
-use volt_core::episode::CameraRole;
+use volt_core::episode::{CameraRole, Episode};
 
 use super::prelude::*;
 use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
+use crate::dataset::aloha::AlohaDataset;
+use crate::dataset::h5::H5;
 use crate::dataset::lerobot_read::LeRobotDataset;
+use crate::dataset::robomimic::RobomimicFile;
 use crate::dataset::mcap_read::{McapEpisode, ReadOptions};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::topics::{TopicOverrides, ACTION_TOPIC};
@@ -17,8 +20,8 @@ pub(crate) const ACTION_MEANING: &str =
 
 impl RecordingArgs {
     pub(crate) fn read_options(&self) -> Result<ReadOptions, CliError> {
-        if !(self.rate.is_finite() && self.rate > 0.0) {
-            return Err(CliError::usage(format!("--rate {}: give the control rate in Hz, e.g. --rate 20", self.rate)));
+        if let Some(rate) = self.rate.filter(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(CliError::usage(format!("--rate {rate}: give the control rate in Hz, e.g. --rate 20")));
         }
         let overrides =
             TopicOverrides::parse(self.topics.as_deref(), self.camera_role.as_deref()).map_err(CliError::usage)?;
@@ -60,6 +63,8 @@ pub(crate) fn info(args: &InfoArgs, out: &mut dyn Write) -> Result<i32, CliError
     let recordings = match Dataset::open(&args.path, &args.recording.read_options()?)? {
         Dataset::Mcap(recordings) => recordings,
         Dataset::LeRobot(d) => return lerobot_info(&d, args.json, out),
+        Dataset::Robomimic(f) => return robomimic_info(&f, args.json, out),
+        Dataset::Aloha(d) => return aloha_info(&d, args.json, out),
     };
     let mut files = Vec::new();
     for r in &recordings {
@@ -217,6 +222,149 @@ fn lerobot_info(d: &LeRobotDataset, as_json: bool, out: &mut dyn Write) -> Resul
         let _ = writeln!(out, "  resampled by volt at {} from {}", text("rates"), text("source"));
     }
     Ok(0)
+}
+
+/// One episode of an HDF5 dataset, as `volt info --json` lists it.
+fn hdf5_episode_json(ep: &Episode, arrays: Vec<String>) -> serde_json::Value {
+    json!({
+        "id": ep.id, "task": ep.task, "frames": ep.frame_count(), "fps": ep.fps,
+        "duration_s": ep.frame_count() as f64 / ep.fps, "state": ep.state.names,
+        "commanded": ep.commanded.as_ref().map(|c| c.names.clone()),
+        "tcp_pose": ep.tcp_pose.is_some(),
+        "cameras": ep.cameras.iter().map(|c| json!({"name": c.name, "role": role_name(c.role)})).collect::<Vec<_>>(),
+        "arrays": arrays,
+    })
+}
+
+/// One text line per episode of an HDF5 dataset.
+fn hdf5_episode_line(out: &mut dyn Write, ep: &Episode) {
+    let cameras: Vec<String> = ep.cameras.iter().map(|c| format!("{} ({})", c.name, role_name(c.role))).collect();
+    let _ = writeln!(
+        out,
+        "  {}: {} steps at {} Hz, {:.2} s; {} state columns{}; cameras: {}",
+        ep.id,
+        ep.frame_count(),
+        ep.fps,
+        ep.frame_count() as f64 / ep.fps,
+        ep.state.width(),
+        if ep.tcp_pose.is_some() { ", end-effector poses" } else { "" },
+        if cameras.is_empty() { "none".into() } else { cameras.join(", ") }
+    );
+}
+
+fn robomimic_info(f: &RobomimicFile, as_json: bool, out: &mut dyn Write) -> Result<i32, CliError> {
+    let steps: usize = f.demos.iter().map(|d| d.episode.frame_count()).sum();
+    let env_name = f.env_args.as_ref().and_then(|a| a["env_name"].as_str()).unwrap_or("unknown").to_string();
+    let volt = read_volt_attr(&f.path);
+    if as_json {
+        let demos: Vec<serde_json::Value> = f
+            .demos
+            .iter()
+            .map(|d| {
+                let mut arrays: Vec<String> = d.obs.keys().map(|k| format!("obs/{k}")).collect();
+                arrays.extend(["actions", "abs_actions", "states", "rewards", "dones"].iter().filter_map(|k| {
+                    let present = match *k {
+                        "actions" => true,
+                        "abs_actions" => d.abs_actions.is_some(),
+                        "states" => d.states.is_some(),
+                        "rewards" => d.rewards.is_some(),
+                        _ => d.dones.is_some(),
+                    };
+                    present.then(|| k.to_string())
+                }));
+                hdf5_episode_json(&d.episode, arrays)
+            })
+            .collect();
+        let report = json!({
+            "path": f.path, "format": "robomimic", "env_name": env_name, "env_args": f.env_args,
+            "actions": f.actions.description, "steps": steps, "masks": f.masks, "not_carried": f.skipped_obs,
+            "episodes": demos, "volt": volt,
+        });
+        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap());
+        return Ok(0);
+    }
+    let _ = writeln!(
+        out,
+        "{}: robomimic, {} demos, {steps} steps at {} Hz ({:.1} s), env {env_name}",
+        f.path.display(),
+        f.demos.len(),
+        f.demos[0].episode.fps,
+        steps as f64 / f.demos[0].episode.fps
+    );
+    let _ = writeln!(out, "  actions: {}", f.actions.description);
+    if let Some(d) = f.demos.first() {
+        let keys: Vec<&str> = d.obs.keys().map(String::as_str).collect();
+        let _ = writeln!(out, "  low-dimensional obs: {}", keys.join(", "));
+    }
+    for (key, members) in &f.masks {
+        let _ = writeln!(out, "  filter key {key}: {} demos", members.len());
+    }
+    if !f.skipped_obs.is_empty() {
+        let _ = writeln!(out, "  not carried by volt resample: {}", f.skipped_obs.join(", "));
+    }
+    for d in &f.demos {
+        hdf5_episode_line(out, &d.episode);
+    }
+    print_volt_attr(out, volt.as_ref());
+    Ok(0)
+}
+
+fn aloha_info(d: &AlohaDataset, as_json: bool, out: &mut dyn Write) -> Result<i32, CliError> {
+    let steps: usize = d.episodes.iter().map(|e| e.episode.frame_count()).sum();
+    let fps = d.episodes[0].episode.fps;
+    let volt = read_volt_attr(&d.episodes[0].path);
+    if as_json {
+        let episodes: Vec<serde_json::Value> = d
+            .episodes
+            .iter()
+            .map(|e| {
+                let mut arrays = vec!["observations/qpos".to_string(), "action".to_string()];
+                arrays.extend(e.other.keys().map(|k| format!("observations/{k}")));
+                let mut json = hdf5_episode_json(&e.episode, arrays);
+                json["file"] = json!(e.path);
+                json["sim"] = json!(e.sim);
+                json
+            })
+            .collect();
+        let report = json!({"path": d.root, "format": "aloha", "steps": steps, "episodes": episodes, "volt": volt});
+        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap());
+        return Ok(0);
+    }
+    let sim = match d.episodes[0].sim {
+        Some(true) => "simulated",
+        Some(false) => "real robot",
+        None => "sim attribute missing",
+    };
+    let _ = writeln!(
+        out,
+        "{}: ALOHA, {} episodes, {steps} steps at {fps} Hz ({:.1} s), {sim}",
+        d.root.display(),
+        d.episodes.len(),
+        steps as f64 / fps
+    );
+    for e in &d.episodes {
+        hdf5_episode_line(out, &e.episode);
+    }
+    print_volt_attr(out, volt.as_ref());
+    Ok(0)
+}
+
+/// The `volt` attribute of a file VOLT wrote (robomimic: on `data`; ALOHA: on the root).
+fn read_volt_attr(path: &Path) -> Option<serde_json::Value> {
+    let file = H5::open(path).ok()?;
+    let at = if file.exists("data") { file.file.group("data").ok()? } else { file.file.group("/").ok()? };
+    let text = file.string_attr(&at, "data", "volt").ok()??;
+    serde_json::from_str(&text).ok()
+}
+
+fn print_volt_attr(out: &mut dyn Write, volt: Option<&serde_json::Value>) {
+    if let Some(volt) = volt {
+        let text = |key: &str| volt[key].as_str().unwrap_or("?").to_string();
+        let _ = writeln!(out, "  resampled by volt at {} from {}", text("rates"), text("source"));
+        if let Some(action) = volt["actions"].as_str().or(volt["action"].as_str()) {
+            let _ = writeln!(out, "  actions: {action}");
+        }
+    }
 }
 
 /// `volt frames`.

@@ -44,16 +44,25 @@ fn gripper_signal(episode: &Episode, column: Option<&str>) -> Result<Option<Vec<
     Ok(Some(values.iter().map(|v| if hi > lo && *v > middle { 1.0 } else { 0.0 }).collect()))
 }
 
-fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(Labels, serde_json::Value), String> {
+/// The end-effector poses SAIL clusters: the recorded ones (robomimic's `robot0_eef_pos` and
+/// `robot0_eef_quat`), else the forward kinematics of the Franka joints; and which it was.
+fn tcp_poses(episode: &Episode) -> Result<(Vec<f64>, &'static str), String> {
+    if let Some(pose) = &episode.tcp_pose {
+        return Ok((pose.data.clone(), "recorded end-effector poses"));
+    }
     if episode.state.width() < JOINTS {
         return Err(format!(
-            "SAIL needs the 7 Franka joint positions as the first state columns; the state has {} ({})",
+            "SAIL needs end-effector poses, or the 7 Franka joint positions as the first state columns; the state has {} ({})",
             episode.state.width(),
             episode.state.names.join(", ")
         ));
     }
     let joints: Vec<Vec<f64>> = (0..episode.frame_count()).map(|r| episode.state.row(r)[..JOINTS].to_vec()).collect();
-    let poses = tcp_rows_from_joints(&joints).map_err(|e| e.to_string())?;
+    Ok((tcp_rows_from_joints(&joints).map_err(|e| e.to_string())?, "forward kinematics of the Franka joints"))
+}
+
+fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(Labels, serde_json::Value), String> {
+    let (poses, pose_source) = tcp_poses(episode)?;
     let gripper = gripper_signal(episode, args.sail.gripper_column.as_deref())?;
     let params = SailParams {
         awe_threshold: args.sail.awe_threshold,
@@ -64,9 +73,10 @@ fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(
             SpanRuleChoice::SameCluster => SpanRule::SameCluster,
         },
     };
-    let result = sail_labels(&episode.id, episode.fps, &poses, gripper.as_deref(), &params, created_at)
+    let mut result = sail_labels(&episode.id, episode.fps, &poses, gripper.as_deref(), &params, created_at)
         .map_err(|e| e.to_string())?;
-    let detail = json!({"waypoints": result.waypoints, "clusters": result.clusters});
+    result.labels.provenance.parameters.insert("poses".into(), json!(pose_source));
+    let detail = json!({"waypoints": result.waypoints, "clusters": result.clusters, "poses": pose_source});
     Ok((result.labels, detail))
 }
 

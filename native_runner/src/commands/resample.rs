@@ -1,6 +1,7 @@
 //! `volt resample`: the dataset resampled by its labels, written in its own format (MCAP →
-//! MCAP, LeRobot → LeRobot v3.0) or converted with `--format` (MCAP → LeRobot v3.0, LeRobot →
-//! ROS 2 MCAP); into an output directory that appears whole or not at all.
+//! MCAP, LeRobot → LeRobot v3.0, robomimic → robomimic, ALOHA → ALOHA) or converted with
+//! `--format` between any two of them; into an output directory that appears whole or not at
+//! all.
 
 use std::collections::BTreeMap;
 
@@ -16,7 +17,9 @@ use crate::dataset::mcap_read::McapRecording;
 use crate::dataset::mcap_write::{self, OutputEpisode};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::topics::ACTION_TOPIC;
-use crate::dataset::Dataset;
+use crate::dataset::aloha::{self, AlohaOutput};
+use crate::dataset::robomimic::{self, RobomimicOutput};
+use crate::dataset::{Dataset, DatasetKind};
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
 pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
@@ -63,47 +66,162 @@ pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Resul
 pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
-    let wanted = match &dataset {
-        Dataset::Mcap(_) => args.format.unwrap_or(OutputFormat::Mcap),
-        Dataset::LeRobot(_) => args.format.unwrap_or(OutputFormat::Lerobot),
-    };
-    match (dataset, wanted) {
-        (Dataset::Mcap(recordings), OutputFormat::Mcap) => mcap(args, rates, &recordings, out, err),
+    let wanted = args.format.unwrap_or(match dataset.kind() {
+        DatasetKind::Mcap => OutputFormat::Mcap,
+        DatasetKind::LeRobot => OutputFormat::Lerobot,
+        DatasetKind::Robomimic => OutputFormat::Robomimic,
+        DatasetKind::Aloha => OutputFormat::Aloha,
+    });
+    if args.compression.is_some() && wanted != OutputFormat::Mcap {
+        return Err(CliError::usage("--compression is for MCAP output"));
+    }
+    match (&dataset, wanted) {
+        (Dataset::Mcap(recordings), OutputFormat::Mcap) => mcap(args, rates, recordings, out, err),
+        (_, OutputFormat::Mcap) => to_mcap(args, rates, &dataset, out, err),
         (Dataset::LeRobot(d), OutputFormat::Lerobot) => {
             let sources: Vec<Input> =
-                d.episodes.iter().map(|e| (&e.episode, Some(&e.videos), Some(&e.extras), 0)).collect();
-            lerobot(args, rates, &Source::LeRobot(&d), &sources, &d.root, out, err)
+                d.episodes.iter().enumerate().map(|(k, e)| (&e.episode, Some(&e.videos), Some(&e.extras), k)).collect();
+            lerobot(args, rates, &Source::LeRobot(d), &sources, &d.root, out, err)
         }
-        (Dataset::Mcap(recordings), OutputFormat::Lerobot) => {
-            let mut sources: Vec<Input> = Vec::new();
-            for (k, r) in recordings.iter().enumerate() {
-                sources.extend(r.episodes.iter().map(|e| (&e.episode, None, None, k)));
-            }
-            let source = Source::Mcap { recordings: &recordings, codec: args.video_codec.clone() };
+        (_, OutputFormat::Lerobot) => {
+            let sources: Vec<Input> = dataset.episodes().into_iter().enumerate().map(|(k, e)| (e, None, None, k)).collect();
+            let source = Source::Frames { dataset: &dataset, codec: args.video_codec.clone() };
             lerobot(args, rates, &source, &sources, &args.path, out, err)
         }
-        (dataset @ Dataset::LeRobot(_), OutputFormat::Mcap) => lerobot_to_mcap(args, rates, &dataset, out, err),
+        (_, OutputFormat::Robomimic) => to_robomimic(args, rates, &dataset, out, err),
+        (_, OutputFormat::Aloha) => to_aloha(args, rates, &dataset, out, err),
     }
 }
 
-/// LeRobot → MCAP (`--format mcap`): ROS 2 messages, JPEG images from the decoded videos.
-fn lerobot_to_mcap(
+/// The name outputs converted from `path` are given: its file or directory name, without
+/// the extension.
+fn stem_of(path: &Path) -> String {
+    path.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into())
+}
+
+/// → robomimic: one file of demos, `<input name>.hdf5`.
+fn to_robomimic(
     args: &ResampleArgs,
     rates: Rates,
     dataset: &Dataset,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
-    let Dataset::LeRobot(d) = dataset else { unreachable!("called for LeRobot datasets") };
+    let episodes = dataset.episodes();
+    let planned = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
+    let summaries: Vec<serde_json::Value> = planned
+        .iter()
+        .enumerate()
+        .map(|(k, p)| episode_summary(format!("demo_{k}"), episodes[p.number], p.version, &p.resampled))
+        .collect();
+    let outputs: Vec<RobomimicOutput> = planned
+        .into_iter()
+        .map(|p| RobomimicOutput {
+            number: p.number,
+            source: episodes[p.number],
+            resampled: p.resampled,
+            labels: p.labels,
+            version: p.plan,
+        })
+        .collect();
+    let output = OutputDir::create(&args.out, args.force)?;
+    let name = format!("{}.hdf5", stem_of(&args.path));
+    let mut meta = volt_metadata(args, &args.path);
+    let report = robomimic::write(dataset, &outputs, &output.path().join(&name), meta.clone())?;
+    for (k, o) in outputs.iter().enumerate() {
+        let _ = writeln!(
+            err,
+            "  demo_{k} (from {} version {}): {} → {} steps",
+            o.source.id,
+            o.version.offset,
+            o.source.frame_count(),
+            o.resampled.frame_count()
+        );
+    }
+    let _ = writeln!(err, "  actions: {}", report.actions);
+    if report.out_of_range > 0 {
+        let _ = writeln!(
+            err,
+            "  warning: {} composed action values lie outside the controller's input range, which robosuite clips; lower the speed-up rate or train on abs_actions",
+            report.out_of_range
+        );
+    }
+    meta["actions"] = json!(report.actions);
+    meta["actions_out_of_range"] = json!(report.out_of_range);
+    meta["files"] = json!([{"source": args.path, "output": name, "episodes": summaries}]);
+    write_json_atomic(&output.path().join("volt-resample.json"), &meta)?;
+    let target = output.commit()?;
+    let _ = writeln!(
+        out,
+        "{} → {}: {} demos, {} steps",
+        args.path.display(),
+        target.join(&name).display(),
+        report.demos,
+        report.steps
+    );
+    Ok(0)
+}
+
+/// → ALOHA: one `episode_N.hdf5` per output episode.
+fn to_aloha(
+    args: &ResampleArgs,
+    rates: Rates,
+    dataset: &Dataset,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, CliError> {
+    let episodes = dataset.episodes();
+    let planned = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
+    let output = OutputDir::create(&args.out, args.force)?;
+    let meta = volt_metadata(args, &args.path);
+    let mut summaries = Vec::new();
+    let mut steps = 0;
+    for (k, p) in planned.into_iter().enumerate() {
+        let name = format!("episode_{k}");
+        summaries.push(episode_summary(name.clone(), episodes[p.number], p.version, &p.resampled));
+        let o = AlohaOutput {
+            number: p.number,
+            source: episodes[p.number],
+            resampled: p.resampled,
+            labels: p.labels,
+            version: p.plan,
+        };
+        let action = aloha::write_episode(dataset, &o, &output.path().join(format!("{name}.hdf5")), &meta)?;
+        steps += o.resampled.frame_count();
+        let _ = writeln!(
+            err,
+            "  {name} (from {} version {}): {} → {} steps; action: {action}",
+            o.source.id,
+            o.version.offset,
+            o.source.frame_count(),
+            o.resampled.frame_count()
+        );
+    }
+    let mut summary = meta;
+    summary["episodes"] = json!(summaries);
+    write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
+    let target = output.commit()?;
+    let _ = writeln!(out, "{} → {}: {} episodes, {steps} steps", args.path.display(), target.display(), summaries.len());
+    Ok(0)
+}
+
+/// LeRobot, robomimic or ALOHA → MCAP (`--format mcap`): ROS 2 messages, JPEG images.
+fn to_mcap(
+    args: &ResampleArgs,
+    rates: Rates,
+    dataset: &Dataset,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<i32, CliError> {
     let compression = match args.compression.as_deref() {
         Some(name) => mcap_write::compression(name).map_err(|e| CliError::usage(format!("--compression: {e}")))?,
         None => Some(mcap::Compression::Zstd),
     };
-    let episodes: Vec<&Episode> = d.episodes.iter().map(|e| &e.episode).collect();
+    let episodes = dataset.episodes();
     let outputs = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
     let cameras: Vec<String> = episodes[0].cameras.iter().map(|c| c.name.clone()).collect();
     let output = OutputDir::create(&args.out, args.force)?;
-    let stem = d.root.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "dataset".into());
+    let stem = stem_of(&args.path);
     let name = format!("{stem}.mcap");
     let several = outputs.len() > 1;
     let summaries: Vec<serde_json::Value> = outputs
@@ -113,7 +231,7 @@ fn lerobot_to_mcap(
             episode_summary(mcap_episode_id(&stem, k, outputs.len()), episodes[o.number], o.version, &o.resampled)
         })
         .collect();
-    let metadata = mcap_metadata(args, &d.root, "/joint_command", "", &summaries);
+    let metadata = mcap_metadata(args, &args.path, "/joint_command", "", &summaries);
     let exports = outputs.into_iter().map(|Planned { number, resampled, labels, .. }| {
         let picks = resampled.source_frames();
         let jpegs = cameras
@@ -131,14 +249,14 @@ fn lerobot_to_mcap(
         Ok(ExportEpisode { episode: resampled, labels: Some(labels), jpegs })
     });
     let bytes = mcap_export::write(&output.path().join(&name), exports, &cameras, compression, several, metadata)?;
-    let mut summary = volt_metadata(args, &d.root);
-    summary["files"] = json!([{"source": d.root, "output": name, "episodes": summaries}]);
+    let mut summary = volt_metadata(args, &args.path);
+    summary["files"] = json!([{"source": args.path, "output": name, "episodes": summaries}]);
     write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     let target = output.commit()?;
     let _ = writeln!(
         out,
         "{} → {}: {} episodes, {bytes} bytes",
-        d.root.display(),
+        args.path.display(),
         target.join(&name).display(),
         summaries.len()
     );
@@ -173,6 +291,8 @@ struct Planned {
     /// The source episode's place in the list planned from.
     number: usize,
     version: usize,
+    /// The version's steps.
+    plan: Version,
     resampled: Episode,
     labels: Labels,
 }
@@ -185,6 +305,7 @@ fn planned_outputs(args: &ResampleArgs, episodes: &[&Episode], plans: &[(Labels,
             outputs.push(Planned {
                 number,
                 version: version.offset,
+                plan: version.clone(),
                 resampled: episode.resampled(version),
                 labels: version_labels(labels, version),
             });
@@ -253,7 +374,8 @@ fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
 }
 
 /// LeRobot → LeRobot v3.0.
-/// A source episode: the episode, its videos (LeRobot) and its recording's number (MCAP).
+/// A source episode: the episode, its videos and other columns (LeRobot), and its place in
+/// [`Dataset::episodes`].
 type Input<'a> = (&'a Episode, Option<&'a BTreeMap<String, VideoSpan>>, Option<&'a BTreeMap<String, Series>>, usize);
 
 /// → LeRobot v3.0, from a LeRobot dataset or from MCAP recordings (`--format lerobot`).
@@ -266,9 +388,6 @@ fn lerobot(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
-    if args.compression.is_some() {
-        return Err(CliError::usage("--compression is for MCAP output"));
-    }
     crate::dataset::video::encoder_for(&args.video_codec)
         .map_err(|e| CliError::usage(format!("--video-codec: {e}")))?;
     let episodes: Vec<&Episode> = inputs.iter().map(|(e, ..)| *e).collect();
@@ -298,11 +417,11 @@ fn lerobot(
     let outputs: Vec<LeRobotOutput> = planned
         .into_iter()
         .map(|Planned { number, mut resampled, labels, .. }| {
-            let (source, videos, extras, recording) = inputs[number];
+            let (source, videos, extras, number) = inputs[number];
             if resampled.task.is_empty() {
                 resampled.task = args.task.clone().unwrap_or_default();
             }
-            LeRobotOutput { source, videos, extras, recording, resampled, labels }
+            LeRobotOutput { source, videos, extras, number, resampled, labels }
         })
         .collect();
     let output = OutputDir::create(&args.out, args.force)?;

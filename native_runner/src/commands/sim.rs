@@ -212,7 +212,7 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
         }
         layouts.insert(id.to_string(), layout);
     }
-    let options = ReadOptions { rate_hz: 20.0, time_base: TimeBase::Log, overrides: Default::default() };
+    let options = ReadOptions { rate_hz: Some(20.0), time_base: TimeBase::Log, overrides: Default::default() };
     let dataset = Dataset::open(path, &options)?;
     let mut episodes = Vec::new();
     for episode in dataset.episodes() {

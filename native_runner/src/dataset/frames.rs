@@ -1,19 +1,24 @@
-//! One camera's frames as JPEG files, from either kind of dataset: what `volt frames` exports
-//! and what the VLM labeller sends. MCAP images that are JPEG already are copied as they are;
-//! PNG, raw pixels and video frames are encoded.
+//! One camera's frames as pixels or JPEG files, from every kind of dataset: what `volt frames`
+//! exports, what the VLM labeller sends and what the writers re-encode. MCAP images that are
+//! JPEG already are copied as they are; PNG, raw pixels, video frames and HDF5 image stacks
+//! are encoded.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 
+use volt_core::episode::{Camera, Episode};
+
+use super::h5::H5;
 use super::lerobot_read::parse_video_ref;
-use super::mcap_read::{for_each_image, parse_frame_ref};
+use super::mcap_read::{for_each_image, parse_frame_ref, McapRecording};
 use super::messages::{Picture, PictureFormat};
 use super::video::{probe, FrameReader};
 use super::Dataset;
 use crate::error::CliError;
 
 /// JPEG bytes of frames `picks` (episode frame numbers, increasing) of one camera of episode
-/// number `episode` (its place in [`Dataset::episodes`]).
+/// number `episode` (its place in [`Dataset::episodes`]). MCAP images that are JPEG already
+/// are copied; every other image is encoded.
 pub fn jpeg_frames(
     dataset: &Dataset,
     episode: usize,
@@ -21,36 +26,49 @@ pub fn jpeg_frames(
     picks: &[usize],
     quality: u8,
 ) -> Result<Vec<Vec<u8>>, CliError> {
+    let Dataset::Mcap(recordings) = dataset else {
+        let images = rgb_frames(dataset, episode, camera, picks)?;
+        let path = dataset.path_of(episode);
+        return images.iter().map(|i| encode_jpeg(i, quality).map_err(|e| CliError::file(&path, e))).collect();
+    };
+    let (recording, refs) = mcap_refs(recordings, episode, camera, picks);
+    let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+    let mut jpegs: BTreeMap<(String, u64), Vec<u8>> = BTreeMap::new();
+    for_each_image(recording, &wanted, |topic, ordinal, picture| {
+        let jpeg = to_jpeg(picture, quality)
+            .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
+        jpegs.insert((topic.to_string(), ordinal), jpeg);
+        Ok(())
+    })?;
+    Ok(refs.iter().map(|r| jpegs[r].clone()).collect())
+}
+
+/// The pixels of frames `picks` (episode frame numbers, increasing) of one camera of episode
+/// number `episode`, from any kind of dataset.
+pub fn rgb_frames(
+    dataset: &Dataset,
+    episode: usize,
+    camera: &str,
+    picks: &[usize],
+) -> Result<Vec<image::RgbImage>, CliError> {
+    let camera_of = |e: &Episode| -> Camera {
+        e.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode").clone()
+    };
     match dataset {
         Dataset::Mcap(recordings) => {
-            let (recording, e) = recordings
-                .iter()
-                .flat_map(|r| r.episodes.iter().map(move |e| (r, e)))
-                .nth(episode)
-                .expect("episode numbers come from Dataset::episodes");
-            let camera =
-                e.episode.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode");
-            let refs: Vec<(String, u64)> = picks
-                .iter()
-                .map(|&f| {
-                    let (topic, ordinal) = parse_frame_ref(&camera.frames[f]).expect("MCAP frame references");
-                    (topic.to_string(), ordinal)
-                })
-                .collect();
+            let (recording, refs) = mcap_refs(recordings, episode, camera, picks);
             let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
-            let mut jpegs: BTreeMap<(String, u64), Vec<u8>> = BTreeMap::new();
+            let mut images: HashMap<(String, u64), image::RgbImage> = HashMap::new();
             for_each_image(recording, &wanted, |topic, ordinal, picture| {
-                let jpeg = to_jpeg(picture, quality)
+                let rgb = to_rgb(picture)
                     .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
-                jpegs.insert((topic.to_string(), ordinal), jpeg);
+                images.insert((topic.to_string(), ordinal), rgb);
                 Ok(())
             })?;
-            Ok(refs.iter().map(|r| jpegs[r].clone()).collect())
+            Ok(refs.iter().map(|r| images[r].clone()).collect())
         }
         Dataset::LeRobot(d) => {
-            let e = &d.episodes[episode];
-            let camera =
-                e.episode.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode");
+            let camera = camera_of(&d.episodes[episode].episode);
             let (file, first) = parse_video_ref(&camera.frames[0]).expect("video frame references");
             let path = d.root.join(file);
             let info = probe(&path)?;
@@ -63,15 +81,70 @@ pub fn jpeg_frames(
             for i in 0..=last {
                 reader.next_frame(&mut frame)?;
                 while next.peek() == Some(&&i) {
-                    let image = image::RgbImage::from_raw(info.width, info.height, frame.clone()).expect("frame size");
-                    out.push(encode_jpeg(&image, quality).map_err(|e| CliError::file(&path, e))?);
+                    out.push(image::RgbImage::from_raw(info.width, info.height, frame.clone()).expect("frame size"));
                     next.next();
                 }
             }
             reader.finish()?;
             Ok(out)
         }
+        Dataset::Robomimic(f) => {
+            let camera = camera_of(&f.demos[episode].episode);
+            hdf5_frames(&f.path, &camera, picks)
+        }
+        Dataset::Aloha(d) => {
+            let camera = camera_of(&d.episodes[episode].episode);
+            hdf5_frames(&d.episodes[episode].path, &camera, picks)
+        }
     }
+}
+
+/// The MCAP recording holding episode number `episode` and the (topic, ordinal) of each pick.
+fn mcap_refs<'a>(
+    recordings: &'a [McapRecording],
+    episode: usize,
+    camera: &str,
+    picks: &[usize],
+) -> (&'a McapRecording, Vec<(String, u64)>) {
+    let (recording, e) = recordings
+        .iter()
+        .flat_map(|r| r.episodes.iter().map(move |e| (r, e)))
+        .nth(episode)
+        .expect("episode numbers come from Dataset::episodes");
+    let camera = e.episode.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode");
+    let refs = picks
+        .iter()
+        .map(|&f| {
+            let (topic, ordinal) = parse_frame_ref(&camera.frames[f]).expect("MCAP frame references");
+            (topic.to_string(), ordinal)
+        })
+        .collect();
+    (recording, refs)
+}
+
+/// Frames of a uint8 image stack in an HDF5 file (references `<dataset path>#<index>`).
+fn hdf5_frames(path: &Path, camera: &Camera, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+    let file = H5::open(path)?;
+    picks
+        .iter()
+        .map(|&f| {
+            let (dataset, index) = parse_h5_ref(&camera.frames[f]).expect("HDF5 frame references");
+            let stack = file.image_stack(dataset)?;
+            let pixels = file.image(dataset, index)?;
+            Ok(image::RgbImage::from_raw(stack.width as u32, stack.height as u32, pixels).expect("frame size"))
+        })
+        .collect()
+}
+
+/// The reference of frame `index` of the image stack at `dataset` inside an HDF5 file.
+pub fn h5_ref(dataset: &str, index: usize) -> String {
+    format!("{dataset}#{index}")
+}
+
+/// The dataset path and index of an HDF5 frame reference.
+pub fn parse_h5_ref(reference: &str) -> Option<(&str, usize)> {
+    let (dataset, index) = reference.rsplit_once('#')?;
+    Some((dataset, index.parse().ok()?))
 }
 
 fn encode_jpeg(image: &image::RgbImage, quality: u8) -> Result<Vec<u8>, String> {

@@ -548,6 +548,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
                 Some(names) => Some(Series { names: names.clone(), data: r.commanded.clone() }),
                 None => action_names.as_ref().map(|names| Series { names: names.clone(), data: r.action.clone() }),
             },
+            tcp_pose: None,
             cameras,
             source_position: None,
         };

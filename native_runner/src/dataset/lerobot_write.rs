@@ -13,7 +13,7 @@
 //! map), except when every output episode is its source unchanged (×1, one version): then the
 //! video files are copied, or joined without re-encoding when the source is v2.1.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -28,13 +28,12 @@ use serde_json::{json, Value};
 use volt_core::episode::{Episode, Series};
 use volt_core::schema::{Labels, SegmentKind};
 
-use super::frames::to_rgb;
+use super::frames::rgb_frames;
 use super::lerobot_read::{
     camera_of_key, parse_video_ref, LeRobotDataset, VideoSpan, ACTION_KEY, COMMANDED_COLUMN, STATE_KEY,
 };
-use super::mcap_read::{for_each_image, parse_frame_ref, McapRecording};
-use super::messages::Picture;
 use super::video::{concat_copy, probe, FrameReader, FrameWriter};
+use super::Dataset;
 use crate::error::CliError;
 
 /// The column of per-frame segment kinds.
@@ -46,8 +45,9 @@ pub const SOURCE_FRAME_COLUMN: &str = "volt.source_frame";
 pub enum Source<'a> {
     /// A LeRobot dataset: its videos are copied at ×1, re-encoded otherwise.
     LeRobot(&'a LeRobotDataset),
-    /// MCAP recordings: their images are encoded into video with `codec` (e.g. av1).
-    Mcap { recordings: &'a [McapRecording], codec: String },
+    /// Any other dataset (MCAP, robomimic, ALOHA): its images are encoded into video with
+    /// `codec` (e.g. av1).
+    Frames { dataset: &'a Dataset, codec: String },
 }
 
 /// One episode to write: a version of a source episode.
@@ -58,8 +58,8 @@ pub struct LeRobotOutput<'a> {
     /// The source episode's other numeric columns (LeRobot sources), taken at the nearest
     /// source frame of every step.
     pub extras: Option<&'a BTreeMap<String, Series>>,
-    /// The recording holding the source episode (MCAP sources).
-    pub recording: usize,
+    /// The source episode's place in [`Dataset::episodes`].
+    pub number: usize,
     pub resampled: Episode,
     pub labels: Labels,
 }
@@ -232,7 +232,7 @@ pub fn write(
     let commanded_names = outputs[0].source.commanded.as_ref().map(|c| c.names.clone());
     let tasks: Vec<String> = match source {
         Source::LeRobot(d) => d.tasks.clone(),
-        Source::Mcap { .. } => {
+        Source::Frames { .. } => {
             let mut tasks: Vec<String> = Vec::new();
             for o in outputs {
                 if !tasks.contains(&o.resampled.task) {
@@ -245,7 +245,7 @@ pub fn write(
     // Camera name → video key.
     let video_keys: Vec<(String, String)> = match source {
         Source::LeRobot(d) => d.video_keys.iter().map(|k| (camera_of_key(k), k.clone())).collect(),
-        Source::Mcap { .. } => outputs[0]
+        Source::Frames { .. } => outputs[0]
             .source
             .cameras
             .iter()
@@ -297,7 +297,7 @@ pub fn write(
     // The source's other numeric columns, at the nearest source frame, in their own dtype.
     let extra_info = |key: &str| match source {
         Source::LeRobot(d) => d.info["features"][key].clone(),
-        Source::Mcap { .. } => Value::Null,
+        Source::Frames { .. } => Value::Null,
     };
     let mut extra_rows: BTreeMap<String, (usize, Vec<f64>)> = BTreeMap::new();
     for o in outputs {
@@ -319,7 +319,7 @@ pub fn write(
     // Videos.
     let copy = match source {
         Source::LeRobot(d) => outputs.len() == d.episodes.len() && outputs.iter().all(LeRobotOutput::is_identity),
-        Source::Mcap { .. } => false,
+        Source::Frames { .. } => false,
     };
     let mut spans: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let mut video_info: BTreeMap<String, Value> = BTreeMap::new();
@@ -334,8 +334,8 @@ pub fn write(
                 image_stats.insert(key.clone(), stats.to_json());
                 written
             }
-            (Source::Mcap { recordings, codec }, _) => {
-                let (written, stats) = encode_images(recordings, outputs, camera, codec, &target)?;
+            (Source::Frames { dataset, codec }, _) => {
+                let (written, stats) = encode_images(dataset, outputs, camera, codec, &target)?;
                 image_stats.insert(key.clone(), stats.to_json());
                 written
             }
@@ -343,7 +343,7 @@ pub fn write(
         let info_after = probe(&target)?;
         let mut feature_info = match source {
             Source::LeRobot(d) => d.info["features"][key]["info"].clone(),
-            Source::Mcap { .. } => Value::Null,
+            Source::Frames { .. } => Value::Null,
         };
         if feature_info.is_null() {
             feature_info = json!({"video.is_depth_map": false, "video.channels": 3, "has_audio": false});
@@ -459,7 +459,7 @@ pub fn write(
     // info.json: the source's, with this dataset's totals, columns and videos.
     let mut info = match source {
         Source::LeRobot(d) => d.info.clone(),
-        Source::Mcap { .. } => json!({"robot_type": "unknown", "features": {}}),
+        Source::Frames { .. } => json!({"robot_type": "unknown", "features": {}}),
     };
     info["codebase_version"] = json!("v3.0");
     info["fps"] = json!(fps);
@@ -575,9 +575,9 @@ fn reencode_videos(
     Ok((written, stats))
 }
 
-/// The kept images of MCAP recordings, decoded and encoded into one video.
+/// The kept images of any other dataset, decoded and encoded into one video.
 fn encode_images(
-    recordings: &[McapRecording],
+    dataset: &Dataset,
     outputs: &[LeRobotOutput],
     camera: &str,
     codec: &str,
@@ -586,31 +586,14 @@ fn encode_images(
     let mut writer: Option<(FrameWriter, u32, u32)> = None;
     let (mut stats, mut written) = (PixelStats::default(), Vec::new());
     for o in outputs {
-        let recording = &recordings[o.recording];
-        let source_camera = o.source.cameras.iter().find(|c| c.name == camera).ok_or_else(|| {
-            CliError::file(&recording.path, format!("episode {} has no camera {camera}", o.source.id))
-        })?;
-        let refs: Vec<(String, u64)> = o
-            .resampled
-            .source_frames()
-            .into_iter()
-            .map(|f| {
-                let (topic, ordinal) = parse_frame_ref(&source_camera.frames[f]).expect("MCAP frame references");
-                (topic.to_string(), ordinal)
-            })
-            .collect();
-        // One pass over the file for this episode's images, kept encoded until written.
-        let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
-        let mut pictures: HashMap<(String, u64), Picture> = HashMap::new();
-        for_each_image(recording, &wanted, |topic, ordinal, picture| {
-            pictures.insert((topic.to_string(), ordinal), picture);
-            Ok(())
-        })?;
+        let path = dataset.path_of(o.number);
+        if !o.source.cameras.iter().any(|c| c.name == camera) {
+            return Err(CliError::file(&path, format!("episode {} has no camera {camera}", o.source.id)));
+        }
+        let images = rgb_frames(dataset, o.number, camera, &o.resampled.source_frames())?;
         let fps = o.resampled.fps;
         let from = writer.as_ref().map(|(w, _, _)| w.frames).unwrap_or(0) as f64 / fps;
-        for r in &refs {
-            let rgb = to_rgb(pictures[r].clone())
-                .map_err(|e| CliError::file(&recording.path, format!("topic {}, message {}: {e}", r.0, r.1)))?;
+        for (k, rgb) in images.iter().enumerate() {
             let (w, width, height) = match &mut writer {
                 Some(w) => w,
                 None => {
@@ -620,11 +603,10 @@ fn encode_images(
             };
             if (rgb.width(), rgb.height()) != (*width, *height) {
                 return Err(CliError::file(
-                    &recording.path,
+                    &path,
                     format!(
-                        "topic {}: image {} is {}×{}, earlier ones {width}×{height}; a video needs one size",
-                        r.0,
-                        r.1,
+                        "camera {camera}: image {k} of episode {} is {}×{}, earlier ones {width}×{height}; a video needs one size",
+                        o.source.id,
                         rgb.width(),
                         rgb.height()
                     ),

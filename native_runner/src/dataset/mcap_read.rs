@@ -30,10 +30,15 @@ pub enum TimeBase {
     Header,
 }
 
+/// The control rate MCAP recordings are aligned onto unless told otherwise.
+pub const DEFAULT_RATE_HZ: f64 = 20.0;
+
 /// How to read a recording.
 #[derive(Clone, Debug)]
 pub struct ReadOptions {
-    pub rate_hz: f64,
+    /// The control rate every stream is aligned onto; `None`: each format's own (MCAP
+    /// [`DEFAULT_RATE_HZ`], robomimic its `env_args`, ALOHA 50 Hz).
+    pub rate_hz: Option<f64>,
     pub time_base: TimeBase,
     pub overrides: TopicOverrides,
 }
@@ -268,7 +273,7 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
     let mut episodes = Vec::new();
     for (k, &(from, to)) in windows.iter().enumerate() {
         let id = if windows.len() == 1 { stem.clone() } else { format!("{stem}#{k}") };
-        let episode = build_episode(&scan, &map, &id, &task, from, to, options.rate_hz)
+        let episode = build_episode(&scan, &map, &id, &task, from, to, options.rate_hz.unwrap_or(DEFAULT_RATE_HZ))
             .map_err(|e| CliError::file(path, format!("episode {id}: {e}")))?;
         episodes.push(episode);
     }
@@ -420,6 +425,7 @@ fn build_episode(
         state,
         action: action.map(|(s, _)| s),
         commanded: commanded.as_ref().map(|(s, _)| s.clone()),
+        tcp_pose: None,
         cameras,
         source_position: None,
     };

@@ -7,12 +7,16 @@
 //! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
 //! - [`mcap_read`] / [`mcap_write`]: MCAP recordings; [`mcap_export`]: other episodes as ROS 2 MCAP.
 //! - [`lerobot_read`] / [`lerobot_write`]: LeRobot datasets (reads v3.0 and v2.1, writes v3.0).
+//! - [`h5`]: HDF5 access for [`robomimic`] (one file of demos) and [`aloha`] (a folder of
+//!   episode files), each read and written.
 //! - [`video`]: ffmpeg and ffprobe for LeRobot's videos.
 //! - [`frames`]: one camera's frames as JPEG, from either kind of dataset.
 //! - [`output_dir`]: a temporary directory renamed into place when complete.
 
+pub mod aloha;
 pub mod cdr;
 pub mod frames;
+pub mod h5;
 pub mod lerobot_read;
 pub mod lerobot_write;
 pub mod mcap_export;
@@ -21,6 +25,7 @@ pub mod mcap_write;
 pub mod messages;
 pub mod output_dir;
 pub mod protobuf;
+pub mod robomimic;
 pub mod topics;
 pub mod video;
 
@@ -36,16 +41,22 @@ pub enum DatasetKind {
     Mcap,
     /// A LeRobot dataset directory (`meta/info.json`).
     LeRobot,
+    /// One robomimic `.hdf5` file (`data/demo_N`).
+    Robomimic,
+    /// ALOHA episodes: a directory of `episode_N.hdf5`, or one of them.
+    Aloha,
 }
 
-/// A dataset, read: MCAP recordings or a LeRobot dataset.
+/// A dataset, read.
 pub enum Dataset {
     Mcap(Vec<mcap_read::McapRecording>),
     LeRobot(lerobot_read::LeRobotDataset),
+    Robomimic(robomimic::RobomimicFile),
+    Aloha(aloha::AlohaDataset),
 }
 
 impl Dataset {
-    /// Reads the dataset at `path` (MCAP files are read with `options`).
+    /// Reads the dataset at `path` (with `options`: MCAP's topics and clock, the control rate).
     pub fn open(path: &Path, options: &mcap_read::ReadOptions) -> Result<Self, CliError> {
         match kind_of(path)? {
             DatasetKind::Mcap => {
@@ -53,6 +64,8 @@ impl Dataset {
                 Ok(Dataset::Mcap(files.iter().map(|f| mcap_read::read(f, options)).collect::<Result<_, _>>()?))
             }
             DatasetKind::LeRobot => Ok(Dataset::LeRobot(lerobot_read::read(path)?)),
+            DatasetKind::Robomimic => Ok(Dataset::Robomimic(robomimic::read(path, options.rate_hz)?)),
+            DatasetKind::Aloha => Ok(Dataset::Aloha(aloha::read(path, options.rate_hz)?)),
         }
     }
 
@@ -63,19 +76,56 @@ impl Dataset {
                 recordings.iter().flat_map(|r| r.episodes.iter().map(|e| &e.episode)).collect()
             }
             Dataset::LeRobot(d) => d.episodes.iter().map(|e| &e.episode).collect(),
+            Dataset::Robomimic(f) => f.demos.iter().map(|d| &d.episode).collect(),
+            Dataset::Aloha(d) => d.episodes.iter().map(|e| &e.episode).collect(),
+        }
+    }
+
+    pub fn kind(&self) -> DatasetKind {
+        match self {
+            Dataset::Mcap(_) => DatasetKind::Mcap,
+            Dataset::LeRobot(_) => DatasetKind::LeRobot,
+            Dataset::Robomimic(_) => DatasetKind::Robomimic,
+            Dataset::Aloha(_) => DatasetKind::Aloha,
+        }
+    }
+
+    /// The file (or directory) holding episode number `episode`, for error messages.
+    pub fn path_of(&self, episode: usize) -> PathBuf {
+        match self {
+            Dataset::Mcap(recordings) => recordings
+                .iter()
+                .flat_map(|r| r.episodes.iter().map(move |_| r.path.clone()))
+                .nth(episode)
+                .unwrap_or_default(),
+            Dataset::LeRobot(d) => d.root.clone(),
+            Dataset::Robomimic(f) => f.path.clone(),
+            Dataset::Aloha(d) => d.episodes[episode].path.clone(),
         }
     }
 }
+
+const WHAT_IS_A_DATASET: &str = "give an .mcap file or a directory of them, a LeRobot dataset directory, a robomimic .hdf5 file, or an ALOHA directory of episode_N.hdf5 (or one of them)";
 
 /// What a dataset path is.
 pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
     if path.is_file() {
         return match path.extension().and_then(|e| e.to_str()) {
             Some("mcap") => Ok(DatasetKind::Mcap),
-            _ => Err(CliError::file(
-                path,
-                "is not a dataset: give an .mcap file, a directory of .mcap files or a LeRobot dataset directory",
-            )),
+            Some("hdf5" | "h5") => {
+                let file = h5::H5::open(path)?;
+                if robomimic::looks_like(&file) {
+                    Ok(DatasetKind::Robomimic)
+                } else if aloha::looks_like(&file) {
+                    Ok(DatasetKind::Aloha)
+                } else {
+                    Err(CliError::file(
+                        path,
+                        "is HDF5 but has neither a data group (robomimic keeps its demos under data/demo_N) nor /observations and /action (an ALOHA episode)",
+                    ))
+                }
+            }
+            _ => Err(CliError::file(path, format!("is not a dataset: {WHAT_IS_A_DATASET}"))),
         };
     }
     if !path.is_dir() {
@@ -87,7 +137,10 @@ pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
     if !mcap_files(path)?.is_empty() {
         return Ok(DatasetKind::Mcap);
     }
-    Err(CliError::file(path, "holds neither .mcap files nor meta/info.json (a LeRobot dataset)"))
+    if !aloha::episode_files(path)?.is_empty() {
+        return Ok(DatasetKind::Aloha);
+    }
+    Err(CliError::file(path, format!("holds no dataset VOLT reads: {WHAT_IS_A_DATASET}")))
 }
 
 /// The MCAP files of a dataset path: the file itself, or a directory's `.mcap` files by name.

@@ -1,0 +1,350 @@
+//! The HDF5 access the robomimic and ALOHA readers and writers share, through the
+//! `hdf5-metno` binding of the system's libhdf5: numeric tables read as `f64` whatever their
+//! stored type, uint8 image stacks read one frame at a time, string, integer and boolean
+//! attributes, and every failure named by file, group and dataset.
+
+use std::path::{Path, PathBuf};
+
+use hdf5::types::{FixedAscii, TypeDescriptor, VarLenAscii, VarLenUnicode};
+use hdf5::{Dataset, File, Group, Location};
+
+use crate::error::CliError;
+
+/// A numeric dataset read as `f64`: `rows × cols` (a 1-D dataset is one column).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    pub rows: usize,
+    pub cols: usize,
+    pub data: Vec<f64>,
+    /// Stored as a 1-D dataset `[steps]` (written back the same way).
+    pub one_d: bool,
+}
+
+impl Table {
+    pub fn row(&self, r: usize) -> &[f64] {
+        &self.data[r * self.cols..(r + 1) * self.cols]
+    }
+
+    /// The row at a fractional position, linearly interpolated (clamped to the ends).
+    pub fn interpolated(&self, position: f64) -> Vec<f64> {
+        let last = self.rows - 1;
+        let position = position.clamp(0.0, last as f64);
+        let lower = ((position + 1e-9).floor() as usize).min(last);
+        let weight = position - lower as f64;
+        if lower == last || weight < 1e-9 {
+            return self.row(lower).to_vec();
+        }
+        self.row(lower).iter().zip(self.row(lower + 1)).map(|(a, b)| a + (b - a) * weight).collect()
+    }
+
+    /// A table of `rows` rows built from rows.
+    pub fn from_rows(cols: usize, rows: impl IntoIterator<Item = Vec<f64>>) -> Table {
+        let data: Vec<f64> = rows.into_iter().flatten().collect();
+        Table { rows: data.len().checked_div(cols).unwrap_or(0), cols, data, one_d: false }
+    }
+
+    /// A 1-D table of one value per step.
+    pub fn one_column(values: impl IntoIterator<Item = f64>) -> Table {
+        Table { one_d: true, ..Table::from_rows(1, values.into_iter().map(|v| vec![v])) }
+    }
+
+    /// The table at resampled steps `(position, rate)`: rows interpolated at each position,
+    /// quaternions (`*quat`, 4 columns) made unit again, velocities (`*vel*`) scaled by the
+    /// step's rate, since the resampled demo moves that much faster.
+    pub fn resampled(&self, key: &str, steps: &[(f64, f64)]) -> Table {
+        let is_quat = key.ends_with("quat") && self.cols == 4;
+        let is_velocity = key.contains("vel");
+        let rows = steps.iter().map(|&(position, rate)| {
+            let mut row = self.interpolated(position);
+            if is_quat {
+                let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                // Only rows between frames are shortened; recorded ones stay bit for bit.
+                if norm > 1e-12 && (norm - 1.0).abs() > 1e-12 {
+                    row.iter_mut().for_each(|v| *v /= norm);
+                }
+            }
+            if is_velocity {
+                row.iter_mut().for_each(|v| *v *= rate);
+            }
+            row
+        });
+        Table { one_d: self.one_d, ..Table::from_rows(self.cols, rows) }
+    }
+}
+
+/// The shape and stored type of a uint8 image stack `[frames, height, width, 3]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageStack {
+    pub frames: usize,
+    pub height: usize,
+    pub width: usize,
+}
+
+/// An open HDF5 file and its path, for error messages.
+pub struct H5 {
+    pub path: PathBuf,
+    pub file: File,
+}
+
+impl H5 {
+    pub fn open(path: &Path) -> Result<Self, CliError> {
+        let _quiet = hdf5::silence_errors(true);
+        let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open as HDF5: {e}")))?;
+        Ok(H5 { path: path.to_path_buf(), file })
+    }
+
+    /// An error about `what` (a group or dataset path inside the file).
+    pub fn error(&self, what: &str, message: impl std::fmt::Display) -> CliError {
+        CliError::file(&self.path, format!("{what}: {message}"))
+    }
+
+    /// The group at `path` (e.g. `data/demo_0/obs`), or an error saying what the format needs.
+    pub fn group(&self, path: &str, needed_for: &str) -> Result<Group, CliError> {
+        if !self.file.link_exists(path) {
+            return Err(self.error(path, format!("no such group; {needed_for}")));
+        }
+        self.file.group(path).map_err(|e| self.error(path, format!("is not a group ({e}); {needed_for}")))
+    }
+
+    pub fn exists(&self, path: &str) -> bool {
+        self.file.link_exists(path)
+    }
+
+    /// The dataset at `path`, or an error saying what the format needs.
+    pub fn dataset(&self, path: &str, needed_for: &str) -> Result<Dataset, CliError> {
+        if !self.file.link_exists(path) {
+            return Err(self.error(path, format!("no such dataset; {needed_for}")));
+        }
+        self.file.dataset(path).map_err(|e| self.error(path, format!("is not a dataset ({e}); {needed_for}")))
+    }
+
+    /// The names of a group's members that are groups (`groups == true`) or datasets, sorted.
+    pub fn members(&self, group: &Group, group_path: &str, groups: bool) -> Result<Vec<String>, CliError> {
+        let mut names = Vec::new();
+        for name in group.member_names().map_err(|e| self.error(group_path, format!("cannot list: {e}")))? {
+            let is_group = group.group(&name).is_ok();
+            if is_group == groups {
+                names.push(name);
+            }
+        }
+        Ok(names)
+    }
+
+    /// A numeric dataset of rank 1 or 2 as a table of `f64`.
+    pub fn table(&self, path: &str, needed_for: &str) -> Result<Table, CliError> {
+        let dataset = self.dataset(path, needed_for)?;
+        self.read_table(&dataset, path)
+    }
+
+    pub fn read_table(&self, dataset: &Dataset, path: &str) -> Result<Table, CliError> {
+        let shape = dataset.shape();
+        let (rows, cols, one_d) = match shape[..] {
+            [rows] => (rows, 1, true),
+            [rows, cols] => (rows, cols, false),
+            _ => return Err(self.error(path, format!("has shape {shape:?}; expected [steps] or [steps, values]"))),
+        };
+        let numeric = matches!(
+            stored_type(dataset),
+            Some(
+                TypeDescriptor::Float(_)
+                    | TypeDescriptor::Integer(_)
+                    | TypeDescriptor::Unsigned(_)
+                    | TypeDescriptor::Boolean
+                    | TypeDescriptor::Enum(_)
+            )
+        );
+        if !numeric {
+            return Err(self.error(path, "is not numeric; expected floating-point or integer values"));
+        }
+        let data = dataset.read_raw::<f64>().map_err(|e| self.error(path, format!("cannot read: {e}")))?;
+        Ok(Table { rows, cols, data, one_d })
+    }
+
+    /// The shape of a uint8 image stack, or an error naming what is wrong with it.
+    pub fn image_stack(&self, path: &str) -> Result<ImageStack, CliError> {
+        let dataset = self.dataset(path, "a camera needs its images")?;
+        let shape = dataset.shape();
+        let [frames, height, width, 3] = shape[..] else {
+            return Err(self.error(path, format!("has shape {shape:?}; images must be [frames, height, width, 3]")));
+        };
+        match stored_type(&dataset) {
+            Some(TypeDescriptor::Unsigned(hdf5::types::IntSize::U1)) => Ok(ImageStack { frames, height, width }),
+            other => Err(self.error(
+                path,
+                format!(
+                    "images are stored as {}; they must be uint8 RGB (convert them with (x * 255).astype(np.uint8))",
+                    other.map(|t| t.to_string()).unwrap_or_else(|| "an unknown type".into())
+                ),
+            )),
+        }
+    }
+
+    /// The RGB pixels of frame `index` of a uint8 image stack.
+    pub fn image(&self, path: &str, index: usize) -> Result<Vec<u8>, CliError> {
+        let dataset = self.dataset(path, "a camera needs its images")?;
+        let frame = dataset
+            .read_slice::<u8, _, ndarray::Ix3>((index, .., .., ..))
+            .map_err(|e| self.error(path, format!("cannot read frame {index}: {e}")))?;
+        Ok(frame.as_standard_layout().iter().copied().collect())
+    }
+
+    /// A string attribute of `at` (h5py writes Python strings as variable-length UTF-8).
+    pub fn string_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<String>, CliError> {
+        if !at.attr_names().map(|n| n.iter().any(|a| a == name)).unwrap_or(false) {
+            return Ok(None);
+        }
+        let attr = at.attr(name).map_err(|e| self.error(what, format!("attribute {name}: {e}")))?;
+        if let Ok(s) = attr.read_scalar::<VarLenUnicode>() {
+            return Ok(Some(s.as_str().to_string()));
+        }
+        if let Ok(s) = attr.read_scalar::<VarLenAscii>() {
+            return Ok(Some(s.as_str().to_string()));
+        }
+        if let Ok(s) = attr.read_scalar::<FixedAscii<4096>>() {
+            return Ok(Some(s.as_str().to_string()));
+        }
+        Err(self.error(what, format!("attribute {name} is not a string")))
+    }
+
+    /// A numeric attribute of `at` (integers, floats and booleans) as `f64`.
+    pub fn number_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<f64>, CliError> {
+        if !at.attr_names().map(|n| n.iter().any(|a| a == name)).unwrap_or(false) {
+            return Ok(None);
+        }
+        let attr = at.attr(name).map_err(|e| self.error(what, format!("attribute {name}: {e}")))?;
+        if let Ok(b) = attr.read_scalar::<bool>() {
+            return Ok(Some(if b { 1.0 } else { 0.0 }));
+        }
+        attr.read_scalar::<f64>()
+            .map(Some)
+            .map_err(|e| self.error(what, format!("attribute {name} is not a number: {e}")))
+    }
+
+    /// A dataset of strings (robomimic's filter keys: fixed-length byte strings).
+    pub fn strings(&self, path: &str) -> Result<Vec<String>, CliError> {
+        let dataset = self.dataset(path, "a filter key lists demo names")?;
+        if let Ok(v) = dataset.read_raw::<FixedAscii<256>>() {
+            return Ok(v.iter().map(|s| s.as_str().to_string()).collect());
+        }
+        if let Ok(v) = dataset.read_raw::<VarLenUnicode>() {
+            return Ok(v.iter().map(|s| s.as_str().to_string()).collect());
+        }
+        dataset
+            .read_raw::<VarLenAscii>()
+            .map(|v| v.iter().map(|s| s.as_str().to_string()).collect())
+            .map_err(|e| self.error(path, format!("is not a list of strings: {e}")))
+    }
+}
+
+fn stored_type(dataset: &Dataset) -> Option<TypeDescriptor> {
+    dataset.dtype().ok()?.to_descriptor().ok()
+}
+
+/// Writing: a new file and the datasets and attributes the writers make.
+pub struct H5Writer {
+    pub path: PathBuf,
+    pub file: File,
+}
+
+impl H5Writer {
+    pub fn create(path: &Path) -> Result<Self, CliError> {
+        let _quiet = hdf5::silence_errors(true);
+        let file = File::create(path).map_err(|e| CliError::file(path, format!("cannot create HDF5 file: {e}")))?;
+        Ok(H5Writer { path: path.to_path_buf(), file })
+    }
+
+    fn error(&self, what: &str, e: impl std::fmt::Display) -> CliError {
+        CliError::file(&self.path, format!("cannot write {what}: {e}"))
+    }
+
+    pub fn group(&self, path: &str) -> Result<Group, CliError> {
+        if self.file.link_exists(path) {
+            return self.file.group(path).map_err(|e| self.error(path, e));
+        }
+        self.file.create_group(path).map_err(|e| self.error(path, e))
+    }
+
+    /// A table as a float64 dataset (`[rows]` when it is 1-D, else `[rows, cols]`).
+    pub fn table(&self, path: &str, table: &Table) -> Result<(), CliError> {
+        let shape: Vec<usize> = if table.one_d { vec![table.rows] } else { vec![table.rows, table.cols] };
+        let dataset = self.file.new_dataset::<f64>().shape(shape).create(path).map_err(|e| self.error(path, e))?;
+        dataset.write_raw(&table.data[..]).map_err(|e| self.error(path, e))
+    }
+
+    /// A 1-D dataset of integers.
+    pub fn ints(&self, path: &str, values: &[i64]) -> Result<(), CliError> {
+        let dataset =
+            self.file.new_dataset::<i64>().shape([values.len()]).create(path).map_err(|e| self.error(path, e))?;
+        dataset.write_raw(values).map_err(|e| self.error(path, e))
+    }
+
+    /// A uint8 image stack `[frames, height, width, 3]`, chunked per frame and gzip-compressed.
+    pub fn images(&self, path: &str, stack: ImageStack, pixels: &[u8]) -> Result<(), CliError> {
+        let shape = [stack.frames, stack.height, stack.width, 3];
+        let mut builder = self.file.new_dataset::<u8>();
+        if stack.frames > 0 {
+            builder = builder.chunk([1, stack.height, stack.width, 3]);
+            if hdf5::filters::deflate_available() {
+                builder = builder.deflate(4);
+            }
+        }
+        let dataset = builder.shape(shape).create(path).map_err(|e| self.error(path, e))?;
+        dataset.write_raw(pixels).map_err(|e| self.error(path, e))
+    }
+
+    /// A dataset of fixed-length strings (robomimic's filter keys).
+    pub fn strings(&self, path: &str, values: &[String]) -> Result<(), CliError> {
+        let values: Vec<FixedAscii<64>> = values
+            .iter()
+            .map(|v| FixedAscii::from_ascii(v.as_bytes()).map_err(|e| self.error(path, e)))
+            .collect::<Result<_, _>>()?;
+        let dataset =
+            self.file.new_dataset::<FixedAscii<64>>().shape([values.len()]).create(path).map_err(|e| self.error(path, e))?;
+        dataset.write_raw(&values[..]).map_err(|e| self.error(path, e))
+    }
+
+    pub fn string_attr(&self, at: &Location, what: &str, name: &str, value: &str) -> Result<(), CliError> {
+        let value: VarLenUnicode = value.parse().map_err(|e| self.error(what, e))?;
+        at.new_attr::<VarLenUnicode>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&value))
+            .map_err(|e| self.error(&format!("{what} attribute {name}"), e))
+    }
+
+    pub fn int_attr(&self, at: &Location, what: &str, name: &str, value: i64) -> Result<(), CliError> {
+        at.new_attr::<i64>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&value))
+            .map_err(|e| self.error(&format!("{what} attribute {name}"), e))
+    }
+
+    pub fn bool_attr(&self, at: &Location, what: &str, name: &str, value: bool) -> Result<(), CliError> {
+        at.new_attr::<bool>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&value))
+            .map_err(|e| self.error(&format!("{what} attribute {name}"), e))
+    }
+
+    /// One camera's images as a uint8 stack `[frames, height, width, 3]`.
+    pub fn rgb_images(&self, path: &str, images: &[image::RgbImage]) -> Result<(), CliError> {
+        let (width, height) = images.first().map(|i| (i.width(), i.height())).unwrap_or((0, 0));
+        if let Some(i) = images.iter().position(|i| (i.width(), i.height()) != (width, height)) {
+            return Err(CliError::file(
+                &self.path,
+                format!(
+                    "{path}: image {i} is {}×{}, earlier ones {width}×{height}; one array needs one size",
+                    images[i].width(),
+                    images[i].height()
+                ),
+            ));
+        }
+        let pixels: Vec<u8> = images.iter().flat_map(|i| i.as_raw().iter().copied()).collect();
+        self.images(path, ImageStack { frames: images.len(), height: height as usize, width: width as usize }, &pixels)
+    }
+
+    /// Flushes and closes the file.
+    pub fn finish(self) -> Result<(), CliError> {
+        let path = self.path.clone();
+        self.file.close().map_err(|e| CliError::file(&path, format!("cannot close: {e}")))
+    }
+}
