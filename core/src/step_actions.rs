@@ -37,11 +37,8 @@ pub fn covered(position: f64, rate: f64, frame_count: usize) -> (f64, f64) {
 /// The actions of one resampled version, one row per step.
 pub fn step_actions(actions: &Series, version: &Version, layout: &ActionLayout) -> Series {
     let n = actions.rows();
-    let data = version
-        .steps
-        .iter()
-        .flat_map(|s| step_action(actions, covered(s.position, s.rate, n), layout))
-        .collect();
+    let data =
+        version.steps.iter().flat_map(|s| step_action(actions, covered(s.position, s.rate, n), layout)).collect();
     Series { names: actions.names.clone(), data }
 }
 

@@ -309,10 +309,18 @@ fn every_format_converts_to_every_other() {
         thirds(&source, &labels);
         let out = dir.path().join(format!("out{k}"));
         resample_to(input, &labels, "speed-up=2,maintain-speed=1", format, &out);
-        let written = open(&if *format == "robomimic" { out.join(format!("{}.hdf5", input.file_stem().unwrap().to_string_lossy())) } else { out.clone() });
+        let written = open(&if *format == "robomimic" {
+            out.join(format!("{}.hdf5", input.file_stem().unwrap().to_string_lossy()))
+        } else {
+            out.clone()
+        });
         assert_eq!(
             written.kind(),
-            if *format == "robomimic" { volt::dataset::DatasetKind::Robomimic } else { volt::dataset::DatasetKind::Aloha }
+            if *format == "robomimic" {
+                volt::dataset::DatasetKind::Robomimic
+            } else {
+                volt::dataset::DatasetKind::Aloha
+            }
         );
         let first = written.episodes()[0];
         let source_episode = source.episodes()[0];
@@ -384,7 +392,8 @@ fn frames_and_vlm_batches_read_hdf5_images() {
     assert_eq!(std::fs::read_to_string(&batch).unwrap().lines().count(), 2);
     for method in ["uniform", "all-maintain"] {
         let labels = dir.path().join(method);
-        let output = volt(&["label", aloha_fixture().to_str().unwrap(), "--method", method, "--out", labels.to_str().unwrap()]);
+        let output =
+            volt(&["label", aloha_fixture().to_str().unwrap(), "--method", method, "--out", labels.to_str().unwrap()]);
         assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
         let l = read_labels(&labels.join("episode_0.labels.json"));
         assert_eq!((l.frame_count, l.fps), (30, 50.0));
@@ -398,7 +407,10 @@ fn bad_hdf5_files_are_named_and_leave_no_output() {
         ("robomimic_no_actions.hdf5", "data/demo_0/actions: no such dataset"),
         ("robomimic_short_obs.hdf5", "data/demo_0/obs/robot0_joint_pos: has 4 steps but data/demo_0/actions has 5"),
         ("robomimic_wrong_num_samples.hdf5", "data/demo_0: attribute num_samples is 6"),
-        ("robomimic_float_images.hdf5", "data/demo_0/obs/agentview_image: images are stored as float32; they must be uint8"),
+        (
+            "robomimic_float_images.hdf5",
+            "data/demo_0/obs/agentview_image: images are stored as float32; they must be uint8",
+        ),
         ("robomimic_no_data.hdf5", "neither a data group"),
         ("aloha_no_qpos.hdf5", "observations/qpos: no such dataset"),
     ];
@@ -411,7 +423,8 @@ fn bad_hdf5_files_are_named_and_leave_no_output() {
         let text = stderr(&info);
         assert!(text.contains(name) && text.contains(message), "{name}: {text}");
         let out = dir.path().join(name);
-        let args = ["resample", path.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        let args =
+            ["resample", path.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--out", out.to_str().unwrap()];
         let resample = volt(&args);
         assert_eq!(resample.status.code(), Some(2), "{name}");
         assert!(!out.exists(), "{name}: nothing is written");

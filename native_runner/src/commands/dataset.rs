@@ -4,13 +4,13 @@
 use volt_core::episode::{CameraRole, Episode};
 
 use super::prelude::*;
-use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
 use crate::dataset::aloha::AlohaDataset;
+use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
 use crate::dataset::h5::H5;
 use crate::dataset::lerobot_read::LeRobotDataset;
-use crate::dataset::robomimic::RobomimicFile;
 use crate::dataset::mcap_read::{McapEpisode, ReadOptions};
 use crate::dataset::output_dir::OutputDir;
+use crate::dataset::robomimic::RobomimicFile;
 use crate::dataset::topics::{TopicOverrides, ACTION_TOPIC};
 use crate::dataset::Dataset;
 

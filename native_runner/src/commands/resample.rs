@@ -10,15 +10,15 @@ use volt_core::resample::{version_labels, IndexMap, Version};
 
 use super::dataset::ACTION_MEANING;
 use super::prelude::*;
+use crate::dataset::aloha::{self, AlohaOutput};
 use crate::dataset::lerobot_read::VideoSpan;
 use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
 use crate::dataset::mcap_export::{self, ExportEpisode};
 use crate::dataset::mcap_read::McapRecording;
 use crate::dataset::mcap_write::{self, OutputEpisode};
 use crate::dataset::output_dir::OutputDir;
-use crate::dataset::topics::ACTION_TOPIC;
-use crate::dataset::aloha::{self, AlohaOutput};
 use crate::dataset::robomimic::{self, RobomimicOutput};
+use crate::dataset::topics::ACTION_TOPIC;
 use crate::dataset::{Dataset, DatasetKind};
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
@@ -84,7 +84,8 @@ pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write)
             lerobot(args, rates, &Source::LeRobot(d), &sources, &d.root, out, err)
         }
         (_, OutputFormat::Lerobot) => {
-            let sources: Vec<Input> = dataset.episodes().into_iter().enumerate().map(|(k, e)| (e, None, None, k)).collect();
+            let sources: Vec<Input> =
+                dataset.episodes().into_iter().enumerate().map(|(k, e)| (e, None, None, k)).collect();
             let source = Source::Frames { dataset: &dataset, codec: args.video_codec.clone() };
             lerobot(args, rates, &source, &sources, &args.path, out, err)
         }
@@ -201,7 +202,8 @@ fn to_aloha(
     summary["episodes"] = json!(summaries);
     write_json_atomic(&output.path().join("volt-resample.json"), &summary)?;
     let target = output.commit()?;
-    let _ = writeln!(out, "{} → {}: {} episodes, {steps} steps", args.path.display(), target.display(), summaries.len());
+    let _ =
+        writeln!(out, "{} → {}: {} episodes, {steps} steps", args.path.display(), target.display(), summaries.len());
     Ok(0)
 }
 

@@ -16,7 +16,7 @@ use volt_core::schema::{Labels, SegmentKind};
 use volt_core::step_actions::{step_actions, ActionLayout};
 
 use super::frames::{h5_ref, rgb_frames};
-use super::h5::{Table, H5Writer, H5};
+use super::h5::{H5Writer, Table, H5};
 use super::Dataset;
 use crate::error::CliError;
 
@@ -77,7 +77,11 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<AlohaDataset, CliError> {
     if let Some(e) = episodes.iter().find(|e| e.episode.state.width() != width) {
         return Err(CliError::file(
             &e.path,
-            format!("/observations/qpos has {} joints but {} has {width}; one dataset has one robot", e.episode.state.width(), episodes[0].path.display()),
+            format!(
+                "/observations/qpos has {} joints but {} has {width}; one dataset has one robot",
+                e.episode.state.width(),
+                episodes[0].path.display()
+            ),
         ));
     }
     Ok(AlohaDataset { root: path.to_path_buf(), episodes })
@@ -136,7 +140,11 @@ fn read_episode(path: &Path, fps: f64) -> Result<AlohaEpisode, CliError> {
         state: Series { names: names.clone(), data: qpos.data },
         action: None,
         commanded: Some(Series {
-            names: if action.cols == qpos.cols { names } else { (0..action.cols).map(|c| format!("action_{c}")).collect() },
+            names: if action.cols == qpos.cols {
+                names
+            } else {
+                (0..action.cols).map(|c| format!("action_{c}")).collect()
+            },
             data: action.data,
         }),
         tcp_pose: None,
@@ -175,7 +183,10 @@ pub fn write_episode(dataset: &Dataset, o: &AlohaOutput, target: &Path, volt_met
     let out = H5Writer::create(target)?;
     let at_steps: Vec<(f64, f64)> = o.version.steps.iter().map(|s| (s.position, s.rate)).collect();
     let state = &o.resampled.state;
-    out.table("observations/qpos", &Table { rows: state.rows(), cols: state.width(), data: state.data.clone(), one_d: false })?;
+    out.table(
+        "observations/qpos",
+        &Table { rows: state.rows(), cols: state.width(), data: state.data.clone(), one_d: false },
+    )?;
     match source {
         Some(s) => {
             for (name, table) in &s.other {

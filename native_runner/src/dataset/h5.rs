@@ -88,7 +88,7 @@ pub struct H5 {
 
 impl H5 {
     pub fn open(path: &Path) -> Result<Self, CliError> {
-        let _quiet = hdf5::silence_errors(true);
+        hdf5::silence_errors(true);
         let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open as HDF5: {e}")))?;
         Ok(H5 { path: path.to_path_buf(), file })
     }
@@ -248,7 +248,7 @@ pub struct H5Writer {
 
 impl H5Writer {
     pub fn create(path: &Path) -> Result<Self, CliError> {
-        let _quiet = hdf5::silence_errors(true);
+        hdf5::silence_errors(true);
         let file = File::create(path).map_err(|e| CliError::file(path, format!("cannot create HDF5 file: {e}")))?;
         Ok(H5Writer { path: path.to_path_buf(), file })
     }
@@ -298,8 +298,12 @@ impl H5Writer {
             .iter()
             .map(|v| FixedAscii::from_ascii(v.as_bytes()).map_err(|e| self.error(path, e)))
             .collect::<Result<_, _>>()?;
-        let dataset =
-            self.file.new_dataset::<FixedAscii<64>>().shape([values.len()]).create(path).map_err(|e| self.error(path, e))?;
+        let dataset = self
+            .file
+            .new_dataset::<FixedAscii<64>>()
+            .shape([values.len()])
+            .create(path)
+            .map_err(|e| self.error(path, e))?;
         dataset.write_raw(&values[..]).map_err(|e| self.error(path, e))
     }
 

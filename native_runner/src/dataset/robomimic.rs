@@ -21,7 +21,7 @@ use volt_core::step_actions::{covered, out_of_range, step_actions, ActionLayout}
 use volt_core::timecode::nearest_frame;
 
 use super::frames::{h5_ref, rgb_frames};
-use super::h5::{Table, H5Writer, H5};
+use super::h5::{H5Writer, Table, H5};
 use super::Dataset;
 use crate::error::CliError;
 
@@ -100,7 +100,11 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, CliError> {
     if let Some(d) = demos.iter().find(|d| d.actions.width() != width) {
         return Err(file.error(
             &format!("data/{}/actions", d.name),
-            format!("has {} columns but data/{}/actions has {width}; one file has one action space", d.actions.width(), demos[0].name),
+            format!(
+                "has {} columns but data/{}/actions has {width}; one file has one action space",
+                d.actions.width(),
+                demos[0].name
+            ),
         ));
     }
     let mut masks = BTreeMap::new();
@@ -148,7 +152,10 @@ fn read_demo(file: &H5, name: &str, fps: f64) -> Result<RobomimicDemo, CliError>
         if table.rows != steps {
             return Err(file.error(
                 &format!("{group_path}/{what}"),
-                format!("has {} steps but {group_path}/actions has {steps}; every array of a demo has one row per step", table.rows),
+                format!(
+                    "has {} steps but {group_path}/actions has {steps}; every array of a demo has one row per step",
+                    table.rows
+                ),
             ));
         }
         Ok(())
@@ -257,7 +264,9 @@ fn read_obs(
         if rows != steps {
             return Err(file.error(
                 &dataset_path,
-                format!("has {rows} steps but {group_path}/actions has {steps}; every array of a demo has one row per step"),
+                format!(
+                    "has {rows} steps but {group_path}/actions has {steps}; every array of a demo has one row per step"
+                ),
             ));
         }
     }
@@ -338,7 +347,9 @@ pub fn action_meaning(env_args: Option<&Value>, width: usize) -> ActionMeaning {
         return ActionMeaning {
             layout: ActionLayout::Absolute,
             input_range: None,
-            description: format!("absolute {kind} targets (control_delta false): each step takes the last covered frame's"),
+            description: format!(
+                "absolute {kind} targets (control_delta false): each step takes the last covered frame's"
+            ),
         };
     }
     match (kind, width) {
@@ -433,7 +444,10 @@ pub fn write(
         report.actions = description;
         out.table(&format!("{group_path}/actions"), &table(&actions))?;
         if let Some(abs) = demo.and_then(|d| d.abs_actions.as_ref()) {
-            out.table(&format!("{group_path}/abs_actions"), &table(&step_actions(abs, version, &ActionLayout::Absolute)))?;
+            out.table(
+                &format!("{group_path}/abs_actions"),
+                &table(&step_actions(abs, version, &ActionLayout::Absolute)),
+            )?;
         }
 
         // Observations.
@@ -453,7 +467,9 @@ pub fn write(
                 let dataset = out.file.dataset(&format!("{group_path}/obs/{STATE_KEY}")).expect("just written");
                 out.string_attr(&dataset, STATE_KEY, "names", &o.resampled.state.names.join(","))?;
                 if let Some(pose) = &o.resampled.tcp_pose {
-                    let part = |cols: std::ops::Range<usize>| Table::from_rows(cols.len(), (0..steps).map(|r| pose.row(r)[cols.clone()].to_vec()));
+                    let part = |cols: std::ops::Range<usize>| {
+                        Table::from_rows(cols.len(), (0..steps).map(|r| pose.row(r)[cols.clone()].to_vec()))
+                    };
                     out.table(&format!("{group_path}/obs/robot0_eef_pos"), &part(0..3))?;
                     out.table(&format!("{group_path}/obs/robot0_eef_quat"), &part(3..7))?;
                 }
@@ -489,27 +505,22 @@ pub fn write(
             out.table(&format!("{group_path}/states"), &Table::from_rows(states.cols, rows))?;
         }
         let covered_max = |t: &Table| -> Table {
-            Table::one_column(
-                intervals.iter().map(|&(start, end)| {
-                    let first = (start + 1e-9).floor() as usize;
-                    let last = ((end - 1e-9).ceil() as usize).clamp(first + 1, t.rows);
-                    (first..last).map(|i| t.row(i)[0]).fold(f64::NEG_INFINITY, f64::max)
-                }),
-            )
+            Table::one_column(intervals.iter().map(|&(start, end)| {
+                let first = (start + 1e-9).floor() as usize;
+                let last = ((end - 1e-9).ceil() as usize).clamp(first + 1, t.rows);
+                (first..last).map(|i| t.row(i)[0]).fold(f64::NEG_INFINITY, f64::max)
+            }))
         };
-        let zeros_with_last = |last: f64| Table::one_column((0..steps).map(|i| if i + 1 == steps { last } else { 0.0 }));
+        let zeros_with_last =
+            |last: f64| Table::one_column((0..steps).map(|i| if i + 1 == steps { last } else { 0.0 }));
         let rewards = demo.and_then(|d| d.rewards.as_ref()).map(covered_max).unwrap_or_else(|| zeros_with_last(0.0));
         let dones = demo.and_then(|d| d.dones.as_ref()).map(covered_max).unwrap_or_else(|| zeros_with_last(1.0));
         out.table(&format!("{group_path}/rewards"), &rewards)?;
         out.ints(&format!("{group_path}/dones"), &dones.data.iter().map(|v| *v as i64).collect::<Vec<_>>())?;
 
         // What VOLT did.
-        let kinds: Vec<i64> = o
-            .labels
-            .kind_per_frame()
-            .iter()
-            .map(|k| if *k == SegmentKind::SpeedUp { 1 } else { 0 })
-            .collect();
+        let kinds: Vec<i64> =
+            o.labels.kind_per_frame().iter().map(|k| if *k == SegmentKind::SpeedUp { 1 } else { 0 }).collect();
         out.ints(&format!("{group_path}/volt/segment_kind"), &kinds)?;
         out.table(&format!("{group_path}/volt/source_position"), &Table::one_column(at_steps.iter().map(|s| s.0)))?;
         let volt = out.group(&format!("{group_path}/volt"))?;
@@ -535,7 +546,8 @@ pub fn write(
     out.string_attr(&data, "data", "volt", &volt_meta.to_string())?;
     // Filter keys: each output demo belongs where its source demo did.
     for (key, members) in source.map(|f| f.masks.clone()).unwrap_or_default() {
-        let names: Vec<String> = members.iter().flat_map(|m| names_by_source.get(m).cloned().unwrap_or_default()).collect();
+        let names: Vec<String> =
+            members.iter().flat_map(|m| names_by_source.get(m).cloned().unwrap_or_default()).collect();
         out.strings(&format!("mask/{key}"), &names)?;
     }
     out.finish()?;
