@@ -14,7 +14,7 @@ use volt_core::resample::{plan, Rates};
 use volt_core::schema::Labels;
 use volt_core::step_actions::{covered, step_actions, ActionLayout};
 use volt_core::timecode::nearest_frame;
-use volt_tests::{painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels_at};
+use volt_tests::{npy, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels_at};
 
 fn fixture(name: &str) -> PathBuf {
     repo().join("tests/fixtures/datasets").join(name)
@@ -390,6 +390,26 @@ fn frames_and_vlm_batches_read_hdf5_images() {
     ]);
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
     assert_eq!(std::fs::read_to_string(&batch).unwrap().lines().count(), 2);
+    // DemoSpeedup reads a proxy policy's action samples per episode: [steps, samples, dims].
+    let samples = dir.path().join("samples");
+    std::fs::create_dir_all(&samples).unwrap();
+    for (id, steps) in [("episode_0", 30), ("episode_1", 25)] {
+        let values: Vec<f64> = (0..steps * 8 * 2).map(|i| ((i * 7919) % 101) as f64 / 101.0).collect();
+        std::fs::write(samples.join(format!("{id}.npy")), npy(&[steps, 8, 2], &values)).unwrap();
+    }
+    let labels = dir.path().join("demospeedup");
+    let output = volt(&[
+        "label",
+        aloha_fixture().to_str().unwrap(),
+        "--method",
+        "demospeedup",
+        "--samples",
+        samples.to_str().unwrap(),
+        "--out",
+        labels.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert_eq!(read_labels(&labels.join("episode_1.labels.json")).frame_count, 25);
     for method in ["uniform", "all-maintain"] {
         let labels = dir.path().join(method);
         let output =

@@ -59,6 +59,8 @@ pub struct RobomimicDemo {
 pub struct RobomimicFile {
     pub path: PathBuf,
     pub env_args: Option<Value>,
+    /// `env_args` as stored, written back verbatim.
+    pub env_args_text: Option<String>,
     pub demos: Vec<RobomimicDemo>,
     /// Filter key → demo names.
     pub masks: BTreeMap<String, Vec<String>>,
@@ -76,8 +78,9 @@ pub fn looks_like(file: &H5) -> bool {
 pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, CliError> {
     let file = H5::open(path)?;
     let data = file.group("data", "a robomimic file keeps its demos under data/demo_N")?;
-    let env_args = match file.string_attr(&data, "data", "env_args")? {
-        Some(text) => Some(serde_json::from_str::<Value>(&text).map_err(|e| {
+    let env_args_text = file.string_attr(&data, "data", "env_args")?;
+    let env_args = match &env_args_text {
+        Some(text) => Some(serde_json::from_str::<Value>(text).map_err(|e| {
             file.error("data", format!("attribute env_args is not JSON ({e}); robomimic writes json.dumps(env_meta)"))
         })?),
         None => None,
@@ -127,6 +130,7 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, CliError> {
         path: path.to_path_buf(),
         actions: action_meaning(env_args.as_ref(), width),
         env_args,
+        env_args_text,
         demos,
         masks,
         skipped_obs,
@@ -411,6 +415,7 @@ pub fn write(
     let data = out.group("data")?;
     let mut report = RobomimicReport { demos: outputs.len(), steps: 0, actions: String::new(), out_of_range: 0 };
     let mut names_by_source: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let mut invented_rewards = false;
     for (k, o) in outputs.iter().enumerate() {
         let name = format!("demo_{k}");
         let group_path = format!("data/{name}");
@@ -513,7 +518,9 @@ pub fn write(
         };
         let zeros_with_last =
             |last: f64| Table::one_column((0..steps).map(|i| if i + 1 == steps { last } else { 0.0 }));
-        let rewards = demo.and_then(|d| d.rewards.as_ref()).map(covered_max).unwrap_or_else(|| zeros_with_last(0.0));
+        let source_rewards = demo.and_then(|d| d.rewards.as_ref());
+        invented_rewards |= source_rewards.is_none();
+        let rewards = source_rewards.map(covered_max).unwrap_or_else(|| zeros_with_last(0.0));
         let dones = demo.and_then(|d| d.dones.as_ref()).map(covered_max).unwrap_or_else(|| zeros_with_last(1.0));
         out.table(&format!("{group_path}/rewards"), &rewards)?;
         out.ints(&format!("{group_path}/dones"), &dones.data.iter().map(|v| *v as i64).collect::<Vec<_>>())?;
@@ -536,13 +543,17 @@ pub fn write(
         names_by_source.entry(o.source.id.clone()).or_default().push(name);
     }
     out.int_attr(&data, "data", "total", report.steps as i64)?;
-    let env_args = source.and_then(|f| f.env_args.clone()).unwrap_or_else(|| {
+    let env_args = source.and_then(|f| f.env_args_text.clone()).unwrap_or_else(|| {
         json!({"env_name": outputs[0].source.task, "type": null, "env_kwargs": {"control_freq": outputs[0].resampled.fps},
                "volt_note": "converted by volt from another format: no simulator environment"})
+        .to_string()
     });
-    out.string_attr(&data, "data", "env_args", &env_args.to_string())?;
+    out.string_attr(&data, "data", "env_args", &env_args)?;
     volt_meta["actions"] = json!(report.actions);
     volt_meta["actions_out_of_range"] = json!(report.out_of_range);
+    if invented_rewards {
+        volt_meta["rewards"] = json!("zeros: the source records no rewards (dones is 1 on each demo's last step)");
+    }
     out.string_attr(&data, "data", "volt", &volt_meta.to_string())?;
     // Filter keys: each output demo belongs where its source demo did.
     for (key, members) in source.map(|f| f.masks.clone()).unwrap_or_default() {
