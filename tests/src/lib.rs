@@ -30,6 +30,11 @@ pub fn volt(args: &[&str]) -> Output {
 
 /// `volt resample INPUT --labels LABELS --rates RATES --out OUT`, which must succeed; its stdout.
 pub fn resample_ok(input: &Path, labels: &Path, rates: &str, out: &Path) -> String {
+    resample_ok_with(input, labels, rates, out, &[])
+}
+
+/// [`resample_ok`] with more arguments (e.g. `--format robomimic`).
+pub fn resample_ok_with(input: &Path, labels: &Path, rates: &str, out: &Path, extra: &[&str]) -> String {
     let args = [
         "resample",
         input.to_str().unwrap(),
@@ -40,6 +45,7 @@ pub fn resample_ok(input: &Path, labels: &Path, rates: &str, out: &Path) -> Stri
         "--out",
         out.to_str().unwrap(),
     ];
+    let args = [&args[..], extra].concat();
     let output = volt(&args);
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
     stdout(&output)

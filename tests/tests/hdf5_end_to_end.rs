@@ -14,7 +14,9 @@ use volt_core::resample::{plan, Rates};
 use volt_core::schema::Labels;
 use volt_core::step_actions::{covered, step_actions, ActionLayout};
 use volt_core::timecode::nearest_frame;
-use volt_tests::{npy, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels_at};
+use volt_tests::{
+    npy, painted_index, repo, resample_ok, resample_ok_with, stderr, stdout, volt, write_thirds_labels_at,
+};
 
 fn fixture(name: &str) -> PathBuf {
     repo().join("tests/fixtures/datasets").join(name)
@@ -58,24 +60,8 @@ fn painted_frames(dataset: &Dataset, camera: &str) -> Vec<Vec<u32>> {
         .collect()
 }
 
-fn resample_to(input: &Path, labels: &Path, rates: &str, format: &str, out: &Path) -> String {
-    let args = [
-        "resample",
-        input.to_str().unwrap(),
-        "--labels",
-        labels.to_str().unwrap(),
-        "--rates",
-        rates,
-        "--format",
-        format,
-        "--task",
-        "lift the cube",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    let output = volt(&args);
-    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
-    stderr(&output)
+fn resample_to(input: &Path, labels: &Path, rates: &str, format: &str, out: &Path) {
+    resample_ok_with(input, labels, rates, out, &["--format", format, "--task", "lift the cube"]);
 }
 
 #[test]

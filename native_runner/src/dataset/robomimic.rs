@@ -429,13 +429,14 @@ pub fn write(
         let demo = source.map(|f| &f.demos[o.number]);
 
         // Actions.
-        let (actions, description) = match (demo, &o.source.commanded) {
-            (Some(d), _) => {
-                let a = step_actions(&d.actions, version, &source.unwrap().actions.layout);
-                if let Some((low, high)) = source.unwrap().actions.input_range {
-                    report.out_of_range += out_of_range(&a, &delta_columns(&source.unwrap().actions.layout), low, high);
+        let (actions, description) = match (source.zip(demo), &o.source.commanded) {
+            (Some((file, d)), _) => {
+                let meaning = &file.actions;
+                let a = step_actions(&d.actions, version, &meaning.layout);
+                if let Some((low, high)) = meaning.input_range {
+                    report.out_of_range += out_of_range(&a, &delta_columns(&meaning.layout), low, high);
                 }
-                (a, source.unwrap().actions.description.clone())
+                (a, meaning.description.clone())
             }
             (None, Some(commanded)) => (
                 step_actions(commanded, version, &ActionLayout::Absolute),
@@ -485,12 +486,13 @@ pub fn write(
         for camera in &o.source.cameras {
             let key = format!("{}_image", camera.name);
             out.rgb_images(&format!("{group_path}/obs/{key}"), &rgb_frames(dataset, o.number, &camera.name, &picks)?)?;
-            let next_has_it = demo.and_then(|d| d.next_obs.as_ref()).is_some_and(|(_, cams)| cams.contains(&key));
-            if next_has_it {
+            let with_next =
+                source.zip(demo).filter(|(_, d)| d.next_obs.as_ref().is_some_and(|(_, c)| c.contains(&key)));
+            if let Some((source_file, d)) = with_next {
                 // next_obs images live in next_obs/, which frame references do not reach:
                 // frame i of next_obs is frame i + 1 of obs, except the last.
-                let file = H5::open(&source.unwrap().path)?;
-                let path = format!("data/{}/next_obs/{key}", demo.unwrap().name);
+                let file = H5::open(&source_file.path)?;
+                let path = format!("data/{}/next_obs/{key}", d.name);
                 let stack = file.image_stack(&path)?;
                 let images = next_picks
                     .iter()
