@@ -2,9 +2,9 @@
 # Installs what building and testing VOLT-rs needs, skipping whatever is already there:
 # the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, ffmpeg
 # from Debian (LeRobot videos are decoded and encoded with it), libhdf5-dev (robomimic and
-# ALOHA datasets), and with
+# ALOHA datasets), Mesa's software Vulkan driver (the simulated cameras), and with
 # --test also what the tests need: wasm-pack, and from Debian Chromium and ChromeDriver (browser
-# tests), Xvfb, Mesa's software Vulkan driver and ImageMagick (the desktop window test).
+# tests), Xvfb and ImageMagick (the desktop window test).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -57,6 +57,8 @@ base=()
 command -v ffmpeg >/dev/null && command -v ffprobe >/dev/null || base+=(ffmpeg)
 # robomimic and ALOHA HDF5 go through the system's libhdf5 (the hdf5-metno crate finds it with pkg-config).
 pkg-config --exists hdf5 2>/dev/null || base+=(libhdf5-dev pkg-config)
+# The simulated cameras render offscreen with wgpu: Mesa's lavapipe where there is no GPU.
+[ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || base+=(mesa-vulkan-drivers)
 if [ ${#base[@]} -gt 0 ]; then
   apt_install "${base[@]}"
 fi
@@ -72,7 +74,6 @@ if $for_tests; then
   command -v chromedriver >/dev/null || missing+=(chromium-driver)
   command -v xvfb-run >/dev/null || missing+=(xvfb)
   command -v import >/dev/null || missing+=(imagemagick)
-  [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || missing+=(mesa-vulkan-drivers)
   if [ ${#missing[@]} -gt 0 ]; then
     apt_install "${missing[@]}"
   fi

@@ -5,6 +5,7 @@
 //! For now it shows the segment timeline of each labelling of an episode, one lane each, and
 //! what a resampling plan with the chosen rates would make of the episode.
 
+pub mod scene_renderer;
 pub mod timeline;
 
 use egui::{Color32, RichText, Ui};

@@ -105,8 +105,24 @@ pub struct SimDemosArgs {
     /// The person's wobble and tremor (1 = typical, 0 = none).
     #[arg(long, default_value_t = 1.0)]
     pub noise: f64,
+    /// Record without the front and wrist cameras (no rendering).
+    #[arg(long)]
+    pub no_cameras: bool,
+    /// The cameras' image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "192x144", value_parser = parse_size)]
+    pub camera_size: (u32, u32),
     #[command(flatten)]
     pub sim: SimSettings,
+}
+
+/// `WIDTHxHEIGHT` in pixels.
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text.split_once('x').ok_or_else(|| format!("{text:?}: give WIDTHxHEIGHT, e.g. 192x144"))?;
+    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|n| (16..=4096).contains(n));
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!("{text:?}: width and height are 16–4096 pixels")),
+    }
 }
 
 #[derive(Args, Debug)]

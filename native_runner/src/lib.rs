@@ -4,6 +4,7 @@
 //! - [`dataset`]: MCAP recordings (topics, alignment, reading and writing).
 //! - [`labels_input`]: reading label files, raw VLM replies and saved responses.
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
+//! - [`offscreen`]: the simulated cameras rendered offscreen with wgpu.
 //! - [`output`]: atomic writes.
 //! - [`prompt_dir`]: prompt templates and examples from a directory.
 //! - [`vlm_client`]: chat completions against vLLM servers, with retries.
@@ -16,6 +17,7 @@ pub mod desktop;
 pub mod error;
 pub mod labels_input;
 pub mod matrix_input;
+pub mod offscreen;
 pub mod output;
 pub mod prompt_dir;
 pub mod vlm_client;

@@ -4,8 +4,10 @@
 
 use volt_tests::{stderr, stdout, volt};
 
-fn record(dir: &std::path::Path, task: &str, n: &str, seed: &str) -> String {
-    let output = volt(&["sim", "demos", "--task", task, "--n", n, "--seed", seed, "--out", dir.to_str().unwrap()]);
+/// `volt sim demos`, with `extra` arguments (e.g. `--no-cameras`).
+fn record(dir: &std::path::Path, task: &str, n: &str, seed: &str, extra: &[&str]) -> String {
+    let args = ["sim", "demos", "--task", task, "--n", n, "--seed", seed, "--out", dir.to_str().unwrap()];
+    let output = volt(&[&args[..], extra].concat());
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
     stdout(&output)
 }
@@ -14,7 +16,7 @@ fn record(dir: &std::path::Path, task: &str, n: &str, seed: &str) -> String {
 fn demos_are_a_dataset_with_ground_truth_that_replays() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("demos");
-    let printed = record(&dir, "push-cup", "2", "1");
+    let printed = record(&dir, "push-cup", "2", "1", &["--camera-size", "96x72"]);
     assert!(printed.contains("push-cup-0001") && printed.contains("2 demos in"), "{printed}");
     for id in ["push-cup-0001", "push-cup-0002"] {
         assert!(dir.join(format!("{id}.mcap")).is_file());
@@ -30,8 +32,30 @@ fn demos_are_a_dataset_with_ground_truth_that_replays() {
     // The dataset readers see joints, gripper and commanded targets.
     let info = volt(&["info", dir.to_str().unwrap(), "--json"]);
     assert_eq!(info.status.code(), Some(0), "{}", stderr(&info));
-    let info = stdout(&info);
-    assert!(info.contains("gripper_width") && info.contains("/joint_command"), "{info}");
+    let info: serde_json::Value = serde_json::from_str(&stdout(&info)).unwrap();
+    let episode = &info["files"][0]["episodes"][0];
+    assert_eq!(episode["state"][7], "gripper_width");
+    assert!(info.to_string().contains("/joint_command"));
+    // Both cameras, one rendered image per frame.
+    assert_eq!(
+        episode["cameras"],
+        serde_json::json!([{"name": "front", "role": "fixed"}, {"name": "wrist", "role": "wrist"}])
+    );
+    let topics = info["files"][0]["topics"].as_array().unwrap();
+    let frames = episode["frames"].as_u64().unwrap();
+    for camera in ["/front/image_raw/compressed", "/wrist/image_raw/compressed"] {
+        let topic = topics.iter().find(|t| t["topic"] == camera).unwrap();
+        assert_eq!(topic["messages"].as_u64().unwrap(), frames, "{camera}");
+    }
+    assert!(sim["renderer"].as_str().is_some_and(|r| !r.is_empty()), "{sim}");
+    let exported = tmp.path().join("frames");
+    let one = dir.join("push-cup-0001.mcap");
+    let args =
+        ["frames", one.to_str().unwrap(), "--camera", "wrist", "--fps", "2", "--out", exported.to_str().unwrap()];
+    let frames_run = volt(&args);
+    assert_eq!(frames_run.status.code(), Some(0), "{}", stderr(&frames_run));
+    let first = image::open(exported.join("frame_000000.jpg")).unwrap();
+    assert_eq!((first.width(), first.height()), (96, 72));
 
     // As recorded, every demo succeeds and the arm tracks within millimetres.
     let replay = volt(&["sim", "replay", dir.to_str().unwrap(), "--json"]);
@@ -71,7 +95,7 @@ fn demos_are_a_dataset_with_ground_truth_that_replays() {
 fn rates_are_tuned_per_segment() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("demos");
-    record(&dir, "plug-insertion", "1", "0");
+    record(&dir, "plug-insertion", "1", "0", &["--no-cameras"]);
     let out = tmp.path().join("tuning.json");
     let gt = dir.join("ground_truth");
     let args =
@@ -105,7 +129,10 @@ fn bad_input_gets_a_clear_error() {
     assert_eq!(not_demos.status.code(), Some(2));
     assert!(stderr(&not_demos).contains("has no sim.json: give a directory written by `volt sim demos`"));
 
-    record(&dir, "push-cup", "1", "3");
+    let tiny = volt(&["sim", "demos", "--task", "push-cup", "--camera-size", "8x8", "--out", dir.to_str().unwrap()]);
+    assert_eq!(tiny.status.code(), Some(2));
+    assert!(stderr(&tiny).contains("width and height are 16–4096 pixels"), "{}", stderr(&tiny));
+    record(&dir, "push-cup", "1", "3", &["--no-cameras"]);
     let again = volt(&["sim", "demos", "--task", "push-cup", "--n", "1", "--out", dir.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2));
     assert!(stderr(&again).contains("--force"), "{}", stderr(&again));

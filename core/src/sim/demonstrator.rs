@@ -50,6 +50,9 @@ impl Default for DemoConfig {
 pub struct Demo {
     pub layout: Layout,
     pub episode: Episode,
+    /// Every object's pose at every recorded frame (objects in the layout's order), so that
+    /// any frame can be drawn again: the arm from the state, the objects from these.
+    pub object_poses: Vec<Vec<Isometry3<f64>>>,
     pub ground_truth: Labels,
     /// Whether the demonstrator itself succeeded.
     pub outcome: Outcome,
@@ -315,10 +318,12 @@ pub fn demonstrate(
     let period_s = 1.0 / config.fps;
     let mut states = Vec::with_capacity(frames.len() + 1);
     let mut commanded = Vec::with_capacity(frames.len() + 1);
-    let record = |scene: &Scene| {
+    let mut object_poses = Vec::with_capacity(frames.len() + 1);
+    let record = |scene: &Scene, object_poses: &mut Vec<Vec<Isometry3<f64>>>| {
         let (q, width) = scene.measured();
         let mut row = q.to_vec();
         row.push(width);
+        object_poses.push(scene.objects.iter().map(|o| scene.pose_of(&o.spec.name)).collect());
         row
     };
     let mut seed_q = q0;
@@ -328,7 +333,7 @@ pub fn demonstrate(
     // has been lined up, the rest of the motion keeps the correction.
     let mut correction = Vector3::zeros();
     for (i, frame) in frames.iter().enumerate() {
-        states.push(record(&scene));
+        states.push(record(&scene, &mut object_poses));
         let mut pose = frame.pose;
         if let Some(object) = stretches[frame.stretch].guide {
             let seen = scene.position_of(object);
@@ -346,7 +351,7 @@ pub fn demonstrate(
         monitor.observe(&scene, period_s);
     }
     // The last frame: the final state, commanding to stay.
-    states.push(record(&scene));
+    states.push(record(&scene, &mut object_poses));
     commanded.push(commanded.last().cloned().unwrap_or_else(|| states[0].clone()));
     let outcome = monitor.outcome(&scene);
 
@@ -365,5 +370,5 @@ pub fn demonstrate(
         cameras: Vec::new(),
         source_position: None,
     };
-    Ok(Demo { layout, episode, ground_truth, outcome })
+    Ok(Demo { layout, episode, object_poses, ground_truth, outcome })
 }

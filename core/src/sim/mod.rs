@@ -7,6 +7,7 @@
 //! - [`demonstrator`]: human-paced demonstrations with ground-truth phases.
 //! - [`replay`]: open-loop replay of (sped-up) demonstrations, with metrics.
 //! - [`tune`]: automatic per-segment rate selection by replay.
+//! - [`view`]: what a renderer draws: the bodies as placed unit solids, and the cameras.
 
 pub mod demonstrator;
 pub mod franka;
@@ -14,6 +15,7 @@ pub mod replay;
 pub mod scene;
 pub mod tasks;
 pub mod tune;
+pub mod view;
 
 /// Why a simulation cannot be built or run.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

@@ -3,7 +3,8 @@
 //! labels), tuning per-segment rates, and the calibration table over many seeds.
 //!
 //! A demo directory holds one ROS 2 MCAP file per episode (`<task>-<seed>.mcap`: joint states
-//! with the gripper width, the commanded targets), `ground_truth/<id>.labels.json` and
+//! with the gripper width, the commanded targets, the `front` and `wrist` cameras rendered
+//! offscreen as JPEG), `ground_truth/<id>.labels.json` and
 //! `sim.json` (the simulator settings and each episode's task, seed and object layout).
 
 use std::collections::BTreeMap;
@@ -25,6 +26,9 @@ use crate::dataset::mcap_export::{self, ExportEpisode};
 use crate::dataset::mcap_read::{ReadOptions, TimeBase};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::Dataset;
+use crate::offscreen::Offscreen;
+use volt_core::robot::JOINTS;
+use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, tcp_of, view_projection, CameraSpec};
 
 /// The file naming the tasks, seeds and layouts of a demo directory.
 pub const SIM_FILE: &str = "sim.json";
@@ -96,6 +100,11 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
         return Err(CliError::usage("--n 0: ask for at least one demo"));
     }
     let demo_config = DemoConfig { pace: args.pace, noise: args.noise, ..Default::default() };
+    let cameras = if args.no_cameras { Vec::new() } else { default_cameras(args.camera_size.0, args.camera_size.1) };
+    let mut offscreen = match cameras.first() {
+        Some(c) => Some(Offscreen::new(c.width_px, c.height_px)?),
+        None => None,
+    };
     let output = OutputDir::create(&args.out, args.force)?;
     std::fs::create_dir_all(output.path().join(GROUND_TRUTH_DIR))
         .map_err(|e| CliError::file(output.path(), format!("cannot create {GROUND_TRUTH_DIR}/: {e}")))?;
@@ -130,7 +139,11 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
             }
         }
         for demo in kept {
-            write_demo(output.path(), &demo)?;
+            let jpegs = match &mut offscreen {
+                Some(offscreen) => render_demo(&demo, &cameras, offscreen)?,
+                None => Vec::new(),
+            };
+            write_demo(output.path(), &demo, &cameras, jpegs)?;
             let _ = writeln!(
                 out,
                 "{}: {} frames, {:.1} s, {} ground-truth segments",
@@ -154,6 +167,8 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
         "created_at": created_at,
         "sim": sim,
         "demonstrator": demo_config,
+        "cameras": cameras,
+        "renderer": offscreen.as_ref().map(|o| o.adapter.clone()),
         "episodes": episodes,
         "skipped": skipped,
     });
@@ -163,16 +178,45 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
     Ok(0)
 }
 
-fn write_demo(dir: &Path, demo: &Demo) -> Result<(), CliError> {
+/// JPEG quality of the rendered camera frames.
+const CAMERA_JPEG_QUALITY: u8 = 85;
+
+/// Every camera's view of every frame of a demo, as JPEG.
+fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -> Result<Vec<Vec<Vec<u8>>>, CliError> {
+    let state = &demo.episode.state;
+    let mut jpegs = vec![Vec::with_capacity(state.rows()); cameras.len()];
+    for (frame, poses) in demo.object_poses.iter().enumerate() {
+        let row = state.row(frame);
+        let q: [f64; JOINTS] = row[..JOINTS].try_into().expect("sim states start with the 7 joints");
+        let mut primitives = table_primitives(&demo.layout, poses);
+        primitives.extend(arm_primitives(&q, row[JOINTS]));
+        let tcp = tcp_of(&q);
+        for (camera, out) in cameras.iter().zip(&mut jpegs) {
+            let image = offscreen.render(&primitives, &view_projection(camera, &tcp))?;
+            let mut jpeg = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, CAMERA_JPEG_QUALITY)
+                .encode_image(&image)
+                .map_err(|e| CliError::usage(format!("{}: cannot encode a camera frame: {e}", demo.episode.id)))?;
+            out.push(jpeg);
+        }
+    }
+    Ok(jpegs)
+}
+
+fn write_demo(dir: &Path, demo: &Demo, cameras: &[CameraSpec], jpegs: Vec<Vec<Vec<u8>>>) -> Result<(), CliError> {
     let id = &demo.episode.id;
     let mut metadata = BTreeMap::new();
-    metadata.insert("sim".to_string(), json!({"task": demo.layout.task, "seed": demo.layout.seed}).to_string());
+    metadata.insert(
+        "sim".to_string(),
+        json!({"task": demo.layout.task, "seed": demo.layout.seed, "cameras": cameras}).to_string(),
+    );
     metadata.insert("task".to_string(), demo.episode.task.clone());
-    let export = ExportEpisode { episode: demo.episode.clone(), labels: None, jpegs: Vec::new() };
+    let names: Vec<String> = cameras.iter().map(|c| c.name.clone()).collect();
+    let export = ExportEpisode { episode: demo.episode.clone(), labels: None, jpegs };
     mcap_export::write(
         &dir.join(format!("{id}.mcap")),
         std::iter::once(Ok(export)),
-        &[],
+        &names,
         Some(mcap::Compression::Zstd),
         false,
         metadata,

@@ -1,0 +1,165 @@
+//! Offscreen rendering of the simulated cameras with volt-app's scene renderer: a wgpu device
+//! on whatever adapter the machine has (without a GPU, Mesa's lavapipe software Vulkan driver,
+//! which `scripts/install-prereqs.sh` installs), one colour and depth target of the camera's
+//! size, and the frame read back as RGB.
+
+use eframe::egui_wgpu::wgpu;
+use volt_app::scene_renderer::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
+use volt_core::sim::view::Primitive;
+
+use crate::error::CliError;
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// The background: a pale grey-blue wall (linear RGB).
+const BACKGROUND: wgpu::Color = wgpu::Color { r: 0.55, g: 0.6, b: 0.68, a: 1.0 };
+
+/// A device and targets for frames of one size.
+pub struct Offscreen {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    renderer: SceneRenderer,
+    color: wgpu::Texture,
+    depth: wgpu::Texture,
+    readback: wgpu::Buffer,
+    width: u32,
+    height: u32,
+    padded_row_bytes: u32,
+    /// The adapter's name and backend, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)".
+    pub adapter: String,
+}
+
+fn no_adapter(reason: impl std::fmt::Display) -> CliError {
+    CliError::usage(format!(
+        "no graphics adapter for the cameras ({reason}); on a machine without a GPU install Mesa's software Vulkan driver (apt-get install mesa-vulkan-drivers), or record without cameras (--no-cameras)"
+    ))
+}
+
+impl Offscreen {
+    pub fn new(width: u32, height: u32) -> Result<Self, CliError> {
+        if width == 0 || height == 0 || width > 4096 || height > 4096 {
+            return Err(CliError::usage(format!("camera size {width}×{height}: give 1–4096 pixels each way")));
+        }
+        // Vulkan first (GPUs, and lavapipe without one), OpenGL only where there is no Vulkan.
+        let request = |backends| {
+            let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            descriptor.backends = backends;
+            let instance = wgpu::Instance::new(descriptor);
+            pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                ..Default::default()
+            }))
+        };
+        let adapter = request(wgpu::Backends::VULKAN).or_else(|_| request(wgpu::Backends::GL)).map_err(no_adapter)?;
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("volt offscreen"),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(no_adapter)?;
+        let target = |format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("volt offscreen"),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color = target(COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+        let depth = target(DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let padded_row_bytes =
+            (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("volt offscreen readback"),
+            size: padded_row_bytes as u64 * height as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let renderer = SceneRenderer::new(&device, COLOR_FORMAT);
+        Ok(Offscreen {
+            adapter: format!("{} ({:?})", info.name, info.backend),
+            device,
+            queue,
+            renderer,
+            color,
+            depth,
+            readback,
+            width,
+            height,
+            padded_row_bytes,
+        })
+    }
+
+    /// One frame of `primitives` seen through `view_proj`, as RGB pixels.
+    pub fn render(
+        &mut self,
+        primitives: &[Primitive],
+        view_proj: &nalgebra::Matrix4<f64>,
+    ) -> Result<image::RgbImage, CliError> {
+        self.renderer.prepare(&self.device, &self.queue, primitives, matrix_f32(view_proj));
+        let color_view = self.color.create_view(&Default::default());
+        let depth_view = self.depth.create_view(&Default::default());
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("volt offscreen"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(BACKGROUND), store: wgpu::StoreOp::Store },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            self.renderer.paint(&mut pass);
+        }
+        encoder.copy_texture_to_buffer(
+            self.color.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row_bytes),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |result| {
+            let _ = sender.send(result);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
+            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
+        receiver
+            .recv()
+            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?
+            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
+        let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
+        {
+            let data =
+                slice.get_mapped_range().map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
+            for row in data.chunks(self.padded_row_bytes as usize) {
+                for pixel in row[..(self.width * 4) as usize].chunks_exact(4) {
+                    rgb.extend_from_slice(&pixel[..3]);
+                }
+            }
+        }
+        self.readback.unmap();
+        Ok(image::RgbImage::from_raw(self.width, self.height, rgb).expect("frame size"))
+    }
+}
