@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The main job on the bundled data: check, show and plan the bundled example labels, repair
 # the bundled sample VLM reply, label the bundled demos (a ROS 2 MCAP recording and a LeRobot
-# v3.0 dataset) with SAIL and resample them by those labels, record simulated tower-transfer
-# demos and replay them in physics as recorded, at uniform ×4 and resampled by SAIL's and by
-# the ground-truth labels, then build the browser app and serve it at http://127.0.0.1:8080
+# v3.0 dataset) with SAIL and resample them by those labels, look at the bundled simulated
+# demos (camera frames, SAIL against the ground truth, a sped-up replay), record fresh
+# tower-transfer demos and replay them in physics as recorded, at uniform ×4 and resampled by
+# SAIL's and by the ground-truth labels, then build the browser app and serve it at http://127.0.0.1:8080
 # (Ctrl-C stops it). --no-serve stops after the build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,9 +42,18 @@ for dataset in tests/fixtures/datasets/ros2_fr3.mcap tests/fixtures/datasets/ler
   run "$volt" info "$out/$name.fast"
 done
 
-# The simulated Franka tabletop: human-paced demos, then what acceleration does to them.
+# The bundled simulated demos (assets/demos/sim: four tasks with front and wrist cameras):
+# a camera's frames, SAIL's labels against the ground truth, replays in physics.
+bundled=assets/demos/sim
+run "$volt" info "$bundled"
+run "$volt" frames "$bundled" --episode tower-transfer-0000 --camera front --fps 1 --out "$out/tower_front" --force
+run "$volt" label "$bundled" --method sail --out "$out/bundled.sail" --force
+run "$volt" labels compare "$out/bundled.sail" "$bundled/ground_truth"
+run "$volt" sim replay "$bundled" --labels "$bundled/ground_truth" --rates speed-up=4,maintain-speed=2
+
+# Fresh human-paced demos, then what acceleration does to them.
 sim="$out/sim_tower"
-run "$volt" sim demos --task tower-transfer --n 3 --seed 0 --out "$sim" --force
+run "$volt" sim demos --task tower-transfer --n 3 --seed 0 --no-cameras --out "$sim" --force
 run "$volt" sim replay "$sim"
 run "$volt" sim replay "$sim" --uniform 4
 run "$volt" label "$sim" --method sail --out "$out/sim_tower.sail" --force

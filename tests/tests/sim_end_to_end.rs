@@ -150,3 +150,26 @@ fn bad_input_gets_a_clear_error() {
     assert_eq!(bad_rate.status.code(), Some(2));
     assert!(stderr(&bad_rate).contains("--physics-hz 100: the physics must run at least at the 1 kHz control rate"));
 }
+
+#[test]
+fn the_bundled_demos_have_cameras_ground_truth_and_replay() {
+    let bundled = volt_tests::repo().join("assets/demos/sim");
+    let info = volt(&["info", bundled.to_str().unwrap(), "--json"]);
+    assert_eq!(info.status.code(), Some(0), "{}", stderr(&info));
+    let info: serde_json::Value = serde_json::from_str(&stdout(&info)).unwrap();
+    let files = info["files"].as_array().unwrap();
+    assert_eq!(files.len(), 4);
+    for file in files {
+        let episode = &file["episodes"][0];
+        let id = episode["id"].as_str().unwrap();
+        assert_eq!(episode["cameras"].as_array().unwrap().len(), 2, "{id}");
+        let gt = bundled.join("ground_truth").join(format!("{id}.labels.json"));
+        let check = volt(&["labels", "check", gt.to_str().unwrap(), "--frames", &episode["frames"].to_string()]);
+        assert_eq!(check.status.code(), Some(0), "{id}: {}", stdout(&check));
+    }
+    // As recorded, the bundled demos succeed in physics.
+    let replay = volt(&["sim", "replay", bundled.to_str().unwrap(), "--json"]);
+    assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
+    assert_eq!(summary["successes"], 4, "{summary}");
+}
