@@ -108,6 +108,9 @@ pub struct SimDemosArgs {
     /// Record without the front and wrist cameras (no rendering).
     #[arg(long)]
     pub no_cameras: bool,
+    /// mcap (one ROS 2 file per demo) or lerobot (one LeRobot v3.0 dataset, AV1 videos).
+    #[arg(long, value_enum, default_value = "mcap")]
+    pub format: OutputFormat,
     /// The cameras' image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "192x144", value_parser = parse_size)]
     pub camera_size: (u32, u32),

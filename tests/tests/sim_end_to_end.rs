@@ -173,3 +173,39 @@ fn the_bundled_demos_have_cameras_ground_truth_and_replay() {
     let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
     assert_eq!(summary["successes"], 4, "{summary}");
 }
+
+#[test]
+fn demos_can_be_a_lerobot_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demos");
+    record(&dir, "push-cup", "1", "2", &["--camera-size", "96x72", "--format", "lerobot"]);
+    assert!(dir.join("meta/info.json").is_file() && dir.join("ground_truth/episode_000000.labels.json").is_file());
+    let info = volt(&["info", dir.to_str().unwrap(), "--json"]);
+    assert_eq!(info.status.code(), Some(0), "{}", stderr(&info));
+    let info: serde_json::Value = serde_json::from_str(&stdout(&info)).unwrap();
+    assert_eq!(info["format"], "lerobot");
+    let episode = &info["episodes"][0];
+    assert_eq!(episode["id"], "episode_000000");
+    assert_eq!(episode["cameras"].as_array().unwrap().len(), 2);
+    assert!(info["features"]["observation.images.front"]["info"]["video.codec"].as_str().is_some());
+    let sim: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("sim.json")).unwrap()).unwrap();
+    assert_eq!(sim["episodes"][0]["demo"], "push-cup-0002");
+    // The simulator replays it like the MCAP demos, by its ground truth too.
+    let gt = dir.join("ground_truth");
+    let replay = volt(&["sim", "replay", dir.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--json"]);
+    assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
+    assert_eq!(summary["successes"], 1, "{summary}");
+    let refused = volt(&[
+        "sim",
+        "demos",
+        "--task",
+        "push-cup",
+        "--format",
+        "aloha",
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(stderr(&refused).contains("--format robomimic|aloha"), "{}", stderr(&refused));
+}

@@ -219,7 +219,11 @@ fn lerobot_info(d: &LeRobotDataset, as_json: bool, out: &mut dyn Write) -> Resul
             let _ = writeln!(out, "  action: {action}");
         }
         let text = |key: &str| volt[key].as_str().unwrap_or("?").to_string();
-        let _ = writeln!(out, "  resampled by volt at {} from {}", text("rates"), text("source"));
+        if volt.get("rates").is_some() {
+            let _ = writeln!(out, "  resampled by volt at {} from {}", text("rates"), text("source"));
+        } else {
+            let _ = writeln!(out, "  written by {}", text("source"));
+        }
     }
     Ok(0)
 }

@@ -86,7 +86,7 @@ pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write)
         (_, OutputFormat::Lerobot) => {
             let sources: Vec<Input> =
                 dataset.episodes().into_iter().enumerate().map(|(k, e)| (e, None, None, k)).collect();
-            let source = Source::Frames { dataset: &dataset, codec: args.video_codec.clone() };
+            let source = Source::Frames { frames: &dataset, codec: args.video_codec.clone() };
             lerobot(args, rates, &source, &sources, &args.path, out, err)
         }
         (_, OutputFormat::Robomimic) => to_robomimic(args, rates, &dataset, out, err),
@@ -423,7 +423,7 @@ fn lerobot(
             if resampled.task.is_empty() {
                 resampled.task = args.task.clone().unwrap_or_default();
             }
-            LeRobotOutput { source, videos, extras, number, resampled, labels }
+            LeRobotOutput { source, videos, extras, number, resampled, labels: Some(labels) }
         })
         .collect();
     let output = OutputDir::create(&args.out, args.force)?;

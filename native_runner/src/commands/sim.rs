@@ -22,11 +22,15 @@ use volt_core::sim::tune::{tune_rates as tune, TuneOptions};
 
 use super::prelude::*;
 use super::resample::labels_for;
+use crate::dataset::frames::FrameSource;
+use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
 use crate::dataset::mcap_export::{self, ExportEpisode};
 use crate::dataset::mcap_read::{ReadOptions, TimeBase};
 use crate::dataset::output_dir::OutputDir;
 use crate::dataset::Dataset;
 use crate::offscreen::Offscreen;
+use volt_core::episode::Camera;
+use volt_core::resample::demo_d;
 use volt_core::robot::JOINTS;
 use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, tcp_of, view_projection, CameraSpec};
 
@@ -100,6 +104,15 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
         return Err(CliError::usage("--n 0: ask for at least one demo"));
     }
     let demo_config = DemoConfig { pace: args.pace, noise: args.noise, ..Default::default() };
+    let lerobot = match args.format {
+        OutputFormat::Mcap => false,
+        OutputFormat::Lerobot => true,
+        other => {
+            return Err(CliError::usage(format!(
+                "--format {other:?}: demos are written as MCAP or LeRobot; convert them with `volt resample DIR --labels DIR/ground_truth --rates speed-up=1,maintain-speed=1 --format robomimic|aloha`"
+            )))
+        }
+    };
     let cameras = if args.no_cameras { Vec::new() } else { default_cameras(args.camera_size.0, args.camera_size.1) };
     let mut offscreen = match cameras.first() {
         Some(c) => Some(Offscreen::new(c.width_px, c.height_px)?),
@@ -111,6 +124,8 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
     let created_at = now();
     let mut episodes = Vec::new();
     let mut skipped = Vec::new();
+    // LeRobot output: the demos and their frames, written together at the end.
+    let mut rendered: Vec<(Demo, Vec<Vec<Vec<u8>>>)> = Vec::new();
     for task in tasks {
         // Seeds in rounds of n until n demos succeeded (at most 3n seeds).
         let mut kept: Vec<Demo> = Vec::new();
@@ -143,7 +158,13 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
                 Some(offscreen) => render_demo(&demo, &cameras, offscreen)?,
                 None => Vec::new(),
             };
-            write_demo(output.path(), &demo, &cameras, jpegs)?;
+            // In a LeRobot dataset the episodes are episode_000000, …: the ground truth and
+            // sim.json use those ids, and say which demo each one is.
+            let id = if lerobot { format!("episode_{:06}", rendered.len()) } else { demo.episode.id.clone() };
+            let mut ground_truth = demo.ground_truth.clone();
+            ground_truth.episode_id = id.clone();
+            let name = labels_file_name(&id).map_err(|e| CliError::file(output.path(), e))?;
+            write_atomic(&output.path().join(GROUND_TRUTH_DIR).join(name), ground_truth.to_json().as_bytes())?;
             let _ = writeln!(
                 out,
                 "{}: {} frames, {:.1} s, {} ground-truth segments",
@@ -153,14 +174,23 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
                 demo.ground_truth.segments.len()
             );
             episodes.push(json!({
-                "id": demo.episode.id,
+                "id": id,
+                "demo": demo.episode.id,
                 "task": demo.layout.task,
                 "seed": demo.layout.seed,
                 "frames": demo.episode.frame_count(),
                 "layout": demo.layout,
                 "outcome": demo.outcome,
             }));
+            if lerobot {
+                rendered.push((demo, jpegs));
+            } else {
+                write_demo(output.path(), &demo, &cameras, jpegs)?;
+            }
         }
+    }
+    if lerobot {
+        write_lerobot_demos(output.path(), &rendered, &cameras)?;
     }
     let sim_json = json!({
         "generator": concat!("volt-rs ", env!("CARGO_PKG_VERSION")),
@@ -221,8 +251,72 @@ fn write_demo(dir: &Path, demo: &Demo, cameras: &[CameraSpec], jpegs: Vec<Vec<Ve
         false,
         metadata,
     )?;
-    let name = labels_file_name(id).map_err(|e| CliError::file(dir, e))?;
-    write_atomic(&dir.join(GROUND_TRUTH_DIR).join(name), demo.ground_truth.to_json().as_bytes())
+    Ok(())
+}
+
+/// Rendered demos as a frame source: each camera's JPEG frames, decoded on request.
+struct RenderedFrames<'a> {
+    demos: &'a [(Demo, Vec<Vec<Vec<u8>>>)],
+    cameras: &'a [CameraSpec],
+    dir: &'a Path,
+}
+
+impl FrameSource for RenderedFrames<'_> {
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+        let k = self.cameras.iter().position(|c| c.name == camera).expect("camera names come from the episode");
+        let frames = &self.demos[episode].1[k];
+        picks
+            .iter()
+            .map(|&f| {
+                image::load_from_memory_with_format(&frames[f], image::ImageFormat::Jpeg)
+                    .map(|i| i.to_rgb8())
+                    .map_err(|e| CliError::file(self.dir, format!("camera {camera} frame {f}: {e}")))
+            })
+            .collect()
+    }
+
+    fn path_of(&self, _episode: usize) -> std::path::PathBuf {
+        self.dir.to_path_buf()
+    }
+}
+
+/// The demos as one LeRobot v3.0 dataset (AV1 videos of both cameras): `action` is the state
+/// at the next frame, the commanded targets are `volt.commanded_action`.
+fn write_lerobot_demos(
+    dir: &Path,
+    demos: &[(Demo, Vec<Vec<Vec<u8>>>)],
+    cameras: &[CameraSpec],
+) -> Result<(), CliError> {
+    // The episodes with their cameras (the frames come from the rendered JPEGs).
+    let episodes: Vec<Episode> = demos
+        .iter()
+        .map(|(demo, _)| {
+            let mut episode = demo.episode.clone();
+            episode.cameras = cameras
+                .iter()
+                .map(|c| Camera {
+                    name: c.name.clone(),
+                    role: c.role,
+                    frames: vec![String::new(); episode.frame_count()],
+                })
+                .collect();
+            episode
+        })
+        .collect();
+    let outputs: Vec<LeRobotOutput> = episodes
+        .iter()
+        .enumerate()
+        .map(|(k, episode)| {
+            let identity = demo_d(episode.frame_count() as u64, 1, episode.fps).map_err(CliError::usage)?;
+            let resampled = episode.resampled(&identity.versions[0]);
+            Ok(LeRobotOutput { source: episode, videos: None, extras: None, number: k, resampled, labels: None })
+        })
+        .collect::<Result<_, CliError>>()?;
+    let frames = RenderedFrames { demos, cameras, dir };
+    let source = Source::Frames { frames: &frames, codec: "av1".into() };
+    let meta = json!({"action": super::dataset::ACTION_MEANING, "source": "volt sim demos"});
+    lerobot_write::write(&source, &outputs, dir, meta)?;
+    Ok(())
 }
 
 /// A demo directory read back: its episodes with their layouts.

@@ -99,6 +99,25 @@ pub fn rgb_frames(
     }
 }
 
+/// Anything that gives the pixels of an episode's camera frames: a dataset, or demos just
+/// rendered.
+pub trait FrameSource {
+    /// Frames `picks` (increasing) of camera `camera` of episode number `episode`.
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError>;
+    /// The file (or directory) holding the episode, for error messages.
+    fn path_of(&self, episode: usize) -> std::path::PathBuf;
+}
+
+impl FrameSource for Dataset {
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+        rgb_frames(self, episode, camera, picks)
+    }
+
+    fn path_of(&self, episode: usize) -> std::path::PathBuf {
+        Dataset::path_of(self, episode)
+    }
+}
+
 /// The MCAP recording holding episode number `episode` and the (topic, ordinal) of each pick.
 fn mcap_refs<'a>(
     recordings: &'a [McapRecording],

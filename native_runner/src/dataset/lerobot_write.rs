@@ -28,12 +28,11 @@ use serde_json::{json, Value};
 use volt_core::episode::{Episode, Series};
 use volt_core::schema::{Labels, SegmentKind};
 
-use super::frames::rgb_frames;
+use super::frames::FrameSource;
 use super::lerobot_read::{
     camera_of_key, parse_video_ref, LeRobotDataset, VideoSpan, ACTION_KEY, COMMANDED_COLUMN, STATE_KEY,
 };
 use super::video::{concat_copy, probe, FrameReader, FrameWriter};
-use super::Dataset;
 use crate::error::CliError;
 
 /// The column of per-frame segment kinds.
@@ -45,9 +44,9 @@ pub const SOURCE_FRAME_COLUMN: &str = "volt.source_frame";
 pub enum Source<'a> {
     /// A LeRobot dataset: its videos are copied at ×1, re-encoded otherwise.
     LeRobot(&'a LeRobotDataset),
-    /// Any other dataset (MCAP, robomimic, ALOHA): its images are encoded into video with
-    /// `codec` (e.g. av1).
-    Frames { dataset: &'a Dataset, codec: String },
+    /// Any other source of frames (an MCAP, robomimic or ALOHA dataset, rendered demos): its
+    /// images are encoded into video with `codec` (e.g. av1).
+    Frames { frames: &'a dyn FrameSource, codec: String },
 }
 
 /// One episode to write: a version of a source episode.
@@ -61,7 +60,9 @@ pub struct LeRobotOutput<'a> {
     /// The source episode's place in [`Dataset::episodes`].
     pub number: usize,
     pub resampled: Episode,
-    pub labels: Labels,
+    /// The labels the episode was resampled by; `None` for recordings written as they are
+    /// (then there is no `volt.segment_kind` column).
+    pub labels: Option<Labels>,
 }
 
 impl LeRobotOutput<'_> {
@@ -258,17 +259,21 @@ pub fn write(
     let (mut timestamp, mut frame_index, mut episode_index, mut index, mut task_index) =
         (vec![], vec![], vec![], vec![], vec![]);
     let (mut kinds, mut source_positions) = (Vec::new(), Vec::new());
+    let labelled = outputs.iter().all(|o| o.labels.is_some());
     for (k, output) in outputs.iter().enumerate() {
         let e = &output.resampled;
         let task = tasks.iter().position(|t| *t == e.task).unwrap_or(0) as i64;
-        let per_frame = output.labels.kind_per_frame();
-        for (i, kind) in per_frame.iter().enumerate() {
+        for i in 0..e.frame_count() {
             timestamp.push(i as f32 / fps as f32);
             frame_index.push(i as i64);
             episode_index.push(k as i64);
             index.push(index.len() as i64);
             task_index.push(task);
-            kinds.push(if *kind == SegmentKind::SpeedUp { 1i64 } else { 0 });
+        }
+        if let (true, Some(labels)) = (labelled, &output.labels) {
+            kinds.extend(
+                labels.kind_per_frame().iter().map(|kind| if *kind == SegmentKind::SpeedUp { 1i64 } else { 0 }),
+            );
         }
         state.extend_from_slice(&e.state.data);
         action.extend_from_slice(&e.action.as_ref().expect("resampled episodes have actions").data);
@@ -291,9 +296,11 @@ pub fn write(
         ("episode_index", DataType::Int64, Arc::new(Int64Array::from(episode_index.clone()))),
         ("index", DataType::Int64, Arc::new(Int64Array::from(index.clone()))),
         ("task_index", DataType::Int64, Arc::new(Int64Array::from(task_index.clone()))),
-        (SEGMENT_KIND_COLUMN, DataType::Int64, Arc::new(Int64Array::from(kinds.clone()))),
         (SOURCE_FRAME_COLUMN, DataType::Float32, Arc::new(Float32Array::from(source_positions.clone()))),
     ]);
+    if labelled {
+        columns.push((SEGMENT_KIND_COLUMN, DataType::Int64, Arc::new(Int64Array::from(kinds.clone()))));
+    }
     // The source's other numeric columns, at the nearest source frame, in their own dtype.
     let extra_info = |key: &str| match source {
         Source::LeRobot(d) => d.info["features"][key].clone(),
@@ -334,8 +341,8 @@ pub fn write(
                 image_stats.insert(key.clone(), stats.to_json());
                 written
             }
-            (Source::Frames { dataset, codec }, _) => {
-                let (written, stats) = encode_images(dataset, outputs, camera, codec, &target)?;
+            (Source::Frames { frames, codec }, _) => {
+                let (written, stats) = encode_images(*frames, outputs, camera, codec, &target)?;
                 image_stats.insert(key.clone(), stats.to_json());
                 written
             }
@@ -437,7 +444,9 @@ pub fn write(
     ] {
         all_stats.insert(name.into(), stats(&as_f64(values), 1));
     }
-    all_stats.insert(SEGMENT_KIND_COLUMN.into(), stats(&as_f64(&kinds), 1));
+    if labelled {
+        all_stats.insert(SEGMENT_KIND_COLUMN.into(), stats(&as_f64(&kinds), 1));
+    }
     for (key, (width, values)) in &extra_rows {
         all_stats.insert(key.clone(), stats(values, *width));
     }
@@ -489,7 +498,9 @@ pub fn write(
     if let Some(names) = &commanded_names {
         features.insert(COMMANDED_COLUMN.into(), json!({"dtype": "float32", "shape": [names.len()], "names": names}));
     }
-    features.insert(SEGMENT_KIND_COLUMN.into(), json!({"dtype": "int64", "shape": [1], "names": null}));
+    if labelled {
+        features.insert(SEGMENT_KIND_COLUMN.into(), json!({"dtype": "int64", "shape": [1], "names": null}));
+    }
     features.insert(SOURCE_FRAME_COLUMN.into(), json!({"dtype": "float32", "shape": [1], "names": null}));
     for (key, vi) in video_info {
         let shape = json!([vi["video.height"], vi["video.width"], 3]);
@@ -503,9 +514,11 @@ pub fn write(
 
     // Labels in each output episode's own timeline.
     let labels_dir = root.join("meta/volt/labels");
-    std::fs::create_dir_all(&labels_dir).map_err(|e| CliError::file(&labels_dir, e))?;
+    if labelled {
+        std::fs::create_dir_all(&labels_dir).map_err(|e| CliError::file(&labels_dir, e))?;
+    }
     for (k, o) in outputs.iter().enumerate() {
-        let mut labels = o.labels.clone();
+        let Some(mut labels) = o.labels.clone() else { continue };
         labels.episode_id = format!("episode_{k:06}");
         let name = volt_core::schema::labels_file_name(&labels.episode_id).expect("portable ids");
         std::fs::write(labels_dir.join(name), labels.to_json()).map_err(|e| CliError::file(&labels_dir, e))?;
@@ -577,7 +590,7 @@ fn reencode_videos(
 
 /// The kept images of any other dataset, decoded and encoded into one video.
 fn encode_images(
-    dataset: &Dataset,
+    dataset: &dyn FrameSource,
     outputs: &[LeRobotOutput],
     camera: &str,
     codec: &str,
@@ -590,7 +603,7 @@ fn encode_images(
         if !o.source.cameras.iter().any(|c| c.name == camera) {
             return Err(CliError::file(&path, format!("episode {} has no camera {camera}", o.source.id)));
         }
-        let images = rgb_frames(dataset, o.number, camera, &o.resampled.source_frames())?;
+        let images = dataset.rgb_frames(o.number, camera, &o.resampled.source_frames())?;
         let fps = o.resampled.fps;
         let from = writer.as_ref().map(|(w, _, _)| w.frames).unwrap_or(0) as f64 / fps;
         for (k, rgb) in images.iter().enumerate() {
