@@ -1,6 +1,6 @@
-//! Simulation speed on one core: the real-time factor of the arm with five objects at 1 kHz
-//! (the table-sorting scene, the arm holding still and then sweeping), and demonstration
-//! throughput per task (recording; there are no cameras yet).
+//! Simulation speed on one core: the real-time factor of the arm with the table-sorting
+//! objects at 1 kHz (the arm sweeping), and demonstration throughput per task (recording and
+//! replaying, physics only; with cameras, time `volt sim demos`, which renders them).
 //! Run: `cargo bench -p volt-core --bench sim` (prints a table; no timing is asserted).
 
 use std::time::Instant;

@@ -210,7 +210,9 @@ impl Scene {
         for spec in objects {
             let volume: f64 = spec.parts.iter().map(|p| p.shape.volume_m3()).sum();
             let builder = if spec.fixed { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
-            let body = world.insert_body(builder.pose(to_pose(spec.position_m, spec.yaw_rad)).can_sleep(false));
+            // Objects at rest sleep (a contact with the moving hand wakes them and whatever they
+            // touch): the solver then skips the resting ones, about half the cost of a step.
+            let body = world.insert_body(builder.pose(to_pose(spec.position_m, spec.yaw_rad)).can_sleep(true));
             let shapes: Vec<(Pose, SharedShape)> = spec
                 .parts
                 .iter()
