@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
-use crate::commands::{dataset, label, labels, plan, prompt, resample, sim, waypoints};
+use crate::commands::{dataset, label, labels, plan, prompt, resample, serve, sim, waypoints};
 pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
 use crate::labels_input::ReplyOptions;
@@ -47,6 +47,8 @@ pub enum Command {
     /// replay them sped up in physics, tune per-segment rates, check the calibration.
     #[command(subcommand)]
     Sim(SimCommand),
+    /// Serve the label editor (the built web app) and an API over a dataset and its labellings.
+    Serve(ServeArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -442,6 +444,30 @@ pub enum VersionChoice {
     First,
 }
 
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// The dataset: MCAP, LeRobot, robomimic or ALOHA.
+    pub path: PathBuf,
+    /// A labels directory to show as a read-only lane, `DIR` (named after it) or `NAME=DIR`;
+    /// repeat for more.
+    #[arg(long)]
+    pub labels: Vec<String>,
+    /// Where human labellings are saved (created if missing; earlier versions go to history/).
+    #[arg(long, default_value = "human_labels")]
+    pub human: PathBuf,
+    /// The built web app (trunk's output).
+    #[arg(long, default_value = "dist")]
+    pub web: PathBuf,
+    /// The address to bind; 127.0.0.1 keeps the server to this machine.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// The port (0: any free one, printed at start).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
 /// A dataset format.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputFormat {
@@ -749,6 +775,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Sim(SimCommand::Replay(args)) => sim::replay(&args, out, err),
         Command::Sim(SimCommand::TuneRates(args)) => sim::tune_rates(&args, out, err),
         Command::Sim(SimCommand::Calibrate(args)) => sim::calibrate(&args, out, err),
+        Command::Serve(args) => serve::run(&args, out),
     };
     match result {
         Ok(code) => code,

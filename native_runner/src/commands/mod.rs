@@ -7,6 +7,7 @@ pub(crate) mod labels;
 pub(crate) mod plan;
 pub(crate) mod prompt;
 pub(crate) mod resample;
+pub(crate) mod serve;
 pub(crate) mod sim;
 pub(crate) mod vlm_label;
 pub(crate) mod waypoints;

@@ -1,0 +1,175 @@
+//! `volt serve` over the bundled simulated demos: the episode list, arrays, camera frames,
+//! labellings by labeller, saving a human labelling (checked, atomic, history kept, stale
+//! saves refused), and what it refuses.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+
+use serde_json::Value;
+use volt_core::schema::Labels;
+use volt_tests::{http, painted_index, repo, volt_binary};
+
+/// A running `volt serve` and its port; killed when dropped.
+struct Server {
+    child: Child,
+    port: u16,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(args: &[&str]) -> Server {
+    let mut child = Command::new(volt_binary())
+        .arg("serve")
+        .args(args)
+        .args(["--port", "0"])
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // "serving PATH at http://127.0.0.1:PORT/ (Ctrl-C stops)", after any notes.
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    while !line.starts_with("serving ") {
+        line.clear();
+        assert!(stdout.read_line(&mut line).unwrap() > 0, "volt serve stopped before serving");
+    }
+    let port = line.split("127.0.0.1:").nth(1).and_then(|r| r.split('/').next()).unwrap().parse().unwrap();
+    Server { child, port }
+}
+
+fn get_json(server: &Server, path: &str) -> (u16, Value) {
+    let (status, _, body) = http("GET", server.port, path, &[], b"");
+    (status, serde_json::from_slice(&body).unwrap_or(Value::Null))
+}
+
+#[test]
+fn the_api_serves_episodes_frames_and_labellings_and_saves_human_labels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let human = tmp.path().join("human");
+    let truth = repo().join("assets/demos/sim/ground_truth");
+    let server = serve(&[
+        "assets/demos/sim",
+        "--labels",
+        &format!("truth={}", truth.display()),
+        "--human",
+        human.to_str().unwrap(),
+        "--web",
+        tmp.path().join("no-web").to_str().unwrap(),
+    ]);
+
+    let (status, list) = get_json(&server, "/api/episodes");
+    assert_eq!(status, 200);
+    let episodes = list["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 4);
+    let tower = episodes.iter().find(|e| e["id"] == "tower-transfer-0000").unwrap();
+    assert_eq!(tower["labellers"], serde_json::json!(["truth"]));
+    assert_eq!(tower["cameras"][1], serde_json::json!({"name": "wrist", "role": "wrist"}));
+
+    let (status, arrays) = get_json(&server, "/api/episodes/tower-transfer-0000");
+    assert_eq!(status, 200);
+    let frames = tower["frames"].as_u64().unwrap() as usize;
+    assert_eq!(arrays["timestamps_s"].as_array().unwrap().len(), frames);
+    assert_eq!(arrays["state"]["names"][7], "gripper_width");
+
+    let (status, headers, jpeg) =
+        http("GET", server.port, "/api/episodes/tower-transfer-0000/frames/front/40", &[], b"");
+    assert_eq!(status, 200);
+    assert!(headers.iter().any(|(n, v)| n == "content-type" && v == "image/jpeg"));
+    let image = image::load_from_memory(&jpeg).unwrap();
+    assert_eq!((image.width(), image.height()), (160, 120));
+    let last = format!("/api/episodes/tower-transfer-0000/frames/front/{}", frames - 1);
+    assert_eq!(http("GET", server.port, &last, &[], b"").0, 200);
+
+    // Saving: the ground truth, edited, as the human labelling.
+    let (_, labellings) = get_json(&server, "/api/episodes/tower-transfer-0000/labels");
+    let mut labels: Labels = Labels::from_value(&labellings["truth"]["labels"]).unwrap().labels;
+    labels.segments[0].subtask = "reach for the tower".into();
+    let put = |labels: &Labels, revision: Option<&str>| {
+        let headers: Vec<(&str, &str)> = revision.map(|r| vec![("If-Match", r)]).unwrap_or_default();
+        let (status, _, body) = http(
+            "PUT",
+            server.port,
+            "/api/episodes/tower-transfer-0000/labels/human",
+            &headers,
+            labels.to_json().as_bytes(),
+        );
+        (status, serde_json::from_slice::<Value>(&body).unwrap())
+    };
+    let (status, saved) = put(&labels, None);
+    assert_eq!(status, 200, "{saved}");
+    let first_revision = saved["revision"].as_str().unwrap().to_string();
+    let on_disk = std::fs::read_to_string(human.join("tower-transfer-0000.labels.json")).unwrap();
+    let on_disk = Labels::from_json(&on_disk).unwrap().labels;
+    assert_eq!(on_disk.segments[0].subtask, "reach for the tower");
+    assert_eq!(on_disk.provenance.labeller, "human");
+    let (_, labellings) = get_json(&server, "/api/episodes/tower-transfer-0000/labels");
+    assert_eq!(labellings["human"]["revision"], first_revision.as_str());
+
+    // Tab A saves on top of the first revision; tab B, still on it, is refused.
+    labels.segments[0].subtask = "tab A".into();
+    let (status, _) = put(&labels, Some(&first_revision));
+    assert_eq!(status, 200);
+    labels.segments[0].subtask = "tab B".into();
+    let (status, refused) = put(&labels, Some(&first_revision));
+    assert_eq!(status, 409, "{refused}");
+    assert!(refused["error"].as_str().unwrap().contains("reload it"), "{refused}");
+    let history: Vec<_> = std::fs::read_dir(human.join("history")).unwrap().collect();
+    assert_eq!(history.len(), 1, "the version tab A replaced is kept");
+
+    // Invalid labellings get the validator's message; nothing changes on disk.
+    let before = std::fs::read(human.join("tower-transfer-0000.labels.json")).unwrap();
+    let mut short = labels.clone();
+    short.frame_count -= 10;
+    short.segments.last_mut().unwrap().end_frame -= 10;
+    let (status, message) = put(&short, None);
+    assert_eq!(status, 400);
+    assert!(
+        message["error"].as_str().unwrap().contains("frames at 20 fps; episode tower-transfer-0000 has"),
+        "{message}"
+    );
+    let (status, _, _) = http("PUT", server.port, "/api/episodes/tower-transfer-0000/labels/human", &[], b"{not json");
+    assert_eq!(status, 400);
+    let big = vec![b' '; 2 << 20];
+    let (status, _, _) = http("PUT", server.port, "/api/episodes/tower-transfer-0000/labels/human", &[], &big);
+    assert_eq!(status, 413);
+    assert_eq!(std::fs::read(human.join("tower-transfer-0000.labels.json")).unwrap(), before);
+
+    // Unknown episodes, cameras, frames and paths are 404s.
+    for path in [
+        "/api/episodes/nope",
+        "/api/episodes/tower-transfer-0000/frames/side/0",
+        &format!("/api/episodes/tower-transfer-0000/frames/front/{frames}"),
+        "/api/episodes/..%2F..%2Fetc/labels",
+        "/../../etc/passwd",
+    ] {
+        assert_eq!(http("GET", server.port, path, &[], b"").0, 404, "{path}");
+    }
+}
+
+#[test]
+fn the_built_app_is_served_beside_the_api() {
+    let tmp = tempfile::tempdir().unwrap();
+    let web = tmp.path().join("dist");
+    std::fs::create_dir_all(&web).unwrap();
+    std::fs::write(web.join("index.html"), "<!doctype html><title>volt</title>").unwrap();
+    let server = serve(&[
+        "tests/fixtures/datasets/lerobot_v30",
+        "--human",
+        tmp.path().join("human").to_str().unwrap(),
+        "--web",
+        web.to_str().unwrap(),
+    ]);
+    let (status, _, page) = http("GET", server.port, "/", &[], b"");
+    assert_eq!(status, 200);
+    assert!(String::from_utf8_lossy(&page).contains("<title>volt</title>"));
+    // Frames of a LeRobot dataset come from its decoded video.
+    let (status, _, jpeg) = http("GET", server.port, "/api/episodes/episode_000000/frames/front/7", &[], b"");
+    assert_eq!(status, 200);
+    assert_eq!(painted_index(&jpeg), 7);
+}
