@@ -140,6 +140,16 @@ pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
     if !aloha::episode_files(path)?.is_empty() {
         return Ok(DatasetKind::Aloha);
     }
+    // A directory with robomimic files in it (e.g. a `volt resample` output): name the file.
+    let hdf5: Vec<String> = std::fs::read_dir(path)
+        .map_err(|e| CliError::file(path, format!("cannot list: {e}")))?
+        .filter_map(|entry| entry.ok().map(|e| e.path()))
+        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("hdf5" | "h5")))
+        .map(|p| p.display().to_string())
+        .collect();
+    if !hdf5.is_empty() {
+        return Err(CliError::file(path, format!("holds {}: give a robomimic file itself", hdf5.join(", "))));
+    }
     Err(CliError::file(path, format!("holds no dataset VOLT reads: {WHAT_IS_A_DATASET}")))
 }
 
