@@ -1,7 +1,7 @@
 //! The `volt` command's library: everything the binary does, callable in-process by tests.
 //!
 //! - [`cli`]: argument parsing; `commands`: what each subcommand does.
-//! - [`dataset`]: MCAP recordings (topics, alignment, reading and writing).
+//! - [`dataset`]: datasets on disk (MCAP, LeRobot, robomimic and ALOHA HDF5): reading, writing, frames.
 //! - [`labels_input`]: reading label files, raw VLM replies and saved responses.
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 //! - [`offscreen`]: the simulated cameras rendered offscreen with wgpu.
