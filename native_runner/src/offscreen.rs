@@ -39,6 +39,12 @@ impl Offscreen {
         if width == 0 || height == 0 || width > 4096 || height > 4096 {
             return Err(CliError::usage(format!("camera size {width}×{height}: give 1–4096 pixels each way")));
         }
+        // Mesa's device-select layer looks for a display server to pick a GPU and prints an
+        // error when there is none; offscreen rendering needs no display, so skip the layer.
+        // (Called before any other thread of the process reads the environment.)
+        if std::env::var_os("NODEVICE_SELECT").is_none() {
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
         // Vulkan first (GPUs, and lavapipe without one), OpenGL only where there is no Vulkan.
         let request = |backends| {
             let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
