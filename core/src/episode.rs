@@ -40,14 +40,7 @@ impl Series {
 
     /// The row at a fractional frame position, linearly interpolated (clamped to the ends).
     pub fn interpolated(&self, position: f64) -> Vec<f64> {
-        let last = self.rows() - 1;
-        let position = position.clamp(0.0, last as f64);
-        let lower = (position + 1e-9).floor() as usize;
-        let weight = position - lower as f64;
-        if lower >= last || weight < 1e-9 {
-            return self.row(lower.min(last)).to_vec();
-        }
-        self.row(lower).iter().zip(self.row(lower + 1)).map(|(a, b)| a + (b - a) * weight).collect()
+        interpolated_row(&self.data, self.width(), position)
     }
 
     /// The rows at the given fractional positions, interpolated.
@@ -161,17 +154,34 @@ impl Episode {
     }
 }
 
-/// Pose rows `[x, y, z, qx, qy, qz, qw]` with their quaternions made unit again (linear
-/// interpolation between two frames shortens them slightly).
+/// Row `position` (fractional) of a row-major table of `width` columns, linearly interpolated
+/// between its neighbours and clamped to the ends.
+pub fn interpolated_row(data: &[f64], width: usize, position: f64) -> Vec<f64> {
+    let row = |r: usize| &data[r * width..(r + 1) * width];
+    let last = data.len() / width - 1;
+    let position = position.clamp(0.0, last as f64);
+    let lower = (position + 1e-9).floor() as usize;
+    let weight = position - lower as f64;
+    if lower >= last || weight < 1e-9 {
+        return row(lower.min(last)).to_vec();
+    }
+    row(lower).iter().zip(row(lower + 1)).map(|(a, b)| a + (b - a) * weight).collect()
+}
+
+/// Makes a quaternion unit again after linear interpolation between two frames shortened it;
+/// a quaternion that is unit already is left bit for bit.
+pub fn renormalize_quaternion(q: &mut [f64]) {
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm > 1e-12 && (norm - 1.0).abs() > 1e-12 {
+        q.iter_mut().for_each(|v| *v /= norm);
+    }
+}
+
+/// Pose rows `[x, y, z, qx, qy, qz, qw]` with their quaternions made unit again.
 fn normalized_quaternions(mut poses: Series) -> Series {
     let width = poses.width();
     if width == 7 {
-        for row in poses.data.chunks_exact_mut(width) {
-            let norm = row[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
-            if norm > 1e-12 && (norm - 1.0).abs() > 1e-12 {
-                row[3..].iter_mut().for_each(|v| *v /= norm);
-            }
-        }
+        poses.data.chunks_exact_mut(width).for_each(|row| renormalize_quaternion(&mut row[3..]));
     }
     poses
 }

@@ -3,9 +3,9 @@
 
 use nalgebra::{Isometry3, Matrix4, Point3, Vector4};
 use volt::offscreen::Offscreen;
-use volt_core::robot::PANDA_READY_RAD;
+use volt_core::robot::{hand_pose, PANDA_READY_RAD};
 use volt_core::sim::tasks::{layout, TaskKind};
-use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, tcp_of, view_projection};
+use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, view_projection};
 
 /// The pixel a world point lands on.
 fn pixel(m: &Matrix4<f64>, p: Point3<f64>, width: u32, height: u32) -> (u32, u32) {
@@ -43,7 +43,7 @@ fn the_cameras_see_the_table_the_objects_and_the_arm() {
     let (width, height) = (192, 144);
     let mut offscreen = Offscreen::new(width, height).unwrap();
     let cameras = default_cameras(width, height);
-    let tcp = tcp_of(&PANDA_READY_RAD);
+    let tcp = hand_pose(&PANDA_READY_RAD);
     let artifacts = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
 
     let front = &cameras[0];

@@ -205,11 +205,6 @@ pub fn view_projection(camera: &CameraSpec, tcp: &Isometry3<f64>) -> Matrix4<f64
     depth * projection * view
 }
 
-/// The hand's tool centre point at joint angles `q_rad` (for the wrist camera).
-pub fn tcp_of(q_rad: &[f64; JOINTS]) -> Isometry3<f64> {
-    hand_pose(q_rad)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,7 +221,7 @@ mod tests {
     #[wasm_bindgen_test(unsupported = test)]
     fn the_front_camera_sees_the_table_centre_in_the_middle() {
         let cameras = default_cameras(192, 144);
-        let m = view_projection(&cameras[0], &tcp_of(&PANDA_READY_RAD));
+        let m = view_projection(&cameras[0], &hand_pose(&PANDA_READY_RAD));
         let centre = project(&m, Vector3::new(0.4, 0.0, 0.15));
         assert!(centre.x.abs() < 1e-9 && centre.y.abs() < 1e-9, "{centre:?}");
         assert!(centre.z > 0.0 && centre.z < 1.0, "depth in wgpu's range: {}", centre.z);
@@ -239,7 +234,7 @@ mod tests {
     #[wasm_bindgen_test(unsupported = test)]
     fn the_wrist_camera_looks_down_the_fingers() {
         let cameras = default_cameras(192, 144);
-        let tcp = tcp_of(&PANDA_READY_RAD);
+        let tcp = hand_pose(&PANDA_READY_RAD);
         let m = view_projection(&cameras[1], &tcp);
         // A point 20 cm beyond the fingertips, on the camera's axis, is in the image centre.
         let ahead = tcp * Point3::new(0.07, 0.0, 0.1);

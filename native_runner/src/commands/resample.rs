@@ -10,16 +10,14 @@ use volt_core::resample::{version_labels, IndexMap, Version};
 
 use super::dataset::ACTION_MEANING;
 use super::prelude::*;
-use crate::dataset::aloha::{self, AlohaOutput};
 use crate::dataset::lerobot_read::VideoSpan;
 use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
 use crate::dataset::mcap_export::{self, ExportEpisode};
 use crate::dataset::mcap_read::McapRecording;
 use crate::dataset::mcap_write::{self, OutputEpisode};
 use crate::dataset::output_dir::OutputDir;
-use crate::dataset::robomimic::{self, RobomimicOutput};
 use crate::dataset::topics::ACTION_TOPIC;
-use crate::dataset::{Dataset, DatasetKind};
+use crate::dataset::{aloha, robomimic, Dataset, DatasetKind, ResampledOutput};
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
 pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
@@ -109,21 +107,11 @@ fn to_robomimic(
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
     let episodes = dataset.episodes();
-    let planned = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
-    let summaries: Vec<serde_json::Value> = planned
+    let outputs = resampled_outputs(args, rates, &episodes)?;
+    let summaries: Vec<serde_json::Value> = outputs
         .iter()
         .enumerate()
-        .map(|(k, p)| episode_summary(format!("demo_{k}"), episodes[p.number], p.version, &p.resampled))
-        .collect();
-    let outputs: Vec<RobomimicOutput> = planned
-        .into_iter()
-        .map(|p| RobomimicOutput {
-            number: p.number,
-            source: episodes[p.number],
-            resampled: p.resampled,
-            labels: p.labels,
-            version: p.plan,
-        })
+        .map(|(k, o)| episode_summary(format!("demo_{k}"), o.source, o.version.offset, &o.resampled))
         .collect();
     let output = OutputDir::create(&args.out, args.force)?;
     let name = format!("{}.hdf5", stem_of(&args.path));
@@ -172,22 +160,15 @@ fn to_aloha(
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
     let episodes = dataset.episodes();
-    let planned = planned_outputs(args, &episodes, &plan_all(args, rates, &episodes)?);
+    let outputs = resampled_outputs(args, rates, &episodes)?;
     let output = OutputDir::create(&args.out, args.force)?;
     let meta = volt_metadata(args, &args.path);
     let mut summaries = Vec::new();
     let mut steps = 0;
-    for (k, p) in planned.into_iter().enumerate() {
+    for (k, o) in outputs.iter().enumerate() {
         let name = format!("episode_{k}");
-        summaries.push(episode_summary(name.clone(), episodes[p.number], p.version, &p.resampled));
-        let o = AlohaOutput {
-            number: p.number,
-            source: episodes[p.number],
-            resampled: p.resampled,
-            labels: p.labels,
-            version: p.plan,
-        };
-        let action = aloha::write_episode(dataset, &o, &output.path().join(format!("{name}.hdf5")), &meta)?;
+        summaries.push(episode_summary(name.clone(), o.source, o.version.offset, &o.resampled));
+        let action = aloha::write_episode(dataset, o, &output.path().join(format!("{name}.hdf5")), &meta)?;
         steps += o.resampled.frame_count();
         let _ = writeln!(
             err,
@@ -288,6 +269,25 @@ fn mcap_episode_id(stem: &str, k: usize, count: usize) -> String {
     }
 }
 
+/// Every output episode, planned and resampled, for the HDF5 writers.
+fn resampled_outputs<'a>(
+    args: &ResampleArgs,
+    rates: Rates,
+    episodes: &[&'a Episode],
+) -> Result<Vec<ResampledOutput<'a>>, CliError> {
+    let planned = planned_outputs(args, episodes, &plan_all(args, rates, episodes)?);
+    Ok(planned
+        .into_iter()
+        .map(|p| ResampledOutput {
+            number: p.number,
+            source: episodes[p.number],
+            resampled: p.resampled,
+            labels: p.labels,
+            version: p.plan,
+        })
+        .collect())
+}
+
 /// One planned output episode.
 struct Planned {
     /// The source episode's place in the list planned from.
@@ -375,7 +375,6 @@ fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
     })
 }
 
-/// LeRobot → LeRobot v3.0.
 /// A source episode: the episode, its videos and other columns (LeRobot), and its place in
 /// [`Dataset::episodes`].
 type Input<'a> = (&'a Episode, Option<&'a BTreeMap<String, VideoSpan>>, Option<&'a BTreeMap<String, Series>>, usize);

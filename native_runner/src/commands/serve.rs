@@ -33,7 +33,6 @@ use volt_core::episode::Episode;
 use super::prelude::*;
 use crate::dataset::frames::jpeg_frames;
 use crate::dataset::Dataset;
-use crate::labels_input::episode_id_from_path;
 
 /// The largest labelling a PUT may carry.
 const MAX_LABELS_BYTES: usize = 1 << 20;
@@ -253,7 +252,8 @@ fn labellings(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, CliError> {
                 Some((name, dir)) => (name.to_string(), PathBuf::from(dir)),
                 None => {
                     let dir = PathBuf::from(arg);
-                    (episode_id_from_path(&dir), dir)
+                    let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| arg.clone());
+                    (name, dir)
                 }
             };
             if !dir.is_dir() {

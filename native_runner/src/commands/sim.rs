@@ -31,8 +31,8 @@ use crate::dataset::Dataset;
 use crate::offscreen::Offscreen;
 use volt_core::episode::Camera;
 use volt_core::resample::demo_d;
-use volt_core::robot::JOINTS;
-use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, tcp_of, view_projection, CameraSpec};
+use volt_core::robot::{hand_pose, JOINTS};
+use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, view_projection, CameraSpec};
 
 /// The file naming the tasks, seeds and layouts of a demo directory.
 pub const SIM_FILE: &str = "sim.json";
@@ -220,7 +220,7 @@ fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -
         let q: [f64; JOINTS] = row[..JOINTS].try_into().expect("sim states start with the 7 joints");
         let mut primitives = table_primitives(&demo.layout, poses);
         primitives.extend(arm_primitives(&q, row[JOINTS]));
-        let tcp = tcp_of(&q);
+        let tcp = hand_pose(&q);
         for (camera, out) in cameras.iter().zip(&mut jpegs) {
             let image = offscreen.render(&primitives, &view_projection(camera, &tcp))?;
             let mut jpeg = Vec::new();

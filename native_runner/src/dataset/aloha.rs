@@ -11,13 +11,12 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 use volt_core::episode::{Camera, CameraRole, Episode, Series};
-use volt_core::resample::Version;
-use volt_core::schema::{Labels, SegmentKind};
+use volt_core::schema::SegmentKind;
 use volt_core::step_actions::{step_actions, ActionLayout};
 
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};
-use super::Dataset;
+use super::{Dataset, ResampledOutput};
 use crate::error::CliError;
 
 /// ACT's control rate (DT = 0.02 s).
@@ -164,18 +163,13 @@ fn joint_names(cols: usize) -> Vec<String> {
     }
 }
 
-/// One output episode.
-pub struct AlohaOutput<'a> {
-    /// The source episode's place in [`Dataset::episodes`].
-    pub number: usize,
-    pub source: &'a Episode,
-    pub resampled: Episode,
-    pub labels: Labels,
-    pub version: Version,
-}
-
 /// Writes one output episode as `target` (its directory exists); returns what `/action` holds.
-pub fn write_episode(dataset: &Dataset, o: &AlohaOutput, target: &Path, volt_meta: &Value) -> Result<String, CliError> {
+pub fn write_episode(
+    dataset: &Dataset,
+    o: &ResampledOutput,
+    target: &Path,
+    volt_meta: &Value,
+) -> Result<String, CliError> {
     let source = match dataset {
         Dataset::Aloha(d) => Some(&d.episodes[o.number]),
         _ => None,

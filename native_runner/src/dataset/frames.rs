@@ -3,7 +3,7 @@
 //! JPEG already are copied as they are; PNG, raw pixels, video frames and HDF5 image stacks
 //! are encoded.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use volt_core::episode::{Camera, Episode};
@@ -31,16 +31,7 @@ pub fn jpeg_frames(
         let path = dataset.path_of(episode);
         return images.iter().map(|i| encode_jpeg(i, quality).map_err(|e| CliError::file(&path, e))).collect();
     };
-    let (recording, refs) = mcap_refs(recordings, episode, camera, picks);
-    let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
-    let mut jpegs: BTreeMap<(String, u64), Vec<u8>> = BTreeMap::new();
-    for_each_image(recording, &wanted, |topic, ordinal, picture| {
-        let jpeg = to_jpeg(picture, quality)
-            .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
-        jpegs.insert((topic.to_string(), ordinal), jpeg);
-        Ok(())
-    })?;
-    Ok(refs.iter().map(|r| jpegs[r].clone()).collect())
+    mcap_pictures(recordings, episode, camera, picks, |picture| to_jpeg(picture, quality))
 }
 
 /// The pixels of frames `picks` (episode frame numbers, increasing) of one camera of episode
@@ -55,18 +46,7 @@ pub fn rgb_frames(
         e.cameras.iter().find(|c| c.name == camera).expect("camera names come from the episode").clone()
     };
     match dataset {
-        Dataset::Mcap(recordings) => {
-            let (recording, refs) = mcap_refs(recordings, episode, camera, picks);
-            let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
-            let mut images: HashMap<(String, u64), image::RgbImage> = HashMap::new();
-            for_each_image(recording, &wanted, |topic, ordinal, picture| {
-                let rgb = to_rgb(picture)
-                    .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
-                images.insert((topic.to_string(), ordinal), rgb);
-                Ok(())
-            })?;
-            Ok(refs.iter().map(|r| images[r].clone()).collect())
-        }
+        Dataset::Mcap(recordings) => mcap_pictures(recordings, episode, camera, picks, to_rgb),
         Dataset::LeRobot(d) => {
             let camera = camera_of(&d.episodes[episode].episode);
             let (file, first) = parse_video_ref(&camera.frames[0]).expect("video frame references");
@@ -116,6 +96,27 @@ impl FrameSource for Dataset {
     fn path_of(&self, episode: usize) -> std::path::PathBuf {
         Dataset::path_of(self, episode)
     }
+}
+
+/// The picked images of an MCAP episode's camera, each converted by `convert`, in one pass
+/// over the recording.
+fn mcap_pictures<T: Clone>(
+    recordings: &[McapRecording],
+    episode: usize,
+    camera: &str,
+    picks: &[usize],
+    convert: impl Fn(Picture) -> Result<T, String>,
+) -> Result<Vec<T>, CliError> {
+    let (recording, refs) = mcap_refs(recordings, episode, camera, picks);
+    let wanted: HashSet<(String, u64)> = refs.iter().cloned().collect();
+    let mut converted: HashMap<(String, u64), T> = HashMap::new();
+    for_each_image(recording, &wanted, |topic, ordinal, picture| {
+        let value = convert(picture)
+            .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
+        converted.insert((topic.to_string(), ordinal), value);
+        Ok(())
+    })?;
+    Ok(refs.iter().map(|r| converted[r].clone()).collect())
 }
 
 /// The MCAP recording holding episode number `episode` and the (topic, ordinal) of each pick.

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use hdf5::types::{FixedAscii, TypeDescriptor, VarLenAscii, VarLenUnicode};
 use hdf5::{Dataset, File, Group, Location};
 
+use volt_core::episode::{interpolated_row, renormalize_quaternion};
+
 use crate::error::CliError;
 
 /// A numeric dataset read as `f64`: `rows × cols` (a 1-D dataset is one column).
@@ -27,14 +29,7 @@ impl Table {
 
     /// The row at a fractional position, linearly interpolated (clamped to the ends).
     pub fn interpolated(&self, position: f64) -> Vec<f64> {
-        let last = self.rows - 1;
-        let position = position.clamp(0.0, last as f64);
-        let lower = ((position + 1e-9).floor() as usize).min(last);
-        let weight = position - lower as f64;
-        if lower == last || weight < 1e-9 {
-            return self.row(lower).to_vec();
-        }
-        self.row(lower).iter().zip(self.row(lower + 1)).map(|(a, b)| a + (b - a) * weight).collect()
+        interpolated_row(&self.data, self.cols, position)
     }
 
     /// A table of `rows` rows built from rows.
@@ -57,11 +52,7 @@ impl Table {
         let rows = steps.iter().map(|&(position, rate)| {
             let mut row = self.interpolated(position);
             if is_quat {
-                let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
-                // Only rows between frames are shortened; recorded ones stay bit for bit.
-                if norm > 1e-12 && (norm - 1.0).abs() > 1e-12 {
-                    row.iter_mut().for_each(|v| *v /= norm);
-                }
+                renormalize_quaternion(&mut row);
             }
             if is_velocity {
                 row.iter_mut().for_each(|v| *v *= rate);

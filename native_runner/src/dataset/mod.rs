@@ -33,6 +33,16 @@ use std::path::{Path, PathBuf};
 
 use crate::error::CliError;
 
+/// One output episode of the HDF5 writers: a version of a source episode, resampled.
+pub struct ResampledOutput<'a> {
+    /// The source episode's place in [`Dataset::episodes`].
+    pub number: usize,
+    pub source: &'a volt_core::episode::Episode,
+    pub resampled: volt_core::episode::Episode,
+    pub labels: volt_core::schema::Labels,
+    pub version: volt_core::resample::Version,
+}
+
 /// The kinds of dataset VOLT reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]

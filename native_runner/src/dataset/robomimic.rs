@@ -15,14 +15,13 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 use volt_core::episode::{Camera, CameraRole, Episode, Series};
-use volt_core::resample::Version;
-use volt_core::schema::{Labels, SegmentKind};
+use volt_core::schema::SegmentKind;
 use volt_core::step_actions::{covered, out_of_range, step_actions, ActionLayout};
 use volt_core::timecode::nearest_frame;
 
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};
-use super::Dataset;
+use super::{Dataset, ResampledOutput};
 use crate::error::CliError;
 
 /// The control rate robosuite records at when `env_args` does not say.
@@ -381,16 +380,6 @@ pub fn action_meaning(env_args: Option<&Value>, width: usize) -> ActionMeaning {
     }
 }
 
-/// One output demo.
-pub struct RobomimicOutput<'a> {
-    /// The source episode's place in [`Dataset::episodes`].
-    pub number: usize,
-    pub source: &'a Episode,
-    pub resampled: Episode,
-    pub labels: Labels,
-    pub version: Version,
-}
-
 /// What writing reported.
 pub struct RobomimicReport {
     pub demos: usize,
@@ -403,7 +392,7 @@ pub struct RobomimicReport {
 /// Writes the output demos into a new robomimic file at `target` (its directory exists).
 pub fn write(
     dataset: &Dataset,
-    outputs: &[RobomimicOutput],
+    outputs: &[ResampledOutput],
     target: &Path,
     mut volt_meta: Value,
 ) -> Result<RobomimicReport, CliError> {
