@@ -1,17 +1,37 @@
 //! volt-app: the VOLT label editor's UI, one egui app for the browser and the desktop.
 //!
-//! The app knows nothing of files or HTTP: it is handed labellings and draws them. The
-//! browser entry (`volt-web`) and the desktop window (`volt app`) both run [`VoltApp`].
-//! For now it shows the segment timeline of each labelling of an episode, one lane each, and
-//! what a resampling plan with the chosen rates would make of the episode.
+//! The app knows nothing of files or HTTP: it asks a [`DataSource`] for the episode list, an
+//! episode's arrays, camera frames and labellings, and hands it the human labelling to save.
+//! The browser entry (`volt-web`, over HTTP) and the desktop window (`volt app`, over files)
+//! both run [`VoltApp`].
+//!
+//! The window: an episode browser on the left; on the right the cameras, the transport
+//! (play, pause, steps, speed, accelerated preview), the timeline with one lane per labelling
+//! and the editable human lane, the selected segment's details, agreement between the lanes,
+//! the preview's rates and duration, and the joint, gripper and tracking-error plots.
 
+pub mod api;
+pub mod edit;
+pub mod frames;
+pub mod keys;
+pub mod memory_source;
+pub mod playback;
+pub mod plots;
 pub mod scene_renderer;
 pub mod timeline;
 
 use egui::{Color32, RichText, Ui};
+use volt_core::agreement::compare;
 use volt_core::resample::{plan, summarize, PlanSummary, Rates};
 use volt_core::schema::{Labels, SegmentKind};
-use volt_core::timecode::format_timecode;
+use volt_core::timecode::{format_frame, format_timecode};
+
+use crate::api::{DataSource, EpisodeData, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request};
+use crate::edit::Editor;
+use crate::frames::FrameCache;
+use crate::keys::Action;
+use crate::playback::{Playback, Timeline, SPEEDS};
+use crate::timeline::{kind_color, Lane, Marks, TimeView, TimelineEvent, TimelineLayout};
 
 /// The example labelling bundled with the app (`assets/labels/example/`).
 pub const BUNDLED_EXAMPLE_JSON: &str = include_str!("../../assets/labels/example/pick_place_demo.labels.json");
@@ -21,114 +41,987 @@ pub fn bundled_example() -> Labels {
     Labels::from_json(BUNDLED_EXAMPLE_JSON).expect("the bundled example is checked by the tests").labels
 }
 
-/// The application state: labellings, the selected episode and the plan settings.
-pub struct VoltApp {
-    labellings: Vec<Labels>,
-    episode: usize,
-    rates: Rates,
-    ramp_steps: usize,
+/// Seconds between tries while the data source cannot be reached.
+const RETRY_S: f64 = 2.0;
+/// Frames fetched ahead of a playing playhead, per × of speed.
+const PREFETCH_FRAMES: usize = 6;
+
+/// A read-only lane: another labeller's labelling of the open episode.
+struct ReadLane {
+    labeller: String,
+    labels: Option<Labels>,
+    warnings: Vec<String>,
+    error: Option<String>,
 }
 
-impl VoltApp {
-    /// An app over `labellings` (any number of episodes, any number of labellings each).
+/// The open episode.
+struct OpenEpisode {
+    summary: EpisodeSummary,
+    data: Option<EpisodeData>,
+    /// Why there are no arrays (labels-only sources, errors).
+    data_message: Option<String>,
+    lanes: Vec<ReadLane>,
+    /// The human lane, once the labellings arrived.
+    editor: Option<Editor>,
+    /// Why the stored human labelling could not be used.
+    human_error: Option<String>,
+}
+
+/// A message in the status line.
+struct Status {
+    text: String,
+    error: bool,
+}
+
+/// The application state.
+pub struct VoltApp<S: DataSource> {
+    source: S,
+    episodes: Option<Vec<EpisodeSummary>>,
+    list_error: Option<String>,
+    search: String,
+    open: Option<OpenEpisode>,
+    playback: Playback,
+    view: TimeView,
+    rates: Rates,
+    ramp_steps: usize,
+    preview: bool,
+    /// The lane whose plan the preview plays (an index into the lanes; the human lane last).
+    preview_lane: usize,
+    frames: FrameCache,
+    /// (lane, segment); the human lane is the last lane.
+    selected: Option<(usize, usize)>,
+    dragging: Option<usize>,
+    /// The data source cannot be reached: what it said.
+    banner: Option<String>,
+    /// Requests to send again once the source answers.
+    retry: Vec<Request>,
+    retry_at_s: Option<f64>,
+    status: Option<Status>,
+    /// The labelling sent in the save in flight.
+    saving: Option<Labels>,
+    /// A save was refused because the stored labelling changed.
+    conflict: bool,
+    show_help: bool,
+    now_s: f64,
+    /// Where the timeline was drawn last.
+    layout: Option<TimelineLayout>,
+}
+
+impl VoltApp<memory_source::MemorySource> {
+    /// An app over labellings alone (no arrays, no video), e.g. label files on the desktop.
     pub fn new(labellings: Vec<Labels>) -> Self {
-        VoltApp { labellings, episode: 0, rates: Rates::PAPER, ramp_steps: 0 }
+        VoltApp::with_source(memory_source::MemorySource::from_labellings(labellings))
     }
+}
 
-    /// The ids of the episodes, in first-seen order.
-    pub fn episode_ids(&self) -> Vec<&str> {
-        let mut ids: Vec<&str> = Vec::new();
-        for labels in &self.labellings {
-            if !ids.contains(&labels.episode_id.as_str()) {
-                ids.push(&labels.episode_id);
-            }
+impl<S: DataSource> VoltApp<S> {
+    /// An app over `source`; it asks for the episode list at once.
+    pub fn with_source(mut source: S) -> Self {
+        source.send(Request::Episodes);
+        VoltApp {
+            source,
+            episodes: None,
+            list_error: None,
+            search: String::new(),
+            open: None,
+            playback: Playback::new(1),
+            view: TimeView::full(1),
+            rates: Rates::PAPER,
+            ramp_steps: 0,
+            preview: false,
+            preview_lane: usize::MAX,
+            frames: FrameCache::default(),
+            selected: None,
+            dragging: None,
+            banner: None,
+            retry: Vec::new(),
+            retry_at_s: None,
+            status: None,
+            saving: None,
+            conflict: false,
+            show_help: false,
+            now_s: 0.0,
+            layout: None,
         }
-        ids
     }
 
-    /// The labellings of the selected episode.
-    pub fn lanes(&self) -> Vec<&Labels> {
-        let ids = self.episode_ids();
-        let Some(id) = ids.get(self.episode) else { return Vec::new() };
-        self.labellings.iter().filter(|l| l.episode_id == *id).collect()
+    pub fn source(&self) -> &S {
+        &self.source
     }
 
-    /// The plan of the selected episode's first labelling with the current settings.
+    pub fn source_mut(&mut self) -> &mut S {
+        &mut self.source
+    }
+
+    /// The ids of the listed episodes.
+    pub fn episode_ids(&self) -> Vec<&str> {
+        self.episodes.iter().flatten().map(|e| e.id.as_str()).collect()
+    }
+
+    /// The open episode's id.
+    pub fn open_episode(&self) -> Option<&str> {
+        self.open.as_ref().map(|o| o.summary.id.as_str())
+    }
+
+    /// The human lane's labelling, once loaded.
+    pub fn human(&self) -> Option<&Labels> {
+        self.open.as_ref()?.editor.as_ref().map(|e| &e.labels)
+    }
+
+    /// Whether the human lane has unsaved edits.
+    pub fn is_dirty(&self) -> bool {
+        self.open.as_ref().and_then(|o| o.editor.as_ref()).is_some_and(Editor::is_dirty)
+    }
+
+    /// The labellers of the read-only lanes, in lane order.
+    pub fn lane_names(&self) -> Vec<&str> {
+        self.open.iter().flat_map(|o| o.lanes.iter().map(|l| l.labeller.as_str())).collect()
+    }
+
+    /// The connection banner, when the source cannot be reached.
+    pub fn banner(&self) -> Option<&str> {
+        self.banner.as_deref()
+    }
+
+    /// The status line's text.
+    pub fn status_text(&self) -> Option<&str> {
+        self.status.as_ref().map(|s| s.text.as_str())
+    }
+
+    /// The source frame under the playhead.
+    pub fn playhead_frame(&self) -> u64 {
+        self.playback.source_frame()
+    }
+
+    /// Puts the playhead on a source frame.
+    pub fn seek(&mut self, frame: u64) {
+        self.playback.seek_source(frame);
+    }
+
+    /// Where a frame of a lane was drawn last (lane: the human lane is last), for aiming the
+    /// pointer in tests.
+    pub fn lane_point(&self, lane: usize, frame: f64) -> Option<egui::Pos2> {
+        let layout = self.layout.as_ref()?;
+        Some(egui::pos2(self.view.x_of(frame, layout.bars), *layout.lane_centers_y.get(lane)?))
+    }
+
+    /// The index of the human lane.
+    pub fn human_lane_index(&self) -> usize {
+        self.open.as_ref().map_or(0, |o| o.lanes.len())
+    }
+
+    /// The plan the preview plays, with the current rates.
     pub fn plan_summary(&self) -> Option<PlanSummary> {
-        let labels = *self.lanes().first()?;
+        let labels = self.preview_labels()?;
         let map = plan(labels, self.rates, self.ramp_steps).ok()?;
         Some(summarize(labels, self.rates, self.ramp_steps, &map))
     }
 
-    /// Draws the whole app into `ui`.
-    pub fn show(&mut self, ui: &mut Ui) {
-        egui::Panel::top("volt_header").show(ui, |ui| self.header(ui));
-        egui::Panel::bottom("volt_plan").show(ui, |ui| self.plan_panel(ui));
-        egui::CentralPanel::default().show(ui, |ui| self.lanes_view(ui));
+    /// Opens an episode: asks for its arrays and labellings.
+    pub fn open(&mut self, id: &str) {
+        let Some(summary) = self.episodes.iter().flatten().find(|e| e.id == id).cloned() else { return };
+        self.frames.clear();
+        self.playback = Playback::new(summary.frames as u64);
+        self.view = TimeView::full(summary.frames as u64);
+        self.selected = None;
+        self.dragging = None;
+        self.preview = false;
+        self.preview_lane = usize::MAX;
+        self.conflict = false;
+        self.source.send(Request::Episode(summary.id.clone()));
+        self.source.send(Request::Labels(summary.id.clone()));
+        self.open = Some(OpenEpisode {
+            summary,
+            data: None,
+            data_message: None,
+            lanes: Vec::new(),
+            editor: None,
+            human_error: None,
+        });
     }
+
+    /// Draws the whole app into `ui` (and takes replies, keys and the clock first).
+    pub fn show(&mut self, ui: &mut Ui) {
+        let ctx = ui.ctx().clone();
+        let dt_s = ctx.input(|i| {
+            self.now_s = i.time;
+            i.stable_dt.min(0.1) as f64
+        });
+        self.take_replies(&ctx);
+        self.retry_if_due(&ctx);
+        if !ctx.egui_wants_keyboard_input() {
+            for action in ctx.input(keys::actions) {
+                self.act(action);
+            }
+        }
+        let fps = self.open.as_ref().map_or(20.0, |o| o.summary.fps);
+        self.playback.advance(dt_s, fps);
+        if self.playback.playing {
+            ctx.request_repaint();
+        }
+
+        egui::Panel::top("volt_header").show(ui, |ui| self.header(ui));
+        egui::Panel::left("volt_episodes").resizable(true).default_size(230.0).show(ui, |ui| self.browser(ui));
+        egui::CentralPanel::default().show(ui, |ui| {
+            egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| self.episode_view(ui));
+        });
+        if self.show_help {
+            self.show_help = keys::help_window(&ctx);
+        }
+    }
+
+    // ---- data ----
+
+    fn take_replies(&mut self, ctx: &egui::Context) {
+        for (request, reply) in self.source.poll() {
+            match reply {
+                Ok(reply) => {
+                    self.banner = None;
+                    self.receive(ctx, request, reply);
+                }
+                Err(failure) => self.failed(ctx, request, failure),
+            }
+        }
+    }
+
+    fn receive(&mut self, ctx: &egui::Context, request: Request, reply: Reply) {
+        match (request, reply) {
+            (_, Reply::Episodes(list)) => {
+                let first = list.episodes.first().map(|e| e.id.clone());
+                self.episodes = Some(list.episodes);
+                self.list_error = None;
+                if self.open.is_none() {
+                    if let Some(id) = first {
+                        self.open(&id);
+                    }
+                }
+            }
+            (Request::Episode(id), Reply::Episode(data)) => {
+                if let Some(open) = self.open.as_mut().filter(|o| o.summary.id == id) {
+                    open.data = Some(*data);
+                }
+            }
+            (Request::Labels(id), Reply::Labels(set)) => {
+                if let Some(open) = self.open.as_mut().filter(|o| o.summary.id == id) {
+                    take_labellings(open, set);
+                }
+            }
+            (Request::Frame { episode, camera, frame }, Reply::Frame(bytes)) => {
+                self.frames.receive(ctx, (episode, camera, frame), Ok(bytes));
+            }
+            (Request::SaveHuman { episode, .. }, Reply::Saved(saved)) => {
+                let sent = self.saving.take();
+                if let (Some(open), Some(sent)) = (self.open.as_mut().filter(|o| o.summary.id == episode), sent) {
+                    if let Some(editor) = open.editor.as_mut() {
+                        editor.mark_saved(sent, saved.revision.clone());
+                    }
+                    if !open.summary.labellers.iter().any(|l| l == "human") {
+                        open.summary.labellers.push("human".into());
+                    }
+                }
+                self.set_status(format!("saved {} (revision {})", saved.saved, saved.revision), false);
+            }
+            (request, reply) => {
+                self.set_status(format!("unexpected answer to {request:?}: {reply:?}"), true);
+            }
+        }
+    }
+
+    fn failed(&mut self, ctx: &egui::Context, request: Request, failure: Failure) {
+        if failure.kind == FailureKind::Unreachable {
+            self.banner = Some(failure.message.clone());
+            match &request {
+                Request::Frame { episode, camera, frame } => {
+                    self.frames.receive(ctx, (episode.clone(), camera.clone(), *frame), Err(failure.message));
+                }
+                Request::SaveHuman { .. } => {
+                    self.saving = None;
+                    self.set_status(format!("not saved: {} (your edits are kept; save again)", failure.message), true);
+                }
+                _ => self.retry.push(request),
+            }
+            self.retry_at_s.get_or_insert(self.now_s + RETRY_S);
+            ctx.request_repaint_after_secs(RETRY_S as f32);
+            return;
+        }
+        match request {
+            Request::Episodes => self.list_error = Some(failure.message),
+            Request::Episode(id) => {
+                if let Some(open) = self.open.as_mut().filter(|o| o.summary.id == id) {
+                    open.data_message = Some(failure.message);
+                }
+            }
+            Request::Labels(id) => self.set_status(format!("labellings of {id}: {}", failure.message), true),
+            Request::Frame { episode, camera, frame } => {
+                self.frames.receive(ctx, (episode, camera, frame), Err(failure.message));
+            }
+            Request::SaveHuman { .. } => {
+                self.saving = None;
+                self.conflict = failure.kind == FailureKind::Conflict;
+                self.set_status(format!("not saved: {}", failure.message), true);
+            }
+        }
+    }
+
+    fn retry_if_due(&mut self, ctx: &egui::Context) {
+        let Some(at) = self.retry_at_s else { return };
+        if self.now_s < at {
+            ctx.request_repaint_after_secs((at - self.now_s) as f32);
+            return;
+        }
+        self.retry_at_s = None;
+        self.frames.retry_failed();
+        let requests = std::mem::take(&mut self.retry);
+        if requests.is_empty() && self.banner.is_some() {
+            // Only frames failed: ask for the list again to learn whether the source is back.
+            self.source.send(Request::Episodes);
+        }
+        for request in requests {
+            self.source.send(request);
+        }
+    }
+
+    fn set_status(&mut self, text: String, error: bool) {
+        self.status = Some(Status { text, error });
+    }
+
+    /// Saves the human lane (neighbours of one kind merged first).
+    pub fn save(&mut self) {
+        let Some(open) = self.open.as_ref() else { return };
+        let Some(editor) = open.editor.as_ref() else { return };
+        let (labels, merged) = edit::canonical(&editor.labels);
+        let json = labels.to_json();
+        self.source.send(Request::SaveHuman {
+            episode: open.summary.id.clone(),
+            json: json.clone(),
+            based_on: editor.based_on.clone(),
+        });
+        self.saving = Some(labels);
+        self.conflict = false;
+        let note = if merged > 0 { format!(" ({merged} neighbours of one kind merged)") } else { String::new() };
+        self.set_status(format!("saving{note}…"), false);
+    }
+
+    /// Hands the human lane to the user as a JSON file (where the source can).
+    pub fn download(&mut self) {
+        let Some(open) = self.open.as_ref() else { return };
+        let Some(editor) = open.editor.as_ref() else { return };
+        let name = format!("{}.labels.json", open.summary.id);
+        let json = edit::canonical(&editor.labels).0.to_json();
+        self.source.download(&name, &json);
+    }
+
+    /// Reloads the open episode's labellings, dropping unsaved edits.
+    pub fn reload_labels(&mut self) {
+        if let Some(open) = self.open.as_mut() {
+            open.editor = None;
+            self.conflict = false;
+            self.source.send(Request::Labels(open.summary.id.clone()));
+        }
+    }
+
+    // ---- actions ----
+
+    /// The labels of lane `lane` (the human lane last).
+    fn lane_labels(&self, lane: usize) -> Option<&Labels> {
+        let open = self.open.as_ref()?;
+        match open.lanes.get(lane) {
+            Some(read) => read.labels.as_ref(),
+            None if lane == open.lanes.len() => open.editor.as_ref().map(|e| &e.labels),
+            None => None,
+        }
+    }
+
+    fn preview_labels(&self) -> Option<&Labels> {
+        let lane = if self.preview_lane == usize::MAX { self.human_lane_index() } else { self.preview_lane };
+        self.lane_labels(lane)
+    }
+
+    /// The selected segment of the human lane, or the one under the playhead.
+    fn human_target(&self) -> Option<usize> {
+        let human = self.human_lane_index();
+        match self.selected {
+            Some((lane, segment)) if lane == human => Some(segment),
+            _ => self.human().map(|l| edit::segment_index_at(l, self.playhead_frame())),
+        }
+    }
+
+    fn edit(&mut self, what: &str, op: impl FnOnce(&mut Labels) -> Result<(), edit::EditRefused>) {
+        let Some(editor) = self.open.as_mut().and_then(|o| o.editor.as_mut()) else { return };
+        match editor.apply(op) {
+            Ok(()) => self.status = None,
+            Err(refused) => self.set_status(format!("{what}: {}", refused.0), true),
+        }
+        self.clamp_selection();
+    }
+
+    fn clamp_selection(&mut self) {
+        if let Some((lane, segment)) = self.selected {
+            let count = self.lane_labels(lane).map_or(0, |l| l.segments.len());
+            self.selected = (count > 0).then(|| (lane, segment.min(count - 1)));
+        }
+    }
+
+    /// Does what a shortcut (or its button) does.
+    pub fn act(&mut self, action: Action) {
+        let human = self.human_lane_index();
+        match action {
+            Action::TogglePlay => {
+                self.playback.playing = !self.playback.playing;
+                if self.playback.playing && self.playback.index() + 1 >= self.playback.timeline.len() {
+                    self.playback.home();
+                }
+            }
+            Action::Step(n) => {
+                self.playback.playing = false;
+                self.playback.step(n);
+            }
+            Action::Home => self.playback.home(),
+            Action::End => self.playback.end(),
+            Action::Faster => self.playback.change_speed(true),
+            Action::Slower => self.playback.change_speed(false),
+            Action::Undo | Action::Redo => {
+                if let Some(editor) = self.open.as_mut().and_then(|o| o.editor.as_mut()) {
+                    let done = if action == Action::Undo { editor.undo() } else { editor.redo() };
+                    if !done {
+                        let what = if action == Action::Undo { "nothing to undo" } else { "nothing to redo" };
+                        self.set_status(what.into(), false);
+                    }
+                }
+                self.clamp_selection();
+            }
+            Action::Split => {
+                let frame = self.playhead_frame();
+                self.edit("split", |l| edit::split_at(l, frame));
+                if let Some(l) = self.human() {
+                    self.selected = Some((human, edit::segment_index_at(l, frame)));
+                }
+            }
+            Action::MergeWithNext => {
+                if let Some(s) = self.human_target() {
+                    self.edit("merge", |l| edit::merge_with_next(l, s));
+                }
+            }
+            Action::DeleteSegment => {
+                if let Some(s) = self.human_target() {
+                    self.edit("delete", |l| edit::delete(l, s));
+                }
+            }
+            Action::SetKind(kind) => {
+                if let Some(s) = self.human_target() {
+                    self.edit("kind", |l| edit::set_kind(l, s, kind));
+                }
+            }
+            Action::AcceptSelected => match self.selected {
+                Some((lane, s)) if lane != human => {
+                    if let Some(segment) = self.lane_labels(lane).and_then(|l| l.segments.get(s)).cloned() {
+                        self.edit("accept", |l| edit::accept_segment(l, &segment));
+                    }
+                }
+                _ => self.set_status("select a proposed segment (another lane) to accept it".into(), false),
+            },
+            Action::ToggleLoop => {
+                if self.playback.looping.is_some() {
+                    self.playback.looping = None;
+                } else if let Some(segment) =
+                    self.selected.and_then(|(lane, s)| self.lane_labels(lane).and_then(|l| l.segments.get(s)))
+                {
+                    self.playback.looping = Some((segment.start_frame, segment.end_frame));
+                    self.playback.playing = true;
+                }
+            }
+            Action::TogglePreview => self.set_preview(!self.preview),
+            Action::Save => self.save(),
+            Action::ToggleHelp => self.show_help = !self.show_help,
+            Action::Dismiss => {
+                self.show_help = false;
+                self.selected = None;
+            }
+        }
+    }
+
+    fn set_preview(&mut self, on: bool) {
+        let positions = if on {
+            self.preview_labels()
+                .and_then(|labels| plan(labels, self.rates, self.ramp_steps).ok())
+                .map(|map| map.versions[0].steps.iter().map(|s| s.position).collect::<Vec<f64>>())
+        } else {
+            None
+        };
+        match positions {
+            Some(positions) => {
+                self.preview = true;
+                self.playback.set_timeline(Timeline::Resampled { positions });
+            }
+            None => {
+                if on {
+                    self.set_status("no preview: the lane has no labels".into(), true);
+                }
+                self.preview = false;
+                let frames = self.open.as_ref().map_or(1, |o| o.summary.frames as u64);
+                self.playback.set_timeline(Timeline::Source { frames });
+            }
+        }
+    }
+
+    fn timeline_event(&mut self, event: TimelineEvent) {
+        match event {
+            TimelineEvent::Select { lane, segment, frame } => {
+                self.selected = Some((lane, segment));
+                self.playback.seek_source(frame);
+            }
+            TimelineEvent::Scrub(frame) => self.playback.seek_source(frame),
+            TimelineEvent::BeginDrag { .. } => {
+                if let Some(editor) = self.open.as_mut().and_then(|o| o.editor.as_mut()) {
+                    editor.begin_gesture();
+                }
+            }
+            TimelineEvent::Drag { boundary, start_frame } => {
+                if let Some(editor) = self.open.as_mut().and_then(|o| o.editor.as_mut()) {
+                    let _ = editor.gesture(|l| edit::move_boundary(l, boundary, start_frame));
+                }
+            }
+            TimelineEvent::EndDrag => {
+                if let Some(editor) = self.open.as_mut().and_then(|o| o.editor.as_mut()) {
+                    editor.end_gesture();
+                }
+            }
+        }
+    }
+
+    // ---- drawing ----
 
     fn header(&mut self, ui: &mut Ui) {
         ui.horizontal(|ui| {
             ui.heading("VOLT label editor");
-            let ids: Vec<String> = self.episode_ids().into_iter().map(str::to_string).collect();
-            if ids.is_empty() {
-                return;
+            ui.separator();
+            let dirty = self.is_dirty();
+            let can_save = self.human().is_some() && self.saving.is_none();
+            let label = if dirty { "Save*" } else { "Save" };
+            if ui.add_enabled(can_save, egui::Button::new(label)).on_hover_text("Ctrl+S").clicked() {
+                self.save();
             }
-            egui::ComboBox::from_id_salt("episode").selected_text(&ids[self.episode.min(ids.len() - 1)]).show_ui(
-                ui,
-                |ui| {
-                    for (index, id) in ids.iter().enumerate() {
-                        ui.selectable_value(&mut self.episode, index, id);
-                    }
-                },
-            );
-            if let Some(labels) = self.lanes().first() {
-                ui.label(format!(
-                    "{} frames · {} at {} fps",
-                    labels.frame_count,
-                    format_timecode(labels.duration_s()),
-                    labels.fps
-                ));
+            let (can_undo, can_redo) = self
+                .open
+                .as_ref()
+                .and_then(|o| o.editor.as_ref())
+                .map_or((false, false), |e| (e.can_undo(), e.can_redo()));
+            if ui.add_enabled(can_undo, egui::Button::new("Undo")).on_hover_text("Ctrl+Z").clicked() {
+                self.act(Action::Undo);
             }
-        });
-        ui.horizontal(|ui| {
+            if ui.add_enabled(can_redo, egui::Button::new("Redo")).on_hover_text("Ctrl+Shift+Z").clicked() {
+                self.act(Action::Redo);
+            }
+            if self.source.offers_download()
+                && ui
+                    .add_enabled(self.human().is_some(), egui::Button::new("Download JSON"))
+                    .on_hover_text("download the human lane")
+                    .clicked()
+            {
+                self.download();
+            }
+            if ui.button("Help (?)").clicked() {
+                self.show_help = !self.show_help;
+            }
+            ui.separator();
             for kind in SegmentKind::ALL {
                 let (swatch, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
-                ui.painter().rect_filled(swatch, 2.0, timeline::kind_color(kind));
+                ui.painter().rect_filled(swatch, 2.0, kind_color(kind));
                 ui.label(kind.as_str());
             }
         });
+        if let Some(message) = &self.banner {
+            let text = format!("Cannot reach the data source: {message}. Retrying every {RETRY_S:.0} s…");
+            ui.colored_label(Color32::from_rgb(255, 120, 100), RichText::new(text).strong());
+        }
+        if let Some(status) = &self.status {
+            let colour = if status.error { Color32::from_rgb(255, 150, 120) } else { ui.visuals().text_color() };
+            ui.colored_label(colour, &status.text);
+        }
+        if self.conflict {
+            ui.horizontal(|ui| {
+                ui.label("Another copy saved this episode first.");
+                if ui.button("Reload it (drops my edits)").clicked() {
+                    self.reload_labels();
+                }
+            });
+        }
     }
 
-    fn lanes_view(&mut self, ui: &mut Ui) {
-        let lanes = self.lanes();
-        if lanes.is_empty() {
-            ui.label("No labels loaded.");
+    fn browser(&mut self, ui: &mut Ui) {
+        ui.heading("Episodes");
+        ui.add(egui::TextEdit::singleline(&mut self.search).hint_text("search id or task"));
+        if let Some(error) = &self.list_error {
+            ui.colored_label(Color32::LIGHT_RED, error);
+        }
+        let Some(episodes) = &self.episodes else {
+            ui.label("loading…");
+            return;
+        };
+        let needle = self.search.to_lowercase();
+        let shown: Vec<&EpisodeSummary> = episodes
+            .iter()
+            .filter(|e| {
+                needle.is_empty() || e.id.to_lowercase().contains(&needle) || e.task.to_lowercase().contains(&needle)
+            })
+            .collect();
+        ui.label(RichText::new(format!("{} of {}", shown.len(), episodes.len())).weak());
+        let open_id = self.open.as_ref().map(|o| o.summary.id.clone());
+        let mut clicked = None;
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            for e in shown {
+                let text = format!("{}\n{} · {} labellings", e.id, format_timecode(e.duration_s), e.labellers.len());
+                let response = ui.selectable_label(open_id.as_deref() == Some(&e.id), text);
+                if response.clicked() {
+                    clicked = Some(e.id.clone());
+                }
+                if !e.task.is_empty() {
+                    response.on_hover_text(&e.task);
+                }
+            }
+        });
+        if let Some(id) = clicked {
+            if self.is_dirty() {
+                self.set_status("this episode has unsaved edits: save them first (or undo them)".into(), true);
+            } else {
+                self.open(&id);
+            }
+        }
+    }
+
+    fn episode_view(&mut self, ui: &mut Ui) {
+        let Some(open) = &self.open else {
+            ui.label(if self.episodes.as_ref().is_some_and(Vec::is_empty) {
+                "The dataset has no episodes."
+            } else {
+                ""
+            });
+            return;
+        };
+        let summary = open.summary.clone();
+        ui.horizontal(|ui| {
+            ui.heading(&summary.id);
+            ui.label(format!(
+                "{} frames · {} at {} fps",
+                summary.frames,
+                format_timecode(summary.duration_s),
+                summary.fps
+            ));
+            if !summary.task.is_empty() {
+                ui.label(RichText::new(&summary.task).italics());
+            }
+        });
+        self.cameras(ui, &summary);
+        self.transport(ui, &summary);
+        self.lanes(ui, &summary);
+        ui.separator();
+        ui.columns(2, |columns| {
+            self.selection_panel(&mut columns[0]);
+            self.agreement_panel(&mut columns[1]);
+        });
+        ui.separator();
+        self.preview_panel(ui);
+        ui.separator();
+        let open = self.open.as_ref().expect("checked above");
+        match (&open.data, &open.data_message) {
+            (Some(data), _) => {
+                let shaded = self.preview_labels();
+                plots::plots(ui, data, shaded, self.view, self.playhead_frame(), 420.0);
+            }
+            (None, Some(message)) => {
+                ui.label(RichText::new(format!("no plots: {message}")).weak());
+            }
+            (None, None) => {
+                ui.label("loading the episode's arrays…");
+            }
+        }
+    }
+
+    fn cameras(&mut self, ui: &mut Ui, summary: &EpisodeSummary) {
+        if summary.cameras.is_empty() {
+            ui.label(RichText::new("no video: this episode has no cameras (plots and labels only)").weak());
             return;
         }
-        for labels in lanes {
-            let p = &labels.provenance;
-            let title = match &p.model {
-                Some(model) => format!("{} ({model})", p.labeller),
-                None => p.labeller.clone(),
-            };
-            ui.label(RichText::new(title).strong());
-            timeline::lane(ui, labels, 28.0);
-            ui.add_space(6.0);
+        let frame = self.playhead_frame() as usize;
+        let ahead: Vec<usize> = if self.playback.playing {
+            let n = (PREFETCH_FRAMES as f64 * self.playback.speed.max(1.0)) as u64;
+            (1..=n).map(|k| self.playback.timeline.source_frame(self.playback.index() + k) as usize).collect()
+        } else {
+            Vec::new()
+        };
+        let height = 200.0_f32;
+        ui.horizontal(|ui| {
+            for camera in &summary.cameras {
+                let key = (summary.id.clone(), camera.name.clone(), frame);
+                self.frames.want(&mut self.source, &key);
+                for f in &ahead {
+                    self.frames.want(&mut self.source, &(summary.id.clone(), camera.name.clone(), *f));
+                }
+                ui.vertical(|ui| {
+                    match self.frames.show(&key) {
+                        Some(texture) => {
+                            let [w, h] = texture.size();
+                            let size = egui::vec2(height * w as f32 / h.max(1) as f32, height);
+                            ui.add(egui::Image::new((texture.id(), size)));
+                        }
+                        None => {
+                            let (rect, _) =
+                                ui.allocate_exact_size(egui::vec2(height * 4.0 / 3.0, height), egui::Sense::hover());
+                            ui.painter().rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
+                            let text = self.frames.failure(&key).unwrap_or("loading…");
+                            ui.painter().text(
+                                rect.center(),
+                                egui::Align2::CENTER_CENTER,
+                                text,
+                                egui::FontId::proportional(12.0),
+                                ui.visuals().weak_text_color(),
+                            );
+                        }
+                    }
+                    ui.label(RichText::new(format!("{} ({:?})", camera.name, camera.role).to_lowercase()).small());
+                });
+            }
+        });
+    }
+
+    fn transport(&mut self, ui: &mut Ui, summary: &EpisodeSummary) {
+        ui.horizontal(|ui| {
+            if ui.button("|<").on_hover_text("first frame (Home)").clicked() {
+                self.act(Action::Home);
+            }
+            if ui.button("<").on_hover_text("previous frame (Left arrow)").clicked() {
+                self.act(Action::Step(-1));
+            }
+            let play = if self.playback.playing { "Pause" } else { "Play" };
+            if ui.button(play).on_hover_text("Space").clicked() {
+                self.act(Action::TogglePlay);
+            }
+            if ui.button(">").on_hover_text("next frame (Right arrow)").clicked() {
+                self.act(Action::Step(1));
+            }
+            if ui.button(">|").on_hover_text("last frame (End)").clicked() {
+                self.act(Action::End);
+            }
+            egui::ComboBox::from_label("speed").selected_text(format!("{}×", self.playback.speed)).width(60.0).show_ui(
+                ui,
+                |ui| {
+                    for speed in SPEEDS {
+                        ui.selectable_value(&mut self.playback.speed, speed, format!("{speed}×"));
+                    }
+                },
+            );
+            let mut preview = self.preview;
+            if ui
+                .checkbox(&mut preview, "accelerated preview")
+                .on_hover_text("P: play the kept steps of the resampled dataset")
+                .changed()
+            {
+                self.set_preview(preview);
+            }
+            let looping = self.playback.looping.is_some();
+            if ui.selectable_label(looping, "loop").on_hover_text("L: loop the selected segment").clicked() {
+                self.act(Action::ToggleLoop);
+            }
+            let frame = self.playhead_frame();
+            let mut text = format!(
+                "frame {frame} / {}  ·  {}",
+                summary.frames.saturating_sub(1),
+                format_frame(frame, summary.fps)
+            );
+            if self.preview {
+                text.push_str(&format!(
+                    "  ·  preview step {} / {} ({})",
+                    self.playback.index(),
+                    self.playback.timeline.len().saturating_sub(1),
+                    format_timecode(self.playback.index() as f64 / summary.fps)
+                ));
+            }
+            ui.monospace(text);
+        });
+    }
+
+    fn lanes(&mut self, ui: &mut Ui, summary: &EpisodeSummary) {
+        let Some(open) = &self.open else { return };
+        let mut lanes: Vec<Lane> = open
+            .lanes
+            .iter()
+            .map(|read| Lane {
+                title: read.labeller.clone(),
+                subtitle: match (&read.labels, read.warnings.len()) {
+                    (Some(l), 0) => l.provenance.model.clone().unwrap_or_else(|| l.provenance.labeller_version.clone()),
+                    (Some(_), n) => format!("shown repaired ({n} repairs)"),
+                    (None, _) => String::new(),
+                },
+                labels: read.labels.as_ref(),
+                message: read.error.clone(),
+                editable: false,
+            })
+            .collect();
+        let human_subtitle = match (&open.editor, &open.human_error) {
+            (Some(e), _) if e.is_dirty() => "edited, not saved".to_string(),
+            (Some(e), _) if e.based_on.is_some() => "saved".to_string(),
+            (Some(_), _) => "new".to_string(),
+            (None, _) => String::new(),
+        };
+        lanes.push(Lane {
+            title: "human".into(),
+            subtitle: human_subtitle,
+            labels: open.editor.as_ref().map(|e| &e.labels),
+            message: Some("loading…".into()),
+            editable: true,
+        });
+        let marks = Marks {
+            frames: summary.frames as u64,
+            fps: summary.fps,
+            playhead_frame: self.playhead_frame(),
+            selected: self.selected,
+            looping: self.playback.looping,
+        };
+        let mut dragging = self.dragging;
+        let (events, layout) = timeline::timeline(ui, &mut self.view, &lanes, &marks, &mut dragging);
+        self.layout = Some(layout);
+        if let Some(error) = &open.human_error {
+            ui.colored_label(Color32::LIGHT_RED, format!("the stored human labelling cannot be used: {error}"));
+        }
+        self.dragging = dragging;
+        for event in events {
+            self.timeline_event(event);
         }
     }
 
-    fn plan_panel(&mut self, ui: &mut Ui) {
-        ui.horizontal(|ui| {
-            ui.label("Rates:");
-            ui.add(egui::Slider::new(&mut self.rates.speed_up, 1.0..=8.0).step_by(0.5).text("speed-up ×"));
-            ui.add(egui::Slider::new(&mut self.rates.maintain_speed, 1.0..=4.0).step_by(0.5).text("maintain-speed ×"));
-            ui.add(egui::Slider::new(&mut self.ramp_steps, 0..=4).text("ramp steps"));
+    fn selection_panel(&mut self, ui: &mut Ui) {
+        let human = self.human_lane_index();
+        let Some((lane, index)) = self.selected else {
+            ui.label(
+                RichText::new("Click a segment to see its reasoning; S splits the human lane at the playhead.").weak(),
+            );
+            return;
+        };
+        let Some(labels) = self.lane_labels(lane) else { return };
+        let Some(segment) = labels.segments.get(index).cloned() else { return };
+        let labeller = if lane == human { "human".to_string() } else { labels.provenance.labeller.clone() };
+        ui.label(RichText::new(format!("{labeller} · segment {}", index + 1)).strong());
+        timeline::segment_details(ui, labels, &segment);
+        if lane == human {
+            let mut subtask = segment.subtask.clone();
+            ui.horizontal(|ui| {
+                ui.label("subtask:");
+                if ui.text_edit_singleline(&mut subtask).lost_focus() && subtask != segment.subtask {
+                    self.edit("subtask", |l| {
+                        l.segments[index].subtask = subtask.clone();
+                        Ok(())
+                    });
+                }
+            });
+            ui.horizontal(|ui| {
+                for (number, kind) in SegmentKind::ALL.iter().enumerate() {
+                    let button =
+                        egui::Button::new(format!("{} {}", number + 1, kind.as_str())).selected(segment.kind == *kind);
+                    if ui.add(button).clicked() {
+                        self.act(Action::SetKind(*kind));
+                    }
+                }
+                if ui.button("split at playhead (S)").clicked() {
+                    self.act(Action::Split);
+                }
+                if ui.button("merge with next (M)").clicked() {
+                    self.act(Action::MergeWithNext);
+                }
+                if ui.button("delete (Del)").clicked() {
+                    self.act(Action::DeleteSegment);
+                }
+            });
+        } else {
+            ui.horizontal(|ui| {
+                if ui.button("accept this segment (A)").clicked() {
+                    self.act(Action::AcceptSelected);
+                }
+                if ui.button(format!("accept all of {labeller}")).clicked() {
+                    if let Some(proposal) = self.lane_labels(lane).cloned() {
+                        self.edit("accept all", |l| edit::accept_all(l, &proposal));
+                    }
+                }
+            });
+        }
+    }
+
+    fn agreement_panel(&self, ui: &mut Ui) {
+        let Some(open) = &self.open else { return };
+        let Some(human) = open.editor.as_ref().map(|e| &e.labels) else { return };
+        let truth = open.lanes.iter().find(|l| l.labeller == "ground_truth").and_then(|l| l.labels.as_ref());
+        ui.label(RichText::new("Agreement (frame accuracy · IoU speed-up · IoU maintain)").strong());
+        egui::Grid::new("agreement").striped(true).show(ui, |ui| {
+            ui.label("");
+            ui.label("vs human");
+            if truth.is_some() {
+                ui.label("vs ground truth");
+            }
+            ui.end_row();
+            let row = |ui: &mut Ui, a: &Labels, b: &Labels| match compare(a, b) {
+                Ok(agreement) => {
+                    let iou = |k: SegmentKind| {
+                        agreement.iou.get(&k).copied().flatten().map_or("–".into(), |v| format!("{v:.2}"))
+                    };
+                    ui.monospace(format!(
+                        "{:5.1}% · {} · {}",
+                        agreement.frame_accuracy * 100.0,
+                        iou(SegmentKind::SpeedUp),
+                        iou(SegmentKind::MaintainSpeed)
+                    ));
+                }
+                Err(e) => {
+                    ui.label(e.to_string());
+                }
+            };
+            for lane in &open.lanes {
+                let Some(labels) = &lane.labels else { continue };
+                ui.label(&lane.labeller);
+                row(ui, labels, human);
+                if let Some(truth) = truth {
+                    row(ui, labels, truth);
+                }
+                ui.end_row();
+            }
+            if let Some(truth) = truth {
+                ui.label("human");
+                ui.label("");
+                row(ui, human, truth);
+                ui.end_row();
+            }
         });
+    }
+
+    fn preview_panel(&mut self, ui: &mut Ui) {
+        let mut changed = false;
+        ui.horizontal(|ui| {
+            ui.label(RichText::new("Resampling").strong());
+            changed |= ui
+                .add(egui::Slider::new(&mut self.rates.speed_up, 1.0..=8.0).step_by(0.5).text("speed-up ×"))
+                .changed();
+            changed |= ui
+                .add(egui::Slider::new(&mut self.rates.maintain_speed, 1.0..=4.0).step_by(0.5).text("maintain-speed ×"))
+                .changed();
+            changed |= ui.add(egui::Slider::new(&mut self.ramp_steps, 0..=4).text("ramp steps")).changed();
+            let names: Vec<String> =
+                self.lane_names().into_iter().map(str::to_string).chain(["human".to_string()]).collect();
+            let current =
+                if self.preview_lane == usize::MAX { names.len() - 1 } else { self.preview_lane.min(names.len() - 1) };
+            egui::ComboBox::from_label("preview by").selected_text(names[current].clone()).show_ui(ui, |ui| {
+                for (index, name) in names.iter().enumerate() {
+                    if ui.selectable_label(index == current, name).clicked() {
+                        self.preview_lane = if index + 1 == names.len() { usize::MAX } else { index };
+                        changed = true;
+                    }
+                }
+            });
+        });
+        if changed && self.preview {
+            self.set_preview(true);
+        }
         match self.plan_summary() {
             Some(s) => {
                 ui.label(format!(
-                    "duration {}, resampled {} (×{:.2}, {} versions) · lower bound {} (×{})",
+                    "{} resampled to {} (×{:.2}; {} versions) · lower bound {} (×{})",
                     format_timecode(s.source_duration_s),
                     format_timecode(s.duration_s),
                     s.speedup,
@@ -138,88 +1031,74 @@ impl VoltApp {
                 ));
             }
             None => {
-                ui.colored_label(Color32::LIGHT_RED, "no plan: no labels");
+                ui.colored_label(Color32::LIGHT_RED, "no plan: the lane has no labels");
             }
         }
     }
 }
 
-impl eframe::App for VoltApp {
+/// Lane order: the VLM's proposal first, then the baselines, other labellers, the ground truth.
+fn lane_rank(labeller: &str) -> (u8, String) {
+    let rank = match labeller {
+        l if l.starts_with("volt") || l.starts_with("vlm") => 0,
+        "sail" => 1,
+        "demospeedup" => 2,
+        "ground_truth" => 4,
+        _ => 3,
+    };
+    (rank, labeller.to_string())
+}
+
+/// Turns the stored labellings into lanes and the human lane's editor.
+fn take_labellings(open: &mut OpenEpisode, mut set: LabellingSet) {
+    let frames = open.summary.frames as u64;
+    let fps = open.summary.fps;
+    let read = |entry: &api::StoredLabelling| -> Result<(Labels, Vec<String>), String> {
+        if let Some(error) = &entry.error {
+            return Err(error.clone());
+        }
+        let value = entry.labels.as_ref().ok_or("the entry has no labels")?;
+        let normalized = Labels::from_value(value).map_err(|e| e.to_string())?;
+        let labels = normalized.labels;
+        if labels.frame_count != frames {
+            return Err(format!("covers {} frames; the episode has {frames}", labels.frame_count));
+        }
+        let mut warnings = entry.warnings.clone();
+        warnings.extend(normalized.warnings.into_iter().map(|w| w.message));
+        Ok((labels, warnings))
+    };
+    open.human_error = None;
+    let human = set.remove("human");
+    open.editor = Some(match human.as_ref().map(|h| (read(h), h.revision.clone())) {
+        Some((Ok((labels, _)), revision)) => Editor::new(labels, revision),
+        Some((Err(error), revision)) => {
+            open.human_error = Some(error);
+            let mut editor = Editor::new(edit::blank(&open.summary.id, fps, frames, ""), None);
+            editor.based_on = revision;
+            editor
+        }
+        None => Editor::new(edit::blank(&open.summary.id, fps, frames, ""), None),
+    });
+    let mut lanes: Vec<ReadLane> = set
+        .iter()
+        .map(|(labeller, entry)| match read(entry) {
+            Ok((labels, warnings)) => {
+                ReadLane { labeller: labeller.clone(), labels: Some(labels), warnings, error: None }
+            }
+            Err(error) => {
+                ReadLane { labeller: labeller.clone(), labels: None, warnings: Vec::new(), error: Some(error) }
+            }
+        })
+        .collect();
+    lanes.sort_by_key(|l| lane_rank(&l.labeller));
+    open.lanes = lanes;
+}
+
+impl<S: DataSource> eframe::App for VoltApp<S> {
     fn ui(&mut self, ui: &mut Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn run_frame(app: &mut VoltApp) -> egui::FullOutput {
-        let ctx = egui::Context::default();
-        let input = egui::RawInput {
-            screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1200.0, 700.0))),
-            ..Default::default()
-        };
-        // Two passes: the first lays out, the second draws with known sizes.
-        ctx.run_ui(input.clone(), |ui| app.show(ui)).drop_without_applying_deltas();
-        let mut output = ctx.run_ui(input, |ui| app.show(ui));
-        output.textures_delta.clear(); // no renderer here to apply the font atlas to
-        output
-    }
-
-    fn texts(output: &egui::FullOutput) -> String {
-        let mut all = String::new();
-        for clipped in &output.shapes {
-            if let egui::Shape::Text(text) = &clipped.shape {
-                all.push_str(text.galley.text());
-                all.push('\n');
-            }
-        }
-        all
-    }
-
-    #[test]
-    fn bundled_example_is_a_clean_labelling() {
-        let read = Labels::from_json(BUNDLED_EXAMPLE_JSON).unwrap();
-        assert!(read.warnings.is_empty(), "{:?}", read.warnings);
-    }
-
-    #[test]
-    fn draws_the_timeline_and_the_plan_of_the_bundled_example() {
-        let labels = bundled_example();
-        let mut app = VoltApp::new(vec![labels.clone()]);
-        let output = run_frame(&mut app);
-        let drawn = texts(&output);
-        assert!(drawn.contains("pick_place_demo"), "{drawn}");
-        assert!(drawn.contains("move from home towards the cup"), "{drawn}");
-        let summary = app.plan_summary().unwrap();
-        assert!(drawn.contains(&format!("×{:.2}", summary.speedup)), "{drawn}");
-        // One filled bar per segment, in the kinds' colours (the legend's swatches are smaller).
-        let bars = output
-            .shapes
-            .iter()
-            .filter(|c| match &c.shape {
-                egui::Shape::Rect(r) => {
-                    r.rect.height() > 20.0 && SegmentKind::ALL.iter().any(|k| r.fill == timeline::kind_color(*k))
-                }
-                _ => false,
-            })
-            .count();
-        assert_eq!(bars, labels.segments.len());
-    }
-
-    #[test]
-    fn lanes_group_labellings_by_episode() {
-        let a = bundled_example();
-        let mut b = a.clone();
-        b.provenance.labeller = "sail".into();
-        let mut c = a.clone();
-        c.episode_id = "other".into();
-        let mut app = VoltApp::new(vec![a, c, b]);
-        assert_eq!(app.episode_ids(), vec!["pick_place_demo", "other"]);
-        assert_eq!(app.lanes().len(), 2);
-        app.episode = 1;
-        assert_eq!(app.lanes().len(), 1);
-        assert!(VoltApp::new(vec![]).plan_summary().is_none());
-    }
-}
+mod tests;
