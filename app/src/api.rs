@@ -158,6 +158,21 @@ pub trait DataSource {
     fn download(&mut self, _file_name: &str, _text: &str) {}
 }
 
+impl DataSource for Box<dyn DataSource> {
+    fn send(&mut self, request: Request) {
+        (**self).send(request)
+    }
+    fn poll(&mut self) -> Vec<(Request, Result<Reply, Failure>)> {
+        (**self).poll()
+    }
+    fn offers_download(&self) -> bool {
+        (**self).offers_download()
+    }
+    fn download(&mut self, file_name: &str, text: &str) {
+        (**self).download(file_name, text)
+    }
+}
+
 /// The URL path of a request under the server's root (`/api/...`).
 pub fn url_path(request: &Request) -> String {
     let id = |s: &str| percent_encode(s);

@@ -180,8 +180,8 @@ pub struct Editor {
     pub labels: Labels,
     undo: Vec<Labels>,
     redo: Vec<Labels>,
-    /// The labelling as last saved or loaded; `None` when never saved.
-    saved: Option<Labels>,
+    /// The labelling as last saved or loaded (a fresh one: as it started).
+    saved: Labels,
     /// The revision the labelling is based on (for the server's conflict check).
     pub based_on: Option<String>,
     /// The labelling when the gesture in progress began.
@@ -194,7 +194,7 @@ const UNDO_DEPTH: usize = 500;
 impl Editor {
     /// An editor over a stored labelling (`revision` given) or a fresh one (`None`).
     pub fn new(labels: Labels, revision: Option<String>) -> Self {
-        let saved = revision.is_some().then(|| labels.clone());
+        let saved = labels.clone();
         Editor { labels, undo: Vec::new(), redo: Vec::new(), saved, based_on: revision, gesture_start: None }
     }
 
@@ -270,7 +270,7 @@ impl Editor {
 
     /// Whether there are edits that were not saved.
     pub fn is_dirty(&self) -> bool {
-        self.saved.as_ref() != Some(&self.labels)
+        self.saved != self.labels
     }
 
     /// Records a successful save of `labels` as revision `revision`.
@@ -278,7 +278,7 @@ impl Editor {
         if canonical(&self.labels).0 == labels {
             self.labels = labels.clone();
         }
-        self.saved = Some(labels);
+        self.saved = labels;
         self.based_on = Some(revision);
     }
 }
@@ -356,7 +356,7 @@ mod tests {
     #[wasm_bindgen_test(unsupported = test)]
     fn undo_redo_and_gestures() {
         let mut e = Editor::new(hundred(), None);
-        assert!(e.is_dirty());
+        assert!(!e.is_dirty(), "a fresh labelling has nothing to save yet");
         e.apply(|l| split_at(l, 50)).unwrap();
         e.apply(|l| set_kind(l, 1, S)).unwrap();
         // A drag over many frames is one step.

@@ -977,7 +977,7 @@ impl<S: DataSource> VoltApp<S> {
                 let Some(labels) = &lane.labels else { continue };
                 ui.label(&lane.labeller);
                 row(ui, labels, human);
-                if let Some(truth) = truth {
+                if let Some(truth) = truth.filter(|_| lane.labeller != "ground_truth") {
                     row(ui, labels, truth);
                 }
                 ui.end_row();

@@ -79,14 +79,10 @@ pub fn plots(
         if let Some(labels) = shaded {
             for segment in &labels.segments {
                 let range = segment.start_frame as f64 / fps..=(segment.end_frame + 1) as f64 / fps;
-                p.add(
-                    Span::new(segment.kind.as_str(), range)
-                        .fill(kind_color(segment.kind).gamma_multiply(0.18))
-                        .border_width(0.0),
-                );
+                p.add(Span::new("", range).fill(kind_color(segment.kind).gamma_multiply(0.18)).border_width(0.0));
             }
         }
-        p.vline(VLine::new("playhead", (playhead_frame as f64 + 0.5) / fps).color(Color32::WHITE).width(1.5));
+        p.vline(VLine::new("", (playhead_frame as f64 + 0.5) / fps).color(crate::timeline::PLAYHEAD_COLOR).width(1.5));
     };
     ui.label("joints (rad)");
     plot("joints").show(ui, |p| {

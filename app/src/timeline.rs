@@ -15,6 +15,9 @@ pub fn kind_color(kind: SegmentKind) -> Color32 {
     }
 }
 
+/// The playhead's colour (visible on both themes).
+pub const PLAYHEAD_COLOR: Color32 = Color32::from_rgb(230, 40, 60);
+
 /// Width of the lane titles left of the bars.
 pub const TITLE_WIDTH: f32 = 150.0;
 /// Height of one lane.
@@ -162,7 +165,7 @@ pub fn timeline(
     let x = view.x_of(marks.playhead_frame as f64 + 0.5, bars);
     if bars.x_range().contains(x) {
         ui.painter()
-            .line_segment([Pos2::new(x, bars.top()), Pos2::new(x, bars.bottom())], Stroke::new(2.0, Color32::WHITE));
+            .line_segment([Pos2::new(x, bars.top()), Pos2::new(x, bars.bottom())], Stroke::new(2.0, PLAYHEAD_COLOR));
     }
     (events, layout)
 }

@@ -744,8 +744,19 @@ pub struct WaypointsArgs {
 
 #[derive(Args, Debug)]
 pub struct AppArgs {
-    /// Label files or labels directories to open; each labelling becomes a lane of its episode.
-    pub files: Vec<PathBuf>,
+    /// A dataset (MCAP, LeRobot, robomimic, ALOHA) to label, or label files and labels
+    /// directories to look at without one (each labelling a lane of its episode). None: the
+    /// bundled example labelling.
+    pub paths: Vec<PathBuf>,
+    /// With a dataset: a labels directory to show as a read-only lane, `DIR` or `NAME=DIR`;
+    /// repeat for more.
+    #[arg(long)]
+    pub labels: Vec<String>,
+    /// With a dataset: where human labellings are saved (earlier versions go to history/).
+    #[arg(long, default_value = "human_labels")]
+    pub human: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
 }
 
 /// Runs the command line with `args` (including the program name), writing to the given
@@ -766,7 +777,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Plan(args) => plan::run(&args, out, err),
         Command::Prompt(args) => prompt::run(&args, out, err),
         Command::Waypoints(args) => waypoints::run(&args, out),
-        Command::App(args) => crate::desktop::open(&args.files).map(|()| 0),
+        Command::App(args) => crate::desktop::run(&args).map(|()| 0),
         Command::Info(args) => dataset::info(&args, out),
         Command::Resample(args) => resample::run(&args, out, err),
         Command::Frames(args) => dataset::frames(&args, out),

@@ -10,6 +10,7 @@
 //! - [`vlm_client`]: chat completions against vLLM servers, with retries.
 //! - [`desktop`]: the desktop window of the label editor.
 
+pub mod catalog;
 pub mod cli;
 mod commands;
 pub mod dataset;

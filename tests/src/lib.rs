@@ -2,9 +2,11 @@
 //! `cargo test --workspace` builds (target/<profile>/volt) from the repository root.
 
 pub mod standin;
+pub mod webdriver;
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -146,4 +148,39 @@ pub fn http(
         .map(|(n, v)| (n.trim().to_ascii_lowercase(), v.trim().to_string()))
         .collect();
     (status, headers, reply[split + 4..].to_vec())
+}
+
+/// A running `volt serve` and its port; killed when dropped.
+pub struct Server {
+    child: Child,
+    pub port: u16,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `volt serve ARGS --port 0` in the repository root and waits until it listens.
+pub fn serve(args: &[&str]) -> Server {
+    let mut child = Command::new(volt_binary())
+        .arg("serve")
+        .args(args)
+        .args(["--port", "0"])
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // "serving PATH at http://127.0.0.1:PORT/ (Ctrl-C stops)", after any notes.
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    while !line.starts_with("serving ") {
+        line.clear();
+        assert!(stdout.read_line(&mut line).unwrap() > 0, "volt serve stopped before serving");
+    }
+    let port = line.split("127.0.0.1:").nth(1).and_then(|r| r.split('/').next()).unwrap().parse().unwrap();
+    Server { child, port }
 }

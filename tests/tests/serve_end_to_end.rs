@@ -2,46 +2,9 @@
 //! labellings by labeller, saving a human labelling (checked, atomic, history kept, stale
 //! saves refused), and what it refuses.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-
 use serde_json::Value;
 use volt_core::schema::Labels;
-use volt_tests::{http, painted_index, repo, volt_binary};
-
-/// A running `volt serve` and its port; killed when dropped.
-struct Server {
-    child: Child,
-    port: u16,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn serve(args: &[&str]) -> Server {
-    let mut child = Command::new(volt_binary())
-        .arg("serve")
-        .args(args)
-        .args(["--port", "0"])
-        .current_dir(repo())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    // "serving PATH at http://127.0.0.1:PORT/ (Ctrl-C stops)", after any notes.
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    while !line.starts_with("serving ") {
-        line.clear();
-        assert!(stdout.read_line(&mut line).unwrap() > 0, "volt serve stopped before serving");
-    }
-    let port = line.split("127.0.0.1:").nth(1).and_then(|r| r.split('/').next()).unwrap().parse().unwrap();
-    Server { child, port }
-}
+use volt_tests::{http, painted_index, repo, serve, Server};
 
 fn get_json(server: &Server, path: &str) -> (u16, Value) {
     let (status, _, body) = http("GET", server.port, path, &[], b"");

@@ -1,7 +1,9 @@
 //! volt-web: the browser entry point. trunk builds this crate to WebAssembly (see
-//! `trunk.toml` and `web/index.html`); it starts [`volt_app::VoltApp`] on the page's canvas.
-//! For now the app shows the bundled example labelling; the HTTP data source that talks to
-//! `volt serve` comes with the label-editor issue.
+//! `trunk.toml` and `web/index.html`); it starts [`volt_app::VoltApp`] on the page's canvas
+//! over the `volt serve` API of the page's own server.
+
+#[cfg(target_arch = "wasm32")]
+mod http_source;
 
 #[cfg(target_arch = "wasm32")]
 fn main() {
@@ -20,7 +22,9 @@ fn main() {
             .start(
                 canvas,
                 eframe::WebOptions::default(),
-                Box::new(|_cc| Ok(Box::new(volt_app::VoltApp::new(vec![volt_app::bundled_example()])))),
+                Box::new(|cc| {
+                    Ok(Box::new(volt_app::VoltApp::with_source(http_source::HttpSource::new(cc.egui_ctx.clone()))))
+                }),
             )
             .await;
         let status = web_sys::window().and_then(|w| w.document()).and_then(|d| d.get_element_by_id("volt_status"));

@@ -1,0 +1,147 @@
+//! The label editor end to end in a browser: `volt serve` on the bundled simulated demos with
+//! the built web app (dist/), headless Chromium driven over WebDriver. The test waits until the
+//! app has loaded the episode list from the API and drawn the first episode's lanes, then
+//! edits the human lane with synthesised pointer and key events on the canvas (click, split,
+//! kind key, drag of the new boundary, Ctrl+S) and checks the labelling saved on disk. The last
+//! screenshot is kept as target/editor-e2e.png.
+//!
+//! Needs the web build and chromedriver, so `scripts/test.sh` runs it after `trunk build`:
+//! `cargo test -p volt-tests --test editor_browser -- --ignored`.
+
+use std::time::{Duration, Instant};
+
+use image::RgbaImage;
+use serde_json::Value;
+use volt_core::schema::{Labels, SegmentKind};
+use volt_tests::webdriver::{Browser, CONTROL};
+use volt_tests::{http, repo, serve};
+
+/// The lane colours of the two kinds (volt_app::timeline::kind_color).
+const KIND_RGB: [[u8; 3]; 2] = [[230, 126, 34], [52, 120, 200]];
+
+/// A horizontal band of kind-coloured pixels: a lane as drawn.
+#[derive(Clone, Copy, Debug)]
+struct Band {
+    top: u32,
+    bottom: u32,
+    left: u32,
+    right: u32,
+}
+
+impl Band {
+    fn center_y(&self) -> f32 {
+        (self.top + self.bottom) as f32 / 2.0
+    }
+}
+
+fn is_kind_colour(p: &image::Rgba<u8>) -> bool {
+    KIND_RGB.iter().any(|c| (0..3).all(|i| (p[i] as i32 - c[i] as i32).abs() <= 3))
+}
+
+/// The lanes in a screenshot: runs of rows that are mostly kind-coloured over a wide span.
+fn lanes(shot: &RgbaImage) -> Vec<Band> {
+    let mut bands: Vec<Band> = Vec::new();
+    for y in 0..shot.height() {
+        let xs: Vec<u32> = (0..shot.width()).filter(|&x| is_kind_colour(shot.get_pixel(x, y))).collect();
+        if xs.len() < shot.width() as usize / 3 {
+            continue;
+        }
+        let (left, right) = (xs[0], *xs.last().unwrap());
+        match bands.last_mut() {
+            Some(band) if band.bottom + 1 == y => {
+                band.bottom = y;
+                band.left = band.left.min(left);
+                band.right = band.right.max(right);
+            }
+            _ => bands.push(Band { top: y, bottom: y, left, right }),
+        }
+    }
+    bands.retain(|b| b.bottom - b.top >= 10);
+    bands
+}
+
+fn wait_for<T>(what: &str, timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> T {
+    let started = Instant::now();
+    loop {
+        if let Some(found) = probe() {
+            return found;
+        }
+        assert!(started.elapsed() < timeout, "timed out after {timeout:?} waiting for {what}");
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
+#[test]
+#[ignore = "needs dist/ (trunk build) and chromedriver; scripts/test.sh runs it after the web build"]
+fn edit_and_save_in_the_browser() {
+    assert!(
+        repo().join("dist/index.html").is_file(),
+        "dist/ is missing: run `trunk --config trunk.toml build --offline`"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let human = tmp.path().join("human");
+    let truth = repo().join("assets/demos/sim/ground_truth");
+    let server = serve(&[
+        "assets/demos/sim",
+        "--labels",
+        &format!("ground_truth={}", truth.display()),
+        "--human",
+        human.to_str().unwrap(),
+        "--web",
+        "dist",
+    ]);
+    let (_, _, list) = http("GET", server.port, "/api/episodes", &[], b"");
+    let list: Value = serde_json::from_slice(&list).unwrap();
+    let first = &list["episodes"][0];
+    let (id, frames) = (first["id"].as_str().unwrap().to_string(), first["frames"].as_u64().unwrap());
+
+    let browser = Browser::start(1400, 1000, &tmp.path().join("profile"));
+    browser.goto(&format!("http://127.0.0.1:{}/", server.port));
+    // The app has the list and drew the first episode: the ground-truth lane and the human
+    // lane below it.
+    let bands = wait_for("the first episode's lanes", Duration::from_secs(120), || {
+        let found = lanes(&browser.screenshot());
+        (found.len() >= 2).then_some(found)
+    });
+    let lane = *bands.last().unwrap();
+    let x_of = |frame: f64| lane.left as f32 + (frame / frames as f64) as f32 * (lane.right - lane.left + 1) as f32;
+
+    // Click the middle of the human lane: the playhead goes there; S splits, 1 makes the
+    // second half speed-up.
+    let middle = frames / 2;
+    browser.click(x_of(middle as f64 + 0.5), lane.center_y());
+    std::thread::sleep(Duration::from_millis(300));
+    browser.keys(&[], &["s", "1"]);
+    // Off the lanes, so that no segment is drawn hovered.
+    browser.actions(serde_json::json!([{"type": "pointer", "id": "mouse", "actions": [
+        {"type": "pointerMove", "duration": 50, "x": 5, "y": 5}]}]));
+    std::thread::sleep(Duration::from_millis(300));
+    // Drag the new boundary to 30 % of the episode, then save with Ctrl+S.
+    let target = (frames as f64 * 0.3).round();
+    let split_frame = wait_for("the split", Duration::from_secs(10), || {
+        let shot = browser.screenshot();
+        shot.save(repo().join("target/editor-e2e.png")).unwrap();
+        let y = lane.center_y() as u32;
+        let x =
+            (lane.left..lane.right).find(|&x| shot.get_pixel(x, y)[0] > 200 && is_kind_colour(shot.get_pixel(x, y)))?;
+        Some(((x - lane.left) as f64 / (lane.right - lane.left + 1) as f64 * frames as f64).round())
+    });
+    browser.drag((x_of(split_frame), lane.center_y()), (x_of(target), lane.center_y()), 10);
+    std::thread::sleep(Duration::from_millis(300));
+    browser.keys(&[CONTROL], &["s"]);
+
+    let file = human.join(format!("{id}.labels.json"));
+    let saved = wait_for("the saved labelling", Duration::from_secs(20), || std::fs::read_to_string(&file).ok());
+    let shot = browser.screenshot();
+    shot.save(repo().join("target/editor-e2e.png")).unwrap();
+    let read = Labels::from_json(&saved).unwrap();
+    assert!(read.warnings.is_empty(), "{:?}", read.warnings);
+    let labels = read.labels;
+    assert_eq!(labels.provenance.labeller, "human");
+    assert_eq!(labels.frame_count, frames);
+    let kinds: Vec<SegmentKind> = labels.segments.iter().map(|s| s.kind).collect();
+    assert_eq!(kinds, vec![SegmentKind::MaintainSpeed, SegmentKind::SpeedUp], "{saved}");
+    let boundary = labels.segments[1].start_frame as f64;
+    assert!((split_frame - middle as f64).abs() <= 2.0, "the split was at frame {split_frame}, the click at {middle}");
+    assert!((boundary - target).abs() <= 3.0, "the dragged boundary is at frame {boundary}, aimed at {target}");
+}
