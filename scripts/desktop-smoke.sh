@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Opens `volt app` on the bundled labels in a virtual X display (Xvfb; wgpu renders with Mesa's
+# Opens `volt app` on the bundled simulated demos in a virtual X display (Xvfb; wgpu renders with Mesa's
 # software Vulkan driver) and checks that the window stays up and draws: the screenshot must
 # show the UI, not a blank screen. Saves it to target/desktop-smoke.png.
 set -euo pipefail
@@ -12,7 +12,7 @@ chmod 700 "$runtime"
 trap 'rm -rf "$runtime"' EXIT
 
 XDG_RUNTIME_DIR="$runtime" xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
-  "$1" app assets/labels/example/pick_place_demo.labels.json > target/desktop-smoke.log 2>&1 &
+  "$1" app assets/demos/sim --labels ground_truth=assets/demos/sim/ground_truth --human "$2/human" > target/desktop-smoke.log 2>&1 &
   app=$!
   sleep 15
   if ! kill -0 $app 2>/dev/null; then
@@ -20,7 +20,7 @@ XDG_RUNTIME_DIR="$runtime" xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   fi
   import -window root target/desktop-smoke.png
   kill $app
-' _ "$volt"
+' _ "$volt" "$runtime"
 
 colours=$(identify -format '%k' target/desktop-smoke.png)
 if [ "$colours" -lt 20 ]; then

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly as CI runs it (.ci/run calls this and nothing else):
-# formatting, clippy (native and wasm32), the workspace tests, volt-core's tests in headless
-# Chromium (wasm-pack), the web build (trunk, dev profile), a start of the built app in
-# headless Chromium and of the desktop window under Xvfb. Installs what it needs first.
+# formatting, clippy (native and wasm32), the workspace tests, volt-core's and volt-app's unit
+# tests in headless Chromium (wasm-pack), the web build (trunk, dev profile), the label editor
+# end to end in headless Chromium against `volt serve` (WebDriver), and the desktop window
+# under Xvfb. Installs what it needs first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
@@ -32,8 +33,9 @@ counted() { "$@" 2>&1 | tee -a "$results"; }
 step "cargo test" counted cargo test --workspace --locked
 export CHROMEDRIVER; CHROMEDRIVER=$(command -v chromedriver)
 step "volt-core tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" core
+step "volt-app tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" app
 step "web build (trunk, dev profile)" trunk --config trunk.toml build --offline
-step "web app starts in headless Chromium" bash scripts/browser-smoke.sh
+step "label editor in headless Chromium (WebDriver)" counted cargo test --locked -p volt-tests --test editor_browser -- --ignored
 step "desktop app opens under Xvfb" bash scripts/desktop-smoke.sh
 
 printf '\n==== timings\n'

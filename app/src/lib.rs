@@ -1100,5 +1100,9 @@ impl<S: DataSource> eframe::App for VoltApp<S> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(target_arch = "wasm32")))]
 mod tests;
+
+// `wasm-pack test --headless --chrome app` runs the unit tests in a browser.
+#[cfg(all(test, target_arch = "wasm32"))]
+wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);
