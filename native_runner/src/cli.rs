@@ -32,7 +32,11 @@ pub enum Command {
     Prompt(PromptArgs),
     /// AWE waypoints of a trajectory, printed as JSON {"waypoints": [...], "max_error": e}.
     Waypoints(WaypointsArgs),
-    /// Open the label editor in a desktop window (the bundled example if no file is given).
+    /// The main job on the bundled simulated demos: label them (SAIL, and the VLM with
+    /// --endpoint), compare with the ground truth, resample, replay in physics, write a report,
+    /// then serve the label editor.
+    Demo(DemoArgs),
+    /// Open the label editor in a desktop window on a dataset or label files.
     App(AppArgs),
     /// Episodes, frames, rate, cameras and topics of a dataset (MCAP file or directory).
     Info(InfoArgs),
@@ -742,6 +746,54 @@ pub struct WaypointsArgs {
     pub gripper_column: Option<usize>,
 }
 
+/// The bundled simulated demos (four tasks with front and wrist cameras).
+pub const BUNDLED_DEMOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/demos/sim");
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// A `volt sim demos` directory to run on (default: the bundled demos).
+    #[arg(long, conflicts_with = "generate")]
+    pub data: Option<PathBuf>,
+    /// Record fresh simulated demos instead (see --tasks, --n, --seed).
+    #[arg(long)]
+    pub generate: bool,
+    /// With --generate: the tasks, comma-separated.
+    #[arg(long, default_value = "pick-and-place,push-cup,tower-transfer,plug-insertion")]
+    pub tasks: String,
+    /// With --generate: demos per task.
+    #[arg(long, default_value_t = 2)]
+    pub n: usize,
+    /// With --generate: the first seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// A vLLM server (OpenAI-compatible) for the VOLT labeller; repeat for more. Without one
+    /// the VLM lane is left out.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Vec<String>,
+    /// The model the server serves.
+    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
+    pub model: String,
+    /// Rates of the resampling and the replays.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: String,
+    /// Where labels, resampled data, replay reports and report.md go (replaced).
+    #[arg(long, default_value = "volt-demo")]
+    pub out: PathBuf,
+    /// Stop after the report.
+    #[arg(long)]
+    pub no_serve: bool,
+    /// Open the desktop window instead of serving the browser app.
+    #[arg(long, conflicts_with = "no_serve")]
+    pub desktop: bool,
+    /// The built web app (trunk's output).
+    #[arg(long, default_value = "dist")]
+    pub web: PathBuf,
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+}
+
 #[derive(Args, Debug)]
 pub struct AppArgs {
     /// A dataset (MCAP, LeRobot, robomimic, ALOHA) to label, or label files and labels
@@ -777,6 +829,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Plan(args) => plan::run(&args, out, err),
         Command::Prompt(args) => prompt::run(&args, out, err),
         Command::Waypoints(args) => waypoints::run(&args, out),
+        Command::Demo(args) => crate::commands::demo::run(&args, out, err),
         Command::App(args) => crate::desktop::run(&args).map(|()| 0),
         Command::Info(args) => dataset::info(&args, out),
         Command::Resample(args) => resample::run(&args, out, err),

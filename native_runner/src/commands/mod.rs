@@ -2,6 +2,7 @@
 //! the arguments and dispatches here.
 
 pub(crate) mod dataset;
+pub(crate) mod demo;
 pub(crate) mod label;
 pub(crate) mod labels;
 pub(crate) mod plan;

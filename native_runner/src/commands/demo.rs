@@ -1,0 +1,247 @@
+//! `volt demo`: the whole product on the bundled simulated demos (or fresh ones). Each step is
+//! one `volt` command, printed before it runs so that it can be repeated by hand: label with
+//! SAIL (and the VLM when an endpoint is given), compare every labelling with the ground-truth
+//! phases, resample by SAIL's labels, replay in physics as recorded, at uniform ×4 (Demo-D)
+//! and by each labelling; then a summary table, `report.md` and `report.json`, and the label
+//! editor served over the demos with every labelling as a lane.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use serde_json::Value;
+use volt_core::agreement::compare;
+
+use super::prelude::*;
+use crate::catalog::Catalog;
+use crate::dataset::Dataset;
+
+/// One replay plan of the comparison.
+struct Row {
+    name: String,
+    /// `sim replay` arguments choosing the speed-up.
+    speed: Vec<String>,
+    /// The labels it follows, for the agreement columns.
+    labels: Option<PathBuf>,
+}
+
+/// Runs `volt ARGS` here, printing the command first; a failing step stops the demo.
+fn step(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    let _ = writeln!(out, "\n$ volt {}", args.join(" "));
+    let _ = out.flush();
+    let argv: Vec<String> = std::iter::once("volt".to_string()).chain(args.iter().cloned()).collect();
+    match crate::cli::run(argv, out, err) {
+        0 => Ok(()),
+        code => Err(CliError::usage(format!("the demo stopped: `volt {}` exited with {code}", args.join(" ")))),
+    }
+}
+
+fn s(text: impl AsRef<str>) -> String {
+    text.as_ref().to_string()
+}
+
+fn path(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Mean agreement of every episode's labels in `dir` with the ground truth in `truth`:
+/// (frame accuracy, IoU of maintain-speed).
+fn agreement(dir: &Path, truth: &Path) -> Result<(f64, f64), CliError> {
+    let (mut accuracy, mut iou, mut n) = (0.0, 0.0, 0);
+    for file in label_files(truth)? {
+        let name = file.file_name().expect("a file").to_owned();
+        let theirs = read_label_file(&dir.join(&name))?.labels;
+        let truth_labels = read_label_file(&file)?.labels;
+        let a = compare(&theirs, &truth_labels).map_err(|e| CliError::file(&dir.join(&name), e))?;
+        accuracy += a.frame_accuracy;
+        iou += a.iou.get(&SegmentKind::MaintainSpeed).copied().flatten().unwrap_or(0.0);
+        n += 1;
+    }
+    Ok((accuracy / n.max(1) as f64, iou / n.max(1) as f64))
+}
+
+/// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
+fn replay_summary(report: &Path) -> Result<(usize, usize, f64, f64), CliError> {
+    let text = std::fs::read_to_string(report).map_err(|e| CliError::file(report, format!("cannot read: {e}")))?;
+    let value: Value = serde_json::from_str(&text).map_err(|e| CliError::file(report, e))?;
+    let replays = value["replays"].as_array().cloned().unwrap_or_default();
+    let n = replays.len().max(1) as f64;
+    let successes = replays.iter().filter(|r| r["report"]["success"] == true).count();
+    let speedup = replays
+        .iter()
+        .map(|r| r["source_duration_s"].as_f64().unwrap_or(0.0) / r["report"]["duration_s"].as_f64().unwrap_or(1.0))
+        .sum::<f64>()
+        / n;
+    let tracking = replays.iter().map(|r| r["report"]["tcp_error_mean_mm"].as_f64().unwrap_or(0.0)).sum::<f64>() / n;
+    Ok((successes, replays.len(), speedup, tracking))
+}
+
+/// `volt demo`.
+pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    let o = &args.out;
+    if o.exists() {
+        std::fs::remove_dir_all(o).map_err(|e| CliError::file(o, format!("cannot replace: {e}")))?;
+    }
+    std::fs::create_dir_all(o).map_err(|e| CliError::file(o, format!("cannot create: {e}")))?;
+    let data = if args.generate {
+        let dir = o.join("demos");
+        step(
+            &[
+                s("sim"),
+                s("demos"),
+                s("--task"),
+                args.tasks.clone(),
+                s("--n"),
+                args.n.to_string(),
+                s("--seed"),
+                args.seed.to_string(),
+                s("--out"),
+                path(&dir),
+                s("--force"),
+            ],
+            out,
+            err,
+        )?;
+        dir
+    } else {
+        // The bundled demos as the repository names them when run from its root.
+        let bundled = if Path::new("assets/demos/sim/sim.json").is_file() {
+            PathBuf::from("assets/demos/sim")
+        } else {
+            PathBuf::from(BUNDLED_DEMOS)
+        };
+        let dir = args.data.clone().unwrap_or(bundled);
+        if !dir.join("sim.json").is_file() {
+            return Err(CliError::file(
+                &dir,
+                "is not a `volt sim demos` directory (no sim.json); give --data DIR or --generate",
+            ));
+        }
+        dir
+    };
+    let truth = data.join("ground_truth");
+    for dir in ["labels", "replays"] {
+        std::fs::create_dir_all(o.join(dir))
+            .map_err(|e| CliError::file(&o.join(dir), format!("cannot create: {e}")))?;
+    }
+
+    // Label.
+    let labels_dir = |name: &str| o.join("labels").join(name);
+    let mut labellers = vec![("sail", labels_dir("sail"))];
+    step(&[s("label"), path(&data), s("--method"), s("sail"), s("--out"), path(&labels_dir("sail"))], out, err)?;
+    if !args.endpoint.is_empty() {
+        let mut call = vec![s("label"), path(&data), s("--method"), s("volt"), s("--out"), path(&labels_dir("volt"))];
+        for endpoint in &args.endpoint {
+            call.extend([s("--endpoint"), endpoint.clone()]);
+        }
+        call.extend([s("--model"), args.model.clone()]);
+        step(&call, out, err)?;
+        labellers.insert(0, ("volt", labels_dir("volt")));
+    } else {
+        let _ = writeln!(out, "\n(no --endpoint: the VLM labeller is left out; give a vLLM server to add its lane)");
+    }
+    for (_, dir) in &labellers {
+        step(&[s("labels"), s("compare"), path(dir), path(&truth)], out, err)?;
+    }
+
+    // Resample by SAIL's labels, as a trainer would read them.
+    step(
+        &[
+            s("resample"),
+            path(&data),
+            s("--labels"),
+            path(&labels_dir("sail")),
+            s("--rates"),
+            rates.to_string(),
+            s("--out"),
+            path(&o.join("resampled_sail")),
+        ],
+        out,
+        err,
+    )?;
+
+    // Replay every plan in physics.
+    let mut rows = vec![
+        Row { name: s("as recorded (×1)"), speed: vec![], labels: None },
+        Row { name: s("Demo-D uniform ×4"), speed: vec![s("--uniform"), s("4")], labels: None },
+    ];
+    for (name, dir) in &labellers {
+        rows.push(Row {
+            name: s(name),
+            speed: vec![s("--labels"), path(dir), s("--rates"), rates.to_string()],
+            labels: Some(dir.clone()),
+        });
+    }
+    rows.push(Row {
+        name: s("ground truth"),
+        speed: vec![s("--labels"), path(&truth), s("--rates"), rates.to_string()],
+        labels: Some(truth.clone()),
+    });
+    let mut table = Vec::new();
+    for (k, row) in rows.iter().enumerate() {
+        let report = o.join("replays").join(format!("{k}.json"));
+        let mut call = vec![s("sim"), s("replay"), path(&data)];
+        call.extend(row.speed.iter().cloned());
+        call.extend([s("--report"), path(&report)]);
+        step(&call, out, err)?;
+        let (successes, episodes, speedup, tracking_mm) = replay_summary(&report)?;
+        let agreement = row.labels.as_ref().map(|dir| agreement(dir, &truth)).transpose()?;
+        table.push(json!({
+            "plan": row.name, "successes": successes, "episodes": episodes, "speedup": speedup,
+            "tcp_error_mean_mm": tracking_mm,
+            "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
+            "report": path(&report),
+        }));
+    }
+
+    // The summary, printed and written.
+    let mut md = format!(
+        "# VOLT demo\n\nData: `{}` · rates {rates} · {} episodes.\n\n| plan | success | speed-up | tracking error | frame accuracy vs ground truth | IoU maintain-speed |\n|---|---|---|---|---|---|\n",
+        data.display(),
+        table.first().and_then(|r| r["episodes"].as_u64()).unwrap_or(0)
+    );
+    let _ = writeln!(
+        out,
+        "\n{:<20} {:>8} {:>9} {:>10} {:>9} {:>9}",
+        "plan", "success", "speed-up", "tcp error", "accuracy", "IoU(M)"
+    );
+    let pct = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{:.1} %", x * 100.0));
+    let two = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.2}"));
+    for r in &table {
+        let success = format!("{}/{}", r["successes"], r["episodes"]);
+        let speedup = format!("×{:.2}", r["speedup"].as_f64().unwrap_or(0.0));
+        let tracking = format!("{:.1} mm", r["tcp_error_mean_mm"].as_f64().unwrap_or(0.0));
+        let (accuracy, iou) = (pct(&r["frame_accuracy"]), two(&r["iou_maintain"]));
+        let plan = r["plan"].as_str().unwrap_or("");
+        let _ = writeln!(out, "{plan:<20} {success:>8} {speedup:>9} {tracking:>10} {accuracy:>9} {iou:>9}");
+        md.push_str(&format!("| {plan} | {success} | {speedup} | {tracking} | {accuracy} | {iou} |\n"));
+    }
+    md.push_str(
+        "\nSpeed-up: source duration over replayed duration (mean over episodes). Tracking error: mean distance between the commanded and the reached end-effector position during replay. Agreement: mean over episodes of the labels against the ground-truth phases that the demonstrator recorded.\n",
+    );
+    write_atomic(&o.join("report.md"), md.as_bytes())?;
+    write_json_atomic(&o.join("report.json"), &json!({"data": path(&data), "rates": rates, "plans": table}))?;
+    let _ = writeln!(out, "\nreport: {} (and report.json)", o.join("report.md").display());
+    if args.no_serve {
+        return Ok(0);
+    }
+
+    // The editor over the demos, every labelling a lane, human labels saved under OUT/human.
+    let mut lanes: Vec<(String, PathBuf)> = labellers.iter().map(|(n, d)| (n.to_string(), d.clone())).collect();
+    lanes.push(("ground_truth".into(), truth));
+    let human = o.join("human");
+    let recording = RecordingArgs { rate: None, time: TimeBase::Log, topics: None, camera_role: None };
+    if args.desktop {
+        let app = AppArgs {
+            paths: vec![data.clone()],
+            labels: lanes.iter().map(|(n, d)| format!("{n}={}", d.display())).collect(),
+            human,
+            recording,
+        };
+        crate::desktop::run(&app)?;
+        return Ok(0);
+    }
+    let dataset = Dataset::open(&data, &recording.read_options()?)?;
+    let catalog = Arc::new(Catalog::new(dataset, lanes, human)?);
+    super::serve::serve(catalog, &data, &args.web, &args.host, args.port, out)
+}
