@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 use volt_core::episode::{CameraRole, Series};
+use volt_core::sim::tasks::Layout;
 
 /// One camera of an episode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -46,6 +47,10 @@ pub struct EpisodeData {
     pub commanded: Option<Series>,
     pub tcp_pose: Option<Series>,
     pub cameras: Vec<CameraInfo>,
+    /// The simulated scene's objects when the dataset was recorded by `volt sim demos`: the
+    /// physics view replays the episode in it.
+    #[serde(default)]
+    pub layout: Option<Layout>,
 }
 
 /// One labelling of an episode as stored: the labels (canonical JSON, as written by

@@ -23,6 +23,8 @@ pub enum Action {
     Faster,
     Slower,
     TogglePreview,
+    /// Replay the preview's plan in physics.
+    ReplayPhysics,
     Save,
     ToggleHelp,
     /// Escape: close the help, clear the selection.
@@ -43,6 +45,7 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("A", "accept the selected proposed segment into the human lane"),
     ("L", "loop the selected segment (again: stop looping)"),
     ("P", "accelerated preview on / off"),
+    ("R", "replay the preview's plan in physics"),
     ("Ctrl + Z", "undo"),
     ("Ctrl + Shift + Z / Ctrl + Y", "redo"),
     ("Ctrl + S", "save the human lane"),
@@ -95,6 +98,7 @@ fn action_of(key: Key, m: Modifiers) -> Option<Action> {
         Key::A => Action::AcceptSelected,
         Key::L => Action::ToggleLoop,
         Key::P => Action::TogglePreview,
+        Key::R => Action::ReplayPhysics,
         Key::H => Action::ToggleHelp,
         Key::OpenBracket => Action::Slower,
         Key::CloseBracket => Action::Faster,

@@ -15,6 +15,7 @@ pub mod edit;
 pub mod frames;
 pub mod keys;
 pub mod memory_source;
+pub mod physics_view;
 pub mod playback;
 pub mod plots;
 pub mod scene_renderer;
@@ -105,6 +106,7 @@ pub struct VoltApp<S: DataSource> {
     now_s: f64,
     /// Where the timeline was drawn last.
     layout: Option<TimelineLayout>,
+    physics: physics_view::PhysicsView,
 }
 
 impl VoltApp<memory_source::MemorySource> {
@@ -142,6 +144,7 @@ impl<S: DataSource> VoltApp<S> {
             show_help: false,
             now_s: 0.0,
             layout: None,
+            physics: physics_view::PhysicsView::default(),
         }
     }
 
@@ -228,6 +231,7 @@ impl<S: DataSource> VoltApp<S> {
         self.preview = false;
         self.preview_lane = usize::MAX;
         self.conflict = false;
+        self.physics.clear();
         self.source.send(Request::Episode(summary.id.clone()));
         self.source.send(Request::Labels(summary.id.clone()));
         self.open = Some(OpenEpisode {
@@ -256,7 +260,8 @@ impl<S: DataSource> VoltApp<S> {
         }
         let fps = self.open.as_ref().map_or(20.0, |o| o.summary.fps);
         self.playback.advance(dt_s, fps);
-        if self.playback.playing {
+        self.physics.advance();
+        if self.playback.playing || self.physics.is_running() {
             ctx.request_repaint();
         }
 
@@ -531,6 +536,11 @@ impl<S: DataSource> VoltApp<S> {
                 }
             }
             Action::TogglePreview => self.set_preview(!self.preview),
+            Action::ReplayPhysics => {
+                if !self.physics.is_running() {
+                    self.start_physics();
+                }
+            }
             Action::Save => self.save(),
             Action::ToggleHelp => self.show_help = !self.show_help,
             Action::Dismiss => {
@@ -721,6 +731,8 @@ impl<S: DataSource> VoltApp<S> {
         });
         ui.separator();
         self.preview_panel(ui);
+        ui.separator();
+        self.physics_panel(ui);
         ui.separator();
         let open = self.open.as_ref().expect("checked above");
         match (&open.data, &open.data_message) {
@@ -1037,6 +1049,77 @@ impl<S: DataSource> VoltApp<S> {
     }
 }
 
+impl<S: DataSource> VoltApp<S> {
+    /// The physics replay's status (for tests): the report once done.
+    pub fn physics_report(&self) -> Option<&volt_core::sim::replay::ReplayReport> {
+        self.physics.report.as_ref()
+    }
+
+    /// Whether the physics replay is still running.
+    pub fn physics_running(&self) -> bool {
+        self.physics.is_running()
+    }
+
+    /// Replays the preview's plan of the open episode in physics.
+    pub fn start_physics(&mut self) {
+        let Some(data) = self.open.as_ref().and_then(|o| o.data.as_ref()) else { return };
+        let Some(layout) = data.layout.clone() else { return };
+        let Some(labels) = self.preview_labels() else { return };
+        let map = match plan(labels, self.rates, self.ramp_steps) {
+            Ok(map) => map,
+            Err(e) => {
+                self.set_status(format!("no physics replay: {e}"), true);
+                return;
+            }
+        };
+        let episode = volt_core::episode::Episode {
+            id: data.id.clone(),
+            task: data.task.clone(),
+            fps: data.fps,
+            timestamps_s: data.timestamps_s.clone(),
+            state: data.state.clone(),
+            action: None,
+            commanded: data.commanded.clone(),
+            tcp_pose: data.tcp_pose.clone(),
+            cameras: Vec::new(),
+            source_position: None,
+        };
+        let name = format!(
+            "{} at speed-up ×{} / maintain ×{}",
+            labels.provenance.labeller, self.rates.speed_up, self.rates.maintain_speed
+        );
+        self.physics.start(&layout, &episode.resampled(&map.versions[0]), name);
+    }
+
+    /// The physics frame to show: the playhead's step in the preview, else the latest.
+    fn physics_frame(&self) -> usize {
+        if self.preview {
+            self.playback.index() as usize + 1
+        } else {
+            usize::MAX
+        }
+    }
+
+    fn physics_panel(&mut self, ui: &mut Ui) {
+        let has_scene = self.open.as_ref().and_then(|o| o.data.as_ref()).is_some_and(|d| d.layout.is_some());
+        ui.horizontal(|ui| {
+            ui.label(RichText::new("Physics").strong());
+            let can = has_scene && self.preview_labels().is_some() && !self.physics.is_running();
+            if ui
+                .add_enabled(can, egui::Button::new("Replay the preview in physics"))
+                .on_hover_text("open-loop replay of the resampled trajectory in the rapier simulation; with the preview on, the playhead scrubs it")
+                .clicked()
+            {
+                self.start_physics();
+            }
+            if !has_scene {
+                ui.label(RichText::new("(needs a dataset recorded by `volt sim demos`: its scene is in sim.json)").weak());
+            }
+        });
+        self.physics.show(ui);
+    }
+}
+
 /// Lane order: the VLM's proposal first, then the baselines, other labellers, the ground truth.
 fn lane_rank(labeller: &str) -> (u8, String) {
     let rank = match labeller {
@@ -1095,7 +1178,11 @@ fn take_labellings(open: &mut OpenEpisode, mut set: LabellingSet) {
 }
 
 impl<S: DataSource> eframe::App for VoltApp<S> {
-    fn ui(&mut self, ui: &mut Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut Ui, frame: &mut eframe::Frame) {
+        if let Some(state) = frame.wgpu_render_state() {
+            let index = self.physics_frame();
+            self.physics.render(state, index);
+        }
         self.show(ui);
     }
 }

@@ -132,6 +132,7 @@ mod tests {
             commanded: Some(commanded),
             tcp_pose: None,
             cameras: Vec::new(),
+            layout: None,
         };
         assert_eq!(joint_columns(&data.state), vec![0, 1]);
         let error = tracking_error_rad(&data).unwrap();

@@ -13,6 +13,7 @@ pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SHADER: &str = r#"
 struct Uniforms {
     view_proj: mat4x4<f32>,
+    // xyz: towards the light; w: 1 to write sRGB-encoded values into a plain (non-sRGB) target.
     light_dir: vec4<f32>,
 };
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -48,7 +49,13 @@ fn vs_main(v: VertexIn) -> VertexOut {
 @fragment
 fn fs_main(v: VertexOut) -> @location(0) vec4<f32> {
     let light = max(dot(normalize(v.normal), u.light_dir.xyz), 0.0);
-    return vec4<f32>(v.color * (0.35 + 0.65 * light), 1.0);
+    let linear = v.color * (0.35 + 0.65 * light);
+    if (u.light_dir.w > 0.5) {
+        let low = linear * 12.92;
+        let high = 1.055 * pow(linear, vec3<f32>(1.0 / 2.4)) - 0.055;
+        return vec4<f32>(select(high, low, linear <= vec3<f32>(0.0031308)), 1.0);
+    }
+    return vec4<f32>(linear, 1.0);
 }
 "#;
 
@@ -162,6 +169,8 @@ fn instance(p: &Primitive) -> [f32; INSTANCE_FLOATS] {
 
 /// The pipeline, the unit meshes and the per-frame buffers.
 pub struct SceneRenderer {
+    /// The target's format: a non-sRGB one gets sRGB-encoded values from the shader.
+    color_format: wgpu::TextureFormat,
     pipeline: wgpu::RenderPipeline,
     uniforms: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
@@ -283,7 +292,7 @@ impl SceneRenderer {
                 (solid, mesh)
             })
             .collect();
-        SceneRenderer { pipeline, uniforms, bind_group, meshes, instances: Vec::new() }
+        SceneRenderer { pipeline, uniforms, bind_group, meshes, instances: Vec::new(), color_format }
     }
 
     /// Uploads the primitives and the camera (`view_proj`, column-major) for the next draw.
@@ -296,7 +305,8 @@ impl SceneRenderer {
     ) {
         let light = nalgebra::Vector3::new(0.4f32, -0.3, 0.85).normalize();
         let mut uniform = view_proj.to_vec();
-        uniform.extend_from_slice(&[light.x, light.y, light.z, 0.0]);
+        let encode = if self.color_format.is_srgb() { 0.0 } else { 1.0 };
+        uniform.extend_from_slice(&[light.x, light.y, light.z, encode]);
         queue.write_buffer(&self.uniforms, 0, bytemuck::cast_slice(&uniform));
         self.instances = [Solid::Cube, Solid::Cylinder, Solid::Sphere]
             .into_iter()

@@ -67,6 +67,7 @@ fn source(with_camera: bool) -> MemorySource {
             commanded: Some(state),
             tcp_pose: None,
             cameras,
+            layout: None,
         },
     );
     if with_camera {
@@ -256,4 +257,56 @@ fn playback_and_preview_follow_the_keys() {
     assert!(!harness.state().playback.playing);
     press(&mut harness, Key::H);
     harness.get_by_label("Keyboard shortcuts");
+}
+
+#[test]
+fn the_preview_replays_in_physics_with_its_metrics() {
+    use volt_core::sim::demonstrator::{demonstrate, DemoConfig};
+    use volt_core::sim::scene::SimConfig;
+    use volt_core::sim::tasks::TaskKind;
+    let demo = demonstrate(TaskKind::PushCup, 0, &SimConfig::default(), &DemoConfig::default(), "2026-12-14T00:00:00Z")
+        .unwrap();
+    let e = &demo.episode;
+    let mut source = MemorySource::default();
+    let summary = EpisodeSummary {
+        id: e.id.clone(),
+        task: e.task.clone(),
+        frames: e.frame_count(),
+        fps: e.fps,
+        duration_s: e.frame_count() as f64 / e.fps,
+        cameras: Vec::new(),
+        labellers: Vec::new(),
+    };
+    let data = EpisodeData {
+        id: e.id.clone(),
+        task: e.task.clone(),
+        fps: e.fps,
+        timestamps_s: e.timestamps_s.clone(),
+        state: e.state.clone(),
+        commanded: e.commanded.clone(),
+        tcp_pose: None,
+        cameras: Vec::new(),
+        layout: Some(demo.layout.clone()),
+    };
+    source.add_episode(summary, data);
+    source.store(&e.id, "ground_truth", demo.ground_truth.to_json());
+    let mut harness = harness(source);
+    // Preview by the ground truth at ×4 / ×2, replayed in physics.
+    harness.state_mut().preview_lane = 0;
+    harness.get_by_label("Replay the preview in physics").click();
+    harness.run_steps(2);
+    assert!(harness.state().physics_running());
+    for _ in 0..2000 {
+        if !harness.state().physics_running() {
+            break;
+        }
+        harness.step();
+    }
+    let report = harness.state().physics_report().expect("the replay finished").clone();
+    assert!(report.success, "{}", report.detail);
+    let steps = harness.state().plan_summary().unwrap().steps_per_version[0];
+    assert_eq!(report.steps, steps, "the replay follows the preview's plan");
+    harness.run_steps(2);
+    harness.get_by_label("success");
+    harness.get_by_label_contains("physics replay of");
 }

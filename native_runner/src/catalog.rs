@@ -5,8 +5,8 @@
 //! under `history/`, refused when it was saved elsewhere meanwhile). `volt serve` answers HTTP
 //! with it; the desktop app calls it directly. Answers are `volt_app::api` types.
 
-use std::collections::HashMap;
-use std::path::PathBuf;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use sha2::{Digest, Sha256};
@@ -16,8 +16,10 @@ use volt_app::api::{
 };
 use volt_core::episode::Episode;
 use volt_core::schema::{labels_file_name, Labels};
+use volt_core::sim::tasks::Layout;
 
 use crate::commands::now;
+use crate::commands::sim::{read_layouts, SIM_FILE};
 use crate::dataset::frames::jpeg_frames;
 use crate::dataset::Dataset;
 use crate::error::CliError;
@@ -40,6 +42,8 @@ pub struct Catalog {
     frames: Mutex<HashMap<(usize, String), JpegFrames>>,
     /// One save at a time (the revision check and the write are one step).
     saving: Mutex<()>,
+    /// Episode id → its simulated scene, for datasets recorded by `volt sim demos`.
+    layouts: BTreeMap<String, Layout>,
 }
 
 /// The revision of a label file: the first 16 hex digits of its SHA-256.
@@ -92,11 +96,25 @@ pub fn labellings_arg(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, CliErro
 }
 
 impl Catalog {
-    /// A catalog over `dataset`; creates `human_dir` if needed.
-    pub fn new(dataset: Dataset, labellings: Vec<(String, PathBuf)>, human_dir: PathBuf) -> Result<Self, CliError> {
+    /// A catalog over `dataset`, read from `path` (its `sim.json`, if any, gives the simulated
+    /// scenes); creates `human_dir` if needed.
+    pub fn new(
+        dataset: Dataset,
+        path: &Path,
+        labellings: Vec<(String, PathBuf)>,
+        human_dir: PathBuf,
+    ) -> Result<Self, CliError> {
         std::fs::create_dir_all(&human_dir)
             .map_err(|e| CliError::file(&human_dir, format!("cannot create the human labels directory: {e}")))?;
-        Ok(Catalog { dataset, labellings, human_dir, frames: Mutex::new(HashMap::new()), saving: Mutex::new(()) })
+        let layouts = if path.join(SIM_FILE).is_file() { read_layouts(path)? } else { BTreeMap::new() };
+        Ok(Catalog {
+            dataset,
+            labellings,
+            human_dir,
+            frames: Mutex::new(HashMap::new()),
+            saving: Mutex::new(()),
+            layouts,
+        })
     }
 
     /// Answers a request of the editor.
@@ -165,6 +183,7 @@ impl Catalog {
             commanded: e.commanded.clone(),
             tcp_pose: e.tcp_pose.clone(),
             cameras: cameras(e),
+            layout: self.layouts.get(id).cloned(),
         })
     }
 

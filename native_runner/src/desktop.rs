@@ -75,9 +75,9 @@ fn is_labels(path: &Path) -> bool {
 /// Opens the window on the dataset or label files `args` name.
 pub fn run(args: &AppArgs) -> Result<(), CliError> {
     let source: Box<dyn FnOnce(eframe::egui::Context) -> Box<dyn DataSource> + Send> = match args.paths.as_slice() {
-        [dataset] if !is_labels(dataset) => {
-            let dataset = Dataset::open(dataset, &args.recording.read_options()?)?;
-            let catalog = Arc::new(Catalog::new(dataset, labellings_arg(&args.labels)?, args.human.clone())?);
+        [path] if !is_labels(path) => {
+            let dataset = Dataset::open(path, &args.recording.read_options()?)?;
+            let catalog = Arc::new(Catalog::new(dataset, path, labellings_arg(&args.labels)?, args.human.clone())?);
             Box::new(move |ctx| Box::new(FileSource::new(catalog, ctx)))
         }
         paths => {

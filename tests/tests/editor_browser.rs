@@ -19,6 +19,9 @@ use volt_tests::{http, repo, serve};
 /// The lane colours of the two kinds (volt_app::timeline::kind_color).
 const KIND_RGB: [[u8; 3]; 2] = [[230, 126, 34], [52, 120, 200]];
 
+/// The physics view's background (linear 0.55, 0.6, 0.68 stored as sRGB).
+const PHYSICS_BACKGROUND: [u8; 3] = [196, 203, 215];
+
 /// A horizontal band of kind-coloured pixels: a lane as drawn.
 #[derive(Clone, Copy, Debug)]
 struct Band {
@@ -95,7 +98,7 @@ fn edit_and_save_in_the_browser() {
     let first = &list["episodes"][0];
     let (id, frames) = (first["id"].as_str().unwrap().to_string(), first["frames"].as_u64().unwrap());
 
-    let browser = Browser::start(1400, 1000, &tmp.path().join("profile"));
+    let browser = Browser::start(1400, 1900, &tmp.path().join("profile"));
     browser.goto(&format!("http://127.0.0.1:{}/", server.port));
     // The app has the list and drew the first episode: the ground-truth lane and the human
     // lane below it.
@@ -132,8 +135,16 @@ fn edit_and_save_in_the_browser() {
 
     let file = human.join(format!("{id}.labels.json"));
     let saved = wait_for("the saved labelling", Duration::from_secs(20), || std::fs::read_to_string(&file).ok());
-    let shot = browser.screenshot();
-    shot.save(repo().join("target/editor-e2e.png")).unwrap();
+    // R replays the human lane's plan in physics; the view draws the scene with wgpu in the
+    // page (its pale blue-grey background fills the view).
+    browser.keys(&[], &["r"]);
+    wait_for("the physics view", Duration::from_secs(120), || {
+        let shot = browser.screenshot();
+        shot.save(repo().join("target/editor-e2e.png")).unwrap();
+        let background =
+            shot.pixels().filter(|p| (0..3).all(|i| (p[i] as i32 - PHYSICS_BACKGROUND[i] as i32).abs() <= 2)).count();
+        (background > 20_000).then_some(())
+    });
     let read = Labels::from_json(&saved).unwrap();
     assert!(read.warnings.is_empty(), "{:?}", read.warnings);
     let labels = read.labels;

@@ -96,67 +96,130 @@ fn targets(episode: &Episode) -> Result<Vec<([f64; JOINTS], f64)>, SimError> {
     Ok(out)
 }
 
+/// A replay in progress, one 20 Hz period at a time (the app's physics view steps it between
+/// frames and draws the scene after each period).
+pub struct Replayer {
+    scene: Scene,
+    monitor: TaskMonitor,
+    steps: Vec<([f64; JOINTS], f64)>,
+    source_positions: Vec<f64>,
+    period_s: f64,
+    next: usize,
+    settle_left: usize,
+    clamped_targets: [u64; JOINTS],
+    done_since: Option<f64>,
+    duration_s: f64,
+    trace: Vec<StepTrace>,
+}
+
+impl Replayer {
+    /// A replay of `episode`'s actions in a scene laid out by `layout`, not yet stepped.
+    pub fn new(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Self, SimError> {
+        episode.check().map_err(SimError::Replay)?;
+        let steps = targets(episode)?;
+        let first = episode.state.row(0);
+        let gripper = gripper_column(&episode.state.names)?;
+        let q0: [f64; JOINTS] =
+            std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
+        let scene = Scene::new(sim, &layout.objects, q0, first[gripper].clamp(0.0, GRIPPER_MAX_WIDTH_M))?;
+        let period_s = 1.0 / sim.control.target_hz;
+        let source_positions =
+            (0..steps.len()).map(|i| episode.source_position.as_ref().map_or(i as f64, |p| p[i])).collect();
+        Ok(Replayer {
+            scene,
+            monitor: TaskMonitor::new(layout),
+            trace: Vec::with_capacity(steps.len()),
+            steps,
+            source_positions,
+            period_s,
+            next: 0,
+            settle_left: (SETTLE_S / period_s).ceil() as usize,
+            clamped_targets: [0; JOINTS],
+            done_since: None,
+            duration_s: 0.0,
+        })
+    }
+
+    /// The scene as it is now.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Actions replayed so far, and in all.
+    pub fn progress(&self) -> (usize, usize) {
+        (self.next, self.steps.len())
+    }
+
+    /// Whether every action was replayed and the settling time is over.
+    pub fn is_finished(&self) -> bool {
+        self.next == self.steps.len() && self.settle_left == 0
+    }
+
+    /// Runs one 20 Hz period: the next action, or (after the last) a period of holding it.
+    /// Returns false once the replay is finished.
+    pub fn step(&mut self) -> bool {
+        if let Some(&(q, width)) = self.steps.get(self.next) {
+            let hits_before = self.scene.stats.limit_hits.total();
+            for (j, q_j) in q.iter().enumerate() {
+                if !(PANDA_LIMITS.q_min_rad[j]..=PANDA_LIMITS.q_max_rad[j]).contains(q_j) {
+                    self.clamped_targets[j] += 1;
+                }
+            }
+            self.scene.step_target(q, width - GRIP_SQUEEZE_M);
+            self.judge();
+            self.trace.push(StepTrace {
+                source_position: self.source_positions[self.next],
+                tcp_error_max_mm: self.scene.stats.last_period_tcp_error_max_m * 1e3,
+                limit_hits: self.scene.stats.limit_hits.total() - hits_before,
+            });
+            self.next += 1;
+            self.duration_s = self.scene.time_s;
+            return true;
+        }
+        if self.settle_left == 0 {
+            return false;
+        }
+        self.scene.hold(self.period_s);
+        self.judge();
+        self.settle_left -= 1;
+        true
+    }
+
+    fn judge(&mut self) {
+        self.monitor.observe(&self.scene, self.period_s);
+        if self.monitor.outcome(&self.scene).success {
+            self.done_since.get_or_insert(self.scene.time_s);
+        } else {
+            self.done_since = None;
+        }
+    }
+
+    /// Finishes the replay (running what is left) and reports it.
+    pub fn finish(mut self) -> ReplayReport {
+        while self.step() {}
+        let outcome = self.monitor.outcome(&self.scene);
+        let stats = self.scene.stats;
+        ReplayReport {
+            success: outcome.success,
+            detail: outcome.detail,
+            completion_time_s: if outcome.success { self.done_since } else { None },
+            duration_s: self.duration_s,
+            steps: self.steps.len(),
+            tcp_error_mean_mm: stats.tcp_error_mean_m() * 1e3,
+            tcp_error_max_mm: stats.tcp_error_max_m * 1e3,
+            joint_error_max_rad: stats.joint_error_max_rad,
+            limit_hits: stats.limit_hits,
+            limit_hits_total: stats.limit_hits.total(),
+            clamped_targets: self.clamped_targets,
+            disturbance_mm: outcome.disturbance_m * 1e3,
+            trace: self.trace,
+        }
+    }
+}
+
 /// Replays `episode`'s actions in a scene laid out by `layout`.
 pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<ReplayReport, SimError> {
-    episode.check().map_err(SimError::Replay)?;
-    let steps = targets(episode)?;
-    let first = episode.state.row(0);
-    let gripper = gripper_column(&episode.state.names)?;
-    let q0: [f64; JOINTS] =
-        std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
-    let mut scene = Scene::new(sim, &layout.objects, q0, first[gripper].clamp(0.0, GRIPPER_MAX_WIDTH_M))?;
-    let mut monitor = TaskMonitor::new(layout);
-    let period_s = 1.0 / sim.control.target_hz;
-    let mut clamped_targets = [0u64; JOINTS];
-    let mut done_since: Option<f64> = None;
-    let judge = |scene: &Scene, monitor: &TaskMonitor, done_since: &mut Option<f64>| {
-        if monitor.outcome(scene).success {
-            done_since.get_or_insert(scene.time_s);
-        } else {
-            *done_since = None;
-        }
-    };
-    let mut trace = Vec::with_capacity(steps.len());
-    for (i, (q, width)) in steps.iter().enumerate() {
-        let hits_before = scene.stats.limit_hits.total();
-        for j in 0..JOINTS {
-            if !(PANDA_LIMITS.q_min_rad[j]..=PANDA_LIMITS.q_max_rad[j]).contains(&q[j]) {
-                clamped_targets[j] += 1;
-            }
-        }
-        scene.step_target(*q, width - GRIP_SQUEEZE_M);
-        monitor.observe(&scene, period_s);
-        judge(&scene, &monitor, &mut done_since);
-        trace.push(StepTrace {
-            source_position: episode.source_position.as_ref().map_or(i as f64, |p| p[i]),
-            tcp_error_max_mm: scene.stats.last_period_tcp_error_max_m * 1e3,
-            limit_hits: scene.stats.limit_hits.total() - hits_before,
-        });
-    }
-    let duration_s = scene.time_s;
-    let settle_periods = (SETTLE_S / period_s).ceil() as usize;
-    for _ in 0..settle_periods {
-        scene.hold(period_s);
-        monitor.observe(&scene, period_s);
-        judge(&scene, &monitor, &mut done_since);
-    }
-    let outcome = monitor.outcome(&scene);
-    let stats = scene.stats;
-    Ok(ReplayReport {
-        success: outcome.success,
-        detail: outcome.detail,
-        completion_time_s: if outcome.success { done_since } else { None },
-        duration_s,
-        steps: steps.len(),
-        tcp_error_mean_mm: stats.tcp_error_mean_m() * 1e3,
-        tcp_error_max_mm: stats.tcp_error_max_m * 1e3,
-        joint_error_max_rad: stats.joint_error_max_rad,
-        limit_hits: stats.limit_hits,
-        limit_hits_total: stats.limit_hits.total(),
-        clamped_targets,
-        disturbance_mm: outcome.disturbance_m * 1e3,
-        trace,
-    })
+    Ok(Replayer::new(layout, episode, sim)?.finish())
 }
 
 /// How a demo is sped up before replay.

@@ -242,6 +242,6 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         return Ok(0);
     }
     let dataset = Dataset::open(&data, &recording.read_options()?)?;
-    let catalog = Arc::new(Catalog::new(dataset, lanes, human)?);
+    let catalog = Arc::new(Catalog::new(dataset, &data, lanes, human)?);
     super::serve::serve(catalog, &data, &args.web, &args.host, args.port, out)
 }

@@ -141,7 +141,7 @@ fn router(catalog: Arc<Catalog>, web_dir: Option<PathBuf>) -> Router {
 /// `volt serve`.
 pub(crate) fn run(args: &ServeArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
-    let catalog = Arc::new(Catalog::new(dataset, labellings_arg(&args.labels)?, args.human.clone())?);
+    let catalog = Arc::new(Catalog::new(dataset, &args.path, labellings_arg(&args.labels)?, args.human.clone())?);
     serve(catalog, &args.path, &args.web, &args.host, args.port, out)
 }
 

@@ -324,7 +324,9 @@ struct DemoDir {
     episodes: Vec<(Episode, Layout)>,
 }
 
-fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
+/// The object layout of each episode of a demo directory, from its `sim.json`, checked
+/// against what the episode's task needs.
+pub(crate) fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliError> {
     let sim_file = path.join(SIM_FILE);
     if !sim_file.is_file() {
         return Err(CliError::file(path, format!("has no {SIM_FILE}: give a directory written by `volt sim demos`")));
@@ -350,6 +352,12 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
         }
         layouts.insert(id.to_string(), layout);
     }
+    Ok(layouts)
+}
+
+fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
+    let layouts = read_layouts(path)?;
+    let sim_file = path.join(SIM_FILE);
     let options = ReadOptions { rate_hz: Some(20.0), time_base: TimeBase::Log, overrides: Default::default() };
     let dataset = Dataset::open(path, &options)?;
     let mut episodes = Vec::new();
