@@ -113,6 +113,12 @@ impl Browser {
         image::load_from_memory(&png).unwrap().to_rgba8()
     }
 
+    /// Runs `script` in the page as an async function (its last argument is the callback
+    /// that returns the result); for measurements such as frame counts.
+    pub fn execute_async(&self, script: &str) -> Value {
+        self.command("POST", "execute/async", &json!({"script": script, "args": []}))
+    }
+
     /// Runs input action sequences (the W3C "Perform Actions" command).
     pub fn actions(&self, sources: Value) {
         self.command("POST", "actions", &json!({"actions": sources}));
