@@ -13,8 +13,9 @@ use volt_core::sim::view::{default_cameras, scene_primitives, view_projection, P
 
 use crate::scene_renderer::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
 
-/// 20 Hz periods simulated per UI frame (each is 50 physics steps at 1 kHz).
-pub const PERIODS_PER_FRAME: usize = 2;
+/// Wall time the replay may take per UI frame (at least one 20 Hz period, 50 physics steps,
+/// runs each frame).
+pub const BUDGET_PER_FRAME_S: f64 = 0.012;
 /// The view's size in pixels.
 const WIDTH_PX: u32 = 480;
 const HEIGHT_PX: u32 = 360;
@@ -81,10 +82,12 @@ impl PhysicsView {
         self.frames.len()
     }
 
-    /// Simulates the next periods; the report arrives when the replay is done.
+    /// Simulates the next periods for up to [`BUDGET_PER_FRAME_S`]; the report arrives when
+    /// the replay is done.
     pub fn advance(&mut self) {
         let (Some(replayer), Some(layout)) = (self.replayer.as_mut(), self.layout.as_ref()) else { return };
-        for _ in 0..PERIODS_PER_FRAME {
+        let started = web_time::Instant::now();
+        while started.elapsed().as_secs_f64() < BUDGET_PER_FRAME_S {
             if !replayer.step() {
                 let done = self.replayer.take().expect("running");
                 self.report = Some(done.finish());
