@@ -40,7 +40,12 @@ fn main() {
     let (_, _, list) = http("GET", server.port, "/api/episodes", &[], b"");
     let list: serde_json::Value = serde_json::from_slice(&list).unwrap();
     let first = &list["episodes"][0];
-    println!("episode {}: {} frames, {} cameras", first["id"], first["frames"], first["cameras"].as_array().unwrap().len());
+    println!(
+        "episode {}: {} frames, {} cameras",
+        first["id"],
+        first["frames"],
+        first["cameras"].as_array().unwrap().len()
+    );
 
     let browser = Browser::start(1400, 1000, &tmp.path().join("profile"));
     let started = Instant::now();
@@ -55,7 +60,10 @@ fn main() {
     }
     let first_drawn = started.elapsed();
     println!("page loaded (wasm fetched and compiled) in {:.2} s", loaded.as_secs_f64());
-    println!("time to the first drawn episode: {:.2} s (screenshot polling adds up to ~0.2 s)", first_drawn.as_secs_f64());
+    println!(
+        "time to the first drawn episode: {:.2} s (screenshot polling adds up to ~0.2 s)",
+        first_drawn.as_secs_f64()
+    );
 
     let count_frames = r#"
         const done = arguments[arguments.length - 1];
@@ -76,6 +84,11 @@ fn main() {
     for (what, value) in [("idle", idle), ("playing 3 cameras at 1×", playing)] {
         let frames = value[0].as_f64().unwrap();
         let ms = value[1].as_f64().unwrap();
-        println!("{what}: {frames} frames in {:.0} ms = {:.1} fps ({:.1} ms a frame)", ms, frames * 1000.0 / ms, ms / frames);
+        println!(
+            "{what}: {frames} frames in {:.0} ms = {:.1} fps ({:.1} ms a frame)",
+            ms,
+            frames * 1000.0 / ms,
+            ms / frames
+        );
     }
 }
