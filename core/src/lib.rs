@@ -24,6 +24,7 @@ pub mod agreement;
 pub mod align;
 pub mod baselines;
 pub mod control;
+pub mod diffusion;
 pub mod episode;
 pub mod normalize;
 pub mod prompts;
