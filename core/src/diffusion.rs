@@ -155,10 +155,11 @@ mod tests {
         let ddim = Ddim::squaredcos_cap_v2(100, 10).unwrap();
         assert!(close(ddim.betas[0], 6.31282e-4, 1e-5), "{}", ddim.betas[0]);
         assert_eq!(ddim.betas[99], 0.999);
-        for (t, expected) in
-            [(0, 0.999368727), (12, 0.954610527), (50, 0.478264421), (84, 0.0536592193), (99, 2.42854e-7)]
-        {
-            let got = ddim.alphas_cumprod[t];
+        // REFERENCE §3's values as printed (f64: more digits than an f32 holds).
+        let reference: [(usize, f64); 5] =
+            [(0, 0.999368727), (12, 0.954610527), (50, 0.478264421), (84, 0.0536592193), (99, 2.42854e-7)];
+        for (t, expected) in reference {
+            let (got, expected) = (ddim.alphas_cumprod[t], expected as f32);
             assert!(close(got, expected, 2e-6), "acp[{t}] = {got:e}, diffusers {expected:e}");
         }
     }
