@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Benchmark of the label editor (not part of the test suite): the release web app's size after
 # wasm-opt (npm's binaryen: trunk's own download of wasm-opt fails here and Debian's binaryen is
-# old), raw, gzip -9 and brotli; then, in headless Chromium against `volt serve` over loopback,
+# old), raw and gzip -9; then, in headless Chromium against `volt serve` over loopback,
 # the time to the first drawn episode and the frame rate while playing a 1000-frame episode
 # with three cameras (a recording made by make_recording, ~40 KB JPEG frames).
 set -euo pipefail
@@ -22,8 +22,7 @@ fi
 cp "$dir/opt.wasm" "$wasm"
 raw=$(stat -c %s "$dir/opt.wasm")
 gz=$(gzip -9 -c "$dir/opt.wasm" | wc -c)
-br=$(python3 -c 'import brotli,sys; print(len(brotli.compress(open(sys.argv[1],"rb").read(), quality=11)))' "$dir/opt.wasm" 2>/dev/null || echo "n/a (pip install brotli)")
-printf 'release wasm after wasm-opt -Oz: %s bytes; gzip -9 %s bytes; brotli %s bytes\n' "$raw" "$gz" "$br"
+printf 'release wasm after wasm-opt -Oz: %s bytes; gzip -9: %s bytes\n' "$raw" "$gz"
 
 recording=$dir/three_cameras_1000.mcap
 [ -f "$recording" ] || target/release/examples/make_recording "$recording" 144

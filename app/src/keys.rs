@@ -107,8 +107,8 @@ fn action_of(key: Key, m: Modifiers) -> Option<Action> {
     })
 }
 
-/// Draws the help overlay; returns false when it was closed.
-pub fn help_window(ctx: &egui::Context) -> bool {
+/// Draws the help overlay (with the renderer, when known); returns false when it was closed.
+pub fn help_window(ctx: &egui::Context, renderer: Option<&str>) -> bool {
     let mut open = true;
     egui::Window::new("Keyboard shortcuts").open(&mut open).collapsible(false).resizable(false).show(ctx, |ui| {
         egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
@@ -118,6 +118,10 @@ pub fn help_window(ctx: &egui::Context) -> bool {
                 ui.end_row();
             }
         });
+        if let Some(renderer) = renderer {
+            ui.separator();
+            ui.label(egui::RichText::new(format!("drawn with {renderer}")).weak());
+        }
     });
     open
 }

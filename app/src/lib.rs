@@ -105,6 +105,8 @@ pub struct VoltApp<S: DataSource> {
     now_s: f64,
     /// Where the timeline was drawn last.
     layout: Option<TimelineLayout>,
+    /// The GPU adapter egui draws with (shown in the help window), once known.
+    renderer: Option<String>,
     physics: physics_view::PhysicsView,
 }
 
@@ -143,6 +145,7 @@ impl<S: DataSource> VoltApp<S> {
             show_help: false,
             now_s: 0.0,
             layout: None,
+            renderer: None,
             physics: physics_view::PhysicsView::default(),
         }
     }
@@ -270,7 +273,7 @@ impl<S: DataSource> VoltApp<S> {
             egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| self.episode_view(ui));
         });
         if self.show_help {
-            self.show_help = keys::help_window(&ctx);
+            self.show_help = keys::help_window(&ctx, self.renderer.as_deref());
         }
     }
 
@@ -711,6 +714,12 @@ fn take_labellings(open: &mut OpenEpisode, mut set: LabellingSet) {
 impl<S: DataSource> eframe::App for VoltApp<S> {
     fn ui(&mut self, ui: &mut Ui, frame: &mut eframe::Frame) {
         if let Some(state) = frame.wgpu_render_state() {
+            if self.renderer.is_none() {
+                let info = state.adapter.get_info();
+                let renderer = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+                log::info!("volt-app draws with {renderer}");
+                self.renderer = Some(renderer);
+            }
             let index = self.physics_frame();
             self.physics.render(state, index);
         }

@@ -2,7 +2,9 @@
 //! builds the release web app and a 1000-frame recording with three cameras): the time from
 //! navigation to the first drawn episode (its lanes on screen) over loopback, and the frame
 //! rate while playing the three cameras (requestAnimationFrame callbacks the page gets in
-//! 5 s: eframe paints in them, so a slow paint lowers the count).
+//! 5 s: eframe paints in them, so a slow paint lowers the count; "idle", before playing, is
+//! the browser's own cadence while the app does not repaint). The renderer the page got is
+//! printed from its console.
 //!
 //! Arguments: DATASET LABELS_DIR WEB_DIR.
 
@@ -60,6 +62,9 @@ fn main() {
     }
     let first_drawn = started.elapsed();
     println!("page loaded (wasm fetched and compiled) in {:.2} s", loaded.as_secs_f64());
+    for line in browser.console().iter().filter(|l| l.contains("draws with")) {
+        println!("renderer: {line}");
+    }
     println!(
         "time to the first drawn episode: {:.2} s (screenshot polling adds up to ~0.2 s)",
         first_drawn.as_secs_f64()

@@ -90,7 +90,13 @@ impl Browser {
             &format!("--window-size={width},{height}"),
             &format!("--user-data-dir={}", profile.display()),
         ];
-        let capabilities = json!({"capabilities": {"alwaysMatch": {"goog:chromeOptions": {"args": args}}}});
+        // Extra switches, e.g. to compare renderers: VOLT_CHROMIUM_ARGS="--disable-features=WebGPU".
+        let extra = std::env::var("VOLT_CHROMIUM_ARGS").unwrap_or_default();
+        let args: Vec<&str> = args.iter().copied().chain(extra.split_whitespace()).collect();
+        let capabilities = json!({"capabilities": {"alwaysMatch": {
+            "goog:chromeOptions": {"args": args},
+            "goog:loggingPrefs": {"browser": "ALL"},
+        }}});
         let mut browser = Browser { driver, port, session: String::new() };
         let session = call(port, "POST", "/session", &capabilities);
         browser.session = session["sessionId"].as_str().expect("a session id").to_string();
@@ -117,6 +123,12 @@ impl Browser {
     /// that returns the result); for measurements such as frame counts.
     pub fn execute_async(&self, script: &str) -> Value {
         self.command("POST", "execute/async", &json!({"script": script, "args": []}))
+    }
+
+    /// The page's console messages since the last call.
+    pub fn console(&self) -> Vec<String> {
+        let entries = self.command("POST", "se/log", &json!({"type": "browser"}));
+        entries.as_array().into_iter().flatten().filter_map(|e| e["message"].as_str().map(str::to_string)).collect()
     }
 
     /// Runs input action sequences (the W3C "Perform Actions" command).

@@ -9,6 +9,8 @@ mod http_source;
 fn main() {
     use wasm_bindgen::JsCast;
 
+    // The app's log lines (e.g. the renderer it draws with) go to the browser console.
+    let _ = eframe::WebLogger::init(log::LevelFilter::Info);
     wasm_bindgen_futures::spawn_local(async {
         let canvas = web_sys::window()
             .and_then(|w| w.document())
