@@ -6,7 +6,7 @@
 //! frame with [`DataSource::poll`].
 
 use serde::{Deserialize, Serialize};
-use volt_core::episode::{CameraRole, Series};
+use volt_core::episode::{CameraRole, Episode, Series};
 use volt_core::sim::tasks::Layout;
 
 /// One camera of an episode.
@@ -51,6 +51,39 @@ pub struct EpisodeData {
     /// physics view replays the episode in it.
     #[serde(default)]
     pub layout: Option<Layout>,
+}
+
+impl EpisodeData {
+    /// The arrays of an episode in memory, with its simulated scene if it has one.
+    pub fn of_episode(e: &Episode, layout: Option<Layout>) -> Self {
+        EpisodeData {
+            id: e.id.clone(),
+            task: e.task.clone(),
+            fps: e.fps,
+            timestamps_s: e.timestamps_s.clone(),
+            state: e.state.clone(),
+            commanded: e.commanded.clone(),
+            tcp_pose: e.tcp_pose.clone(),
+            cameras: e.cameras.iter().map(|c| CameraInfo { name: c.name.clone(), role: c.role }).collect(),
+            layout,
+        }
+    }
+
+    /// The episode again, without camera frames (for replays in the app).
+    pub fn to_episode(&self) -> Episode {
+        Episode {
+            id: self.id.clone(),
+            task: self.task.clone(),
+            fps: self.fps,
+            timestamps_s: self.timestamps_s.clone(),
+            state: self.state.clone(),
+            action: None,
+            commanded: self.commanded.clone(),
+            tcp_pose: self.tcp_pose.clone(),
+            cameras: Vec::new(),
+            source_position: None,
+        }
+    }
 }
 
 /// One labelling of an episode as stored: the labels (canonical JSON, as written by

@@ -625,18 +625,7 @@ impl<S: DataSource> VoltApp<S> {
                 return;
             }
         };
-        let episode = volt_core::episode::Episode {
-            id: data.id.clone(),
-            task: data.task.clone(),
-            fps: data.fps,
-            timestamps_s: data.timestamps_s.clone(),
-            state: data.state.clone(),
-            action: None,
-            commanded: data.commanded.clone(),
-            tcp_pose: data.tcp_pose.clone(),
-            cameras: Vec::new(),
-            source_position: None,
-        };
+        let episode = data.to_episode();
         let name = format!(
             "{} at speed-up ×{} / maintain ×{}",
             labels.provenance.labeller, self.rates.speed_up, self.rates.maintain_speed

@@ -109,30 +109,19 @@ impl PhysicsView {
         }
         let camera = &default_cameras(WIDTH_PX, HEIGHT_PX)[0];
         let view_proj = view_projection(camera, &nalgebra::Isometry3::identity());
-        target.renderer.prepare(&state.device, &state.queue, &self.frames[index], matrix_f32(&view_proj));
         let color_view = target.color.create_view(&Default::default());
         let depth_view = target.depth.create_view(&Default::default());
         let mut encoder = state.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("volt physics view"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(BACKGROUND), store: wgpu::StoreOp::Store },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            target.renderer.paint(&mut pass);
-        }
+        target.renderer.encode(
+            &state.device,
+            &state.queue,
+            &mut encoder,
+            &color_view,
+            &depth_view,
+            BACKGROUND,
+            &self.frames[index],
+            matrix_f32(&view_proj),
+        );
         state.queue.submit([encoder.finish()]);
         target.drawn = Some(index);
     }

@@ -277,17 +277,7 @@ fn the_preview_replays_in_physics_with_its_metrics() {
         cameras: Vec::new(),
         labellers: Vec::new(),
     };
-    let data = EpisodeData {
-        id: e.id.clone(),
-        task: e.task.clone(),
-        fps: e.fps,
-        timestamps_s: e.timestamps_s.clone(),
-        state: e.state.clone(),
-        commanded: e.commanded.clone(),
-        tcp_pose: None,
-        cameras: Vec::new(),
-        layout: Some(demo.layout.clone()),
-    };
+    let data = EpisodeData::of_episode(e, Some(demo.layout.clone()));
     source.add_episode(summary, data);
     source.store(&e.id, "ground_truth", demo.ground_truth.to_json());
     let mut harness = harness(source);

@@ -174,17 +174,7 @@ impl Catalog {
 
     pub fn episode_data(&self, id: &str) -> Result<EpisodeData, Failure> {
         let (_, e) = self.episode(id)?;
-        Ok(EpisodeData {
-            id: e.id.clone(),
-            task: e.task.clone(),
-            fps: e.fps,
-            timestamps_s: e.timestamps_s.clone(),
-            state: e.state.clone(),
-            commanded: e.commanded.clone(),
-            tcp_pose: e.tcp_pose.clone(),
-            cameras: cameras(e),
-            layout: self.layouts.get(id).cloned(),
-        })
+        Ok(EpisodeData::of_episode(e, self.layouts.get(id).cloned()))
     }
 
     /// One frame as JPEG; the first request of a camera encodes all its frames.

@@ -452,6 +452,17 @@ pub enum VersionChoice {
 pub struct ServeArgs {
     /// The dataset: MCAP, LeRobot, robomimic or ALOHA.
     pub path: PathBuf,
+    #[command(flatten)]
+    pub lanes: LaneArgs,
+    #[command(flatten)]
+    pub listen: ListenArgs,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
+/// The editor's lanes over a dataset.
+#[derive(Args, Debug, Clone)]
+pub struct LaneArgs {
     /// A labels directory to show as a read-only lane, `DIR` (named after it) or `NAME=DIR`;
     /// repeat for more.
     #[arg(long)]
@@ -459,6 +470,11 @@ pub struct ServeArgs {
     /// Where human labellings are saved (created if missing; earlier versions go to history/).
     #[arg(long, default_value = "human_labels")]
     pub human: PathBuf,
+}
+
+/// Where the editor is served.
+#[derive(Args, Debug, Clone)]
+pub struct ListenArgs {
     /// The built web app (trunk's output).
     #[arg(long, default_value = "dist")]
     pub web: PathBuf,
@@ -468,8 +484,6 @@ pub struct ServeArgs {
     /// The port (0: any free one, printed at start).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
-    #[command(flatten)]
-    pub recording: RecordingArgs,
 }
 
 /// A dataset format.
@@ -785,13 +799,8 @@ pub struct DemoArgs {
     /// Open the desktop window instead of serving the browser app.
     #[arg(long, conflicts_with = "no_serve")]
     pub desktop: bool,
-    /// The built web app (trunk's output).
-    #[arg(long, default_value = "dist")]
-    pub web: PathBuf,
-    #[arg(long, default_value = "127.0.0.1")]
-    pub host: String,
-    #[arg(long, default_value_t = 8080)]
-    pub port: u16,
+    #[command(flatten)]
+    pub listen: ListenArgs,
 }
 
 #[derive(Args, Debug)]
@@ -800,13 +809,9 @@ pub struct AppArgs {
     /// directories to look at without one (each labelling a lane of its episode). None: the
     /// bundled example labelling.
     pub paths: Vec<PathBuf>,
-    /// With a dataset: a labels directory to show as a read-only lane, `DIR` or `NAME=DIR`;
-    /// repeat for more.
-    #[arg(long)]
-    pub labels: Vec<String>,
-    /// With a dataset: where human labellings are saved (earlier versions go to history/).
-    #[arg(long, default_value = "human_labels")]
-    pub human: PathBuf,
+    /// With a dataset: its lanes (`--labels`) and where human labels go (`--human`).
+    #[command(flatten)]
+    pub lanes: LaneArgs,
     #[command(flatten)]
     pub recording: RecordingArgs,
 }

@@ -77,11 +77,12 @@ pub fn run(args: &AppArgs) -> Result<(), CliError> {
     let source: Box<dyn FnOnce(eframe::egui::Context) -> Box<dyn DataSource> + Send> = match args.paths.as_slice() {
         [path] if !is_labels(path) => {
             let dataset = Dataset::open(path, &args.recording.read_options()?)?;
-            let catalog = Arc::new(Catalog::new(dataset, path, labellings_arg(&args.labels)?, args.human.clone())?);
+            let catalog =
+                Arc::new(Catalog::new(dataset, path, labellings_arg(&args.lanes.labels)?, args.lanes.human.clone())?);
             Box::new(move |ctx| Box::new(FileSource::new(catalog, ctx)))
         }
         paths => {
-            if !args.labels.is_empty() {
+            if !args.lanes.labels.is_empty() {
                 return Err(CliError::usage("--labels needs a dataset to go with (volt app DATASET --labels DIR)"));
             }
             let labellings = read_labellings(paths)?;

@@ -106,30 +106,19 @@ impl Offscreen {
         primitives: &[Primitive],
         view_proj: &nalgebra::Matrix4<f64>,
     ) -> Result<image::RgbImage, CliError> {
-        self.renderer.prepare(&self.device, &self.queue, primitives, matrix_f32(view_proj));
         let color_view = self.color.create_view(&Default::default());
         let depth_view = self.depth.create_view(&Default::default());
         let mut encoder = self.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("volt offscreen"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(BACKGROUND), store: wgpu::StoreOp::Store },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            self.renderer.paint(&mut pass);
-        }
+        self.renderer.encode(
+            &self.device,
+            &self.queue,
+            &mut encoder,
+            &color_view,
+            &depth_view,
+            BACKGROUND,
+            primitives,
+            matrix_f32(view_proj),
+        );
         encoder.copy_texture_to_buffer(
             self.color.as_image_copy(),
             wgpu::TexelCopyBufferInfo {

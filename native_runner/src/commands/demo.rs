@@ -234,8 +234,7 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     if args.desktop {
         let app = AppArgs {
             paths: vec![data.clone()],
-            labels: lanes.iter().map(|(n, d)| format!("{n}={}", d.display())).collect(),
-            human,
+            lanes: LaneArgs { labels: lanes.iter().map(|(n, d)| format!("{n}={}", d.display())).collect(), human },
             recording,
         };
         crate::desktop::run(&app)?;
@@ -243,5 +242,5 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     }
     let dataset = Dataset::open(&data, &recording.read_options()?)?;
     let catalog = Arc::new(Catalog::new(dataset, &data, lanes, human)?);
-    super::serve::serve(catalog, &data, &args.web, &args.host, args.port, out)
+    super::serve::serve(catalog, &data, &args.listen, out)
 }

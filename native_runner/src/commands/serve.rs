@@ -141,19 +141,19 @@ fn router(catalog: Arc<Catalog>, web_dir: Option<PathBuf>) -> Router {
 /// `volt serve`.
 pub(crate) fn run(args: &ServeArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
-    let catalog = Arc::new(Catalog::new(dataset, &args.path, labellings_arg(&args.labels)?, args.human.clone())?);
-    serve(catalog, &args.path, &args.web, &args.host, args.port, out)
+    let catalog =
+        Arc::new(Catalog::new(dataset, &args.path, labellings_arg(&args.lanes.labels)?, args.lanes.human.clone())?);
+    serve(catalog, &args.path, &args.listen, out)
 }
 
-/// Serves `catalog` and the web bundle in `web` until Ctrl-C.
+/// Serves `catalog` (of the dataset at `path`) and the web app until Ctrl-C.
 pub(crate) fn serve(
     catalog: Arc<Catalog>,
     path: &Path,
-    web: &Path,
-    host: &str,
-    port: u16,
+    listen: &ListenArgs,
     out: &mut dyn Write,
 ) -> Result<i32, CliError> {
+    let (web, host, port) = (&listen.web, &listen.host, listen.port);
     let web_dir = if web.join("index.html").is_file() {
         Some(web.to_path_buf())
     } else {
