@@ -35,7 +35,7 @@ export CHROMEDRIVER; CHROMEDRIVER=$(command -v chromedriver)
 step "volt-core tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" core
 step "volt-app tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" app
 step "web build (trunk, dev profile)" trunk --config trunk.toml build --offline
-step "label editor in headless Chromium (WebDriver)" counted cargo test --locked -p volt-tests --test editor_browser -- --ignored
+step "label editor in headless Chromium (WebDriver)" counted cargo test --workspace --locked --test editor_browser -- --ignored
 step "desktop app opens under Xvfb" bash scripts/desktop-smoke.sh
 
 printf '\n==== timings\n'
