@@ -35,3 +35,27 @@ fn the_demo_labels_resamples_replays_and_reports() {
     assert!(out.join("resampled_sail").is_dir());
     assert!(out.join("labels/sail/tower-transfer-0000.labels.json").is_file());
 }
+
+#[test]
+fn with_an_endpoint_the_vlm_labels_get_a_lane_and_a_replay() {
+    let server = volt_tests::standin::StandIn::start("Qwen/Qwen3-VL-8B-Instruct-FP8");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let run = volt(&[
+        "demo",
+        "--no-serve",
+        "--out",
+        out.to_str().unwrap(),
+        "--endpoint",
+        &server.url,
+        "--model",
+        "Qwen/Qwen3-VL-8B-Instruct-FP8",
+    ]);
+    assert!(run.status.success(), "{}\n{}", stdout(&run), volt_tests::stderr(&run));
+    assert_eq!(server.requests().len(), 4, "one request per bundled episode");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let names: Vec<&str> = report["plans"].as_array().unwrap().iter().map(|p| p["plan"].as_str().unwrap()).collect();
+    assert_eq!(names, ["as recorded (×1)", "Demo-D uniform ×4", "volt", "sail", "ground truth"]);
+    let labels = std::fs::read_to_string(out.join("labels/volt/push-cup-0000.labels.json")).unwrap();
+    assert!(labels.contains("Qwen/Qwen3-VL-8B-Instruct-FP8"), "{labels}");
+}
