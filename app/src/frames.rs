@@ -90,10 +90,6 @@ impl FrameCache {
         self.failed.clear();
     }
 
-    pub fn len(&self) -> usize {
-        self.textures.len()
-    }
-
     pub fn is_empty(&self) -> bool {
         self.textures.is_empty()
     }

@@ -8,7 +8,9 @@
 //! The window: an episode browser on the left; on the right the cameras, the transport
 //! (play, pause, steps, speed, accelerated preview), the timeline with one lane per labelling
 //! and the editable human lane, the selected segment's details, agreement between the lanes,
-//! the preview's rates and duration, and the joint, gripper and tracking-error plots.
+//! the preview's rates and duration, the physics view of the preview replayed in the core's
+//! simulation, and the joint, gripper and tracking-error plots. `view.rs` draws; this module
+//! holds the state, takes replies and carries out actions.
 
 pub mod api;
 pub mod edit;
@@ -85,7 +87,8 @@ pub struct VoltApp<S: DataSource> {
     rates: Rates,
     ramp_steps: usize,
     preview: bool,
-    /// The lane whose plan the preview plays (an index into the lanes; the human lane last).
+    /// The lane whose plan the preview plays: an index into the read-only lanes, or
+    /// `usize::MAX` for the human lane.
     preview_lane: usize,
     frames: FrameCache,
     /// (lane, segment); the human lane is the last lane.
@@ -156,11 +159,6 @@ impl<S: DataSource> VoltApp<S> {
 
     pub fn source_mut(&mut self) -> &mut S {
         &mut self.source
-    }
-
-    /// The ids of the listed episodes.
-    pub fn episode_ids(&self) -> Vec<&str> {
-        self.episodes.iter().flatten().map(|e| e.id.as_str()).collect()
     }
 
     /// The open episode's id.

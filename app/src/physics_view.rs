@@ -77,11 +77,6 @@ impl PhysicsView {
         self.replayer.is_some()
     }
 
-    /// Scenes recorded so far (one before the first period, then one per period).
-    pub fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
     /// Simulates the next periods for up to [`BUDGET_PER_FRAME_S`]; the report arrives when
     /// the replay is done.
     pub fn advance(&mut self) {

@@ -2,7 +2,8 @@
 //! the built web app (dist/), headless Chromium driven over WebDriver. The test waits until the
 //! app has loaded the episode list from the API and drawn the first episode's lanes, then
 //! edits the human lane with synthesised pointer and key events on the canvas (click, split,
-//! kind key, drag of the new boundary, Ctrl+S) and checks the labelling saved on disk. The last
+//! kind key, drag of the new boundary, Ctrl+S) and checks the labelling saved on disk; then R
+//! replays the plan in physics and the test waits for the physics view's pixels. The last
 //! screenshot is kept as target/editor-e2e.png.
 //!
 //! Needs the web build and chromedriver, so `scripts/test.sh` runs it after `trunk build`:
