@@ -23,6 +23,7 @@
 pub mod agreement;
 pub mod align;
 pub mod baselines;
+pub mod chunk_schedule;
 pub mod control;
 pub mod diffusion;
 pub mod episode;
