@@ -2,7 +2,8 @@
 //! diffusers' `DDIMScheduler` computes it (`squaredcos_cap_v2` betas, "leading" timestep
 //! spacing, ε-prediction, η = 0, `clip_sample`, `set_alpha_to_one`), in f32 like diffusers'
 //! tensors, the forward noising used in training, and the training schedules: the EMA decay
-//! and the warm-up + cosine learning-rate multiplier.
+//! and the warm-up + cosine learning-rate multiplier; also the policy's sinusoidal timestep
+//! embedding and its per-dimension normaliser of states and actions to [−1, 1].
 
 /// Why a scheduler cannot be used as asked.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -141,6 +142,65 @@ pub fn lr_multiplier(step: u64, warmup: u64, total: u64) -> f64 {
     (0.5 * (1.0 + (std::f64::consts::PI * progress).cos())).max(0.0)
 }
 
+/// The sinusoidal embedding of a diffusion timestep (diffusion_policy's `SinusoidalPosEmb`):
+/// `dim / 2` frequencies f_k = exp(−k·ln(10000)/(dim/2 − 1)), then [sin(t·f), cos(t·f)].
+pub fn timestep_embedding(t: f32, dim: usize) -> Vec<f32> {
+    let half = dim / 2;
+    let step = (10000f32).ln() / (half.max(2) - 1) as f32;
+    let angles: Vec<f32> = (0..half).map(|k| t * (-(k as f32) * step).exp()).collect();
+    angles.iter().map(|a| a.sin()).chain(angles.iter().map(|a| a.cos())).collect()
+}
+
+/// Per-dimension affine map of the data's range onto [−1, 1] (diffusion_policy's
+/// `LinearNormalizer`, mode "limits"): dimensions whose range is under 1e-4 are only shifted
+/// (their minimum goes to 0).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Normalizer {
+    pub scale: Vec<f32>,
+    pub offset: Vec<f32>,
+}
+
+/// Ranges below this are treated as constant.
+const RANGE_EPS: f32 = 1e-4;
+
+impl Normalizer {
+    /// Fitted to `rows` of `width` values (row-major).
+    pub fn fit(data: &[f32], width: usize) -> Self {
+        let (mut low, mut high) = (vec![f32::INFINITY; width], vec![f32::NEG_INFINITY; width]);
+        for row in data.chunks_exact(width.max(1)) {
+            for (d, v) in row.iter().enumerate() {
+                low[d] = low[d].min(*v);
+                high[d] = high[d].max(*v);
+            }
+        }
+        let (scale, offset) = low
+            .iter()
+            .zip(&high)
+            .map(|(&lo, &hi)| {
+                if !(lo.is_finite() && hi.is_finite()) || hi - lo < RANGE_EPS {
+                    (1.0, if lo.is_finite() { -lo } else { 0.0 })
+                } else {
+                    let scale = 2.0 / (hi - lo);
+                    (scale, -1.0 - scale * lo)
+                }
+            })
+            .unzip();
+        Normalizer { scale, offset }
+    }
+
+    pub fn normalize(&self, row: &[f32]) -> Vec<f32> {
+        row.iter().zip(self.scale.iter().cycle()).zip(self.offset.iter().cycle()).map(|((x, s), o)| x * s + o).collect()
+    }
+
+    pub fn unnormalize(&self, row: &[f32]) -> Vec<f32> {
+        row.iter()
+            .zip(self.scale.iter().cycle())
+            .zip(self.offset.iter().cycle())
+            .map(|((y, s), o)| (y - o) / s)
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,6 +286,31 @@ mod tests {
             for (i, (got, want)) in x.iter().zip(&trajectory[k + 1]).enumerate() {
                 assert!((got - want).abs() <= 1e-5, "step {k} (t = {t}), value {i}: {got} vs diffusers {want}");
             }
+        }
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn timestep_embedding_is_sin_then_cos_of_geometric_frequencies() {
+        let e = timestep_embedding(10.0, 256);
+        assert_eq!(e.len(), 256);
+        assert!((e[0] - 10f32.sin()).abs() < 1e-6 && (e[128] - 10f32.cos()).abs() < 1e-6);
+        // The last frequency is 1/10000.
+        assert!((e[127] - (10.0f32 * 1e-4).sin()).abs() < 1e-7);
+        let f1 = (-(10000f32).ln() / 127.0).exp();
+        assert!((e[1] - (10.0 * f1).sin()).abs() < 1e-6);
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn the_normalizer_maps_ranges_to_minus_one_one_and_back() {
+        // Two columns: 0..4 and a constant 7.
+        let data = [0.0, 7.0, 4.0, 7.0, 2.0, 7.0];
+        let n = Normalizer::fit(&data, 2);
+        assert_eq!(n.normalize(&[0.0, 7.0]), vec![-1.0, 0.0]);
+        assert_eq!(n.normalize(&[4.0, 7.0]), vec![1.0, 0.0]);
+        assert_eq!(n.normalize(&[2.0, 8.0]), vec![0.0, 1.0], "a constant column is only shifted");
+        let back = n.unnormalize(&n.normalize(&[3.0, 6.5, 1.0, 7.0]));
+        for (a, b) in back.iter().zip([3.0, 6.5, 1.0, 7.0]) {
+            assert!((a - b).abs() < 1e-6);
         }
     }
 
