@@ -16,6 +16,13 @@ pub struct CameraInfo {
     pub role: CameraRole,
 }
 
+impl CameraInfo {
+    /// The cameras of an episode in memory.
+    pub fn of_episode(e: &Episode) -> Vec<CameraInfo> {
+        e.cameras.iter().map(|c| CameraInfo { name: c.name.clone(), role: c.role }).collect()
+    }
+}
+
 /// An entry of the episode list.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSummary {
@@ -64,7 +71,7 @@ impl EpisodeData {
             state: e.state.clone(),
             commanded: e.commanded.clone(),
             tcp_pose: e.tcp_pose.clone(),
-            cameras: e.cameras.iter().map(|c| CameraInfo { name: c.name.clone(), role: c.role }).collect(),
+            cameras: CameraInfo::of_episode(e),
             layout,
         }
     }
@@ -111,6 +118,38 @@ pub struct Saved {
     /// Where it was written (a path on the server's machine).
     pub saved: String,
     pub revision: String,
+}
+
+/// What must hold for a save to go ahead (the server's `If-Match` / `If-None-Match: *`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precondition<'a> {
+    /// Nothing (a client that does not say what it is based on).
+    None,
+    /// The stored labelling is still at this revision (or there is none).
+    Revision(&'a str),
+    /// There is no stored labelling yet.
+    New,
+}
+
+impl<'a> Precondition<'a> {
+    /// The precondition of the app's saves: based on a revision, or new.
+    pub fn of_save(based_on: Option<&'a str>) -> Self {
+        based_on.map_or(Precondition::New, Precondition::Revision)
+    }
+
+    /// Whether a save of `episode` may replace what is stored (`stored`: its revision).
+    pub fn check(&self, episode: &str, stored: Option<&str>) -> Result<(), Failure> {
+        let conflict = |why: String| Err(Failure::new(FailureKind::Conflict, why));
+        match (self, stored) {
+            (Precondition::Revision(expected), Some(current)) if current != *expected => conflict(format!(
+                "episode {episode} was saved elsewhere since this copy was loaded (revision {current}, this copy's {expected}); reload it and edit again"
+            )),
+            (Precondition::New, Some(current)) => conflict(format!(
+                "episode {episode} was saved elsewhere (revision {current}) while this copy was new; reload it and edit again"
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// What the app asks for.
@@ -281,6 +320,16 @@ mod tests {
         assert_eq!(Failure::from_status(500, "x").kind, FailureKind::Other);
         assert_eq!(error_message(br#"{"error":"bad labels"}"#), "bad labels");
         assert_eq!(error_message(b"plain"), "plain");
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn saves_are_refused_when_the_stored_labelling_moved_on() {
+        assert!(Precondition::of_save(Some("r1")).check("e", Some("r1")).is_ok());
+        assert!(Precondition::of_save(Some("r1")).check("e", None).is_ok());
+        assert_eq!(Precondition::of_save(Some("r1")).check("e", Some("r2")).unwrap_err().kind, FailureKind::Conflict);
+        assert!(Precondition::of_save(None).check("e", None).is_ok());
+        assert!(Precondition::of_save(None).check("e", Some("r2")).unwrap_err().message.contains("saved elsewhere"));
+        assert!(Precondition::None.check("e", Some("r2")).is_ok());
     }
 
     #[wasm_bindgen_test(unsupported = test)]

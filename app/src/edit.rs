@@ -249,19 +249,18 @@ impl Editor {
     }
 
     pub fn undo(&mut self) -> bool {
-        match self.undo.pop() {
-            Some(previous) => {
-                self.redo.push(std::mem::replace(&mut self.labels, previous));
-                true
-            }
-            None => false,
-        }
+        Self::shift(&mut self.labels, &mut self.undo, &mut self.redo)
     }
 
     pub fn redo(&mut self) -> bool {
-        match self.redo.pop() {
-            Some(next) => {
-                self.undo.push(std::mem::replace(&mut self.labels, next));
+        Self::shift(&mut self.labels, &mut self.redo, &mut self.undo)
+    }
+
+    /// Takes the labelling from the top of `from`, keeping the current one on `to`.
+    fn shift(labels: &mut Labels, from: &mut Vec<Labels>, to: &mut Vec<Labels>) -> bool {
+        match from.pop() {
+            Some(other) => {
+                to.push(std::mem::replace(labels, other));
                 true
             }
             None => false,

@@ -25,7 +25,7 @@ pub mod timeline;
 mod view;
 
 use egui::Ui;
-use volt_core::resample::{plan, summarize, PlanSummary, Rates};
+use volt_core::resample::{plan, summarize, IndexMap, PlanSummary, Rates, ResampleError};
 use volt_core::schema::Labels;
 
 use crate::api::{DataSource, EpisodeData, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request};
@@ -213,11 +213,17 @@ impl<S: DataSource> VoltApp<S> {
         self.open.as_ref().map_or(0, |o| o.lanes.len())
     }
 
+    /// The previewed lane's labels and their plan with the current rates (None: no labels,
+    /// or the plan's error).
+    fn preview_plan(&self) -> Option<(&Labels, Result<IndexMap, ResampleError>)> {
+        let labels = self.preview_labels()?;
+        Some((labels, plan(labels, self.rates, self.ramp_steps)))
+    }
+
     /// The plan the preview plays, with the current rates.
     pub fn plan_summary(&self) -> Option<PlanSummary> {
-        let labels = self.preview_labels()?;
-        let map = plan(labels, self.rates, self.ramp_steps).ok()?;
-        Some(summarize(labels, self.rates, self.ramp_steps, &map))
+        let (labels, map) = self.preview_plan()?;
+        Some(summarize(labels, self.rates, self.ramp_steps, &map.ok()?))
     }
 
     /// Opens an episode: asks for its arrays and labellings.
@@ -552,8 +558,8 @@ impl<S: DataSource> VoltApp<S> {
 
     fn set_preview(&mut self, on: bool) {
         let positions = if on {
-            self.preview_labels()
-                .and_then(|labels| plan(labels, self.rates, self.ramp_steps).ok())
+            self.preview_plan()
+                .and_then(|(_, map)| map.ok())
                 .map(|map| map.versions[0].steps.iter().map(|s| s.position).collect::<Vec<f64>>())
         } else {
             None
@@ -615,8 +621,8 @@ impl<S: DataSource> VoltApp<S> {
     pub fn start_physics(&mut self) {
         let Some(data) = self.open.as_ref().and_then(|o| o.data.as_ref()) else { return };
         let Some(layout) = data.layout.clone() else { return };
-        let Some(labels) = self.preview_labels() else { return };
-        let map = match plan(labels, self.rates, self.ramp_steps) {
+        let Some((labels, map)) = self.preview_plan() else { return };
+        let map = match map {
             Ok(map) => map,
             Err(e) => {
                 self.set_status(format!("no physics replay: {e}"), true);

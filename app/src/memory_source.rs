@@ -7,8 +7,8 @@ use std::collections::{BTreeMap, VecDeque};
 use volt_core::schema::Labels;
 
 use crate::api::{
-    DataSource, EpisodeData, EpisodeList, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request, Saved,
-    StoredLabelling,
+    DataSource, EpisodeData, EpisodeList, EpisodeSummary, Failure, FailureKind, LabellingSet, Precondition, Reply,
+    Request, Saved, StoredLabelling,
 };
 
 /// One episode's stored labellings: labeller → (canonical JSON, revision).
@@ -123,13 +123,8 @@ impl MemorySource {
                         format!("the labelling needs repairs: {}", w.message),
                     ));
                 }
-                let current = self.labellings.get(episode).and_then(|s| s.get("human")).map(|(_, r)| r.clone());
-                if current.is_some() && current != *based_on {
-                    return Err(Failure::new(
-                        FailureKind::Conflict,
-                        format!("episode {episode} was saved elsewhere since this copy was loaded"),
-                    ));
-                }
+                let current = self.labellings.get(episode).and_then(|s| s.get("human")).map(|(_, r)| r.as_str());
+                Precondition::of_save(based_on.as_deref()).check(episode, current)?;
                 let revision = self.store(episode, "human", json.clone());
                 Ok(Reply::Saved(Saved { saved: format!("memory:{episode}"), revision }))
             }

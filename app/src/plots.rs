@@ -9,17 +9,9 @@ use volt_core::schema::Labels;
 use crate::api::EpisodeData;
 use crate::timeline::{kind_color, TimeView};
 
-/// The gripper column of a state table, by name.
-pub fn gripper_column(series: &Series) -> Option<usize> {
-    series.names.iter().position(|n| {
-        let n = n.to_ascii_lowercase();
-        n.contains("gripper") || n.contains("finger")
-    })
-}
-
 /// The joint columns: every column but the gripper's.
 pub fn joint_columns(series: &Series) -> Vec<usize> {
-    let gripper = gripper_column(series);
+    let gripper = series.gripper_column();
     (0..series.width()).filter(|c| Some(*c) != gripper).collect()
 }
 
@@ -56,7 +48,7 @@ pub fn plots(
     let fps = data.fps;
     let link = egui::Id::unique("volt_plots_x");
     let time = |f: usize| f as f64 / fps;
-    let gripper = gripper_column(&data.state);
+    let gripper = data.state.gripper_column();
     let tracking = tracking_error_rad(data);
     let count = 2 + tracking.is_some() as usize;
     let each = ((height - 8.0 * count as f32) / count as f32).max(60.0);

@@ -26,6 +26,14 @@ impl Series {
         Ok(Series { names, data: rows.iter().flatten().copied().collect() })
     }
 
+    /// The first gripper-like column ("gripper" or "finger" in its name), if any.
+    pub fn gripper_column(&self) -> Option<usize> {
+        self.names.iter().position(|n| {
+            let lower = n.to_ascii_lowercase();
+            lower.contains("gripper") || lower.contains("finger")
+        })
+    }
+
     pub fn width(&self) -> usize {
         self.names.len()
     }

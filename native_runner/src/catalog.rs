@@ -11,8 +11,8 @@ use std::sync::{Arc, Mutex};
 
 use sha2::{Digest, Sha256};
 use volt_app::api::{
-    CameraInfo, EpisodeData, EpisodeList, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request, Saved,
-    StoredLabelling,
+    CameraInfo, EpisodeData, EpisodeList, EpisodeSummary, Failure, FailureKind, LabellingSet, Precondition, Reply,
+    Request, Saved, StoredLabelling,
 };
 use volt_core::episode::Episode;
 use volt_core::schema::{labels_file_name, Labels};
@@ -61,10 +61,6 @@ fn invalid(what: impl Into<String>) -> Failure {
 
 fn internal(error: CliError) -> Failure {
     Failure::new(FailureKind::Other, error.to_string())
-}
-
-fn cameras(episode: &Episode) -> Vec<CameraInfo> {
-    episode.cameras.iter().map(|c| CameraInfo { name: c.name.clone(), role: c.role }).collect()
 }
 
 /// The labels directories given as `NAME=DIR` or `DIR` (named after the directory).
@@ -165,7 +161,7 @@ impl Catalog {
                 frames: e.frame_count(),
                 fps: e.fps,
                 duration_s: e.frame_count() as f64 / e.fps,
-                cameras: cameras(e),
+                cameras: CameraInfo::of_episode(e),
                 labellers: self.label_files(&e.id).into_iter().map(|(l, _)| l).collect(),
             })
             .collect();
@@ -263,22 +259,7 @@ impl Catalog {
         let text = labels.to_json();
         let _guard = self.saving.lock().expect("save lock");
         let previous = std::fs::read(&target).ok();
-        let conflict = |why: String| Failure::new(FailureKind::Conflict, why);
-        match (&precondition, &previous) {
-            (Precondition::Revision(expected), Some(previous)) if revision(previous) != *expected => {
-                return Err(conflict(format!(
-                    "episode {id} was saved elsewhere since this copy was loaded (revision {}, this copy's {expected}); reload it and edit again",
-                    revision(previous)
-                )));
-            }
-            (Precondition::New, Some(previous)) => {
-                return Err(conflict(format!(
-                    "episode {id} was saved elsewhere (revision {}) while this copy was new; reload it and edit again",
-                    revision(previous)
-                )));
-            }
-            _ => {}
-        }
+        precondition.check(id, previous.as_deref().map(revision).as_deref())?;
         if let Some(previous) = &previous {
             let history = self.human_dir.join("history");
             std::fs::create_dir_all(&history)
@@ -290,15 +271,4 @@ impl Catalog {
         write_atomic(&target, text.as_bytes()).map_err(internal)?;
         Ok(Saved { saved: target.display().to_string(), revision: revision(text.as_bytes()) })
     }
-}
-
-/// What must hold for a save to go ahead.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Precondition<'a> {
-    /// Nothing (a client that does not say what it is based on).
-    None,
-    /// The stored labelling is still at this revision (or there is none).
-    Revision(&'a str),
-    /// There is no stored labelling yet.
-    New,
 }

@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 use crate::control::{check_targets, LimitHits};
-use crate::episode::Episode;
+use crate::episode::{Episode, Series};
 use crate::resample::{demo_d, plan, IndexMap, Rates};
 use crate::robot::{JOINTS, PANDA_LIMITS};
 use crate::schema::Labels;
@@ -55,11 +55,10 @@ pub struct StepTrace {
 }
 
 /// The column holding the gripper width, or an error naming the columns there are.
-fn gripper_column(names: &[String]) -> Result<usize, SimError> {
-    names
-        .iter()
-        .position(|n| n.to_ascii_lowercase().contains("gripper") || n.to_ascii_lowercase().contains("finger"))
-        .ok_or_else(|| SimError::Replay(format!("no gripper column among {}", names.join(", "))))
+fn gripper_column(series: &Series) -> Result<usize, SimError> {
+    series
+        .gripper_column()
+        .ok_or_else(|| SimError::Replay(format!("no gripper column among {}", series.names.join(", "))))
 }
 
 /// Joint targets and gripper widths of each step: the action column, or (for a raw recording)
@@ -77,7 +76,7 @@ fn targets(episode: &Episode) -> Result<Vec<([f64; JOINTS], f64)>, SimError> {
             series.names.join(", ")
         )));
     }
-    let gripper = gripper_column(&series.names)?;
+    let gripper = gripper_column(series)?;
     let rows = series.rows();
     let out: Vec<([f64; JOINTS], f64)> = (0..rows)
         .map(|i| {
@@ -118,7 +117,7 @@ impl Replayer {
         episode.check().map_err(SimError::Replay)?;
         let steps = targets(episode)?;
         let first = episode.state.row(0);
-        let gripper = gripper_column(&episode.state.names)?;
+        let gripper = gripper_column(&episode.state)?;
         let q0: [f64; JOINTS] =
             std::array::from_fn(|j| first[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]));
         let scene = Scene::new(sim, &layout.objects, q0, first[gripper].clamp(0.0, GRIPPER_MAX_WIDTH_M))?;

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use serde_json::Value;
 use volt_core::agreement::compare;
 
+use super::labels::read_labellings;
 use super::prelude::*;
 use crate::catalog::Catalog;
 use crate::dataset::Dataset;
@@ -45,18 +46,17 @@ fn path(p: &Path) -> String {
 
 /// Mean agreement of every episode's labels in `dir` with the ground truth in `truth`:
 /// (frame accuracy, IoU of maintain-speed).
-fn agreement(dir: &Path, truth: &Path) -> Result<(f64, f64), CliError> {
-    let (mut accuracy, mut iou, mut n) = (0.0, 0.0, 0);
-    for file in label_files(truth)? {
-        let name = file.file_name().expect("a file").to_owned();
-        let theirs = read_label_file(&dir.join(&name))?.labels;
-        let truth_labels = read_label_file(&file)?.labels;
-        let a = compare(&theirs, &truth_labels).map_err(|e| CliError::file(&dir.join(&name), e))?;
+fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64), CliError> {
+    let (theirs, truths) = (read_labellings(dir, err)?, read_labellings(truth, err)?);
+    let (mut accuracy, mut iou) = (0.0, 0.0);
+    for (id, truth_labels) in &truths {
+        let labels = theirs.get(id).ok_or_else(|| CliError::file(dir, format!("has no labels of episode {id}")))?;
+        let a = compare(labels, truth_labels).map_err(|e| CliError::file(dir, format!("episode {id}: {e}")))?;
         accuracy += a.frame_accuracy;
         iou += a.iou.get(&SegmentKind::MaintainSpeed).copied().flatten().unwrap_or(0.0);
-        n += 1;
     }
-    Ok((accuracy / n.max(1) as f64, iou / n.max(1) as f64))
+    let n = truths.len().max(1) as f64;
+    Ok((accuracy / n, iou / n))
 }
 
 /// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
@@ -185,7 +185,7 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         call.extend([s("--report"), path(&report)]);
         step(&call, out, err)?;
         let (successes, episodes, speedup, tracking_mm) = replay_summary(&report)?;
-        let agreement = row.labels.as_ref().map(|dir| agreement(dir, &truth)).transpose()?;
+        let agreement = row.labels.as_ref().map(|dir| agreement(dir, &truth, err)).transpose()?;
         table.push(json!({
             "plan": row.name, "successes": successes, "episodes": episodes, "speedup": speedup,
             "tcp_error_mean_mm": tracking_mm,

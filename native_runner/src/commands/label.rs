@@ -24,10 +24,7 @@ fn gripper_signal(episode: &Episode, column: Option<&str>) -> Result<Option<Vec<
     let found = sources.iter().flatten().find_map(|series| {
         let k = match column {
             Some(name) => series.names.iter().position(|n| n == name)?,
-            None => series.names.iter().position(|n| {
-                let lower = n.to_ascii_lowercase();
-                lower.contains("gripper") || lower.contains("finger")
-            })?,
+            None => series.gripper_column()?,
         };
         Some((0..series.rows()).map(|r| series.row(r)[k]).collect::<Vec<f64>>())
     });

@@ -149,7 +149,10 @@ fn timeline_text(labels: &Labels, with_reasoning: bool) -> String {
 }
 
 /// The labellings at `path` (a file or a labels directory), read strictly, by episode id.
-fn read_labellings(path: &Path, err: &mut dyn Write) -> Result<std::collections::BTreeMap<String, Labels>, CliError> {
+pub(crate) fn read_labellings(
+    path: &Path,
+    err: &mut dyn Write,
+) -> Result<std::collections::BTreeMap<String, Labels>, CliError> {
     let mut by_episode = std::collections::BTreeMap::new();
     for file in label_paths(path)? {
         let read = read_label_file(&file)?;

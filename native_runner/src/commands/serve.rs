@@ -29,10 +29,10 @@ use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use volt_app::api::{Failure, FailureKind, Reply, Request};
+use volt_app::api::{Failure, FailureKind, Precondition, Reply, Request};
 
 use super::prelude::*;
-use crate::catalog::{labellings_arg, Catalog, Precondition};
+use crate::catalog::{labellings_arg, Catalog};
 use crate::dataset::Dataset;
 
 /// The largest labelling a PUT may carry.
