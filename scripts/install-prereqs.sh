@@ -2,7 +2,8 @@
 # Installs what building and testing VOLT-rs needs, skipping whatever is already there:
 # the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, ffmpeg
 # from Debian (LeRobot videos are decoded and encoded with it), libhdf5-dev (robomimic and
-# ALOHA datasets), Mesa's software Vulkan driver (the simulated cameras), and with
+# ALOHA datasets), Mesa's software Vulkan driver (the simulated cameras), ONNX Runtime's
+# shared library from the PyPI onnxruntime wheel (exported policies), and with
 # --test also what the tests need: wasm-pack, and from Debian Chromium and ChromeDriver (browser
 # tests), Xvfb and ImageMagick (the desktop window test).
 set -euo pipefail
@@ -61,6 +62,28 @@ pkg-config --exists hdf5 2>/dev/null || base+=(libhdf5-dev pkg-config)
 [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || base+=(mesa-vulkan-drivers)
 if [ ${#base[@]} -gt 0 ]; then
   apt_install "${base[@]}"
+fi
+
+# ONNX Runtime for the exported policies (`volt deploy`, the export tests): the shared library
+# of PyPI's onnxruntime wheel, loaded at run time (ort's own binary download fails here).
+ort_version=1.32.0
+ort_lib=.tools/onnxruntime/libonnxruntime.so.$ort_version
+if [ ! -f "$ort_lib" ]; then
+  say "fetching libonnxruntime $ort_version from the PyPI onnxruntime wheel"
+  wheel_dir=$(mktemp -d)
+  python3 -m pip download --quiet --no-deps --only-binary=:all: --dest "$wheel_dir" "onnxruntime==$ort_version"
+  mkdir -p .tools/onnxruntime
+  python3 - "$wheel_dir" "$ort_lib" <<'PY'
+import pathlib, sys, zipfile
+wheel = next(pathlib.Path(sys.argv[1]).glob("onnxruntime-*.whl"))
+target = pathlib.Path(sys.argv[2])
+with zipfile.ZipFile(wheel) as z:
+    name = next(n for n in z.namelist() if n.endswith("/" + target.name))
+    tmp = target.with_suffix(".part")
+    tmp.write_bytes(z.read(name))
+    tmp.rename(target)
+PY
+  rm -rf "$wheel_dir"
 fi
 
 if $for_tests; then

@@ -142,12 +142,18 @@ pub fn lr_multiplier(step: u64, warmup: u64, total: u64) -> f64 {
     (0.5 * (1.0 + (std::f64::consts::PI * progress).cos())).max(0.0)
 }
 
-/// The sinusoidal embedding of a diffusion timestep (diffusion_policy's `SinusoidalPosEmb`):
-/// `dim / 2` frequencies f_k = exp(−k·ln(10000)/(dim/2 − 1)), then [sin(t·f), cos(t·f)].
-pub fn timestep_embedding(t: f32, dim: usize) -> Vec<f32> {
+/// The frequencies of the sinusoidal timestep embedding of `dim` features
+/// (diffusion_policy's `SinusoidalPosEmb`): f_k = exp(−k·ln(10000)/(dim/2 − 1)), k < dim/2.
+pub fn timestep_frequencies(dim: usize) -> Vec<f32> {
     let half = dim / 2;
     let step = (10000f32).ln() / (half.max(2) - 1) as f32;
-    let angles: Vec<f32> = (0..half).map(|k| t * (-(k as f32) * step).exp()).collect();
+    (0..half).map(|k| (-(k as f32) * step).exp()).collect()
+}
+
+/// The sinusoidal embedding of a diffusion timestep: [sin(t·f), cos(t·f)] over
+/// [`timestep_frequencies`].
+pub fn timestep_embedding(t: f32, dim: usize) -> Vec<f32> {
+    let angles: Vec<f32> = timestep_frequencies(dim).iter().map(|f| t * f).collect();
     angles.iter().map(|a| a.sin()).chain(angles.iter().map(|a| a.cos())).collect()
 }
 

@@ -287,3 +287,39 @@ mod tests {
         assert_eq!(PANDA_LIMITS.position_violation(&[0.0; JOINTS]), Some((3, 0.0)));
     }
 }
+
+/// What an arm reports after a 20 Hz period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmState {
+    /// Measured joint angles.
+    pub q_rad: [f64; JOINTS],
+    /// Measured gripper opening.
+    pub gripper_m: f64,
+    /// Seconds since the arm started (its own clock).
+    pub time_s: f64,
+}
+
+/// Why an arm refused or stopped.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RobotError {
+    #[error("the robot cannot be reached: {0}")]
+    Unreachable(String),
+    #[error("the robot stopped: {0}")]
+    Stopped(String),
+    #[error("the target is unsafe: {0}")]
+    BadTarget(String),
+}
+
+/// An arm driven at the high-level rate (20 Hz): the simulated Franka, the fake arm of the
+/// tests and the real Franka implement it. Each call runs one period: the backend fills in
+/// the 1 kHz loop (interpolation, limit shaping, joint control) itself.
+pub trait Robot {
+    /// The arm's state now, before any command.
+    fn state(&mut self) -> Result<ArmState, RobotError>;
+    /// Tracks the joint target and gripper width for one period; the state after it.
+    fn step(&mut self, q_target_rad: [f64; JOINTS], gripper_m: f64) -> Result<ArmState, RobotError>;
+    /// Holds the last commanded position for one period (the watchdog's and a stop's action).
+    fn hold(&mut self) -> Result<ArmState, RobotError>;
+    /// The high-level period in seconds.
+    fn period_s(&self) -> f64;
+}

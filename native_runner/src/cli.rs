@@ -53,6 +53,149 @@ pub enum Command {
     Sim(SimCommand),
     /// Serve the label editor (the built web app) and an API over a dataset and its labellings.
     Serve(ServeArgs),
+    /// Train the diffusion policy on a dataset (optionally resampled on the fly by labels or
+    /// uniformly): checkpoints, loss curve, the EMA model in RUN/model.bpk.
+    Train(Box<TrainArgs>),
+    /// Export a trained run's denoising network to ONNX (the DDIM loop stays in Rust).
+    Export(ExportArgs),
+    /// Run an exported policy on an arm: the simulated Franka in a task's scene, the fake arm,
+    /// or the real Franka (franka://IP).
+    Deploy(Box<DeployArgs>),
+}
+
+#[derive(Args, Debug)]
+pub struct DeployArgs {
+    /// The exported policy (volt export RUN --onnx FILE).
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// sim (the rapier Franka in --task's scene), fake (a fake arm) or franka://IP.
+    #[arg(long, default_value = "sim")]
+    pub robot: String,
+    /// The simulated task (default: the policy's, from its training demos).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Seeds of the simulated scenes: one rollout each, e.g. 0..20 or 3,5,8.
+    #[arg(long, default_value = "0")]
+    pub seeds: String,
+    /// Periods (20 Hz) before a rollout is stopped.
+    #[arg(long, default_value_t = 1200)]
+    pub max_steps: usize,
+    /// Actions of each chunk executed (default: the policy's action horizon).
+    #[arg(long)]
+    pub executed_steps: Option<usize>,
+    /// Request the next chunk this many periods before the running one ends (the inference
+    /// time it hides; SAIL's 4 + 8 is --executed-steps 12 --request-lead 4).
+    #[arg(long, default_value_t = 4)]
+    pub request_lead: usize,
+    /// With the simulated arm: the periods a chunk takes to arrive (the world waits for it).
+    #[arg(long, default_value_t = 2)]
+    pub inference_delay_steps: usize,
+    /// EAG's guidance weight towards the previous chunk's next actions.
+    #[arg(long, default_value_t = 0.5)]
+    pub guidance: f32,
+    /// No conditioning on the previous chunk.
+    #[arg(long)]
+    pub no_eag: bool,
+    /// Action-D: execute every N-th action of each chunk.
+    #[arg(long, default_value_t = 1)]
+    pub action_d: usize,
+    /// Stop when a joint lags its target by more than this (rad).
+    #[arg(long, default_value_t = 0.5)]
+    pub tracking_stop_rad: f64,
+    /// Stop after this many periods without a fresh chunk (0: hold and wait).
+    #[arg(long, default_value_t = 0)]
+    pub watchdog_stop: usize,
+    /// The fake arm: latency per period (ms), jitter (ms), probability a command is lost.
+    #[arg(long, default_value_t = 0.0)]
+    pub latency_ms: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter_ms: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// The fake arm: joint 1 blocks after N periods / the link fails after N periods.
+    #[arg(long)]
+    pub stuck_after: Option<usize>,
+    #[arg(long)]
+    pub unreachable_after: Option<usize>,
+    /// libonnxruntime.so (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/ of the checkout).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The dataset: MCAP (a file or a directory of them), LeRobot, robomimic or ALOHA.
+    pub path: PathBuf,
+    /// The run directory (run.json, checkpoints/, loss.csv, loss.png, model.bpk).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// paper (the paper's policy, for a GPU) or cpu (small, trains on 2 cores in minutes).
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Optimiser steps (default: the preset's: 1000 epochs for paper, 3000 steps for cpu).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    #[arg(long)]
+    pub learning_rate: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Train on the dataset resampled by these labels (a directory of <episode id>.labels.json)
+    /// with --rates: VOLT (or SAIL, DemoSpeedup...), every version of every demo.
+    #[arg(long, conflicts_with = "uniform")]
+    pub labels: Option<PathBuf>,
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: String,
+    /// Steps over which the rate changes at a label boundary.
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// Train on Demo-D: every demo split into N versions keeping every N-th step.
+    #[arg(long)]
+    pub uniform: Option<usize>,
+    /// Add the simulated scene's initial object poses (from sim.json) to the observation: a
+    /// state-only policy cannot find randomised objects from joints alone.
+    #[arg(long)]
+    pub object_poses: bool,
+    /// Train on the episodes of this simulated task only (sim.json names each episode's task).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Cameras the policy sees, comma-separated (default: every camera with the paper preset,
+    /// none with cpu); "none" for none.
+    #[arg(long)]
+    pub cameras: Option<String>,
+    /// Continue from the run's last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// The burn device: cpu (flex), wgpu or cuda (built with `--features wgpu|cuda`).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// A run directory written by `volt train`.
+    pub run: PathBuf,
+    /// The ONNX file to write.
+    #[arg(long)]
+    pub onnx: PathBuf,
+    /// Also run the file in ONNX Runtime and compare a whole 10-step chunk with the burn model.
+    #[arg(long)]
+    pub check: bool,
+    /// libonnxruntime.so (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/ of the checkout).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -845,6 +988,9 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Sim(SimCommand::TuneRates(args)) => sim::tune_rates(&args, out, err),
         Command::Sim(SimCommand::Calibrate(args)) => sim::calibrate(&args, out, err),
         Command::Serve(args) => serve::run(&args, out),
+        Command::Train(args) => crate::commands::train::train(&args, out, err),
+        Command::Export(args) => crate::commands::train::export(&args, out),
+        Command::Deploy(args) => crate::commands::deploy::run(&args, out),
     };
     match result {
         Ok(code) => code,

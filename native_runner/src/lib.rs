@@ -9,6 +9,8 @@
 //! - [`prompt_dir`]: prompt templates and examples from a directory.
 //! - [`vlm_client`]: chat completions against vLLM servers, with retries.
 //! - [`desktop`]: the desktop window of the label editor.
+//! - [`policy`]: the diffusion policy: network, training, ONNX export and inference.
+//! - [`plot`]: PNG line charts.
 
 pub mod catalog;
 pub mod cli;
@@ -20,5 +22,8 @@ pub mod labels_input;
 pub mod matrix_input;
 pub mod offscreen;
 pub mod output;
+pub mod plot;
+pub mod policy;
 pub mod prompt_dir;
+pub mod robots;
 pub mod vlm_client;

@@ -292,6 +292,13 @@ fn ground_truth(
 
 /// Records one demonstration of `task` with `seed` (which places the objects and shapes the
 /// person's behaviour).
+/// The arm's configuration at the start of every demo (and of every policy rollout): the hand
+/// pointing down over the table's centre.
+pub fn start_configuration() -> Result<[f64; JOINTS], SimError> {
+    let start = Isometry3::from_parts(Translation3::from(Vector3::from(START_TCP_M)), hand_down(0.0));
+    solve_ik(&start, &PANDA_READY_RAD).map_err(|e| SimError::Demo(format!("start pose: {e}")))
+}
+
 pub fn demonstrate(
     task: TaskKind,
     seed: u64,
@@ -311,8 +318,7 @@ pub fn demonstrate(
     let wobble = Wobble::new(&mut rng);
     let frames = sample_frames(&stretches, config.fps, &wobble, config.noise);
 
-    let start = Isometry3::from_parts(Translation3::from(Vector3::from(START_TCP_M)), hand_down(0.0));
-    let q0 = solve_ik(&start, &PANDA_READY_RAD).map_err(|e| SimError::Demo(format!("start pose: {e}")))?;
+    let q0 = start_configuration()?;
     let mut scene = Scene::new(sim, &layout.objects, q0, GRIPPER_MAX_WIDTH_M)?;
     let mut monitor = TaskMonitor::new(&layout);
     let period_s = 1.0 / config.fps;

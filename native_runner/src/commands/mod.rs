@@ -3,6 +3,7 @@
 
 pub(crate) mod dataset;
 pub(crate) mod demo;
+pub(crate) mod deploy;
 pub(crate) mod label;
 pub(crate) mod labels;
 pub(crate) mod plan;
@@ -10,6 +11,7 @@ pub(crate) mod prompt;
 pub(crate) mod resample;
 pub(crate) mod serve;
 pub(crate) mod sim;
+pub(crate) mod train;
 pub(crate) mod vlm_label;
 pub(crate) mod waypoints;
 

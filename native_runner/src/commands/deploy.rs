@@ -1,0 +1,181 @@
+//! `volt deploy`: an exported policy in ONNX Runtime driving the simulated Franka (one rollout
+//! per seeded scene, judged by the task's success predicate), the fake arm, or the real one.
+
+use volt_core::robot::JOINTS;
+use volt_core::sim::demonstrator::start_configuration;
+use volt_core::sim::scene::SimConfig;
+use volt_core::sim::tasks::{layout, TaskKind};
+
+use super::prelude::*;
+use crate::policy::data::object_features;
+use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport};
+use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
+use crate::robots::{FakeArmConfig, FakeRobot, SimRobot};
+
+/// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
+pub(crate) fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
+    let bad = || format!("\"{text}\": give a seed, a range A..B or a list A,B,C");
+    if let Some((a, b)) = text.split_once("..") {
+        let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+        if b <= a {
+            return Err(bad());
+        }
+        return Ok((a..b).collect());
+    }
+    text.split(',').map(|s| s.trim().parse().map_err(|_| bad())).collect()
+}
+
+/// Deploy settings from the command line, for a policy's spec.
+fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
+    let mut options = DeployOptions::for_spec(&policy.spec);
+    if let Some(k) = args.executed_steps {
+        options.executed_steps = k.max(1);
+    }
+    options.request_lead = args.request_lead;
+    options.guidance_weight = (!args.no_eag).then_some(args.guidance);
+    options.action_d = args.action_d.max(1);
+    options.max_steps = args.max_steps;
+    options.tracking_stop_rad = args.tracking_stop_rad;
+    options.watchdog_stop_steps = args.watchdog_stop;
+    options
+}
+
+/// One simulated rollout's result.
+#[derive(serde::Serialize)]
+struct Rollout {
+    seed: u64,
+    success: bool,
+    detail: String,
+    completion_time_s: Option<f64>,
+    report: DeployReport,
+}
+
+pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliError> {
+    let library = find_library(args.onnxruntime.as_deref())?;
+    let mut policy = OnnxPolicy::open(&args.policy, &library, 1)?;
+    let spec = policy.spec.clone();
+    if spec.model.image.is_some() {
+        return Err(CliError::file(
+            &args.policy,
+            "sees camera images; `volt deploy` renders no cameras yet: deploy a state policy (train with --cameras none)",
+        ));
+    }
+    if spec.action_columns.len() < JOINTS + 1 {
+        return Err(CliError::file(
+            &args.policy,
+            format!("acts on {} columns; the Franka needs 7 joints and a gripper", spec.action_columns.len()),
+        ));
+    }
+    let mut options = options(args, &policy);
+    let robot = args.robot.as_str();
+    if let Some(address) = robot.strip_prefix("franka://") {
+        return Err(CliError::usage(format!(
+            "--robot franka://{address}: this volt has no Franka driver (libfranka-rs could not be built and run here); \
+             see README \"Deploying on the real Franka\""
+        )));
+    }
+    match robot {
+        "sim" => {
+            let task: TaskKind = match &args.task {
+                Some(t) => t.parse().map_err(|e| CliError::usage(format!("--task: {e}")))?,
+                None => spec.sim_task.as_deref().unwrap_or_default().parse().map_err(|_| {
+                    CliError::usage("the policy was not trained on simulated demos: give --task")
+                })?,
+            };
+            let seeds = parse_seeds(&args.seeds).map_err(|e| CliError::usage(format!("--seeds {e}")))?;
+            options.clock = Clock::Simulated { inference_delay_steps: args.inference_delay_steps };
+            let mut rollouts = Vec::new();
+            for seed in seeds {
+                let scene = layout(task, seed);
+                let extra = object_features(&scene, &spec.obs.objects).map_err(|e| CliError::file(&args.policy, e))?;
+                let mut robot = SimRobot::new(&scene, &SimConfig::default()).map_err(CliError::usage)?;
+                let success = robot.success.clone();
+                options.seed = seed;
+                let (report, back) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| success.get());
+                policy = back;
+                let (ok, detail) = robot.outcome();
+                rollouts.push(Rollout { seed, success: ok, detail, completion_time_s: robot.done_since_s, report });
+            }
+            let successes = rollouts.iter().filter(|r| r.success).count();
+            if args.json {
+                writeln!(out, "{}", serde_json::to_string_pretty(&rollouts).unwrap()).ok();
+            } else {
+                for r in &rollouts {
+                    writeln!(
+                        out,
+                        "seed {:>3}: {} in {} ({}), {} chunks, inference p50 {:.1} ms{}",
+                        r.seed,
+                        if r.success { "success" } else { "failure" },
+                        r.completion_time_s.map_or("-".into(), |t| format!("{t:.1} s")),
+                        r.detail,
+                        r.report.plans,
+                        r.report.inference_ms_p50,
+                        r.report.stopped.as_ref().map_or(String::new(), |s| format!("; stopped: {s}")),
+                    )
+                    .ok();
+                }
+                writeln!(out, "{}: {successes}/{} successes", task.name(), rollouts.len()).ok();
+            }
+            Ok(0)
+        }
+        "fake" => {
+            let config = FakeArmConfig {
+                latency_ms: args.latency_ms,
+                jitter_ms: args.jitter_ms,
+                drop_probability: args.drop,
+                stuck_after: args.stuck_after,
+                unreachable_after: args.unreachable_after,
+                ..Default::default()
+            };
+            let q0 = start_configuration().map_err(|e| CliError::usage(e.to_string()))?;
+            let mut robot = FakeRobot::new(config, q0);
+            // The fake arm has no scene: object poses, if the policy takes them, are the
+            // first seed's layout of its task.
+            let extra = match spec.sim_task.as_deref().unwrap_or_default().parse::<TaskKind>() {
+                Ok(task) if !spec.obs.objects.is_empty() => {
+                    object_features(&layout(task, 0), &spec.obs.objects).map_err(|e| CliError::file(&args.policy, e))?
+                }
+                _ => Vec::new(),
+            };
+            if extra.len() != 4 * spec.obs.objects.len() {
+                return Err(CliError::file(&args.policy, "observes object poses of a scene the fake arm cannot supply"));
+            }
+            let (report, _) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| false);
+            let dropped = robot.dropped;
+            if args.json {
+                writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
+            } else {
+                writeln!(
+                    out,
+                    "fake arm: {} periods, {} chunks ({} refused), {} held by the watchdog, {dropped} commands dropped, inference p50 {:.1} ms p99 {:.1} ms, max tracking error {:.3} rad{}",
+                    report.steps,
+                    report.plans,
+                    report.refused_plans,
+                    report.held_steps,
+                    report.inference_ms_p50,
+                    report.inference_ms_p99,
+                    report.max_tracking_error_rad,
+                    report.stopped.as_ref().map_or(String::new(), |s| format!("; stopped: {s}"))
+                )
+                .ok();
+            }
+            // A safety stop is an outcome the caller must see.
+            Ok(if report.stopped.is_some() { 3 } else { 0 })
+        }
+        other => Err(CliError::usage(format!("--robot {other}: use sim, fake or franka://IP"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_parse_as_ranges_and_lists() {
+        assert_eq!(parse_seeds("3").unwrap(), vec![3]);
+        assert_eq!(parse_seeds("0..4").unwrap(), vec![0, 1, 2, 3]);
+        assert_eq!(parse_seeds("5, 8").unwrap(), vec![5, 8]);
+        assert!(parse_seeds("4..2").is_err());
+        assert!(parse_seeds("x").is_err());
+    }
+}

@@ -1,0 +1,340 @@
+//! `volt train` and `volt export`: a dataset (resampled on the fly as asked) into training
+//! samples, the training loop, and the ONNX export of the finished run (with an optional
+//! check against the burn model in ONNX Runtime).
+
+use std::collections::BTreeMap;
+
+use burn::prelude::*;
+use volt_core::diffusion::Ddim;
+use volt_core::episode::Episode;
+use volt_core::sim::replay::{index_map, Speedup};
+use volt_core::sim::tasks::Layout;
+
+use super::prelude::*;
+use super::resample::labels_for;
+use super::sim::{read_layouts, SIM_FILE};
+use crate::dataset::frames::rgb_frames;
+use crate::dataset::Dataset;
+use crate::policy::data::{SourceEpisode, TrainingSet};
+use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
+use crate::policy::train::{load_model, read_spec, TrainOptions, FINAL_MODEL};
+use crate::policy::{onnx, onnx_runtime, PolicySpec, Preset};
+
+/// The burn device named on the command line.
+pub(crate) fn device(name: &str) -> Result<Device, CliError> {
+    match name {
+        "cpu" => Ok(Device::default()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" => Ok(Device::wgpu(Default::default())),
+        #[cfg(feature = "cuda")]
+        "cuda" => Ok(Device::cuda(0)),
+        "wgpu" | "cuda" => Err(CliError::usage(format!(
+            "--device {name}: this volt was built without it; rebuild with `cargo build --release -p volt --features {name}`"
+        ))),
+        other => Err(CliError::usage(format!("--device {other}: use cpu, wgpu or cuda"))),
+    }
+}
+
+/// Episodes resampled as a training run asks: every version of every demo.
+pub(crate) struct Resampled {
+    pub episodes: Vec<Episode>,
+    /// For each, its place among the dataset's episodes.
+    pub sources: Vec<usize>,
+}
+
+/// Resamples `episodes` by `speedup_of` each (×1 still pairs each step with the next state).
+pub(crate) fn resample_all<'a>(
+    episodes: &[&'a Episode],
+    mut speedup_of: impl FnMut(&'a Episode) -> Result<Speedup<'a>, CliError>,
+) -> Result<Resampled, CliError> {
+    let mut out = Resampled { episodes: Vec::new(), sources: Vec::new() };
+    for (k, episode) in episodes.iter().enumerate() {
+        let speedup = speedup_of(episode)?;
+        let map = index_map(episode, &speedup).map_err(|e| CliError::usage(format!("episode {}: {e}", episode.id)))?;
+        for version in &map.versions {
+            if version.steps.len() >= 2 {
+                out.episodes.push(episode.resampled(version));
+                out.sources.push(k);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Camera images of the policy's size for every step of `resampled`, decoded once per source.
+fn camera_images(
+    dataset: &Dataset,
+    resampled: &Resampled,
+    chosen: &[usize],
+    cameras: &[String],
+    size: (usize, usize),
+) -> Result<Vec<Vec<Vec<image::RgbImage>>>, CliError> {
+    let episodes = dataset.episodes();
+    let mut decoded: BTreeMap<usize, Vec<Vec<image::RgbImage>>> = BTreeMap::new();
+    let mut out = Vec::with_capacity(resampled.episodes.len());
+    for (episode, &k) in resampled.episodes.iter().zip(&resampled.sources) {
+        let source = chosen[k];
+        if !decoded.contains_key(&source) {
+            let all: Vec<usize> = (0..episodes[source].frame_count()).collect();
+            let mut per_camera = Vec::new();
+            for camera in cameras {
+                let frames = rgb_frames(dataset, source, camera, &all)?;
+                per_camera.push(
+                    frames
+                        .iter()
+                        .map(|f| {
+                            image::imageops::resize(f, size.0 as u32, size.1 as u32, image::imageops::FilterType::Triangle)
+                        })
+                        .collect(),
+                );
+            }
+            decoded.insert(source, per_camera);
+        }
+        let frames = episode.source_frames();
+        out.push(decoded[&source].iter().map(|camera| frames.iter().map(|&f| camera[f].clone()).collect()).collect());
+    }
+    Ok(out)
+}
+
+/// The cameras the policy sees: asked for by name, or the preset's default.
+fn chosen_cameras(asked: Option<&str>, preset: &Preset, episode: &Episode) -> Result<Vec<String>, CliError> {
+    let available: Vec<String> = episode.cameras.iter().map(|c| c.name.clone()).collect();
+    match asked {
+        Some("none") => Ok(Vec::new()),
+        Some(list) => {
+            let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+            if let Some(missing) = names.iter().find(|n| !available.contains(n)) {
+                return Err(CliError::usage(format!(
+                    "--cameras: episode {} has no camera \"{missing}\" (it has: {})",
+                    episode.id,
+                    if available.is_empty() { "none".to_string() } else { available.join(", ") }
+                )));
+            }
+            Ok(names)
+        }
+        None if preset.name == "paper" => Ok(available),
+        None => Ok(Vec::new()),
+    }
+}
+
+/// What `volt train` needs, assembled: the training set and the spec.
+pub(crate) struct Prepared {
+    pub set: TrainingSet,
+    pub spec: PolicySpec,
+}
+
+/// Reads and resamples the dataset, fits the normalisers and fills in the spec.
+pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
+    let mut preset = Preset::named(&args.preset).map_err(|e| CliError::usage(format!("--preset: {e}")))?;
+    if let Some(b) = args.batch_size {
+        preset.train.batch_size = b.max(1);
+    }
+    if let Some(lr) = args.learning_rate {
+        preset.train.learning_rate = lr;
+    }
+    let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
+    let layouts: BTreeMap<String, Layout> =
+        if args.path.join(SIM_FILE).is_file() { read_layouts(&args.path)? } else { BTreeMap::new() };
+    let mut chosen: Vec<usize> = (0..dataset.episodes().len()).collect();
+    if let Some(task) = &args.task {
+        let task: volt_core::sim::tasks::TaskKind = task.parse().map_err(|e| CliError::usage(format!("--task: {e}")))?;
+        let all = dataset.episodes();
+        chosen.retain(|&k| layouts.get(&all[k].id).is_some_and(|l| l.task == task));
+        if chosen.is_empty() {
+            return Err(CliError::file(&args.path, format!("has no {} episodes (by its {SIM_FILE})", task.name())));
+        }
+    }
+    let all = dataset.episodes();
+    let episodes: Vec<&Episode> = chosen.iter().map(|&k| all[k]).collect();
+    let first = *episodes.first().ok_or_else(|| CliError::file(&args.path, "has no episodes"))?;
+    if args.object_poses {
+        let tasks: std::collections::BTreeSet<&str> =
+            episodes.iter().filter_map(|e| layouts.get(&e.id)).map(|l| l.task.name()).collect();
+        if tasks.len() > 1 {
+            return Err(CliError::file(
+                &args.path,
+                format!(
+                    "mixes tasks ({}): object poses differ per task; train on one with --task NAME",
+                    tasks.into_iter().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+    }
+    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    let labels: Vec<Labels> = match &args.labels {
+        Some(dir) => episodes.iter().map(|e| labels_for(dir, e, all.len() == 1)).collect::<Result<_, _>>()?,
+        None => Vec::new(),
+    };
+    let mut next = 0;
+    let resampled = resample_all(&episodes, |_| {
+        let k = next;
+        next += 1;
+        Ok(match (&args.labels, args.uniform) {
+            (Some(_), _) => Speedup::Labels(&labels[k], rates, args.ramp),
+            (None, Some(n)) if n >= 1 => Speedup::Uniform(n),
+            (None, Some(_)) => return Err(CliError::usage("--uniform: give a rate of at least 1")),
+            (None, None) => Speedup::Original,
+        })
+    })?;
+    if args.object_poses && layouts.is_empty() {
+        return Err(CliError::file(&args.path, format!("has no {SIM_FILE}: --object-poses needs simulated demos (volt sim demos)")));
+    }
+    let cameras = chosen_cameras(args.cameras.as_deref(), &preset, first)?;
+    let images = if cameras.is_empty() {
+        None
+    } else {
+        Some(camera_images(&dataset, &resampled, &chosen, &cameras, preset.image_size_px)?)
+    };
+    let sources: Vec<SourceEpisode> = resampled
+        .episodes
+        .iter()
+        .enumerate()
+        .map(|(i, episode)| SourceEpisode {
+            episode,
+            layout: layouts.get(&episode.id),
+            images: images.as_ref().map(|all| all[i].clone()),
+        })
+        .collect();
+    let draft = preset.model(0, 0, &cameras);
+    let set = TrainingSet::new(&sources, args.object_poses, draft.image.clone())
+        .map_err(|e| CliError::file(&args.path, e))?;
+    let model = preset.model(set.obs.width(), set.action_columns.len(), &cameras);
+    let samples = set.samples().len() as u64;
+    let total_steps = match (args.steps, preset.epochs) {
+        (Some(steps), _) => steps,
+        (None, Some(epochs)) => epochs * samples.div_ceil(preset.train.batch_size as u64),
+        (None, None) => preset.train.steps,
+    }
+    .max(1);
+    let spec = PolicySpec {
+        model,
+        obs: set.obs.clone(),
+        action_columns: set.action_columns.clone(),
+        obs_normalizer: set.obs_normalizer.clone(),
+        action_normalizer: set.action_normalizer.clone(),
+        task: first.task.clone(),
+        sim_task: layouts.get(&first.id).map(|l| l.task.name().to_string()),
+        dataset: args.path.display().to_string(),
+        seed: args.seed,
+        total_steps,
+        preset,
+    };
+    Ok(Prepared { set, spec })
+}
+
+pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let device = device(&args.device)?;
+    let Prepared { set, spec } = prepare(args)?;
+    if !args.json {
+        writeln!(
+            err,
+            "{}: {} demos, {} samples; preset {} ({} layers × {}, H {}), obs {} values{}, actions {}; {} steps of {}",
+            args.path.display(),
+            set.demos.len(),
+            set.samples().len(),
+            spec.preset.name,
+            spec.model.layers,
+            spec.model.width,
+            spec.model.pred_horizon,
+            spec.model.obs_dim,
+            spec.model.image.as_ref().map_or(String::new(), |i| format!(" + cameras {}", i.cameras.join(", "))),
+            spec.model.action_dim,
+            spec.total_steps,
+            spec.preset.train.batch_size,
+        )
+        .ok();
+    }
+    let options = TrainOptions { out: args.out.clone(), resume: args.resume, device, progress: !args.quiet && !args.json };
+    let report = crate::policy::train::train(&set, &spec, &options)?;
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
+    } else {
+        writeln!(
+            out,
+            "trained {} steps{} in {:.1} s ({:.0} samples/s): loss {:.4} (last tenth {:.4}); {} parameters; EMA model in {}",
+            report.steps,
+            if report.resumed_from > 0 { format!(" (resumed at {})", report.resumed_from) } else { String::new() },
+            report.seconds,
+            report.samples_per_second,
+            report.final_loss,
+            report.tail_loss,
+            report.parameters,
+            args.out.join(FINAL_MODEL).display()
+        )
+        .ok();
+    }
+    Ok(0)
+}
+
+/// A query of random observations and noise for comparing two predictors.
+pub(crate) fn random_query(spec: &PolicySpec, seed: u64, with_future: bool) -> ChunkQuery {
+    let mut rng = fastrand::Rng::with_seed(seed);
+    let m = &spec.model;
+    // Observations inside the data's range: unnormalise uniform values in [−1, 1].
+    let obs_norm: Vec<f32> = (0..m.obs_horizon * m.obs_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
+    let future_norm: Vec<f32> = (0..m.future_horizon * m.action_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
+    let normal = |rng: &mut fastrand::Rng| {
+        let (u, v) = (rng.f32().max(1e-7), rng.f32());
+        (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+    };
+    ChunkQuery {
+        obs: spec.obs_normalizer.unnormalize(&obs_norm),
+        images: m.image.as_ref().map(|i| {
+            (0..m.obs_horizon * i.cameras.len() * 3 * i.height_px * i.width_px).map(|_| rng.f32()).collect()
+        }),
+        future: with_future.then(|| spec.action_normalizer.unnormalize(&future_norm)),
+        guidance_weight: 1.5,
+        noise: (0..m.pred_horizon * m.action_dim).map(|_| normal(&mut rng)).collect(),
+    }
+}
+
+/// The largest difference between burn and ONNX Runtime over every DDIM step of one chunk,
+/// with and without the future-action conditioning.
+pub(crate) fn compare_with_onnx(
+    spec: &PolicySpec,
+    model: &crate::policy::model::Denoiser,
+    policy: &mut onnx_runtime::OnnxPolicy,
+) -> Result<f32, String> {
+    let ddim = Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
+        .map_err(|e| e.to_string())?;
+    let mut burn = BurnPredictor { model, spec, device: Device::default() };
+    let mut worst = 0.0f32;
+    for (seed, future) in [(1, false), (2, true)] {
+        let query = random_query(spec, seed, future);
+        let a = sample_chunk(&mut burn, spec, &ddim, &query)?;
+        let b = sample_chunk(policy, spec, &ddim, &query)?;
+        for (x, y) in a.samples.iter().flatten().zip(b.samples.iter().flatten()) {
+            worst = worst.max((x - y).abs());
+        }
+    }
+    Ok(worst)
+}
+
+pub(crate) fn export(args: &ExportArgs, out: &mut dyn Write) -> Result<i32, CliError> {
+    let spec = read_spec(&args.run)?;
+    let weights = args.run.join(FINAL_MODEL);
+    if !weights.is_file() {
+        return Err(CliError::file(&args.run, format!("has no {FINAL_MODEL}: the run has not finished; resume it with `volt train … --resume`")));
+    }
+    let model = load_model(&spec, &weights, &Device::default())?;
+    let bytes = onnx::export(&model, &spec);
+    write_atomic(&args.onnx, &bytes)?;
+    writeln!(out, "{}: {} bytes, opset {}, inputs {}", args.onnx.display(), bytes.len(), onnx::OPSET, onnx::input_names(&spec).join(", ")).ok();
+    if args.check {
+        let library = onnx_runtime::find_library(args.onnxruntime.as_deref())?;
+        let mut policy = onnx_runtime::OnnxPolicy::open(&args.onnx, &library, 1)?;
+        let worst = compare_with_onnx(&spec, &model, &mut policy).map_err(|e| CliError::file(&args.onnx, e))?;
+        let ok = worst <= 1e-4;
+        writeln!(
+            out,
+            "check: ONNX Runtime vs burn over {} DDIM steps of a chunk (with and without EAG): max |Δ| = {worst:.2e} ({})",
+            spec.preset.train.inference_steps,
+            if ok { "within 1e-4" } else { "OVER 1e-4" }
+        )
+        .ok();
+        if !ok {
+            return Ok(1);
+        }
+    }
+    Ok(0)
+}

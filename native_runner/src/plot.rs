@@ -1,0 +1,90 @@
+//! PNG line charts (plotters over a bitmap, text in egui's bundled Ubuntu font so no system
+//! font is needed): the training loss curve and the experiment's figures.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::error::CliError;
+
+/// One line of a chart.
+pub struct Line<'a> {
+    pub label: &'a str,
+    pub points: &'a [(f64, f64)],
+}
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // A font that fails to register only loses the chart's text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT);
+    });
+}
+
+/// Writes a line chart of `lines` to `path` (written to a temporary file, then renamed).
+pub fn line_chart(path: &Path, title: &str, x_label: &str, y_label: &str, log_y: bool, lines: &[Line]) -> Result<(), CliError> {
+    register_font();
+    let points = || lines.iter().flat_map(|l| l.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
+    let (x_min, x_max) = points().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
+    let (y_min, y_max) = points()
+        .filter(|(_, y)| !log_y || *y > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, y)| (a.min(*y), b.max(*y)));
+    if !x_min.is_finite() || !y_min.is_finite() {
+        return Err(CliError::file(path, "no finite points to plot"));
+    }
+    let x_range = x_min..if x_max > x_min { x_max } else { x_min + 1.0 };
+    let (width, height) = (900u32, 540u32);
+    let mut pixels = vec![0u8; (width * height * 3) as usize];
+    let draw = |pixels: &mut [u8]| -> Result<(), String> {
+        let root = BitMapBackend::with_buffer(pixels, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut builder = ChartBuilder::on(&root);
+        builder.caption(title, ("sans-serif", 22)).margin(16).x_label_area_size(40).y_label_area_size(70);
+        macro_rules! finish {
+            ($chart:expr) => {{
+                let mut chart = $chart.map_err(|e| e.to_string())?;
+                chart
+                    .configure_mesh()
+                    .x_desc(x_label)
+                    .y_desc(y_label)
+                    .label_style(("sans-serif", 14))
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+                for (i, line) in lines.iter().enumerate() {
+                    let color = Palette99::pick(i).to_rgba();
+                    let series = line.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite() && (!log_y || *y > 0.0));
+                    chart
+                        .draw_series(LineSeries::new(series, color.stroke_width(2)))
+                        .map_err(|e| e.to_string())?
+                        .label(line.label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                }
+                if lines.len() > 1 {
+                    chart
+                        .configure_series_labels()
+                        .background_style(WHITE.mix(0.8))
+                        .border_style(BLACK)
+                        .label_font(("sans-serif", 14))
+                        .draw()
+                        .map_err(|e| e.to_string())?;
+                }
+            }};
+        }
+        if log_y {
+            let top = if y_max > y_min { y_max } else { y_min * 10.0 };
+            finish!(builder.build_cartesian_2d(x_range.clone(), (y_min..top).log_scale()));
+        } else {
+            let top = if y_max > y_min { y_max } else { y_min + 1.0 };
+            finish!(builder.build_cartesian_2d(x_range.clone(), y_min..top));
+        }
+        root.present().map_err(|e| e.to_string())
+    };
+    draw(&mut pixels).map_err(|e| CliError::file(path, format!("drawing the chart: {e}")))?;
+    let image = image::RgbImage::from_raw(width, height, pixels).expect("the buffer has the image's size");
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| CliError::file(path, format!("encoding PNG: {e}")))?;
+    crate::output::write_atomic(path, &png)
+}

@@ -1,0 +1,324 @@
+//! Running a policy on an arm: observations every 20 Hz period, action chunks from an
+//! inference worker on its own thread, scheduled by the core's `ChunkSchedule` (receding
+//! horizon, inference-delay compensation), EAG conditioning on the running plan's next
+//! actions while the hand tracks its target, optional Action-D, and the safety layer: targets
+//! checked against the joint limits, a watchdog that holds position while no fresh plan
+//! covers a step, a stop on excessive tracking error, and an inference error held safely and
+//! reported.
+//!
+//! Two clocks: `Wall` (the fake and the real arm: inference runs while the arm moves) and
+//! `Simulated` (the rapier arm: the world waits for inference, and a plan is delivered a
+//! fixed number of periods after its observation, as on a robot with that inference time —
+//! deterministic, for the experiment).
+
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use volt_core::chunk_schedule::{ChunkSchedule, EagGate, Plan, Tick};
+use volt_core::diffusion::Ddim;
+use volt_core::robot::{hand_pose, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
+
+use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};
+use super::PolicySpec;
+
+/// How inference time relates to the arm's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Clock {
+    Wall,
+    /// Plans arrive this many periods after their observation.
+    Simulated { inference_delay_steps: usize },
+}
+
+/// Deploy settings.
+#[derive(Clone, Debug)]
+pub struct DeployOptions {
+    /// Actions of a plan executed (from its observation step): the action horizon by default.
+    pub executed_steps: usize,
+    /// Request the next plan when this many of the running plan's actions are left.
+    pub request_lead: usize,
+    /// EAG's guidance weight; None turns conditioning on the previous plan off.
+    pub guidance_weight: Option<f32>,
+    pub eag_gate: EagGate,
+    /// Action-D: keep every n-th action of each chunk (1 = off).
+    pub action_d: usize,
+    pub max_steps: usize,
+    /// Stop when a joint lags its target by more than this.
+    pub tracking_stop_rad: f64,
+    /// Stop after this many consecutive periods without a plan once one has run (0: never).
+    pub watchdog_stop_steps: usize,
+    pub clock: Clock,
+    pub seed: u64,
+}
+
+impl DeployOptions {
+    pub fn for_spec(spec: &PolicySpec) -> Self {
+        DeployOptions {
+            executed_steps: spec.preset.action_horizon,
+            request_lead: 4,
+            guidance_weight: Some(0.5),
+            eag_gate: EagGate::default(),
+            action_d: 1,
+            max_steps: 1200,
+            tracking_stop_rad: 0.5,
+            watchdog_stop_steps: 0,
+            clock: Clock::Wall,
+            seed: 0,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct DeployReport {
+    pub steps: usize,
+    pub plans: usize,
+    pub refused_plans: usize,
+    /// Periods the watchdog held position (no plan covered them).
+    pub held_steps: usize,
+    pub guided_plans: usize,
+    pub inference_ms_p50: f64,
+    pub inference_ms_p99: f64,
+    pub max_tracking_error_rad: f64,
+    /// Why the run stopped early (tracking error, watchdog, robot, inference error).
+    pub stopped: Option<String>,
+    /// Whether `done` said the task was done.
+    pub done: bool,
+}
+
+/// One observation sent to the inference worker.
+struct Request {
+    observed_at: u64,
+    query: ChunkQuery,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// The observation row of an arm state (state columns are joints then gripper; objects come
+/// from `extra`).
+fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
+    let mut row: Vec<f32> = state.q_rad.iter().map(|q| *q as f32).collect();
+    row.push(state.gripper_m as f32);
+    row.truncate(spec.obs.state_columns.len());
+    row.extend_from_slice(extra);
+    row
+}
+
+/// Standard normal noise for a chunk.
+fn noise(rng: &mut fastrand::Rng, n: usize) -> Vec<f32> {
+    (0..n)
+        .map(|_| {
+            let (u, v) = (rng.f32().max(1e-7), rng.f32());
+            (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+        })
+        .collect()
+}
+
+/// Runs `predictor` on `robot` until `done` says so, `max_steps` pass or a safety stop.
+/// `extra_obs` is appended to each observation row (the object poses of a simulated scene).
+pub fn run<P: NoisePredictor + Send>(
+    robot: &mut dyn Robot,
+    predictor: P,
+    spec: &PolicySpec,
+    options: &DeployOptions,
+    extra_obs: &[f32],
+    done: &mut dyn FnMut(&ArmState) -> bool,
+) -> (DeployReport, P) {
+    let m = spec.model.clone();
+    let mut report = DeployReport::default();
+    let mut ddim = match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
+    {
+        Ok(d) => d,
+        Err(e) => {
+            report.stopped = Some(format!("the policy's diffusion settings: {e}"));
+            return (report, predictor);
+        }
+    };
+    ddim.set_timesteps(spec.preset.train.inference_steps).ok();
+    let (request_tx, request_rx) = mpsc::channel::<Request>();
+    let (plan_tx, plan_rx) = mpsc::channel::<Result<(Plan<Vec<f32>>, f64), String>>();
+    let action_d = options.action_d.max(1);
+    let worker_spec = spec.clone();
+    let mut schedule: ChunkSchedule<Vec<f32>> =
+        ChunkSchedule::new(m.obs_horizon, options.executed_steps, options.request_lead);
+    let mut latencies = Vec::new();
+    let mut history: Vec<Vec<f32>> = Vec::new();
+    let mut rng = fastrand::Rng::with_seed(options.seed);
+    let mut last_target: Option<[f64; JOINTS]> = None;
+    let mut held_in_a_row = 0usize;
+    let mut in_flight = false;
+    let mut pending: Vec<(u64, Plan<Vec<f32>>)> = Vec::new();
+
+    let predictor = std::thread::scope(|scope| {
+        let worker = scope.spawn(move || {
+            let mut predictor = predictor;
+            for request in request_rx {
+                let started = Instant::now();
+                let result = sample_chunk(&mut predictor, &worker_spec, &ddim, &request.query).map(|trace| {
+                    // Action-D keeps a_1, a_{1+n}, … of the chunk (REFERENCE §1).
+                    let actions: Vec<Vec<f32>> = trace.actions.into_iter().step_by(action_d).collect();
+                    (Plan { observed_at: request.observed_at, actions }, started.elapsed().as_secs_f64() * 1e3)
+                });
+                if plan_tx.send(result).is_err() {
+                    break;
+                }
+            }
+            predictor
+        });
+
+        let mut state = match robot.state() {
+            Ok(s) => s,
+            Err(e) => {
+                report.stopped = Some(e.to_string());
+                drop(request_tx);
+                return worker.join().expect("the inference thread does not panic");
+            }
+        };
+        for step in 0..options.max_steps as u64 {
+            history.push(obs_row(&state, spec, extra_obs));
+            if history.len() > m.obs_horizon {
+                history.remove(0);
+            }
+            // Plans that came in.
+            let mut arrived = Vec::new();
+            match options.clock {
+                Clock::Wall => {
+                    while let Ok(result) = plan_rx.try_recv() {
+                        arrived.push(result);
+                    }
+                }
+                Clock::Simulated { inference_delay_steps } => {
+                    if in_flight && pending.is_empty() {
+                        // The world waits for the worker; the plan counts as arriving later.
+                        if let Ok(result) = plan_rx.recv() {
+                            match result {
+                                Ok((plan, ms)) => {
+                                    latencies.push(ms);
+                                    pending.push((plan.observed_at + inference_delay_steps as u64, plan));
+                                }
+                                Err(e) => arrived.push(Err(e)),
+                            }
+                        }
+                    }
+                    if let Some(k) = pending.iter().position(|(at, _)| *at <= step) {
+                        let (_, plan) = pending.remove(k);
+                        arrived.push(Ok((plan, f64::NAN)));
+                    }
+                }
+            }
+            for result in arrived {
+                in_flight = false;
+                match result {
+                    Ok((plan, ms)) => {
+                        if ms.is_finite() {
+                            latencies.push(ms);
+                        }
+                        report.plans += 1;
+                        if schedule.accept(plan, step).is_err() {
+                            report.refused_plans += 1;
+                        }
+                    }
+                    Err(e) => {
+                        report.stopped = Some(format!("inference failed: {e}; the arm was held"));
+                    }
+                }
+            }
+            if report.stopped.is_some() {
+                let _ = robot.hold();
+                break;
+            }
+            let (tick, request) = schedule.tick(step);
+            if request && !in_flight {
+                let mut obs = Vec::with_capacity(m.obs_horizon * m.obs_dim);
+                for k in 0..m.obs_horizon {
+                    // Before To observations exist, the first is repeated (as in training).
+                    let i = (k + history.len()).saturating_sub(m.obs_horizon);
+                    obs.extend(&history[i.min(history.len() - 1)]);
+                }
+                let window_start = (step + 1).saturating_sub(m.obs_horizon as u64);
+                let future_rows = schedule.future_actions(window_start, m.future_horizon);
+                let guides = match (options.guidance_weight, last_target) {
+                    (Some(_), Some(target)) if future_rows.len() == m.future_horizon && m.future_horizon > 0 => {
+                        options.eag_gate.guides(&hand_pose(&target), &hand_pose(&state.q_rad))
+                    }
+                    _ => false,
+                };
+                report.guided_plans += guides as usize;
+                let query = ChunkQuery {
+                    obs,
+                    images: None,
+                    future: guides.then(|| future_rows.concat()),
+                    guidance_weight: options.guidance_weight.unwrap_or(0.0),
+                    noise: noise(&mut rng, m.pred_horizon * m.action_dim),
+                };
+                if request_tx.send(Request { observed_at: step, query }).is_ok() {
+                    in_flight = true;
+                }
+            }
+            let result = match tick {
+                Tick::Act(action) => {
+                    held_in_a_row = 0;
+                    let q: [f64; JOINTS] = std::array::from_fn(|j| {
+                        (action[j] as f64).clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j])
+                    });
+                    if action.iter().any(|v| !v.is_finite()) {
+                        Err(RobotError::BadTarget(format!("step {step}: the policy's action is not finite")))
+                    } else {
+                        let gripper = action.get(JOINTS).map_or(state.gripper_m, |g| *g as f64);
+                        last_target = Some(q);
+                        robot.step(q, gripper)
+                    }
+                }
+                Tick::Hold => {
+                    report.held_steps += 1;
+                    held_in_a_row += 1;
+                    if options.watchdog_stop_steps > 0 && report.plans > 0 && held_in_a_row >= options.watchdog_stop_steps {
+                        report.stopped = Some(format!("watchdog: no fresh plan for {held_in_a_row} periods; the arm was held"));
+                    }
+                    robot.hold()
+                }
+            };
+            report.steps += 1;
+            match result {
+                Ok(next) => state = next,
+                Err(e) => {
+                    report.stopped = Some(e.to_string());
+                    let _ = robot.hold();
+                    break;
+                }
+            }
+            if let Some(target) = last_target {
+                let error = (0..JOINTS).map(|j| (target[j] - state.q_rad[j]).abs()).fold(0.0, f64::max);
+                report.max_tracking_error_rad = report.max_tracking_error_rad.max(error);
+                if error > options.tracking_stop_rad && report.stopped.is_none() {
+                    report.stopped = Some(format!(
+                        "tracking error {error:.3} rad exceeds the stop at {:.3} rad; the arm was held",
+                        options.tracking_stop_rad
+                    ));
+                }
+            }
+            if report.stopped.is_some() {
+                let _ = robot.hold();
+                break;
+            }
+            if done(&state) {
+                report.done = true;
+                break;
+            }
+            if options.clock == Clock::Wall {
+                // The backend's step paces the loop; this only yields to the worker.
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        }
+        drop(request_tx);
+        worker.join().expect("the inference thread does not panic")
+    });
+    latencies.sort_by(|a, b| a.total_cmp(b));
+    report.inference_ms_p50 = percentile(&latencies, 0.5);
+    report.inference_ms_p99 = percentile(&latencies, 0.99);
+    (report, predictor)
+}

@@ -1,0 +1,203 @@
+//! The diffusion policy: its network in burn ([`model`]), training samples from a dataset
+//! ([`data`]), the training loop ([`train`]), the hand-written ONNX exporter ([`onnx`]) and
+//! chunk sampling through either burn or ONNX Runtime ([`sampler`], [`onnx_runtime`]).
+//!
+//! A training run is a directory: `run.json` (presets, shapes, normalisers, observation
+//! layout), `checkpoints/` (model, EMA model, optimiser state, step), `loss.csv`, `loss.png`
+//! and, at the end, `model.bpk` (the EMA weights).
+
+pub mod data;
+pub mod model;
+pub mod onnx;
+pub mod onnx_runtime;
+pub mod sampler;
+pub mod deploy;
+pub mod train;
+
+use serde::{Deserialize, Serialize};
+use volt_core::diffusion::Normalizer;
+
+use model::{ImageConfig, ModelConfig};
+
+/// Training hyperparameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    pub batch_size: usize,
+    /// Optimiser steps in all (the paper's 1000 epochs become steps once the dataset's size
+    /// is known).
+    pub steps: u64,
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+    pub adam_betas: (f64, f64),
+    pub warmup_steps: u64,
+    pub ema_inv_gamma: f64,
+    pub ema_power: f64,
+    pub ema_max_decay: f64,
+    /// Probability that the future-action tokens are replaced by the learned null tokens.
+    pub future_null_probability: f64,
+    pub train_diffusion_steps: usize,
+    pub inference_steps: usize,
+    pub checkpoint_every: u64,
+}
+
+/// A named set of shapes and hyperparameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preset {
+    pub name: String,
+    pub obs_horizon: usize,
+    pub pred_horizon: usize,
+    /// Actions executed per chunk at deploy time.
+    pub action_horizon: usize,
+    pub layers: usize,
+    pub heads: usize,
+    pub width: usize,
+    pub feedforward: usize,
+    pub attention_dropout: f64,
+    pub future_horizon: usize,
+    /// Camera images as the policy sees them (when the dataset has cameras and they are used).
+    pub image_size_px: (usize, usize),
+    pub image_channels: [usize; 3],
+    pub image_features: usize,
+    /// Epochs over the samples (the paper's) or None to run `train.steps`.
+    pub epochs: Option<u64>,
+    pub train: TrainConfig,
+}
+
+impl Preset {
+    /// The paper's diffusion policy (REFERENCE §1, appendix table), for a GPU.
+    pub fn paper() -> Self {
+        Preset {
+            name: "paper".into(),
+            obs_horizon: 2,
+            pred_horizon: 32,
+            action_horizon: 16,
+            layers: 8,
+            heads: 4,
+            width: 256,
+            feedforward: 1024,
+            attention_dropout: 0.3,
+            future_horizon: 4,
+            image_size_px: (224, 224),
+            image_channels: [32, 64, 128],
+            image_features: 64,
+            epochs: Some(1000),
+            train: TrainConfig {
+                batch_size: 64,
+                steps: 0,
+                learning_rate: 1e-4,
+                weight_decay: 1e-6,
+                adam_betas: (0.9, 0.95),
+                warmup_steps: 1000,
+                ema_inv_gamma: 1.0,
+                ema_power: 0.75,
+                ema_max_decay: 0.9999,
+                future_null_probability: 0.3,
+                train_diffusion_steps: 100,
+                inference_steps: 10,
+                checkpoint_every: 5000,
+            },
+        }
+    }
+
+    /// A small policy that trains on 2 CPU cores in minutes: 2 layers of width 128, half the
+    /// horizons, a larger learning rate and a short warm-up.
+    pub fn cpu() -> Self {
+        let paper = Preset::paper();
+        Preset {
+            name: "cpu".into(),
+            pred_horizon: 16,
+            action_horizon: 8,
+            layers: 2,
+            width: 128,
+            feedforward: 512,
+            attention_dropout: 0.1,
+            image_size_px: (64, 48),
+            image_channels: [16, 32, 32],
+            image_features: 32,
+            epochs: None,
+            train: TrainConfig {
+                steps: 3000,
+                learning_rate: 1e-3,
+                warmup_steps: 200,
+                ema_power: 0.75,
+                checkpoint_every: 500,
+                ..paper.train.clone()
+            },
+            ..paper
+        }
+    }
+
+    pub fn named(name: &str) -> Result<Self, String> {
+        match name {
+            "paper" => Ok(Preset::paper()),
+            "cpu" => Ok(Preset::cpu()),
+            other => Err(format!("unknown preset \"{other}\": use paper or cpu")),
+        }
+    }
+
+    /// The network's shape for observations of `obs_dim` values (plus `cameras`) and actions of
+    /// `action_dim`.
+    pub fn model(&self, obs_dim: usize, action_dim: usize, cameras: &[String]) -> ModelConfig {
+        ModelConfig {
+            obs_horizon: self.obs_horizon,
+            pred_horizon: self.pred_horizon,
+            action_dim,
+            obs_dim,
+            layers: self.layers,
+            heads: self.heads,
+            width: self.width,
+            feedforward: self.feedforward,
+            attention_dropout: self.attention_dropout,
+            future_horizon: self.future_horizon,
+            image: (!cameras.is_empty()).then(|| ImageConfig {
+                cameras: cameras.to_vec(),
+                width_px: self.image_size_px.0,
+                height_px: self.image_size_px.1,
+                channels: self.image_channels,
+                features: self.image_features,
+            }),
+        }
+    }
+}
+
+/// What one observation row holds, in order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObsLayout {
+    /// Columns of the episode's state (joints, gripper).
+    pub state_columns: Vec<String>,
+    /// Objects of the simulated scene whose initial position (x, y, z) and yaw follow, when the
+    /// observation includes them (the `cpu` preset on simulated demos).
+    pub objects: Vec<String>,
+}
+
+impl ObsLayout {
+    pub fn width(&self) -> usize {
+        self.state_columns.len() + 4 * self.objects.len()
+    }
+}
+
+/// Everything a trained policy needs besides its weights: saved as `run.json` and embedded in
+/// the exported ONNX file's metadata, so a policy file deploys on its own.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicySpec {
+    pub preset: Preset,
+    pub model: ModelConfig,
+    pub obs: ObsLayout,
+    pub action_columns: Vec<String>,
+    pub obs_normalizer: Normalizer,
+    pub action_normalizer: Normalizer,
+    /// The task the demos showed (their description).
+    pub task: String,
+    /// The simulated task's name, for demos recorded by `volt sim demos`.
+    pub sim_task: Option<String>,
+    /// The dataset it was trained on and the seed.
+    pub dataset: String,
+    pub seed: u64,
+    /// Optimiser steps the run was planned for.
+    pub total_steps: u64,
+}
+
+impl PolicySpec {
+    /// The ONNX metadata key holding this spec as JSON.
+    pub const ONNX_KEY: &'static str = "volt.policy";
+}

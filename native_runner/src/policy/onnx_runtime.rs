@@ -1,0 +1,147 @@
+//! An exported policy run by ONNX Runtime (ort, loading libonnxruntime at run time): the
+//! library is found, the file opened and checked (its embedded spec, its inputs' names and
+//! shapes), and the session wrapped as a [`NoisePredictor`].
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ort::session::Session;
+use ort::value::Tensor;
+
+use super::onnx::input_names;
+use super::sampler::{NetInput, NoisePredictor};
+use super::PolicySpec;
+use crate::error::CliError;
+
+/// The ONNX Runtime release install-prereqs.sh fetches.
+pub const ORT_VERSION: &str = "1.32.0";
+
+/// Where libonnxruntime is: `explicit`, else $ORT_DYLIB_PATH, else `.tools/onnxruntime/` of the
+/// current directory or of a directory above the `volt` executable (a checkout's build).
+pub fn find_library(explicit: Option<&Path>) -> Result<PathBuf, CliError> {
+    if let Some(path) = explicit {
+        return if path.is_file() {
+            Ok(path.to_path_buf())
+        } else {
+            Err(CliError::file(path, "is not a file: give the path of libonnxruntime.so"))
+        };
+    }
+    if let Some(path) = std::env::var_os("ORT_DYLIB_PATH") {
+        let path = PathBuf::from(path);
+        return if path.is_file() {
+            Ok(path)
+        } else {
+            Err(CliError::file(&path, "(from ORT_DYLIB_PATH) is not a file"))
+        };
+    }
+    let relative = PathBuf::from(".tools/onnxruntime").join(format!("libonnxruntime.so.{ORT_VERSION}"));
+    let mut places = vec![std::env::current_dir().unwrap_or_default()];
+    if let Ok(exe) = std::env::current_exe() {
+        places.extend(exe.ancestors().skip(1).map(Path::to_path_buf));
+    }
+    places.iter().map(|p| p.join(&relative)).find(|p| p.is_file()).ok_or_else(|| {
+        CliError::usage(format!(
+            "ONNX Runtime {ORT_VERSION} was not found: run `bash scripts/install-prereqs.sh`, set ORT_DYLIB_PATH or give --onnxruntime PATH"
+        ))
+    })
+}
+
+/// The process's ONNX Runtime environment (one per process; the first library found wins).
+pub fn environment(library: &Path) -> Result<&'static ort::environment::Environment, CliError> {
+    static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
+    let result = ENVIRONMENT.get_or_init(|| {
+        let builder = ort::init_from(library).map_err(|e| format!("loading {}: {e}", library.display()))?;
+        builder.with_name("volt").build().map_err(|e| format!("starting ONNX Runtime: {e}"))
+    });
+    result.as_ref().map_err(|e| CliError::file(library, e))
+}
+
+/// An exported policy in an ONNX Runtime session.
+pub struct OnnxPolicy {
+    pub spec: PolicySpec,
+    session: Session,
+}
+
+impl OnnxPolicy {
+    /// Opens `path`, reads its spec and checks its inputs against it.
+    pub fn open(path: &Path, library: &Path, threads: usize) -> Result<Self, CliError> {
+        let env = environment(library)?;
+        let bytes = std::fs::read(path).map_err(|e| CliError::file(path, e))?;
+        let session = Session::builder(env)
+            .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_memory(&bytes))
+            .map_err(|e| CliError::file(path, format!("is not a policy ONNX Runtime can load: {e}")))?;
+        let spec_json = session
+            .metadata()
+            .ok()
+            .and_then(|m| m.custom(PolicySpec::ONNX_KEY))
+            .ok_or_else(|| {
+                CliError::file(path, format!("has no \"{}\" metadata: export it with `volt export RUN --onnx FILE`", PolicySpec::ONNX_KEY))
+            })?;
+        let spec: PolicySpec = serde_json::from_str(&spec_json)
+            .map_err(|e| CliError::file(path, format!("metadata \"{}\": {e}", PolicySpec::ONNX_KEY)))?;
+        let wanted = input_names(&spec);
+        let found: Vec<&str> = session.inputs().iter().map(|o| o.name()).collect();
+        if found != wanted {
+            return Err(CliError::file(
+                path,
+                format!("has inputs [{}] where a policy has [{}]", found.join(", "), wanted.join(", ")),
+            ));
+        }
+        let m = &spec.model;
+        for (outlet, dims) in session.inputs().iter().zip(expected_dims(&spec)) {
+            let shape: Vec<i64> = outlet.dtype().tensor_shape().map(|s| s.iter().copied().collect()).unwrap_or_default();
+            // The batch is dynamic (−1); every other dimension must be the spec's.
+            let ok = shape.len() == dims.len() && shape.iter().zip(&dims).skip(1).all(|(a, b)| *a == *b as i64);
+            if !ok {
+                return Err(CliError::file(
+                    path,
+                    format!(
+                        "input \"{}\" has shape {:?} where the policy's spec (obs {} × {}, actions {} × {}) needs [batch, {:?}]",
+                        outlet.name(),
+                        shape,
+                        m.obs_horizon,
+                        m.obs_dim,
+                        m.pred_horizon,
+                        m.action_dim,
+                        &dims[1..]
+                    ),
+                ));
+            }
+        }
+        Ok(OnnxPolicy { spec, session })
+    }
+}
+
+/// The shape of each input, batch first (its value here is unused).
+fn expected_dims(spec: &PolicySpec) -> Vec<Vec<usize>> {
+    let m = &spec.model;
+    let mut dims = vec![vec![1, m.pred_horizon, m.action_dim], vec![1], vec![1, m.obs_horizon, m.obs_dim]];
+    if let Some(image) = &m.image {
+        dims.push(vec![1, m.obs_horizon, image.cameras.len(), 3, image.height_px, image.width_px]);
+    }
+    dims.push(vec![1, m.future_horizon, m.action_dim]);
+    dims.push(vec![1]);
+    dims
+}
+
+impl NoisePredictor for OnnxPolicy {
+    fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String> {
+        let dims = expected_dims(&self.spec);
+        let mut values: Vec<&[f32]> = vec![input.sample, std::slice::from_ref(&input.timestep), input.obs];
+        if self.spec.model.image.is_some() {
+            values.push(input.images.ok_or("the policy sees cameras but no images were given")?);
+        }
+        values.push(input.future);
+        values.push(std::slice::from_ref(&input.future_on));
+        let mut feed = Vec::with_capacity(values.len());
+        for ((name, value), shape) in input_names(&self.spec).into_iter().zip(values).zip(dims) {
+            let shape: Vec<i64> = shape.iter().map(|d| *d as i64).collect();
+            let tensor = Tensor::from_array((shape, value.to_vec())).map_err(|e| format!("input {name}: {e}"))?;
+            feed.push((name, tensor));
+        }
+        let outputs = self.session.run(feed).map_err(|e| format!("ONNX Runtime: {e}"))?;
+        let (_, epsilon) = outputs["epsilon"].try_extract_tensor::<f32>().map_err(|e| format!("output epsilon: {e}"))?;
+        Ok(epsilon.to_vec())
+    }
+}

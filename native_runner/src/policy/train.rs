@@ -1,0 +1,325 @@
+//! The training loop, written over burn's autodiff and optimiser (burn-train does not build
+//! from this registry): ε-prediction MSE on DDIM-noised action windows, AdamW with decay only
+//! on weights, linear warm-up then cosine learning rate stepped per batch, an EMA copy of the
+//! weights (diffusion_policy's schedule), the future-action tokens dropped to the null token at
+//! random, checkpoints that resume exactly, and the loss curve as CSV and PNG.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::{ModuleMapper, ModuleVisitor, Param};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::module::ParamGroup;
+use burn::tensor::Distribution;
+use serde::{Deserialize, Serialize};
+use volt_core::diffusion::{ema_decay, lr_multiplier, Ddim};
+
+use super::data::TrainingSet;
+use super::model::{Denoiser, DenoiserInput};
+use super::PolicySpec;
+use crate::error::CliError;
+
+pub const SPEC_FILE: &str = "run.json";
+pub const CHECKPOINT_DIR: &str = "checkpoints";
+pub const FINAL_MODEL: &str = "model.bpk";
+const STATE_FILE: &str = "state.json";
+const LOSS_CSV: &str = "loss.csv";
+const LOSS_PNG: &str = "loss.png";
+
+/// How a run goes, besides its spec.
+pub struct TrainOptions {
+    pub out: PathBuf,
+    /// Continue from the run's last checkpoint.
+    pub resume: bool,
+    pub device: Device,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainReport {
+    pub steps: u64,
+    pub resumed_from: u64,
+    pub final_loss: f64,
+    /// Mean loss over the last tenth of the steps.
+    pub tail_loss: f64,
+    pub seconds: f64,
+    pub samples_per_second: f64,
+    pub parameters: usize,
+}
+
+#[derive(Serialize, Deserialize)]
+struct CheckpointState {
+    step: u64,
+}
+
+/// One row of the loss curve.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct LossRow {
+    pub step: u64,
+    pub loss: f64,
+    pub learning_rate: f64,
+}
+
+/// The ParamGroup of weights that get weight decay: linear and convolution weights, not
+/// biases, norms or embeddings.
+fn decayed() -> ParamGroup {
+    ParamGroup::from_predicate("weight")
+}
+
+fn optimizer(spec: &PolicySpec) -> ModuleOptimizer {
+    let train = &spec.preset.train;
+    let adamw = |decay: f64| {
+        AdamWConfig::new()
+            .with_beta_1(train.adam_betas.0 as f32)
+            .with_beta_2(train.adam_betas.1 as f32)
+            .with_epsilon(1e-8)
+            .with_weight_decay(decay as f32)
+    };
+    adamw(0.0).init().with_group(decayed(), adamw(train.weight_decay).build(), None)
+}
+
+/// Flattened copies of a module's float parameters, in visiting order.
+struct Collect(Vec<Tensor<1>>);
+
+impl ModuleVisitor for Collect {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let value = param.val();
+        let n = value.shape().num_elements();
+        self.0.push(value.reshape([n]));
+    }
+}
+
+/// ema ← decay·ema + (1 − decay)·current, parameter by parameter.
+struct EmaUpdate {
+    current: std::vec::IntoIter<Tensor<1>>,
+    decay: f64,
+}
+
+impl ModuleMapper for EmaUpdate {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let current = self.current.next().expect("the EMA model has the trained model's parameters");
+        let decay = self.decay;
+        param.map(|ema| {
+            let dims = ema.dims();
+            ema * decay + current.reshape(dims) * (1.0 - decay)
+        })
+    }
+}
+
+fn ema_step(ema: Denoiser, model: &Denoiser, decay: f64) -> Denoiser {
+    let mut collect = Collect(Vec::new());
+    model.valid().visit(&mut collect);
+    ema.map(&mut EmaUpdate { current: collect.0.into_iter(), decay })
+}
+
+fn checkpoint_dir(out: &Path) -> PathBuf {
+    out.join(CHECKPOINT_DIR)
+}
+
+fn record_error(path: &Path, e: impl std::fmt::Display) -> CliError {
+    CliError::file(path, format!("{e}"))
+}
+
+/// Saves a module through a temporary file renamed into place.
+fn save_module<M: Module>(module: M, path: &Path) -> Result<(), CliError> {
+    let tmp = path.with_extension("tmp.bpk");
+    module.save_file(&tmp).map_err(|e| record_error(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| record_error(path, e))
+}
+
+/// Loads a model of `spec`'s shape from a burnpack file.
+pub fn load_model(spec: &PolicySpec, path: &Path, device: &Device) -> Result<Denoiser, CliError> {
+    let model = Denoiser::new(&spec.model, device).map_err(|e| CliError::file(path, e))?;
+    model.try_load_file(path).map_err(|e| {
+        CliError::file(path, format!("does not hold this run's model ({e}); was it written by another version or preset?"))
+    })
+}
+
+/// Reads a run's spec.
+pub fn read_spec(run: &Path) -> Result<PolicySpec, CliError> {
+    let path = run.join(SPEC_FILE);
+    if !path.is_file() {
+        return Err(CliError::file(run, format!("has no {SPEC_FILE}: give a directory written by `volt train`")));
+    }
+    serde_json::from_value(crate::output::read_json(&path)?)
+        .map_err(|e| CliError::file(&path, format!("{e}; it was not written by this version of `volt train`")))
+}
+
+fn save_checkpoint(
+    out: &Path,
+    model: &Denoiser,
+    ema: &Denoiser,
+    optim: &ModuleOptimizer,
+    step: u64,
+    losses: &[LossRow],
+) -> Result<(), CliError> {
+    let dir = checkpoint_dir(out);
+    std::fs::create_dir_all(&dir).map_err(|e| record_error(&dir, e))?;
+    save_module(model.clone(), &dir.join("model.bpk"))?;
+    save_module(ema.clone(), &dir.join("ema.bpk"))?;
+    let optim_path = dir.join("optimizer.bpk");
+    let tmp = dir.join("optimizer.tmp.bpk");
+    optim.save(&tmp).map_err(|e| record_error(&tmp, e))?;
+    std::fs::rename(&tmp, &optim_path).map_err(|e| record_error(&optim_path, e))?;
+    write_losses(out, losses)?;
+    // The step goes last: a checkpoint is complete once state.json names it.
+    crate::output::write_json_atomic(&dir.join(STATE_FILE), &serde_json::to_value(CheckpointState { step }).unwrap())
+}
+
+fn write_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
+    let mut csv = String::from("step,loss,learning_rate\n");
+    for row in losses {
+        csv.push_str(&format!("{},{},{}\n", row.step, row.loss, row.learning_rate));
+    }
+    crate::output::write_atomic(&out.join(LOSS_CSV), csv.as_bytes())
+}
+
+/// Reads `loss.csv`.
+pub fn read_losses(out: &Path) -> Result<Vec<LossRow>, CliError> {
+    let path = out.join(LOSS_CSV);
+    let mut reader = csv::Reader::from_path(&path).map_err(|e| record_error(&path, e))?;
+    reader.deserialize().collect::<Result<Vec<LossRow>, _>>().map_err(|e| record_error(&path, e))
+}
+
+fn plot_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
+    let raw: Vec<(f64, f64)> = losses.iter().map(|r| (r.step as f64, r.loss)).collect();
+    // A running mean over 1 % of the run shows the trend through the batch noise.
+    let window = (losses.len() / 100).max(1);
+    let smooth: Vec<(f64, f64)> = raw
+        .windows(window)
+        .map(|w| (w[w.len() - 1].0, w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64))
+        .collect();
+    crate::plot::line_chart(
+        &out.join(LOSS_PNG),
+        "diffusion policy: training loss (noise-prediction MSE)",
+        "optimiser step",
+        "loss",
+        true,
+        &[crate::plot::Line { label: "per batch", points: &raw }, crate::plot::Line { label: "running mean", points: &smooth }],
+    )
+}
+
+/// Trains (or resumes) a run of `spec` on `set`, writing into `options.out`.
+pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Result<TrainReport, CliError> {
+    let out = &options.out;
+    std::fs::create_dir_all(out).map_err(|e| record_error(out, e))?;
+    let device = options.device.clone().autodiff();
+    let plain = options.device.clone();
+    let train = &spec.preset.train;
+    let ddim = Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps)
+        .map_err(|e| CliError::usage(format!("preset {}: {e}", spec.preset.name)))?;
+
+    let mut model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
+    let mut ema = model.valid();
+    let mut optim = optimizer(spec);
+    let mut losses = Vec::new();
+    let mut start = 0;
+    let state_path = checkpoint_dir(out).join(STATE_FILE);
+    if options.resume && state_path.is_file() {
+        let saved = read_spec(out)?;
+        if saved.model != spec.model || saved.preset != spec.preset {
+            return Err(CliError::file(
+                &out.join(SPEC_FILE),
+                "the run was started with another preset or dataset shape; resume with the same ones or use a new --out",
+            ));
+        }
+        let state: CheckpointState = serde_json::from_value(crate::output::read_json(&state_path)?)
+            .map_err(|e| record_error(&state_path, e))?;
+        let dir = checkpoint_dir(out);
+        model = load_model(spec, &dir.join("model.bpk"), &device)?;
+        ema = load_model(spec, &dir.join("ema.bpk"), &plain)?;
+        optim = optim.load(dir.join("optimizer.bpk")).map_err(|e| record_error(&dir.join("optimizer.bpk"), e))?;
+        losses = read_losses(out)?;
+        losses.retain(|r| r.step < state.step);
+        start = state.step;
+    } else if options.resume {
+        return Err(CliError::file(out, "has no checkpoint to resume from; drop --resume to start the run"));
+    }
+    crate::output::write_json_atomic(&out.join(SPEC_FILE), &serde_json::to_value(spec).unwrap())?;
+
+    let samples = set.samples();
+    let total = spec.total_steps;
+    let batch_size = train.batch_size;
+    let bar = options.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(total);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps, {msg}, eta {eta}")
+                .unwrap()
+                .progress_chars("=> "),
+        );
+        bar.set_prefix("training");
+        bar.set_position(start);
+        bar
+    });
+    let began = Instant::now();
+    for step in start..total {
+        // Every random draw of a step comes from the seed and the step: a resumed run draws
+        // what the uninterrupted one would have.
+        let mut rng = fastrand::Rng::with_seed(spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step);
+        device.seed(spec.seed.wrapping_add(step.wrapping_mul(7919)));
+        let picks: Vec<(usize, usize)> = (0..batch_size).map(|_| samples[rng.usize(..samples.len())]).collect();
+        let batch = set.batch(&picks, &spec.model, &device);
+        let timesteps: Vec<usize> = (0..batch_size).map(|_| rng.usize(..ddim.train_steps())).collect();
+        let coefficient = |f: fn(f32) -> f32| {
+            let values: Vec<f32> = timesteps.iter().map(|&t| f(ddim.alphas_cumprod[t])).collect();
+            Tensor::<3>::from_data(TensorData::new(values, [batch_size, 1, 1]), &device)
+        };
+        let noise = Tensor::<3>::random(batch.actions.shape(), Distribution::Normal(0.0, 1.0), &device);
+        let noisy = batch.actions * coefficient(|a| a.sqrt()) + noise.clone() * coefficient(|a| (1.0 - a).sqrt());
+        let future_on: Vec<f32> =
+            (0..batch_size).map(|_| if rng.f64() < train.future_null_probability { 0.0 } else { 1.0 }).collect();
+        let input = DenoiserInput {
+            sample: noisy,
+            timestep: Tensor::from_data(
+                TensorData::new(timesteps.iter().map(|&t| t as f32).collect::<Vec<_>>(), [batch_size]),
+                &device,
+            ),
+            obs: batch.obs,
+            images: batch.images,
+            future: batch.future,
+            future_on: Tensor::from_data(TensorData::new(future_on, [batch_size]), &device),
+        };
+        let loss = (model.forward(input) - noise).powi_scalar(2).mean();
+        let loss_value: f32 = loss.clone().into_scalar();
+        if !loss_value.is_finite() {
+            return Err(CliError::usage(format!(
+                "the loss became {loss_value} at step {step}: lower the learning rate (preset {})",
+                spec.preset.name
+            )));
+        }
+        let learning_rate = train.learning_rate * lr_multiplier(step, train.warmup_steps, total);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(learning_rate, model, grads);
+        ema = ema_step(ema, &model, ema_decay(step, train.ema_inv_gamma, train.ema_power, train.ema_max_decay));
+        losses.push(LossRow { step, loss: loss_value as f64, learning_rate });
+        if let Some(bar) = &bar {
+            bar.set_position(step + 1);
+            bar.set_message(format!("loss {loss_value:.4}"));
+        }
+        let done = step + 1;
+        if done % train.checkpoint_every == 0 && done < total {
+            save_checkpoint(out, &model, &ema, &optim, done, &losses)?;
+        }
+    }
+    if let Some(bar) = bar {
+        bar.finish();
+    }
+    let seconds = began.elapsed().as_secs_f64();
+    save_checkpoint(out, &model, &ema, &optim, total, &losses)?;
+    save_module(ema.clone(), &out.join(FINAL_MODEL))?;
+    plot_losses(out, &losses)?;
+    let tail = &losses[losses.len() - (losses.len() / 10).max(1).min(losses.len())..];
+    let ran = total.saturating_sub(start);
+    Ok(TrainReport {
+        steps: total,
+        resumed_from: start,
+        final_loss: losses.last().map_or(f64::NAN, |r| r.loss),
+        tail_loss: tail.iter().map(|r| r.loss).sum::<f64>() / tail.len().max(1) as f64,
+        seconds,
+        samples_per_second: (ran * batch_size as u64) as f64 / seconds.max(1e-9),
+        parameters: ema.num_params(),
+    })
+}

@@ -1,0 +1,196 @@
+//! The backends of the core's `Robot` trait that `volt deploy` drives: the simulated Franka
+//! (the core's rapier scene of a task, with its success predicate) and a fake arm with
+//! configurable latency, jitter, dropped commands and faults (what the tests drive the
+//! watchdog and the tracking-error stop with). The real Franka is reached through
+//! `franka://IP`, which needs a build with a Franka driver (see README "Deploying on the
+//! real Franka").
+
+use std::cell::Cell;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use volt_core::robot::{ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
+use volt_core::sim::demonstrator::start_configuration;
+use volt_core::sim::franka::GRIPPER_MAX_WIDTH_M;
+use volt_core::sim::replay::GRIP_SQUEEZE_M;
+use volt_core::sim::scene::{Scene, SimConfig};
+use volt_core::sim::tasks::{Layout, TaskMonitor};
+
+/// The simulated arm in a task's scene.
+pub struct SimRobot {
+    scene: Scene,
+    monitor: TaskMonitor,
+    period_s: f64,
+    last_target: ([f64; JOINTS], f64),
+    /// Whether the task is done now (shared with the caller's stop condition).
+    pub success: Rc<Cell<bool>>,
+    /// Seconds at which the task was done and stayed done.
+    pub done_since_s: Option<f64>,
+}
+
+impl SimRobot {
+    pub fn new(layout: &Layout, sim: &SimConfig) -> Result<Self, String> {
+        let q0 = start_configuration().map_err(|e| e.to_string())?;
+        let scene = Scene::new(sim, &layout.objects, q0, GRIPPER_MAX_WIDTH_M).map_err(|e| e.to_string())?;
+        Ok(SimRobot {
+            scene,
+            monitor: TaskMonitor::new(layout),
+            period_s: 1.0 / sim.control.target_hz,
+            last_target: (q0, GRIPPER_MAX_WIDTH_M),
+            success: Rc::new(Cell::new(false)),
+            done_since_s: None,
+        })
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The task's outcome now (success, and a line on what happened).
+    pub fn outcome(&self) -> (bool, String) {
+        let outcome = self.monitor.outcome(&self.scene);
+        (outcome.success, outcome.detail)
+    }
+
+    fn observe(&mut self) -> ArmState {
+        self.monitor.observe(&self.scene, self.period_s);
+        let success = self.monitor.outcome(&self.scene).success;
+        self.success.set(success);
+        if success {
+            self.done_since_s.get_or_insert(self.scene.time_s);
+        } else {
+            self.done_since_s = None;
+        }
+        let (q_rad, gripper_m) = self.scene.measured();
+        ArmState { q_rad, gripper_m, time_s: self.scene.time_s }
+    }
+}
+
+impl Robot for SimRobot {
+    fn state(&mut self) -> Result<ArmState, RobotError> {
+        let (q_rad, gripper_m) = self.scene.measured();
+        Ok(ArmState { q_rad, gripper_m, time_s: self.scene.time_s })
+    }
+
+    fn step(&mut self, q_target_rad: [f64; JOINTS], gripper_m: f64) -> Result<ArmState, RobotError> {
+        if let Some((joint, value)) = PANDA_LIMITS.position_violation(&q_target_rad) {
+            return Err(RobotError::BadTarget(format!("joint {} target {value:.3} rad is outside its range", joint + 1)));
+        }
+        let width = gripper_m.clamp(0.0, GRIPPER_MAX_WIDTH_M);
+        self.last_target = (q_target_rad, width);
+        // As in replay: a closed hand keeps squeezing what it holds.
+        self.scene.step_target(q_target_rad, width - GRIP_SQUEEZE_M);
+        Ok(self.observe())
+    }
+
+    fn hold(&mut self) -> Result<ArmState, RobotError> {
+        self.scene.hold(self.period_s);
+        Ok(self.observe())
+    }
+
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+}
+
+/// How the fake arm misbehaves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FakeArmConfig {
+    /// Added to every period (a slow link).
+    pub latency_ms: f64,
+    /// Uniform extra delay up to this much.
+    pub jitter_ms: f64,
+    /// Probability that a command is lost (the arm keeps the previous target).
+    pub drop_probability: f64,
+    /// Joint 1 stops moving after this many periods (a blocked joint: tracking error grows).
+    pub stuck_after: Option<usize>,
+    /// The link fails after this many periods.
+    pub unreachable_after: Option<usize>,
+    /// Fraction of the distance to the target covered per period.
+    pub tracking: f64,
+    pub seed: u64,
+}
+
+impl Default for FakeArmConfig {
+    fn default() -> Self {
+        FakeArmConfig {
+            latency_ms: 0.0,
+            jitter_ms: 0.0,
+            drop_probability: 0.0,
+            stuck_after: None,
+            unreachable_after: None,
+            tracking: 0.6,
+            seed: 0,
+        }
+    }
+}
+
+/// A fake arm on the wall clock: each period takes 50 ms plus the configured latency.
+pub struct FakeRobot {
+    pub config: FakeArmConfig,
+    q_rad: [f64; JOINTS],
+    gripper_m: f64,
+    target: ([f64; JOINTS], f64),
+    steps: usize,
+    pub dropped: usize,
+    rng: fastrand::Rng,
+    started: Instant,
+    period_s: f64,
+}
+
+impl FakeRobot {
+    pub fn new(config: FakeArmConfig, q0: [f64; JOINTS]) -> Self {
+        FakeRobot {
+            rng: fastrand::Rng::with_seed(config.seed),
+            config,
+            q_rad: q0,
+            gripper_m: GRIPPER_MAX_WIDTH_M,
+            target: (q0, GRIPPER_MAX_WIDTH_M),
+            steps: 0,
+            dropped: 0,
+            started: Instant::now(),
+            period_s: 0.05,
+        }
+    }
+
+    fn period(&mut self) -> Result<ArmState, RobotError> {
+        self.steps += 1;
+        if self.config.unreachable_after.is_some_and(|n| self.steps > n) {
+            return Err(RobotError::Unreachable(format!("the fake arm's link went down after {} periods", self.steps - 1)));
+        }
+        let delay_ms = self.period_s * 1e3 + self.config.latency_ms + self.rng.f64() * self.config.jitter_ms;
+        std::thread::sleep(Duration::from_secs_f64(delay_ms / 1e3));
+        let stuck = self.config.stuck_after.is_some_and(|n| self.steps > n);
+        for j in 0..JOINTS {
+            if !(stuck && j == 0) {
+                self.q_rad[j] += (self.target.0[j] - self.q_rad[j]) * self.config.tracking;
+            }
+        }
+        self.gripper_m += (self.target.1 - self.gripper_m) * self.config.tracking;
+        Ok(ArmState { q_rad: self.q_rad, gripper_m: self.gripper_m, time_s: self.started.elapsed().as_secs_f64() })
+    }
+}
+
+impl Robot for FakeRobot {
+    fn state(&mut self) -> Result<ArmState, RobotError> {
+        Ok(ArmState { q_rad: self.q_rad, gripper_m: self.gripper_m, time_s: self.started.elapsed().as_secs_f64() })
+    }
+
+    fn step(&mut self, q_target_rad: [f64; JOINTS], gripper_m: f64) -> Result<ArmState, RobotError> {
+        if self.rng.f64() < self.config.drop_probability {
+            self.dropped += 1;
+        } else {
+            self.target = (q_target_rad, gripper_m);
+        }
+        self.period()
+    }
+
+    fn hold(&mut self) -> Result<ArmState, RobotError> {
+        self.target = (self.q_rad, self.gripper_m);
+        self.period()
+    }
+
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+}
