@@ -170,6 +170,9 @@ pub struct TrainArgs {
     /// Continue from the run's last checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Stop after this many steps (checkpointed; continue with --resume): training in slices.
+    #[arg(long)]
+    pub stop_after: Option<u64>,
     /// The burn device: cpu (flex), wgpu or cuda (built with `--features wgpu|cuda`).
     #[arg(long, default_value = "cpu")]
     pub device: String,

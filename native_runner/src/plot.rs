@@ -23,7 +23,14 @@ fn register_font() {
 }
 
 /// Writes a line chart of `lines` to `path` (written to a temporary file, then renamed).
-pub fn line_chart(path: &Path, title: &str, x_label: &str, y_label: &str, log_y: bool, lines: &[Line]) -> Result<(), CliError> {
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    log_y: bool,
+    lines: &[Line],
+) -> Result<(), CliError> {
     register_font();
     let points = || lines.iter().flat_map(|l| l.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
     let (x_min, x_max) = points().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
@@ -53,7 +60,11 @@ pub fn line_chart(path: &Path, title: &str, x_label: &str, y_label: &str, log_y:
                     .map_err(|e| e.to_string())?;
                 for (i, line) in lines.iter().enumerate() {
                     let color = Palette99::pick(i).to_rgba();
-                    let series = line.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite() && (!log_y || *y > 0.0));
+                    let series = line
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|(x, y)| x.is_finite() && y.is_finite() && (!log_y || *y > 0.0));
                     chart
                         .draw_series(LineSeries::new(series, color.stroke_width(2)))
                         .map_err(|e| e.to_string())?

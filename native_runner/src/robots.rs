@@ -74,7 +74,10 @@ impl Robot for SimRobot {
 
     fn step(&mut self, q_target_rad: [f64; JOINTS], gripper_m: f64) -> Result<ArmState, RobotError> {
         if let Some((joint, value)) = PANDA_LIMITS.position_violation(&q_target_rad) {
-            return Err(RobotError::BadTarget(format!("joint {} target {value:.3} rad is outside its range", joint + 1)));
+            return Err(RobotError::BadTarget(format!(
+                "joint {} target {value:.3} rad is outside its range",
+                joint + 1
+            )));
         }
         let width = gripper_m.clamp(0.0, GRIPPER_MAX_WIDTH_M);
         self.last_target = (q_target_rad, width);
@@ -156,7 +159,10 @@ impl FakeRobot {
     fn period(&mut self) -> Result<ArmState, RobotError> {
         self.steps += 1;
         if self.config.unreachable_after.is_some_and(|n| self.steps > n) {
-            return Err(RobotError::Unreachable(format!("the fake arm's link went down after {} periods", self.steps - 1)));
+            return Err(RobotError::Unreachable(format!(
+                "the fake arm's link went down after {} periods",
+                self.steps - 1
+            )));
         }
         let delay_ms = self.period_s * 1e3 + self.config.latency_ms + self.rng.f64() * self.config.jitter_ms;
         std::thread::sleep(Duration::from_secs_f64(delay_ms / 1e3));

@@ -78,9 +78,12 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
         "sim" => {
             let task: TaskKind = match &args.task {
                 Some(t) => t.parse().map_err(|e| CliError::usage(format!("--task: {e}")))?,
-                None => spec.sim_task.as_deref().unwrap_or_default().parse().map_err(|_| {
-                    CliError::usage("the policy was not trained on simulated demos: give --task")
-                })?,
+                None => spec
+                    .sim_task
+                    .as_deref()
+                    .unwrap_or_default()
+                    .parse()
+                    .map_err(|_| CliError::usage("the policy was not trained on simulated demos: give --task"))?,
             };
             let seeds = parse_seeds(&args.seeds).map_err(|e| CliError::usage(format!("--seeds {e}")))?;
             options.clock = Clock::Simulated { inference_delay_steps: args.inference_delay_steps };
@@ -138,7 +141,10 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 _ => Vec::new(),
             };
             if extra.len() != 4 * spec.obs.objects.len() {
-                return Err(CliError::file(&args.policy, "observes object poses of a scene the fake arm cannot supply"));
+                return Err(CliError::file(
+                    &args.policy,
+                    "observes object poses of a scene the fake arm cannot supply",
+                ));
             }
             let (report, _) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| false);
             let dropped = robot.dropped;

@@ -83,7 +83,12 @@ fn camera_images(
                     frames
                         .iter()
                         .map(|f| {
-                            image::imageops::resize(f, size.0 as u32, size.1 as u32, image::imageops::FilterType::Triangle)
+                            image::imageops::resize(
+                                f,
+                                size.0 as u32,
+                                size.1 as u32,
+                                image::imageops::FilterType::Triangle,
+                            )
                         })
                         .collect(),
                 );
@@ -137,7 +142,8 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         if args.path.join(SIM_FILE).is_file() { read_layouts(&args.path)? } else { BTreeMap::new() };
     let mut chosen: Vec<usize> = (0..dataset.episodes().len()).collect();
     if let Some(task) = &args.task {
-        let task: volt_core::sim::tasks::TaskKind = task.parse().map_err(|e| CliError::usage(format!("--task: {e}")))?;
+        let task: volt_core::sim::tasks::TaskKind =
+            task.parse().map_err(|e| CliError::usage(format!("--task: {e}")))?;
         let all = dataset.episodes();
         chosen.retain(|&k| layouts.get(&all[k].id).is_some_and(|l| l.task == task));
         if chosen.is_empty() {
@@ -177,7 +183,10 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         })
     })?;
     if args.object_poses && layouts.is_empty() {
-        return Err(CliError::file(&args.path, format!("has no {SIM_FILE}: --object-poses needs simulated demos (volt sim demos)")));
+        return Err(CliError::file(
+            &args.path,
+            format!("has no {SIM_FILE}: --object-poses needs simulated demos (volt sim demos)"),
+        ));
     }
     let cameras = chosen_cameras(args.cameras.as_deref(), &preset, first)?;
     let images = if cameras.is_empty() {
@@ -244,14 +253,20 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
         )
         .ok();
     }
-    let options = TrainOptions { out: args.out.clone(), resume: args.resume, device, progress: !args.quiet && !args.json };
+    let options = TrainOptions {
+        out: args.out.clone(),
+        resume: args.resume,
+        device,
+        progress: !args.quiet && !args.json,
+        stop_after: args.stop_after,
+    };
     let report = crate::policy::train::train(&set, &spec, &options)?;
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
     } else {
         writeln!(
             out,
-            "trained {} steps{} in {:.1} s ({:.0} samples/s): loss {:.4} (last tenth {:.4}); {} parameters; EMA model in {}",
+            "trained {} steps{} in {:.1} s ({:.0} samples/s): loss {:.4} (last tenth {:.4}); {} parameters; {}",
             report.steps,
             if report.resumed_from > 0 { format!(" (resumed at {})", report.resumed_from) } else { String::new() },
             report.seconds,
@@ -259,7 +274,11 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
             report.final_loss,
             report.tail_loss,
             report.parameters,
-            args.out.join(FINAL_MODEL).display()
+            if report.finished {
+                format!("EMA model in {}", args.out.join(FINAL_MODEL).display())
+            } else {
+                format!("stopped at step {} of {}: continue with --resume", report.steps, spec.total_steps)
+            }
         )
         .ok();
     }
@@ -279,9 +298,10 @@ pub(crate) fn random_query(spec: &PolicySpec, seed: u64, with_future: bool) -> C
     };
     ChunkQuery {
         obs: spec.obs_normalizer.unnormalize(&obs_norm),
-        images: m.image.as_ref().map(|i| {
-            (0..m.obs_horizon * i.cameras.len() * 3 * i.height_px * i.width_px).map(|_| rng.f32()).collect()
-        }),
+        images: m
+            .image
+            .as_ref()
+            .map(|i| (0..m.obs_horizon * i.cameras.len() * 3 * i.height_px * i.width_px).map(|_| rng.f32()).collect()),
         future: with_future.then(|| spec.action_normalizer.unnormalize(&future_norm)),
         guidance_weight: 1.5,
         noise: (0..m.pred_horizon * m.action_dim).map(|_| normal(&mut rng)).collect(),
@@ -314,12 +334,23 @@ pub(crate) fn export(args: &ExportArgs, out: &mut dyn Write) -> Result<i32, CliE
     let spec = read_spec(&args.run)?;
     let weights = args.run.join(FINAL_MODEL);
     if !weights.is_file() {
-        return Err(CliError::file(&args.run, format!("has no {FINAL_MODEL}: the run has not finished; resume it with `volt train … --resume`")));
+        return Err(CliError::file(
+            &args.run,
+            format!("has no {FINAL_MODEL}: the run has not finished; resume it with `volt train … --resume`"),
+        ));
     }
     let model = load_model(&spec, &weights, &Device::default())?;
     let bytes = onnx::export(&model, &spec);
     write_atomic(&args.onnx, &bytes)?;
-    writeln!(out, "{}: {} bytes, opset {}, inputs {}", args.onnx.display(), bytes.len(), onnx::OPSET, onnx::input_names(&spec).join(", ")).ok();
+    writeln!(
+        out,
+        "{}: {} bytes, opset {}, inputs {}",
+        args.onnx.display(),
+        bytes.len(),
+        onnx::OPSET,
+        onnx::input_names(&spec).join(", ")
+    )
+    .ok();
     if args.check {
         let library = onnx_runtime::find_library(args.onnxruntime.as_deref())?;
         let mut policy = onnx_runtime::OnnxPolicy::open(&args.onnx, &library, 1)?;

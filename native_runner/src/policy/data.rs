@@ -138,8 +138,7 @@ impl TrainingSet {
             }
         }
         let b = picks.len();
-        let future: Vec<f32> =
-            actions.chunks(h * a).flat_map(|chunk| chunk[..f.min(h) * a].iter().copied()).collect();
+        let future: Vec<f32> = actions.chunks(h * a).flat_map(|chunk| chunk[..f.min(h) * a].iter().copied()).collect();
         Batch {
             obs: Tensor::from_data(TensorData::new(obs, [b, to, s]), device),
             images: self.image.as_ref().map(|image| {
@@ -185,7 +184,9 @@ fn demo(
     }
     let objects = match source.layout {
         Some(layout) if !obs.objects.is_empty() => object_features(layout, &obs.objects)?,
-        None if !obs.objects.is_empty() => return Err(format!("episode {id}: no simulated layout for its object poses")),
+        None if !obs.objects.is_empty() => {
+            return Err(format!("episode {id}: no simulated layout for its object poses"))
+        }
         _ => Vec::new(),
     };
     let mut obs_rows = Vec::with_capacity(steps * obs.width());
@@ -213,7 +214,8 @@ fn demo(
             let mut pixels = Vec::with_capacity(steps * cameras.len() * 3 * config.width_px * config.height_px);
             for t in 0..steps {
                 for frames in cameras {
-                    let frame = frames.get(t).ok_or_else(|| format!("episode {id}: camera frames end before step {t}"))?;
+                    let frame =
+                        frames.get(t).ok_or_else(|| format!("episode {id}: camera frames end before step {t}"))?;
                     if frame.dimensions() != (config.width_px as u32, config.height_px as u32) {
                         return Err(format!("episode {id}: an image is not {}×{}", config.width_px, config.height_px));
                     }
@@ -222,7 +224,9 @@ fn demo(
             }
             Some(pixels)
         }
-        (Some(_), None) => return Err(format!("episode {id}: the policy sees cameras but the episode's images are missing")),
+        (Some(_), None) => {
+            return Err(format!("episode {id}: the policy sees cameras but the episode's images are missing"))
+        }
     };
     Ok(Demo { id: id.clone(), obs: obs_rows, actions, images, steps })
 }

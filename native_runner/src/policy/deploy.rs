@@ -26,7 +26,9 @@ use super::PolicySpec;
 pub enum Clock {
     Wall,
     /// Plans arrive this many periods after their observation.
-    Simulated { inference_delay_steps: usize },
+    Simulated {
+        inference_delay_steps: usize,
+    },
 }
 
 /// Deploy settings.
@@ -130,14 +132,14 @@ pub fn run<P: NoisePredictor + Send>(
 ) -> (DeployReport, P) {
     let m = spec.model.clone();
     let mut report = DeployReport::default();
-    let mut ddim = match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
-    {
-        Ok(d) => d,
-        Err(e) => {
-            report.stopped = Some(format!("the policy's diffusion settings: {e}"));
-            return (report, predictor);
-        }
-    };
+    let mut ddim =
+        match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps) {
+            Ok(d) => d,
+            Err(e) => {
+                report.stopped = Some(format!("the policy's diffusion settings: {e}"));
+                return (report, predictor);
+            }
+        };
     ddim.set_timesteps(spec.preset.train.inference_steps).ok();
     let (request_tx, request_rx) = mpsc::channel::<Request>();
     let (plan_tx, plan_rx) = mpsc::channel::<Result<(Plan<Vec<f32>>, f64), String>>();
@@ -276,8 +278,12 @@ pub fn run<P: NoisePredictor + Send>(
                 Tick::Hold => {
                     report.held_steps += 1;
                     held_in_a_row += 1;
-                    if options.watchdog_stop_steps > 0 && report.plans > 0 && held_in_a_row >= options.watchdog_stop_steps {
-                        report.stopped = Some(format!("watchdog: no fresh plan for {held_in_a_row} periods; the arm was held"));
+                    if options.watchdog_stop_steps > 0
+                        && report.plans > 0
+                        && held_in_a_row >= options.watchdog_stop_steps
+                    {
+                        report.stopped =
+                            Some(format!("watchdog: no fresh plan for {held_in_a_row} periods; the arm was held"));
                     }
                     robot.hold()
                 }
@@ -321,4 +327,93 @@ pub fn run<P: NoisePredictor + Send>(
     report.inference_ms_p50 = percentile(&latencies, 0.5);
     report.inference_ms_p99 = percentile(&latencies, 0.99);
     (report, predictor)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::sampler::NetInput;
+    use crate::policy::test_support::spec;
+    use crate::robots::{FakeArmConfig, FakeRobot};
+    use volt_core::sim::demonstrator::start_configuration;
+
+    /// Predicts zero noise after `delay`, and fails from call `fail_at` on.
+    struct Scripted {
+        delay: Duration,
+        fail_at: Option<usize>,
+        calls: usize,
+    }
+
+    impl NoisePredictor for Scripted {
+        fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String> {
+            self.calls += 1;
+            if self.fail_at.is_some_and(|n| self.calls >= n) {
+                return Err("the accelerator went away".into());
+            }
+            std::thread::sleep(self.delay);
+            Ok(vec![0.0; input.sample.len()])
+        }
+    }
+
+    fn fake_arm() -> FakeRobot {
+        FakeRobot::new(FakeArmConfig::default(), start_configuration().unwrap())
+    }
+
+    fn options(spec: &PolicySpec) -> DeployOptions {
+        DeployOptions { max_steps: 12, tracking_stop_rad: 10.0, guidance_weight: None, ..DeployOptions::for_spec(spec) }
+    }
+
+    #[test]
+    fn fast_inference_keeps_every_period_covered_after_the_first_plan() {
+        let spec = spec();
+        let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options(&spec), &[], &mut |_| false);
+        assert_eq!(report.steps, 12);
+        assert!(report.plans >= 3, "{report:?}");
+        assert!(report.held_steps <= 2, "only the first periods wait for a plan: {report:?}");
+        assert!(report.stopped.is_none());
+    }
+
+    #[test]
+    fn the_watchdog_holds_while_no_plan_comes_and_stops_when_asked() {
+        let spec = spec();
+        // Each chunk takes 10 DDIM steps × 40 ms = 0.4 s: eight 50 ms periods.
+        let predictor = Scripted { delay: Duration::from_millis(40), fail_at: None, calls: 0 };
+        let mut options = options(&spec);
+        options.max_steps = 30;
+        options.watchdog_stop_steps = 5;
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, &[], &mut |_| false);
+        assert!(report.held_steps >= 5, "{report:?}");
+        assert!(report.stopped.as_deref().is_some_and(|s| s.contains("watchdog")), "{report:?}");
+    }
+
+    #[test]
+    fn an_inference_error_mid_run_holds_the_arm_and_is_reported() {
+        let spec = spec();
+        let predictor = Scripted { delay: Duration::ZERO, fail_at: Some(15), calls: 0 };
+        let mut arm = fake_arm();
+        let mut options = options(&spec);
+        options.max_steps = 40;
+        let (report, _) = run(&mut arm, predictor, &spec, &options, &[], &mut |_| false);
+        assert!(report.plans >= 1);
+        let stopped = report.stopped.expect("the run stops");
+        assert!(stopped.contains("inference failed") && stopped.contains("accelerator"), "{stopped}");
+        assert!(report.steps < 40);
+    }
+
+    #[test]
+    fn the_simulated_clock_delivers_plans_a_fixed_number_of_periods_late() {
+        let spec = spec();
+        let mut options = options(&spec);
+        options.clock = Clock::Simulated { inference_delay_steps: 2 };
+        let run_once = || {
+            let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
+            let mut arm = fake_arm();
+            run(&mut arm, predictor, &spec, &options, &[], &mut |_| false).0
+        };
+        let (a, b) = (run_once(), run_once());
+        // The first plan, observed at step 0, arrives at step 2: steps 0 and 1 hold.
+        assert_eq!(a.held_steps, 2, "{a:?}");
+        assert_eq!((a.plans, a.held_steps, a.refused_plans), (b.plans, b.held_steps, b.refused_plans));
+    }
 }

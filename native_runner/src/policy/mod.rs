@@ -7,11 +7,11 @@
 //! and, at the end, `model.bpk` (the EMA weights).
 
 pub mod data;
+pub mod deploy;
 pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
 pub mod sampler;
-pub mod deploy;
 pub mod train;
 
 use serde::{Deserialize, Serialize};
@@ -200,4 +200,36 @@ pub struct PolicySpec {
 impl PolicySpec {
     /// The ONNX metadata key holding this spec as JSON.
     pub const ONNX_KEY: &'static str = "volt.policy";
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::*;
+
+    /// A tiny policy spec over joints and gripper (identity normalisers).
+    pub fn spec() -> PolicySpec {
+        let mut preset = Preset::cpu();
+        preset.layers = 1;
+        preset.width = 16;
+        preset.heads = 2;
+        preset.feedforward = 32;
+        preset.pred_horizon = 8;
+        preset.action_horizon = 4;
+        preset.future_horizon = 2;
+        let columns: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
+        let identity = Normalizer { scale: vec![1.0; 8], offset: vec![0.0; 8] };
+        PolicySpec {
+            model: preset.model(8, 8, &[]),
+            preset,
+            obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
+            action_columns: columns,
+            obs_normalizer: identity.clone(),
+            action_normalizer: identity,
+            task: "test".into(),
+            sim_task: None,
+            dataset: "memory".into(),
+            seed: 0,
+            total_steps: 1,
+        }
+    }
 }

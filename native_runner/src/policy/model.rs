@@ -9,7 +9,9 @@
 
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::nn::{
+    Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d,
+};
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, mish, relu, softmax};
 use serde::{Deserialize, Serialize};
@@ -110,9 +112,7 @@ pub struct DenoiserInput {
 }
 
 fn linear(d_in: usize, d_out: usize, device: &Device) -> Linear {
-    LinearConfig::new(d_in, d_out)
-        .with_initializer(Initializer::Normal { mean: 0.0, std: 0.02 })
-        .init(device)
+    LinearConfig::new(d_in, d_out).with_initializer(Initializer::Normal { mean: 0.0, std: 0.02 }).init(device)
 }
 
 fn embedding(shape: [usize; 3], device: &Device) -> Param<Tensor<3>> {
@@ -307,8 +307,8 @@ impl Denoiser {
         let mut tokens = vec![time, obs];
         if future_len > 0 {
             let on = input.future_on.reshape([batch, 1, 1]);
-            let future = self.future_embedding.forward(input.future) * on.clone()
-                + self.future_null.val() * (on.neg() + 1.0);
+            let future =
+                self.future_embedding.forward(input.future) * on.clone() + self.future_null.val() * (on.neg() + 1.0);
             tokens.push(future);
         }
         let condition = Tensor::cat(tokens, 1) + self.condition_position.val();
@@ -317,8 +317,10 @@ impl Denoiser {
         let mut x = self.action_embedding.forward(input.sample) + self.action_position.val();
         let self_bias = Tensor::from_data(TensorData::new(causal_bias(horizon), [horizon, horizon]), &device);
         let tokens = 1 + obs_horizon + future_len;
-        let cross_bias =
-            Tensor::from_data(TensorData::new(memory_bias(horizon, obs_horizon, future_len), [horizon, tokens]), &device);
+        let cross_bias = Tensor::from_data(
+            TensorData::new(memory_bias(horizon, obs_horizon, future_len), [horizon, tokens]),
+            &device,
+        );
         for layer in &self.layers {
             x = layer.forward(x, memory.clone(), self_bias.clone(), cross_bias.clone());
         }
@@ -361,4 +363,43 @@ pub fn memory_bias(horizon: usize, obs_horizon: usize, future: usize) -> Vec<f32
         }
     }
     bias
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_tokens_see_the_condition_tokens_of_their_time_and_every_future_token() {
+        // To = 2: tokens [time, obs1, obs2, future1]; action token t sees s when t ≥ s − 1.
+        let bias = memory_bias(3, 2, 1);
+        let visible = |t: usize, s: usize| bias[t * 4 + s] == 0.0;
+        assert!(visible(0, 0) && visible(0, 1) && !visible(0, 2) && visible(0, 3));
+        assert!((0..4).all(|s| visible(1, s) && visible(2, s)));
+        let causal = causal_bias(3);
+        assert_eq!(causal, vec![0.0, MASKED, MASKED, 0.0, 0.0, MASKED, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_network_predicts_noise_of_the_sample_shape_and_uses_the_future_switch() {
+        let spec = crate::policy::test_support::spec();
+        let device = Device::default();
+        let model = Denoiser::new(&spec.model, &device).unwrap();
+        let m = &spec.model;
+        let input = |on: f32| DenoiserInput {
+            sample: Tensor::ones([2, m.pred_horizon, m.action_dim], &device),
+            timestep: Tensor::from_data(TensorData::new(vec![3.0f32, 50.0], [2]), &device),
+            obs: Tensor::zeros([2, m.obs_horizon, m.obs_dim], &device),
+            images: None,
+            future: Tensor::ones([2, m.future_horizon, m.action_dim], &device),
+            future_on: Tensor::from_data(TensorData::new(vec![on; 2], [2]), &device),
+        };
+        let with = model.forward(input(1.0));
+        assert_eq!(with.dims(), [2, m.pred_horizon, m.action_dim]);
+        let without = model.forward(input(0.0));
+        let difference: f32 = (with - without).abs().max().into_scalar();
+        assert!(difference > 1e-6, "the null tokens replace the future actions");
+        let bad = ModelConfig { width: 30, heads: 4, ..spec.model.clone() };
+        assert!(Denoiser::new(&bad, &device).is_err());
+    }
 }

@@ -296,7 +296,14 @@ impl Graph {
         self.linear(&out, &attention.output)
     }
 
-    fn decoder_layer(&mut self, x: &str, memory: &str, biases: (&str, &str), layer: &DecoderLayer, width: usize) -> String {
+    fn decoder_layer(
+        &mut self,
+        x: &str,
+        memory: &str,
+        biases: (&str, &str),
+        layer: &DecoderLayer,
+        width: usize,
+    ) -> String {
         let h = self.layer_norm(x, &layer.norm_self);
         let a = self.attention(&h, &h, biases.0, &layer.self_attention, width);
         let x = self.node("Add", &[x, &a], vec![]);
@@ -362,7 +369,8 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
         (Some(encoder), Some(image)) => {
             let x = g.reshape("images", &[-1, 3, image.height_px as i64, image.width_px as i64]);
             let mut x = x;
-            for (conv, (kernel, pad)) in [&encoder.conv1, &encoder.conv2, &encoder.conv3].into_iter().zip(CONV_KERNELS) {
+            for (conv, (kernel, pad)) in [&encoder.conv1, &encoder.conv2, &encoder.conv3].into_iter().zip(CONV_KERNELS)
+            {
                 let weight = g.tensor("conv_weight", conv.weight.val());
                 let mut inputs = vec![x.clone(), weight];
                 if let Some(bias) = &conv.bias {
@@ -434,7 +442,14 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
     if let Some(image) = &m.image {
         inputs.push(value_info(
             "images",
-            &[None, Some(m.obs_horizon), Some(image.cameras.len()), Some(3), Some(image.height_px), Some(image.width_px)],
+            &[
+                None,
+                Some(m.obs_horizon),
+                Some(image.cameras.len()),
+                Some(3),
+                Some(image.height_px),
+                Some(image.width_px),
+            ],
         ));
     }
     inputs.push(value_info("future", &[None, Some(m.future_horizon), Some(m.action_dim)]));
@@ -443,7 +458,8 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
         ir_version: IR_VERSION,
         producer_name: "volt".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
-        doc_string: "VOLT-rs diffusion policy: the denoising transformer (ε-prediction); the DDIM loop runs outside".into(),
+        doc_string: "VOLT-rs diffusion policy: the denoising transformer (ε-prediction); the DDIM loop runs outside"
+            .into(),
         graph: Some(GraphProto {
             node: g.nodes,
             name: "volt_denoiser".into(),

@@ -71,13 +71,12 @@ impl OnnxPolicy {
             .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
             .and_then(|mut b| b.commit_from_memory(&bytes))
             .map_err(|e| CliError::file(path, format!("is not a policy ONNX Runtime can load: {e}")))?;
-        let spec_json = session
-            .metadata()
-            .ok()
-            .and_then(|m| m.custom(PolicySpec::ONNX_KEY))
-            .ok_or_else(|| {
-                CliError::file(path, format!("has no \"{}\" metadata: export it with `volt export RUN --onnx FILE`", PolicySpec::ONNX_KEY))
-            })?;
+        let spec_json = session.metadata().ok().and_then(|m| m.custom(PolicySpec::ONNX_KEY)).ok_or_else(|| {
+            CliError::file(
+                path,
+                format!("has no \"{}\" metadata: export it with `volt export RUN --onnx FILE`", PolicySpec::ONNX_KEY),
+            )
+        })?;
         let spec: PolicySpec = serde_json::from_str(&spec_json)
             .map_err(|e| CliError::file(path, format!("metadata \"{}\": {e}", PolicySpec::ONNX_KEY)))?;
         let wanted = input_names(&spec);
@@ -90,7 +89,8 @@ impl OnnxPolicy {
         }
         let m = &spec.model;
         for (outlet, dims) in session.inputs().iter().zip(expected_dims(&spec)) {
-            let shape: Vec<i64> = outlet.dtype().tensor_shape().map(|s| s.iter().copied().collect()).unwrap_or_default();
+            let shape: Vec<i64> =
+                outlet.dtype().tensor_shape().map(|s| s.iter().copied().collect()).unwrap_or_default();
             // The batch is dynamic (−1); every other dimension must be the spec's.
             let ok = shape.len() == dims.len() && shape.iter().zip(&dims).skip(1).all(|(a, b)| *a == *b as i64);
             if !ok {
@@ -141,7 +141,53 @@ impl NoisePredictor for OnnxPolicy {
             feed.push((name, tensor));
         }
         let outputs = self.session.run(feed).map_err(|e| format!("ONNX Runtime: {e}"))?;
-        let (_, epsilon) = outputs["epsilon"].try_extract_tensor::<f32>().map_err(|e| format!("output epsilon: {e}"))?;
+        let (_, epsilon) =
+            outputs["epsilon"].try_extract_tensor::<f32>().map_err(|e| format!("output epsilon: {e}"))?;
         Ok(epsilon.to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::model::Denoiser;
+    use crate::policy::onnx::export;
+    use crate::policy::test_support::spec;
+    use burn::prelude::Device;
+
+    fn library() -> PathBuf {
+        find_library(None).expect("install-prereqs.sh fetched libonnxruntime")
+    }
+
+    #[test]
+    fn an_untrained_export_runs_in_onnx_runtime_as_in_burn() {
+        let spec = spec();
+        let model = Denoiser::new(&spec.model, &Device::default()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.onnx");
+        std::fs::write(&path, export(&model, &spec)).unwrap();
+        let mut policy = OnnxPolicy::open(&path, &library(), 1).unwrap();
+        assert_eq!(policy.spec, spec);
+        let worst = crate::commands::train::compare_with_onnx(&spec, &model, &mut policy).unwrap();
+        assert!(worst < 1e-5, "max |Δ| {worst}");
+    }
+
+    #[test]
+    fn a_file_whose_graph_does_not_match_its_spec_is_refused_with_the_shapes() {
+        let spec = spec();
+        let model = Denoiser::new(&spec.model, &Device::default()).unwrap();
+        let mut claimed = spec.clone();
+        // One digit for another keeps the metadata's length, so the protobuf stays valid.
+        claimed.model.obs_dim = 9;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mismatch.onnx");
+        let mut bytes = export(&model, &spec);
+        let (honest, lying) = (serde_json::to_string(&spec).unwrap(), serde_json::to_string(&claimed).unwrap());
+        assert_eq!(honest.len(), lying.len());
+        let at = bytes.windows(honest.len()).position(|w| w == honest.as_bytes()).unwrap();
+        bytes[at..at + honest.len()].copy_from_slice(lying.as_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let error = OnnxPolicy::open(&path, &library(), 1).err().expect("refused").to_string();
+        assert!(error.contains("mismatch.onnx") && error.contains("input \"obs\""), "{error}");
     }
 }

@@ -115,7 +115,14 @@ pub fn sample_chunk(
     let mut sample = query.noise.clone();
     let mut samples = Vec::with_capacity(ddim.timesteps.len());
     for &t in &ddim.timesteps {
-        fn input<'a>(sample: &'a [f32], t: usize, obs: &'a [f32], images: Option<&'a [f32]>, future: &'a [f32], on: f32) -> NetInput<'a> {
+        fn input<'a>(
+            sample: &'a [f32],
+            t: usize,
+            obs: &'a [f32],
+            images: Option<&'a [f32]>,
+            future: &'a [f32],
+            on: f32,
+        ) -> NetInput<'a> {
             NetInput { sample, timestep: t as f32, obs, images, future, future_on: on }
         }
         let images = query.images.as_deref();

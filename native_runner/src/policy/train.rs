@@ -7,10 +7,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use burn::module::ParamGroup;
 use burn::module::{ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use burn::module::ParamGroup;
 use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
 use volt_core::diffusion::{ema_decay, lr_multiplier, Ddim};
@@ -35,12 +35,16 @@ pub struct TrainOptions {
     pub device: Device,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Stop (with a checkpoint to resume from) after this many steps of this invocation.
+    pub stop_after: Option<u64>,
 }
 
 /// What a finished run reports.
 #[derive(Clone, Debug, Serialize)]
 pub struct TrainReport {
+    /// Steps done so far, and whether that is the whole run (else resume it).
     pub steps: u64,
+    pub finished: bool,
     pub resumed_from: u64,
     pub final_loss: f64,
     /// Mean loss over the last tenth of the steps.
@@ -134,7 +138,10 @@ fn save_module<M: Module>(module: M, path: &Path) -> Result<(), CliError> {
 pub fn load_model(spec: &PolicySpec, path: &Path, device: &Device) -> Result<Denoiser, CliError> {
     let model = Denoiser::new(&spec.model, device).map_err(|e| CliError::file(path, e))?;
     model.try_load_file(path).map_err(|e| {
-        CliError::file(path, format!("does not hold this run's model ({e}); was it written by another version or preset?"))
+        CliError::file(
+            path,
+            format!("does not hold this run's model ({e}); was it written by another version or preset?"),
+        )
     })
 }
 
@@ -188,17 +195,18 @@ fn plot_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
     let raw: Vec<(f64, f64)> = losses.iter().map(|r| (r.step as f64, r.loss)).collect();
     // A running mean over 1 % of the run shows the trend through the batch noise.
     let window = (losses.len() / 100).max(1);
-    let smooth: Vec<(f64, f64)> = raw
-        .windows(window)
-        .map(|w| (w[w.len() - 1].0, w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64))
-        .collect();
+    let smooth: Vec<(f64, f64)> =
+        raw.windows(window).map(|w| (w[w.len() - 1].0, w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64)).collect();
     crate::plot::line_chart(
         &out.join(LOSS_PNG),
         "diffusion policy: training loss (noise-prediction MSE)",
         "optimiser step",
         "loss",
         true,
-        &[crate::plot::Line { label: "per batch", points: &raw }, crate::plot::Line { label: "running mean", points: &smooth }],
+        &[
+            crate::plot::Line { label: "per batch", points: &raw },
+            crate::plot::Line { label: "running mean", points: &smooth },
+        ],
     )
 }
 
@@ -212,6 +220,8 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
     let ddim = Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps)
         .map_err(|e| CliError::usage(format!("preset {}: {e}", spec.preset.name)))?;
 
+    // The initial weights come from the seed too.
+    device.seed(spec.seed);
     let mut model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
     let mut ema = model.valid();
     let mut optim = optimizer(spec);
@@ -226,8 +236,8 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
                 "the run was started with another preset or dataset shape; resume with the same ones or use a new --out",
             ));
         }
-        let state: CheckpointState = serde_json::from_value(crate::output::read_json(&state_path)?)
-            .map_err(|e| record_error(&state_path, e))?;
+        let state: CheckpointState =
+            serde_json::from_value(crate::output::read_json(&state_path)?).map_err(|e| record_error(&state_path, e))?;
         let dir = checkpoint_dir(out);
         model = load_model(spec, &dir.join("model.bpk"), &device)?;
         ema = load_model(spec, &dir.join("ema.bpk"), &plain)?;
@@ -255,7 +265,8 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
         bar
     });
     let began = Instant::now();
-    for step in start..total {
+    let end = options.stop_after.map_or(total, |n| (start + n).min(total));
+    for step in start..end {
         // Every random draw of a step comes from the seed and the step: a resumed run draws
         // what the uninterrupted one would have.
         let mut rng = fastrand::Rng::with_seed(spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step);
@@ -300,7 +311,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             bar.set_message(format!("loss {loss_value:.4}"));
         }
         let done = step + 1;
-        if done % train.checkpoint_every == 0 && done < total {
+        if done % train.checkpoint_every == 0 && done < end {
             save_checkpoint(out, &model, &ema, &optim, done, &losses)?;
         }
     }
@@ -308,13 +319,19 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
         bar.finish();
     }
     let seconds = began.elapsed().as_secs_f64();
-    save_checkpoint(out, &model, &ema, &optim, total, &losses)?;
-    save_module(ema.clone(), &out.join(FINAL_MODEL))?;
-    plot_losses(out, &losses)?;
+    save_checkpoint(out, &model, &ema, &optim, end, &losses)?;
+    let finished = end == total;
+    if finished {
+        save_module(ema.clone(), &out.join(FINAL_MODEL))?;
+    }
+    if !losses.is_empty() {
+        plot_losses(out, &losses)?;
+    }
     let tail = &losses[losses.len() - (losses.len() / 10).max(1).min(losses.len())..];
-    let ran = total.saturating_sub(start);
+    let ran = end.saturating_sub(start);
     Ok(TrainReport {
-        steps: total,
+        steps: end,
+        finished,
         resumed_from: start,
         final_loss: losses.last().map_or(f64::NAN, |r| r.loss),
         tail_loss: tail.iter().map(|r| r.loss).sum::<f64>() / tail.len().max(1) as f64,

@@ -1,0 +1,217 @@
+//! The diffusion policy through the `volt` binary: `volt train` on the bundled simulated
+//! demos (state + object poses, and the camera path), `volt export --check` comparing ONNX
+//! Runtime with the burn model over every DDIM step of a chunk, training in slices that
+//! resume exactly, `volt deploy` on the simulated and the fake arm with its safety stops, and
+//! the bad inputs.
+
+use std::path::Path;
+
+use volt_tests::{stderr, stdout, volt};
+
+const DEMOS: &str = "assets/demos/sim";
+
+fn train(out: &Path, extra: &[&str]) -> String {
+    let args = [
+        &["train", DEMOS, "--out", out.to_str().unwrap(), "--preset", "cpu", "--batch-size", "16", "--quiet"][..],
+        extra,
+    ]
+    .concat();
+    let run = volt(&args);
+    assert_eq!(run.status.code(), Some(0), "{}\n{}", stdout(&run), stderr(&run));
+    stdout(&run)
+}
+
+fn export_checked(run: &Path) -> String {
+    let onnx = run.join("policy.onnx");
+    let out = volt(&["export", run.to_str().unwrap(), "--onnx", onnx.to_str().unwrap(), "--check"]);
+    assert_eq!(out.status.code(), Some(0), "{}\n{}", stdout(&out), stderr(&out));
+    stdout(&out)
+}
+
+fn losses(run: &Path) -> Vec<(u64, f64)> {
+    std::fs::read_to_string(run.join("loss.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut f = l.split(',');
+            (f.next().unwrap().parse().unwrap(), f.next().unwrap().parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_state_policy_trains_exports_and_matches_onnx_runtime() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let printed = train(&run, &["--steps", "40", "--task", "tower-transfer", "--object-poses"]);
+    assert!(printed.contains("trained 40 steps"), "{printed}");
+    for file in ["run.json", "model.bpk", "loss.csv", "loss.png", "checkpoints/optimizer.bpk", "checkpoints/ema.bpk"] {
+        assert!(run.join(file).is_file(), "{file} missing");
+    }
+    let png = std::fs::read(run.join("loss.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let rows = losses(&run);
+    assert_eq!(rows.len(), 40);
+    // The noise-prediction loss of an untrained network starts near 1 and falls.
+    let first: f64 = rows[..5].iter().map(|r| r.1).sum::<f64>() / 5.0;
+    let last: f64 = rows[35..].iter().map(|r| r.1).sum::<f64>() / 5.0;
+    assert!(first > 0.7 && last < first * 0.8, "loss {first} → {last}");
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    // Joints, gripper, and x, y, z, yaw of the three free blocks.
+    assert_eq!(spec["model"]["obs_dim"], 8 + 3 * 4);
+    assert_eq!(spec["sim_task"], "tower-transfer");
+    let check = export_checked(&run);
+    assert!(check.contains("within 1e-4"), "{check}");
+}
+
+#[test]
+fn the_image_encoder_path_exports_and_matches_onnx_runtime() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&run, &["--steps", "12", "--task", "push-cup", "--cameras", "front,wrist"]);
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert_eq!(spec["model"]["image"]["cameras"], serde_json::json!(["front", "wrist"]));
+    let check = export_checked(&run);
+    assert!(check.contains("inputs sample, timestep, obs, images, future, future_on"), "{check}");
+    assert!(check.contains("within 1e-4"), "{check}");
+}
+
+#[test]
+fn training_in_slices_resumes_where_it_stopped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    let sliced = tmp.path().join("sliced");
+    let common = ["--steps", "16", "--task", "pick-and-place", "--seed", "3"];
+    train(&whole, &common);
+    let first = train(&sliced, &[&common[..], &["--stop-after", "7"]].concat());
+    assert!(first.contains("stopped at step 7 of 16"), "{first}");
+    assert!(!sliced.join("model.bpk").exists(), "an unfinished run has no final model");
+    let second = train(&sliced, &[&common[..], &["--resume"]].concat());
+    assert!(second.contains("resumed at 7"), "{second}");
+    let (a, b) = (losses(&whole), losses(&sliced));
+    assert_eq!(a.len(), 16);
+    assert_eq!(b.len(), 16);
+    for ((step, x), (_, y)) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "step {step}: {x} uninterrupted, {y} resumed");
+    }
+    // Another preset cannot resume this run.
+    let other = volt(&[
+        "train",
+        DEMOS,
+        "--out",
+        sliced.to_str().unwrap(),
+        "--preset",
+        "paper",
+        "--task",
+        "pick-and-place",
+        "--cameras",
+        "none",
+        "--resume",
+        "--quiet",
+    ]);
+    assert_eq!(other.status.code(), Some(2));
+    assert!(stderr(&other).contains("another preset"), "{}", stderr(&other));
+}
+
+#[test]
+fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stops() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-poses"]);
+    export_checked(&run);
+    let policy = run.join("policy.onnx");
+    let policy = policy.to_str().unwrap();
+
+    // The simulated arm: one judged rollout per seed.
+    let sim = volt(&["deploy", "--policy", policy, "--robot", "sim", "--seeds", "0..2", "--max-steps", "40", "--json"]);
+    assert_eq!(sim.status.code(), Some(0), "{}", stderr(&sim));
+    let rollouts: serde_json::Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    assert_eq!(rollouts.as_array().unwrap().len(), 2);
+    assert!(rollouts[0]["report"]["plans"].as_u64().unwrap() >= 1);
+    assert_eq!(rollouts[0]["success"], false, "ten training steps do not make a policy");
+
+    // The fake arm: chunks keep coming on the wall clock.
+    let fake = volt(&[
+        "deploy",
+        "--policy",
+        policy,
+        "--robot",
+        "fake",
+        "--max-steps",
+        "30",
+        "--tracking-stop-rad",
+        "10",
+        "--json",
+    ]);
+    assert_eq!(fake.status.code(), Some(0), "{}", stderr(&fake));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&fake)).unwrap();
+    assert_eq!(report["steps"], 30);
+    assert!(report["plans"].as_u64().unwrap() >= 2);
+    assert!(report["stopped"].is_null());
+
+    // A blocked joint: the tracking error grows until the stop holds the arm.
+    let stuck = volt(&[
+        "deploy",
+        "--policy",
+        policy,
+        "--robot",
+        "fake",
+        "--max-steps",
+        "60",
+        "--stuck-after",
+        "3",
+        "--tracking-stop-rad",
+        "0.01",
+    ]);
+    assert_eq!(stuck.status.code(), Some(3), "{}", stdout(&stuck));
+    assert!(stdout(&stuck).contains("tracking error"), "{}", stdout(&stuck));
+
+    // The link goes down: reported, not a panic.
+    let down = volt(&[
+        "deploy",
+        "--policy",
+        policy,
+        "--robot",
+        "fake",
+        "--max-steps",
+        "40",
+        "--unreachable-after",
+        "5",
+        "--tracking-stop-rad",
+        "10",
+    ]);
+    assert_eq!(down.status.code(), Some(3));
+    assert!(stdout(&down).contains("cannot be reached"), "{}", stdout(&down));
+
+    // The real arm needs a driver this build does not have.
+    let franka = volt(&["deploy", "--policy", policy, "--robot", "franka://172.16.0.2"]);
+    assert_eq!(franka.status.code(), Some(2));
+    assert!(stderr(&franka).contains("Franka driver"), "{}", stderr(&franka));
+}
+
+#[test]
+fn bad_policy_files_and_runs_are_refused_with_the_file_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let corrupt = tmp.path().join("corrupt.onnx");
+    std::fs::write(&corrupt, b"not a protobuf at all").unwrap();
+    let out = volt(&["deploy", "--policy", corrupt.to_str().unwrap(), "--robot", "fake"]);
+    assert_eq!(out.status.code(), Some(2));
+    let message = stderr(&out);
+    assert!(message.contains("corrupt.onnx") && message.contains("is not a policy ONNX Runtime can load"), "{message}");
+
+    let missing_run = volt(&["export", tmp.path().to_str().unwrap(), "--onnx", "x.onnx"]);
+    assert_eq!(missing_run.status.code(), Some(2));
+    assert!(stderr(&missing_run).contains("has no run.json"), "{}", stderr(&missing_run));
+
+    let mixed =
+        volt(&["train", DEMOS, "--out", tmp.path().join("r").to_str().unwrap(), "--preset", "cpu", "--object-poses"]);
+    assert_eq!(mixed.status.code(), Some(2));
+    assert!(stderr(&mixed).contains("mixes tasks"), "{}", stderr(&mixed));
+
+    let camera = volt(&["train", DEMOS, "--out", tmp.path().join("r").to_str().unwrap(), "--cameras", "top"]);
+    assert_eq!(camera.status.code(), Some(2));
+    assert!(stderr(&camera).contains("no camera \"top\""), "{}", stderr(&camera));
+}
