@@ -61,6 +61,37 @@ pub enum Command {
     /// Run an exported policy on an arm: the simulated Franka in a task's scene, the fake arm,
     /// or the real Franka (franka://IP).
     Deploy(Box<DeployArgs>),
+    /// Benchmarks: the policy's inference, training and control-loop figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Chunk latency through ONNX Runtime and burn for the paper's model, training throughput
+    /// of both presets, and the 1 kHz control tick.
+    Inference(BenchInferenceArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchInferenceArgs {
+    /// Chunks timed per model (burn runs a quarter as many).
+    #[arg(long, default_value_t = 40)]
+    pub chunks: usize,
+    /// ONNX Runtime intra-op threads.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Training steps timed per preset.
+    #[arg(long, default_value_t = 5)]
+    pub train_steps: usize,
+    /// Control ticks timed.
+    #[arg(long, default_value_t = 200_000)]
+    pub ticks: usize,
+    /// Also write the figures as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -120,6 +151,9 @@ pub struct DeployArgs {
     /// libonnxruntime.so (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/ of the checkout).
     #[arg(long)]
     pub onnxruntime: Option<PathBuf>,
+    /// ONNX Runtime's intra-op threads (default: every core).
+    #[arg(long)]
+    pub inference_threads: Option<usize>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -994,6 +1028,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Train(args) => crate::commands::train::train(&args, out, err),
         Command::Export(args) => crate::commands::train::export(&args, out),
         Command::Deploy(args) => crate::commands::deploy::run(&args, out),
+        Command::Bench(BenchCommand::Inference(args)) => crate::commands::bench::inference(&args, out),
     };
     match result {
         Ok(code) => code,

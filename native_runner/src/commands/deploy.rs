@@ -52,7 +52,8 @@ struct Rollout {
 
 pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     let library = find_library(args.onnxruntime.as_deref())?;
-    let mut policy = OnnxPolicy::open(&args.policy, &library, 1)?;
+    let threads = args.inference_threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut policy = OnnxPolicy::open(&args.policy, &library, threads)?;
     let spec = policy.spec.clone();
     if spec.model.image.is_some() {
         return Err(CliError::file(

@@ -1,6 +1,7 @@
 //! The commands behind `volt`'s subcommands, one module per group; [`crate::cli`] parses
 //! the arguments and dispatches here.
 
+pub(crate) mod bench;
 pub(crate) mod dataset;
 pub(crate) mod demo;
 pub(crate) mod deploy;

@@ -74,7 +74,7 @@ fn camera_images(
     let mut out = Vec::with_capacity(resampled.episodes.len());
     for (episode, &k) in resampled.episodes.iter().zip(&resampled.sources) {
         let source = chosen[k];
-        if !decoded.contains_key(&source) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = decoded.entry(source) {
             let all: Vec<usize> = (0..episodes[source].frame_count()).collect();
             let mut per_camera = Vec::new();
             for camera in cameras {
@@ -93,7 +93,7 @@ fn camera_images(
                         .collect(),
                 );
             }
-            decoded.insert(source, per_camera);
+            slot.insert(per_camera);
         }
         let frames = episode.source_frames();
         out.push(decoded[&source].iter().map(|camera| frames.iter().map(|&f| camera[f].clone()).collect()).collect());

@@ -70,10 +70,10 @@ impl ModelConfig {
 
     /// Checks what would otherwise fail deep inside a forward pass.
     pub fn check(&self) -> Result<(), String> {
-        if self.width == 0 || self.heads == 0 || self.width % self.heads != 0 {
+        if self.width == 0 || self.heads == 0 || !self.width.is_multiple_of(self.heads) {
             return Err(format!("width {} is not a multiple of heads {}", self.width, self.heads));
         }
-        if self.width % 2 != 0 {
+        if !self.width.is_multiple_of(2) {
             return Err(format!("width {} must be even (sinusoidal time embedding)", self.width));
         }
         if self.obs_horizon == 0 || self.pred_horizon < self.obs_horizon {
