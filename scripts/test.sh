@@ -24,6 +24,8 @@ step() {
 step "install prerequisites" bash scripts/install-prereqs.sh --test
 step "cargo fmt --check" cargo fmt --all --check
 step "clippy (native)" cargo clippy --workspace --all-targets --locked -- -D warnings
+# The real Franka's backend (libfranka-rs) is a feature: compiled and linted here, never run.
+step "clippy (volt --features franka)" cargo clippy -p volt --features franka --locked -- -D warnings
 step "clippy (wasm32)" cargo clippy --locked --target wasm32-unknown-unknown -p volt-core -p volt-app -p volt-web -- -D warnings
 mkdir -p target
 results=target/test-results.log

@@ -18,6 +18,8 @@ mod commands;
 pub mod dataset;
 pub mod desktop;
 pub mod error;
+#[cfg(feature = "franka")]
+pub mod franka_arm;
 pub mod labels_input;
 pub mod matrix_input;
 pub mod offscreen;

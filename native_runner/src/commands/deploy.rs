@@ -70,10 +70,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
     let mut options = options(args, &policy);
     let robot = args.robot.as_str();
     if let Some(address) = robot.strip_prefix("franka://") {
-        return Err(CliError::usage(format!(
-            "--robot franka://{address}: this volt has no Franka driver (libfranka-rs could not be built and run here); \
-             see README \"Deploying on the real Franka\""
-        )));
+        return franka(address, args, policy, &spec, &options, out);
     }
     match robot {
         "sim" => {
@@ -171,6 +168,43 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
         }
         other => Err(CliError::usage(format!("--robot {other}: use sim, fake or franka://IP"))),
     }
+}
+
+/// The real arm: one run from wherever the arm stands, until --max-steps or a stop.
+#[cfg(feature = "franka")]
+fn franka(
+    address: &str,
+    _args: &DeployArgs,
+    policy: OnnxPolicy,
+    spec: &crate::policy::PolicySpec,
+    options: &DeployOptions,
+    out: &mut dyn Write,
+) -> Result<i32, CliError> {
+    if !spec.obs.objects.is_empty() {
+        return Err(CliError::usage(
+            "the policy observes simulated object poses, which the real arm cannot supply: train it without --object-poses",
+        ));
+    }
+    let config = volt_core::control::ControlConfig::default();
+    let mut robot = crate::franka_arm::FrankaRobot::connect(address, config)
+        .map_err(|e| CliError::usage(format!("--robot franka://{address}: {e}")))?;
+    let (report, _) = deploy_run(&mut robot, policy, spec, options, &[], &mut |_| false);
+    writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
+    Ok(if report.stopped.is_some() { 3 } else { 0 })
+}
+
+#[cfg(not(feature = "franka"))]
+fn franka(
+    address: &str,
+    _args: &DeployArgs,
+    _policy: OnnxPolicy,
+    _spec: &crate::policy::PolicySpec,
+    _options: &DeployOptions,
+    _out: &mut dyn Write,
+) -> Result<i32, CliError> {
+    Err(CliError::usage(format!(
+        "--robot franka://{address}: this volt was built without the Franka driver; rebuild with `cargo build --release -p volt --features franka` (see README \"Deploying on the real Franka\")"
+    )))
 }
 
 #[cfg(test)]
