@@ -474,8 +474,21 @@ pub struct SailArgs {
 pub struct DemoSpeedupArgs {
     /// Proxy-policy action samples, a .npy of shape [T, S, A], or a directory of
     /// <episode id>.npy files.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "policy")]
     pub samples: Option<PathBuf>,
+    /// Or the proxy policy itself (a Normal Speed policy from `volt export`), sampled here
+    /// along each demo.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Samples drawn per query of the proxy policy.
+    #[arg(long, default_value_t = 10)]
+    pub samples_per_step: usize,
+    /// Query the proxy policy every K-th step (the steps between take the chunk's later actions).
+    #[arg(long, default_value_t = 1)]
+    pub query_every: usize,
+    /// libonnxruntime.so for --policy (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
     /// Kernel bandwidth in normalised action space.
     #[arg(long, default_value_t = 1.0)]
     pub bandwidth: f64,

@@ -48,8 +48,7 @@ impl FrankaRobot {
         let q0 = robot.read_once().map_err(failure)?.q;
         let mut gripper = franka::Gripper::new(address).map_err(failure)?;
         let width0 = gripper.read_once().map_err(failure)?.width;
-        let shared =
-            Arc::new(Mutex::new(Shared { target: q0, sequence: 0, measured: q0, stop: false, failure: None }));
+        let shared = Arc::new(Mutex::new(Shared { target: q0, sequence: 0, measured: q0, stop: false, failure: None }));
 
         let loop_shared = shared.clone();
         let control = std::thread::spawn(move || {
@@ -85,7 +84,9 @@ impl FrankaRobot {
                 while let Ok(newer) = gripper_rx.try_recv() {
                     target = newer;
                 }
-                let _ = if target < 0.01 { gripper.grasp(0.0, 0.1, 40.0, None, Some(0.08)).map(|_| ()) } else {
+                let _ = if target < 0.01 {
+                    gripper.grasp(0.0, 0.1, 40.0, None, Some(0.08)).map(|_| ())
+                } else {
                     gripper.move_gripper(target, 0.1).map(|_| ())
                 };
                 if let Ok(state) = gripper.read_once() {
@@ -136,7 +137,10 @@ impl Robot for FrankaRobot {
 
     fn step(&mut self, q_target_rad: [f64; JOINTS], gripper_m: f64) -> Result<ArmState, RobotError> {
         if let Some((joint, value)) = PANDA_LIMITS.position_violation(&q_target_rad) {
-            return Err(RobotError::BadTarget(format!("joint {} target {value:.3} rad is outside its range", joint + 1)));
+            return Err(RobotError::BadTarget(format!(
+                "joint {} target {value:.3} rad is outside its range",
+                joint + 1
+            )));
         }
         {
             let mut shared = self.shared.lock().expect("the control state lock");

@@ -215,3 +215,33 @@ fn bad_policy_files_and_runs_are_refused_with_the_file_named() {
     assert_eq!(camera.status.code(), Some(2));
     assert!(stderr(&camera).contains("no camera \"top\""), "{}", stderr(&camera));
 }
+
+#[test]
+fn a_normal_speed_policy_is_demospeedups_proxy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&run, &["--steps", "8"]);
+    export_checked(&run);
+    let labels = tmp.path().join("labels");
+    let out = volt(&[
+        "label",
+        DEMOS,
+        "--method",
+        "demospeedup",
+        "--policy",
+        run.join("policy.onnx").to_str().unwrap(),
+        "--samples-per-step",
+        "4",
+        "--query-every",
+        "8",
+        "--out",
+        labels.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let file = labels.join("tower-transfer-0000.labels.json");
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(written["provenance"]["labeller"], "demospeedup", "{written}");
+    assert!(written["provenance"]["parameters"]["proxy_policy"].as_str().unwrap().ends_with("policy.onnx"));
+    let check = volt(&["labels", "check", file.to_str().unwrap()]);
+    assert_eq!(check.status.code(), Some(0), "{}", stderr(&check));
+}

@@ -77,19 +77,77 @@ fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(
     Ok((result.labels, detail))
 }
 
+/// The proxy policy of a DemoSpeedup run and the scenes of a simulated dataset.
+pub(crate) struct Proxy {
+    pub policy: crate::policy::onnx_runtime::OnnxPolicy,
+    pub path: std::path::PathBuf,
+    pub layouts: std::collections::BTreeMap<String, volt_core::sim::tasks::Layout>,
+}
+
+impl Proxy {
+    fn open(args: &LabelArgs, path: &Path) -> Result<Self, CliError> {
+        let library = crate::policy::onnx_runtime::find_library(args.demospeedup.onnxruntime.as_deref())?;
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let policy = crate::policy::onnx_runtime::OnnxPolicy::open(path, &library, threads)?;
+        let sim = args.path.join(super::sim::SIM_FILE);
+        let layouts = if sim.is_file() { super::sim::read_layouts(&args.path)? } else { Default::default() };
+        if !policy.spec.obs.objects.is_empty() && layouts.is_empty() {
+            return Err(CliError::file(path, "observes simulated object poses but the dataset has no sim.json"));
+        }
+        Ok(Proxy { policy, path: path.to_path_buf(), layouts })
+    }
+
+    /// Samples [T, S, A] along `episode`.
+    fn samples(&mut self, episode: &Episode, args: &LabelArgs) -> Result<(Vec<usize>, Vec<f64>), CliError> {
+        let spec = self.policy.spec.clone();
+        let extra = match self.layouts.get(&episode.id) {
+            Some(layout) if !spec.obs.objects.is_empty() => {
+                crate::policy::data::object_features(layout, &spec.obs.objects)
+                    .map_err(|e| CliError::file(&self.path, e))?
+            }
+            None if !spec.obs.objects.is_empty() => {
+                return Err(CliError::file(&args.path, format!("sim.json has no layout for episode {}", episode.id)))
+            }
+            _ => Vec::new(),
+        };
+        let samples = args.demospeedup.samples_per_step.max(2);
+        let data = crate::policy::proxy::proxy_samples(
+            &mut self.policy,
+            &spec,
+            episode,
+            &extra,
+            samples,
+            args.demospeedup.query_every,
+            0,
+        )
+        .map_err(|e| CliError::file(&self.path, e))?;
+        Ok((vec![episode.frame_count(), samples, spec.model.action_dim], data))
+    }
+}
+
 fn label_demospeedup(
     episode: &Episode,
     args: &LabelArgs,
+    proxy: Option<&mut Proxy>,
     created_at: &str,
 ) -> Result<(Labels, serde_json::Value), CliError> {
-    let Some(samples_path) = &args.demospeedup.samples else {
-        return Err(CliError::usage(
-            "--method demospeedup needs --samples: action samples of a proxy policy, .npy of shape [T, S, A] per episode (the proxy policy itself comes with the Policy issue)",
-        ));
+    let (file, (shape, data)) = match (proxy, &args.demospeedup.samples) {
+        (Some(proxy), _) => (proxy.path.clone(), proxy.samples(episode, args)?),
+        (None, Some(samples_path)) => {
+            let file = if samples_path.is_dir() {
+                samples_path.join(format!("{}.npy", episode.id))
+            } else {
+                samples_path.clone()
+            };
+            let read = crate::matrix_input::read_npy_array(&file)?;
+            (file, read)
+        }
+        (None, None) => {
+            return Err(CliError::usage(
+                "--method demospeedup needs --policy FILE (a Normal Speed policy from `volt export`, sampled along each demo) or --samples: .npy action samples of shape [T, S, A] per episode",
+            ))
+        }
     };
-    let file =
-        if samples_path.is_dir() { samples_path.join(format!("{}.npy", episode.id)) } else { samples_path.clone() };
-    let (shape, data) = crate::matrix_input::read_npy_array(&file)?;
     let [steps, samples, dims] = shape[..] else {
         return Err(CliError::file(&file, format!("has shape {shape:?}; expected [steps, samples, action dims]")));
     };
@@ -113,7 +171,8 @@ fn label_demospeedup(
     )
     .map_err(|e| CliError::file(&file, e))?;
     let mut labels = result.labels;
-    labels.provenance.parameters.insert("samples".into(), json!(file.display().to_string()));
+    let source = if args.demospeedup.policy.is_some() { "proxy_policy" } else { "samples" };
+    labels.provenance.parameters.insert(source.into(), json!(file.display().to_string()));
     Ok((labels, json!({"entropy": result.entropy, "clusters": result.clusters})))
 }
 
@@ -142,6 +201,10 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}").unwrap().progress_chars("=> "));
     let method = clap::ValueEnum::to_possible_value(&args.method).expect("no skipped variants").get_name().to_string();
     bar.set_prefix(format!("labelling ({method})"));
+    let mut proxy = match (&args.method, &args.demospeedup.policy) {
+        (LabelMethod::Demospeedup, Some(path)) => Some(Proxy::open(args, path)?),
+        _ => None,
+    };
     let mut labelled = Vec::new();
     for episode in &episodes {
         bar.set_message(episode.id.clone());
@@ -155,7 +218,7 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
                 (labels, serde_json::Value::Null)
             }
             LabelMethod::Sail => label_sail(episode, args, &created_at).map_err(fail)?,
-            LabelMethod::Demospeedup => label_demospeedup(episode, args, &created_at)?,
+            LabelMethod::Demospeedup => label_demospeedup(episode, args, proxy.as_mut(), &created_at)?,
             LabelMethod::Volt => unreachable!("handled above"),
         };
         labels_file_name(&labels.episode_id).map_err(|e| fail(e.to_string()))?;

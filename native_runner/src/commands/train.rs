@@ -292,10 +292,6 @@ pub(crate) fn random_query(spec: &PolicySpec, seed: u64, with_future: bool) -> C
     // Observations inside the data's range: unnormalise uniform values in [−1, 1].
     let obs_norm: Vec<f32> = (0..m.obs_horizon * m.obs_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
     let future_norm: Vec<f32> = (0..m.future_horizon * m.action_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
-    let normal = |rng: &mut fastrand::Rng| {
-        let (u, v) = (rng.f32().max(1e-7), rng.f32());
-        (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
-    };
     ChunkQuery {
         obs: spec.obs_normalizer.unnormalize(&obs_norm),
         images: m
@@ -304,7 +300,7 @@ pub(crate) fn random_query(spec: &PolicySpec, seed: u64, with_future: bool) -> C
             .map(|i| (0..m.obs_horizon * i.cameras.len() * 3 * i.height_px * i.width_px).map(|_| rng.f32()).collect()),
         future: with_future.then(|| spec.action_normalizer.unnormalize(&future_norm)),
         guidance_weight: 1.5,
-        noise: (0..m.pred_horizon * m.action_dim).map(|_| normal(&mut rng)).collect(),
+        noise: crate::policy::proxy::normal_noise(&mut rng, m.pred_horizon * m.action_dim),
     }
 }
 

@@ -110,16 +110,6 @@ fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
     row
 }
 
-/// Standard normal noise for a chunk.
-fn noise(rng: &mut fastrand::Rng, n: usize) -> Vec<f32> {
-    (0..n)
-        .map(|_| {
-            let (u, v) = (rng.f32().max(1e-7), rng.f32());
-            (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
-        })
-        .collect()
-}
-
 /// Runs `predictor` on `robot` until `done` says so, `max_steps` pass or a safety stop.
 /// `extra_obs` is appended to each observation row (the object poses of a simulated scene).
 pub fn run<P: NoisePredictor + Send>(
@@ -255,7 +245,7 @@ pub fn run<P: NoisePredictor + Send>(
                     images: None,
                     future: guides.then(|| future_rows.concat()),
                     guidance_weight: options.guidance_weight.unwrap_or(0.0),
-                    noise: noise(&mut rng, m.pred_horizon * m.action_dim),
+                    noise: super::proxy::normal_noise(&mut rng, m.pred_horizon * m.action_dim),
                 };
                 if request_tx.send(Request { observed_at: step, query }).is_ok() {
                     in_flight = true;

@@ -11,6 +11,7 @@ pub mod deploy;
 pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
+pub mod proxy;
 pub mod sampler;
 pub mod train;
 
