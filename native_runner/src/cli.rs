@@ -71,6 +71,43 @@ pub enum BenchCommand {
     /// Chunk latency through ONNX Runtime and burn for the paper's model, training throughput
     /// of both presets, and the 1 kHz control tick.
     Inference(BenchInferenceArgs),
+    /// The paper's comparison in simulation: policies trained on Normal Speed, Demo-D, each
+    /// labelling and VOLT xLarge, Action-D at execution time; success, completion time, ANOVA.
+    Policies(BenchPoliciesArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchPoliciesArgs {
+    /// Simulated tasks, comma-separated.
+    #[arg(long, default_value = "pick-and-place,tower-transfer")]
+    pub tasks: String,
+    /// cpu (2 cores) or paper (a GPU).
+    #[arg(long, default_value = "cpu")]
+    pub preset: String,
+    /// Demos recorded per task.
+    #[arg(long, default_value_t = 20)]
+    pub demos: usize,
+    /// Training seeds per row.
+    #[arg(long, default_value_t = 3)]
+    pub seeds: usize,
+    /// Seeded rollouts per trained policy.
+    #[arg(long, default_value_t = 20)]
+    pub rollouts: usize,
+    /// Optimiser steps per policy (default: the preset's).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Periods (20 Hz) before a rollout is stopped.
+    #[arg(long, default_value_t = 900)]
+    pub max_steps: usize,
+    /// A vLLM endpoint: adds the VLM's labels as a row.
+    #[arg(long)]
+    pub endpoint: Option<String>,
+    #[arg(long)]
+    pub model: Option<String>,
+    /// The output directory (demos, labels, runs, report.md, report.json, one PNG per task);
+    /// finished runs in it are reused.
+    #[arg(long, default_value = "bench-policies")]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -1042,6 +1079,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Export(args) => crate::commands::train::export(&args, out),
         Command::Deploy(args) => crate::commands::deploy::run(&args, out),
         Command::Bench(BenchCommand::Inference(args)) => crate::commands::bench::inference(&args, out),
+        Command::Bench(BenchCommand::Policies(args)) => crate::commands::bench_policies::policies(&args, out, err),
     };
     match result {
         Ok(code) => code,

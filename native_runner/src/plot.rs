@@ -92,6 +92,87 @@ pub fn line_chart(
         root.present().map_err(|e| e.to_string())
     };
     draw(&mut pixels).map_err(|e| CliError::file(path, format!("drawing the chart: {e}")))?;
+    write_png(path, width, height, pixels)
+}
+
+/// One bar: its label, value, standard error and a note drawn above it.
+pub struct Bar {
+    pub label: String,
+    pub value: f64,
+    pub error: f64,
+    pub note: String,
+}
+
+/// Writes a bar chart with error bars to `path` (atomically).
+pub fn bar_chart(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Result<(), CliError> {
+    register_font();
+    let top = bars.iter().map(|b| b.value + b.error).filter(|v| v.is_finite()).fold(1.0, f64::max) * 1.25;
+    let (width, height) = (150 * bars.len().max(4) as u32 + 140, 540u32);
+    let mut pixels = vec![0u8; (width * height * 3) as usize];
+    let draw = |pixels: &mut [u8]| -> Result<(), String> {
+        let root = BitMapBackend::with_buffer(pixels, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let n = bars.len() as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(60)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5..n - 0.5, 0.0..top)
+            .map_err(|e| e.to_string())?;
+        let labels: Vec<String> = bars.iter().map(|b| b.label.clone()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(bars.len().max(1))
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    labels.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc(y_label)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, bar) in bars.iter().enumerate() {
+            let x = i as f64;
+            let color = Palette99::pick(i).to_rgba();
+            if bar.value.is_finite() {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x - 0.35, 0.0), (x + 0.35, bar.value)],
+                        color.filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                if bar.error.is_finite() && bar.error > 0.0 {
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(
+                            vec![(x, bar.value - bar.error), (x, bar.value + bar.error)],
+                            BLACK.stroke_width(2),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                }
+            }
+            let y = if bar.value.is_finite() { bar.value + bar.error.max(0.0) } else { 0.0 } + top * 0.03;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    bar.note.clone(),
+                    (x - 0.3, y + top * 0.04),
+                    ("sans-serif", 13),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())
+    };
+    draw(&mut pixels).map_err(|e| CliError::file(path, format!("drawing the chart: {e}")))?;
+    write_png(path, width, height, pixels)
+}
+
+/// Encodes RGB pixels as PNG and writes them to `path` atomically.
+fn write_png(path: &Path, width: u32, height: u32, pixels: Vec<u8>) -> Result<(), CliError> {
     let image = image::RgbImage::from_raw(width, height, pixels).expect("the buffer has the image's size");
     let mut png = Vec::new();
     image

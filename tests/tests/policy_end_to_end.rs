@@ -245,3 +245,56 @@ fn a_normal_speed_policy_is_demospeedups_proxy() {
     let check = volt(&["labels", "check", file.to_str().unwrap()]);
     assert_eq!(check.status.code(), Some(0), "{}", stderr(&check));
 }
+
+#[test]
+fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("bench");
+    let run = volt(&[
+        "bench",
+        "policies",
+        "--tasks",
+        "push-cup",
+        "--demos",
+        "2",
+        "--seeds",
+        "1",
+        "--rollouts",
+        "1",
+        "--steps",
+        "4",
+        "--max-steps",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let printed = stdout(&run);
+    assert_eq!(run.status.code(), Some(0), "{printed}\n{}", stderr(&run));
+    for command in [
+        "$ volt sim demos ",
+        "$ volt label ",
+        "$ volt train ",
+        "$ volt export ",
+        "$ volt deploy ",
+        "--method demospeedup",
+    ] {
+        assert!(printed.contains(command), "{command} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let task = &report["tasks"][0];
+    let rows: Vec<&str> = task["rows"].as_array().unwrap().iter().map(|r| r["row"].as_str().unwrap()).collect();
+    assert_eq!(rows[..4], ["Normal Speed", "Demo-D ×2", "Demo-D ×4", "SAIL"]);
+    assert!(
+        rows.contains(&"DemoSpeedup")
+            && rows.contains(&"Action-D ×4")
+            && rows.iter().any(|r| r.starts_with("VOLT xLarge"))
+    );
+    // Four optimiser steps make no policy: the report must not pass the rows off as a result.
+    assert_eq!(task["meaningful"], false);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("**Not meaningful:**"), "{md}");
+    assert_eq!(task["rows"][4]["frame_accuracy"], 1.0, "the ground-truth row agrees with itself");
+    let png = std::fs::read(out.join("push-cup.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+}

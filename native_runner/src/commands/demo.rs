@@ -26,13 +26,13 @@ struct Row {
 }
 
 /// Runs `volt ARGS` here, printing the command first; a failing step stops the demo.
-fn step(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub(crate) fn step(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     let _ = writeln!(out, "\n$ volt {}", args.join(" "));
     let _ = out.flush();
     let argv: Vec<String> = std::iter::once("volt".to_string()).chain(args.iter().cloned()).collect();
     match crate::cli::run(argv, out, err) {
         0 => Ok(()),
-        code => Err(CliError::usage(format!("the demo stopped: `volt {}` exited with {code}", args.join(" ")))),
+        code => Err(CliError::usage(format!("stopped: `volt {}` exited with {code}", args.join(" ")))),
     }
 }
 
@@ -46,7 +46,7 @@ fn path(p: &Path) -> String {
 
 /// Mean agreement of every episode's labels in `dir` with the ground truth in `truth`:
 /// (frame accuracy, IoU of maintain-speed).
-fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64), CliError> {
+pub(crate) fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64), CliError> {
     let (theirs, truths) = (read_labellings(dir, err)?, read_labellings(truth, err)?);
     let (mut accuracy, mut iou) = (0.0, 0.0);
     for (id, truth_labels) in &truths {
@@ -60,7 +60,7 @@ fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64)
 }
 
 /// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
-fn replay_summary(report: &Path) -> Result<(usize, usize, f64, f64), CliError> {
+pub(crate) fn replay_summary(report: &Path) -> Result<(usize, usize, f64, f64), CliError> {
     let text = std::fs::read_to_string(report).map_err(|e| CliError::file(report, format!("cannot read: {e}")))?;
     let value: Value = serde_json::from_str(&text).map_err(|e| CliError::file(report, e))?;
     let replays = value["replays"].as_array().cloned().unwrap_or_default();

@@ -2,6 +2,7 @@
 //! the arguments and dispatches here.
 
 pub(crate) mod bench;
+pub(crate) mod bench_policies;
 pub(crate) mod dataset;
 pub(crate) mod demo;
 pub(crate) mod deploy;

@@ -1,0 +1,431 @@
+//! `volt bench policies`: the paper's comparison in simulation, every step a `volt` command
+//! printed as it runs. Per task: scripted demos; labels from SAIL, the ground-truth phases
+//! (what a perfect VLM would give), the VLM (with --endpoint) and DemoSpeedup (its proxy is the
+//! Normal Speed policy); policies trained on Normal Speed, Demo-D ×2 and ×4, each labelling at
+//! the paper's rates, and "VOLT xLarge" (ground-truth labels at the highest rates of a ladder
+//! whose open-loop replay still succeeds as often as ×1); Action-D ×2 and ×4 on the Normal
+//! Speed policy at execution time. Each row: several training seeds, seeded rollouts each;
+//! success rate and completion time (mean ± standard error), a one-way ANOVA of completion
+//! times against Normal Speed, each labeller's agreement with the ground truth; a table, JSON
+//! and a PNG figure. Normal Speed under 70 % success makes a task's comparison not meaningful.
+
+use std::path::PathBuf;
+
+use serde_json::Value;
+use statrs::distribution::{ContinuousCDF, FisherSnedecor};
+use volt_core::sim::tasks::TaskKind;
+
+use super::demo::{agreement, replay_summary, step};
+use super::prelude::*;
+
+fn s(text: impl AsRef<str>) -> String {
+    text.as_ref().to_string()
+}
+
+fn p(path: &Path) -> String {
+    path.display().to_string()
+}
+
+/// Runs `volt ARGS` in-process, printing the command, and returns its stdout.
+fn captured(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<String, CliError> {
+    let _ = writeln!(out, "\n$ volt {}", args.join(" "));
+    let argv: Vec<String> = std::iter::once(s("volt")).chain(args.iter().cloned()).collect();
+    let mut buffer = Vec::new();
+    match crate::cli::run(argv, &mut buffer, err) {
+        0 | 3 => Ok(String::from_utf8_lossy(&buffer).into_owned()),
+        code => Err(CliError::usage(format!("the benchmark stopped: `volt {}` exited with {code}", args.join(" ")))),
+    }
+}
+
+/// A row of the comparison: how its policies are trained and run.
+#[derive(Clone, Debug)]
+struct Row {
+    name: String,
+    /// Extra `volt train` arguments (resampling).
+    train: Vec<String>,
+    /// Trained policies of another row run with Action-D (no training of their own).
+    action_d_of: Option<(String, usize)>,
+    /// The labelling compared with the ground truth.
+    labels: Option<PathBuf>,
+}
+
+/// Rollout results of one row and seed.
+struct Evaluated {
+    successes: usize,
+    rollouts: usize,
+    times_s: Vec<f64>,
+}
+
+fn mean_se(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// One-way ANOVA of two groups: (F, p).
+fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let all: Vec<f64> = a.iter().chain(b).copied().collect();
+    let grand = all.iter().sum::<f64>() / all.len() as f64;
+    let mean = |g: &[f64]| g.iter().sum::<f64>() / g.len() as f64;
+    let between: f64 = [a, b].iter().map(|g| g.len() as f64 * (mean(g) - grand).powi(2)).sum();
+    let within: f64 = [a, b]
+        .iter()
+        .map(|g| {
+            let m = mean(g);
+            g.iter().map(|v| (v - m).powi(2)).sum::<f64>()
+        })
+        .sum();
+    let (df1, df2) = (1.0, (all.len() - 2) as f64);
+    if within <= 0.0 {
+        return None;
+    }
+    let f = (between / df1) / (within / df2);
+    let p = 1.0 - FisherSnedecor::new(df1, df2).ok()?.cdf(f);
+    Some((f, p))
+}
+
+/// Rollouts of `policy` in the task's seeded scenes.
+fn evaluate(
+    policy: &Path,
+    task: TaskKind,
+    args: &BenchPoliciesArgs,
+    action_d: usize,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<Evaluated, CliError> {
+    let seeds = format!("{}..{}", 10_000, 10_000 + args.rollouts);
+    let mut call = vec![
+        s("deploy"),
+        s("--policy"),
+        p(policy),
+        s("--robot"),
+        s("sim"),
+        s("--task"),
+        s(task.name()),
+        s("--seeds"),
+        seeds,
+        s("--max-steps"),
+        args.max_steps.to_string(),
+        s("--json"),
+    ];
+    if action_d > 1 {
+        call.extend([s("--action-d"), action_d.to_string()]);
+    }
+    let printed = captured(&call, out, err)?;
+    let rollouts: Value =
+        serde_json::from_str(&printed).map_err(|e| CliError::file(policy, format!("deploy's report: {e}")))?;
+    let rollouts = rollouts.as_array().cloned().unwrap_or_default();
+    let successes = rollouts.iter().filter(|r| r["success"] == true).count();
+    let times_s = rollouts.iter().filter_map(|r| r["completion_time_s"].as_f64()).collect();
+    let _ = writeln!(out, "  {successes}/{} successes", rollouts.len());
+    Ok(Evaluated { successes, rollouts: rollouts.len(), times_s })
+}
+
+pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let tasks: Vec<TaskKind> = args
+        .tasks
+        .split(',')
+        .map(|t| t.trim().parse().map_err(|e| CliError::usage(format!("--tasks: {e}"))))
+        .collect::<Result<_, _>>()?;
+    if args.seeds == 0 || args.rollouts == 0 || args.demos == 0 {
+        return Err(CliError::usage("--demos, --seeds and --rollouts must be at least 1"));
+    }
+    let root = &args.out;
+    std::fs::create_dir_all(root).map_err(|e| CliError::file(root, e))?;
+    let mut report_tasks = Vec::new();
+    let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
+    md.push_str(&format!(
+        "Preset `{}`; {} demos per task; {} training seeds per row, {} seeded rollouts per seed. \
+         The observation holds the joints, the gripper and the initial object poses of the simulated scene \
+         (a state-only policy cannot find randomised objects from joints alone); no cameras.\n\n",
+        args.preset, args.demos, args.seeds, args.rollouts
+    ));
+    for task in tasks {
+        let dir = root.join(task.name());
+        let demos = dir.join("demos");
+        for sub in ["replays", "labels", "runs"] {
+            std::fs::create_dir_all(dir.join(sub)).map_err(|e| CliError::file(&dir, e))?;
+        }
+        if !demos.join(super::sim::SIM_FILE).is_file() {
+            step(
+                &[
+                    s("sim"),
+                    s("demos"),
+                    s("--task"),
+                    s(task.name()),
+                    s("--n"),
+                    args.demos.to_string(),
+                    s("--seed"),
+                    s("1000"),
+                    s("--no-cameras"),
+                    s("--out"),
+                    p(&demos),
+                    s("--force"),
+                ],
+                out,
+                err,
+            )?;
+        }
+        let rates = task.paper_rates();
+        let rates_arg = format!("speed-up={},maintain-speed={}", rates.speed_up, rates.maintain_speed);
+        let truth = demos.join(super::sim::GROUND_TRUTH_DIR);
+        let labels_dir = dir.join("labels");
+        let sail = labels_dir.join("sail");
+        step(&[s("label"), p(&demos), s("--method"), s("sail"), s("--out"), p(&sail), s("--force")], out, err)?;
+        let mut rows = vec![
+            Row { name: s("Normal Speed"), train: vec![], action_d_of: None, labels: None },
+            Row { name: s("Demo-D ×2"), train: vec![s("--uniform"), s("2")], action_d_of: None, labels: None },
+            Row { name: s("Demo-D ×4"), train: vec![s("--uniform"), s("4")], action_d_of: None, labels: None },
+            Row {
+                name: s("SAIL"),
+                train: vec![s("--labels"), p(&sail), s("--rates"), rates_arg.clone()],
+                action_d_of: None,
+                labels: Some(sail.clone()),
+            },
+        ];
+        if let Some(endpoint) = &args.endpoint {
+            let vlm = labels_dir.join("vlm");
+            let mut call = vec![
+                s("label"),
+                p(&demos),
+                s("--method"),
+                s("volt"),
+                s("--endpoint"),
+                endpoint.clone(),
+                s("--out"),
+                p(&vlm),
+                s("--force"),
+            ];
+            if let Some(model) = &args.model {
+                call.extend([s("--model"), model.clone()]);
+            }
+            step(&call, out, err)?;
+            rows.push(Row {
+                name: s("VOLT (VLM)"),
+                train: vec![s("--labels"), p(&vlm), s("--rates"), rates_arg.clone()],
+                action_d_of: None,
+                labels: Some(vlm),
+            });
+        }
+        rows.push(Row {
+            name: s("VOLT (GT phases)"),
+            train: vec![s("--labels"), p(&truth), s("--rates"), rates_arg.clone()],
+            action_d_of: None,
+            labels: Some(truth.clone()),
+        });
+
+        // VOLT xLarge: the ground-truth labels at the highest rates whose replay still succeeds
+        // as often as the recording (within one demo).
+        let replay =
+            |plan: &[String], name: &str, out: &mut dyn Write, err: &mut dyn Write| -> Result<usize, CliError> {
+                let report = dir.join("replays").join(format!("{name}.json"));
+                let mut call = vec![s("sim"), s("replay"), p(&demos), s("--report"), p(&report)];
+                call.extend(plan.iter().cloned());
+                step(&call, out, err)?;
+                Ok(replay_summary(&report)?.0)
+            };
+        let as_recorded = replay(&[], "x1", out, err)?;
+        let mut xlarge = rates_arg.clone();
+        for (k, factor) in [1.5, 2.0, 3.0].into_iter().enumerate() {
+            let candidate =
+                format!("speed-up={},maintain-speed={}", rates.speed_up * factor, rates.maintain_speed * factor);
+            let ok =
+                replay(&[s("--labels"), p(&truth), s("--rates"), candidate.clone()], &format!("xlarge{k}"), out, err)?;
+            if ok + 1 >= as_recorded {
+                xlarge = candidate;
+            } else {
+                break;
+            }
+        }
+        rows.push(Row {
+            name: format!("VOLT xLarge ({})", xlarge.replace("speed-up=", "×").replace(",maintain-speed=", "/×")),
+            train: vec![s("--labels"), p(&truth), s("--rates"), xlarge],
+            action_d_of: None,
+            labels: None,
+        });
+        let demospeedup = labels_dir.join("demospeedup");
+        rows.push(Row {
+            name: s("DemoSpeedup"),
+            train: vec![s("--labels"), p(&demospeedup), s("--rates"), rates_arg.clone()],
+            action_d_of: None,
+            labels: Some(demospeedup.clone()),
+        });
+        rows.push(Row {
+            name: s("Action-D ×2"),
+            train: vec![],
+            action_d_of: Some((s("Normal Speed"), 2)),
+            labels: None,
+        });
+        rows.push(Row {
+            name: s("Action-D ×4"),
+            train: vec![],
+            action_d_of: Some((s("Normal Speed"), 4)),
+            labels: None,
+        });
+
+        let policy_path = |row: &str, seed: usize| {
+            dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
+        };
+        let mut table = Vec::new();
+        let mut normal_times: Vec<f64> = Vec::new();
+        let mut normal_success = 0.0;
+        for row in &rows {
+            if row.name == "DemoSpeedup" && !demospeedup.join("volt-label.json").is_file() {
+                // Its proxy: the first Normal Speed policy, queried every 4th step.
+                let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
+                step(
+                    &[
+                        s("label"),
+                        p(&demos),
+                        s("--method"),
+                        s("demospeedup"),
+                        s("--policy"),
+                        p(&proxy),
+                        s("--query-every"),
+                        s("4"),
+                        s("--out"),
+                        p(&demospeedup),
+                        s("--force"),
+                    ],
+                    out,
+                    err,
+                )?;
+            }
+            let mut per_seed = Vec::new();
+            for seed in 0..args.seeds {
+                let (run, action_d) = match &row.action_d_of {
+                    Some((of, n)) => (policy_path(of, seed), *n),
+                    None => (policy_path(&row.name, seed), 1),
+                };
+                let onnx = run.join("policy.onnx");
+                if row.action_d_of.is_none() && !onnx.is_file() {
+                    let mut call = vec![
+                        s("train"),
+                        p(&demos),
+                        s("--out"),
+                        p(&run),
+                        s("--preset"),
+                        args.preset.clone(),
+                        s("--seed"),
+                        seed.to_string(),
+                        s("--object-poses"),
+                        s("--cameras"),
+                        s("none"),
+                        s("--quiet"),
+                    ];
+                    if let Some(steps) = args.steps {
+                        call.extend([s("--steps"), steps.to_string()]);
+                    }
+                    if run.join("checkpoints/state.json").is_file() {
+                        call.push(s("--resume"));
+                    }
+                    call.extend(row.train.iter().cloned());
+                    step(&call, out, err)?;
+                    step(&[s("export"), p(&run), s("--onnx"), p(&onnx)], out, err)?;
+                }
+                per_seed.push(evaluate(&onnx, task, args, action_d, out, err)?);
+            }
+            let rates: Vec<f64> = per_seed.iter().map(|e| e.successes as f64 / e.rollouts.max(1) as f64).collect();
+            let times: Vec<f64> = per_seed.iter().flat_map(|e| e.times_s.iter().copied()).collect();
+            let (success, success_se) = mean_se(&rates);
+            let (time, time_se) = mean_se(&times);
+            if row.name == "Normal Speed" {
+                normal_times = times.clone();
+                normal_success = success;
+            }
+            let test = if row.name == "Normal Speed" { None } else { anova(&normal_times, &times) };
+            let agreement = match &row.labels {
+                Some(dir) if dir != &truth => Some(agreement(dir, &truth, err)?),
+                Some(_) => Some((1.0, 1.0)),
+                None => None,
+            };
+            table.push(json!({
+                "row": row.name,
+                "success": success, "success_se": success_se,
+                "completion_time_s": time, "completion_time_se": time_se,
+                "speedup_vs_normal": if normal_times.is_empty() { Value::Null } else { json!(mean_se(&normal_times).0 / time) },
+                "anova_f": test.map(|t| t.0), "anova_p": test.map(|t| t.1),
+                "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
+                "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
+            }));
+        }
+        let meaningful = normal_success >= 0.7;
+        md.push_str(&format!("## {}\n\n", task.name()));
+        if !meaningful {
+            md.push_str(&format!(
+                "**Not meaningful:** Normal Speed succeeds in {:.0} % of rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
+                normal_success * 100.0
+            ));
+        }
+        md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain |\n|---|---|---|---|---|---|---|\n");
+        for r in &table {
+            let num = |v: &Value, digits: usize| {
+                v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
+            };
+            md.push_str(&format!(
+                "| {} | {:.0} % ± {:.0} | {} ± {} | {} | {} | {} | {} |\n",
+                r["row"].as_str().unwrap_or_default(),
+                r["success"].as_f64().unwrap_or(0.0) * 100.0,
+                r["success_se"].as_f64().unwrap_or(0.0) * 100.0,
+                num(&r["completion_time_s"], 1),
+                num(&r["completion_time_se"], 1),
+                num(&r["speedup_vs_normal"], 2),
+                match (r["anova_f"].as_f64(), r["anova_p"].as_f64()) {
+                    (Some(f), Some(p)) => format!("{f:.1}, {p:.3}"),
+                    _ => "–".into(),
+                },
+                num(&r["frame_accuracy"], 3),
+                num(&r["iou_maintain"], 2),
+            ));
+        }
+        md.push('\n');
+        let bars: Vec<crate::plot::Bar> = table
+            .iter()
+            .map(|r| crate::plot::Bar {
+                label: r["row"].as_str().unwrap_or_default().to_string(),
+                value: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
+                error: r["completion_time_se"].as_f64().unwrap_or(0.0),
+                note: format!("{:.0}%", r["success"].as_f64().unwrap_or(0.0) * 100.0),
+            })
+            .collect();
+        let figure = root.join(format!("{}.png", task.name()));
+        crate::plot::bar_chart(
+            &figure,
+            &format!("{}: completion time (bars) and success (above)", task.name()),
+            "seconds",
+            &bars,
+        )?;
+        md.push_str(&format!("![{}]({})\n\n", task.name(), figure.file_name().unwrap().to_string_lossy()));
+        report_tasks.push(json!({"task": task.name(), "meaningful": meaningful, "rows": table, "figure": p(&figure)}));
+    }
+    write_atomic(&root.join("report.md"), md.as_bytes())?;
+    write_json_atomic(&root.join("report.json"), &json!({"preset": args.preset, "tasks": report_tasks}))?;
+    let _ = writeln!(out, "\n{md}\nreport: {}", root.join("report.md").display());
+    Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn anova_of_two_groups_matches_a_known_value() {
+        // Two groups of three: means 2 and 5, within-group variance 1 → F = 13.5, p ≈ 0.0213.
+        let (f, p) = anova(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]).unwrap();
+        assert!((f - 13.5).abs() < 1e-9, "{f}");
+        assert!((p - 0.02131).abs() < 1e-4, "{p}");
+        assert!(anova(&[1.0], &[2.0, 3.0]).is_none());
+        let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
+        assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    }
+}
