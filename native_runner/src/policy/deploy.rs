@@ -335,13 +335,13 @@ mod tests {
     }
 
     impl NoisePredictor for Scripted {
-        fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String> {
+        fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String> {
             self.calls += 1;
             if self.fail_at.is_some_and(|n| self.calls >= n) {
                 return Err("the accelerator went away".into());
             }
             std::thread::sleep(self.delay);
-            Ok(vec![0.0; input.sample.len()])
+            Ok(inputs.iter().map(|i| vec![0.0; i.sample.len()]).collect())
         }
     }
 

@@ -9,7 +9,7 @@ use ort::session::Session;
 use ort::value::Tensor;
 
 use super::onnx::input_names;
-use super::sampler::{NetInput, NoisePredictor};
+use super::sampler::{NetInput, NoisePredictor, Stacked};
 use super::PolicySpec;
 use crate::error::CliError;
 
@@ -126,24 +126,24 @@ fn expected_dims(spec: &PolicySpec) -> Vec<Vec<usize>> {
 }
 
 impl NoisePredictor for OnnxPolicy {
-    fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String> {
-        let dims = expected_dims(&self.spec);
-        let mut values: Vec<&[f32]> = vec![input.sample, std::slice::from_ref(&input.timestep), input.obs];
-        if self.spec.model.image.is_some() {
-            values.push(input.images.ok_or("the policy sees cameras but no images were given")?);
-        }
-        values.push(input.future);
-        values.push(std::slice::from_ref(&input.future_on));
+    fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String> {
+        let x = Stacked::of(inputs, self.spec.model.image.is_some())?;
+        let mut values = vec![x.sample.clone(), x.timestep.clone(), x.obs.clone()];
+        values.extend(x.images.clone());
+        values.push(x.future.clone());
+        values.push(x.future_on.clone());
         let mut feed = Vec::with_capacity(values.len());
-        for ((name, value), shape) in input_names(&self.spec).into_iter().zip(values).zip(dims) {
+        for ((name, value), mut shape) in input_names(&self.spec).into_iter().zip(values).zip(expected_dims(&self.spec))
+        {
+            shape[0] = x.batch;
             let shape: Vec<i64> = shape.iter().map(|d| *d as i64).collect();
-            let tensor = Tensor::from_array((shape, value.to_vec())).map_err(|e| format!("input {name}: {e}"))?;
+            let tensor = Tensor::from_array((shape, value)).map_err(|e| format!("input {name}: {e}"))?;
             feed.push((name, tensor));
         }
         let outputs = self.session.run(feed).map_err(|e| format!("ONNX Runtime: {e}"))?;
         let (_, epsilon) =
             outputs["epsilon"].try_extract_tensor::<f32>().map_err(|e| format!("output epsilon: {e}"))?;
-        Ok(epsilon.to_vec())
+        Ok(x.split(epsilon))
     }
 }
 

@@ -24,9 +24,51 @@ pub struct NetInput<'a> {
     pub future_on: f32,
 }
 
-/// Something that predicts the noise of a sample: the burn model or an ONNX session.
+/// Something that predicts the noise of samples, several at once (one network call): the burn
+/// model or an ONNX session.
 pub trait NoisePredictor {
-    fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String>;
+    /// One noise prediction [H × A] per input.
+    fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String>;
+}
+
+/// Inputs stacked along the batch, each row-major.
+pub struct Stacked {
+    pub batch: usize,
+    pub sample: Vec<f32>,
+    pub timestep: Vec<f32>,
+    pub obs: Vec<f32>,
+    pub images: Option<Vec<f32>>,
+    pub future: Vec<f32>,
+    pub future_on: Vec<f32>,
+}
+
+impl Stacked {
+    pub fn of(inputs: &[NetInput], sees_images: bool) -> Result<Self, String> {
+        let images = if sees_images {
+            let mut all = Vec::new();
+            for input in inputs {
+                all.extend_from_slice(input.images.ok_or("the policy sees cameras but no images were given")?);
+            }
+            Some(all)
+        } else {
+            None
+        };
+        Ok(Stacked {
+            batch: inputs.len(),
+            sample: inputs.iter().flat_map(|i| i.sample.iter().copied()).collect(),
+            timestep: inputs.iter().map(|i| i.timestep).collect(),
+            obs: inputs.iter().flat_map(|i| i.obs.iter().copied()).collect(),
+            images,
+            future: inputs.iter().flat_map(|i| i.future.iter().copied()).collect(),
+            future_on: inputs.iter().map(|i| i.future_on).collect(),
+        })
+    }
+
+    /// Splits a batch output back into one vector per input.
+    pub fn split(&self, output: &[f32]) -> Vec<Vec<f32>> {
+        let each = output.len() / self.batch.max(1);
+        output.chunks(each.max(1)).map(<[f32]>::to_vec).collect()
+    }
 }
 
 /// The burn model as a predictor (inference on a plain device, dropout off).
@@ -37,30 +79,29 @@ pub struct BurnPredictor<'a> {
 }
 
 impl NoisePredictor for BurnPredictor<'_> {
-    fn predict(&mut self, input: &NetInput) -> Result<Vec<f32>, String> {
+    fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String> {
         let m = &self.spec.model;
         let d = &self.device;
-        let tensor3 = |v: &[f32], shape: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v.to_vec(), shape), d);
-        let images = match (&m.image, input.images) {
+        let x = Stacked::of(inputs, m.image.is_some())?;
+        let b = x.batch;
+        let tensor3 = |v: Vec<f32>, shape: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, shape), d);
+        let images = match (&m.image, x.images.clone()) {
             (Some(image), Some(pixels)) => Some(Tensor::<6>::from_data(
-                TensorData::new(
-                    pixels.to_vec(),
-                    [1, m.obs_horizon, image.cameras.len(), 3, image.height_px, image.width_px],
-                ),
+                TensorData::new(pixels, [b, m.obs_horizon, image.cameras.len(), 3, image.height_px, image.width_px]),
                 d,
             )),
-            (Some(_), None) => return Err("the policy sees cameras but no images were given".into()),
             _ => None,
         };
         let out = self.model.forward(DenoiserInput {
-            sample: tensor3(input.sample, [1, m.pred_horizon, m.action_dim]),
-            timestep: Tensor::from_data(TensorData::new(vec![input.timestep], [1]), d),
-            obs: tensor3(input.obs, [1, m.obs_horizon, m.obs_dim]),
+            sample: tensor3(x.sample.clone(), [b, m.pred_horizon, m.action_dim]),
+            timestep: Tensor::from_data(TensorData::new(x.timestep.clone(), [b]), d),
+            obs: tensor3(x.obs.clone(), [b, m.obs_horizon, m.obs_dim]),
             images,
-            future: tensor3(input.future, [1, m.future_horizon, m.action_dim]),
-            future_on: Tensor::from_data(TensorData::new(vec![input.future_on], [1]), d),
+            future: tensor3(x.future.clone(), [b, m.future_horizon, m.action_dim]),
+            future_on: Tensor::from_data(TensorData::new(x.future_on.clone(), [b]), d),
         });
-        out.into_data().try_to_vec::<f32>().map_err(|e| format!("{e:?}"))
+        let values = out.into_data().try_to_vec::<f32>().map_err(|e| format!("{e:?}"))?;
+        Ok(x.split(&values))
     }
 }
 
@@ -84,6 +125,10 @@ pub struct ChunkTrace {
     pub actions: Vec<Vec<f32>>,
     /// The normalised sample after each DDIM step.
     pub samples: Vec<Vec<f32>>,
+}
+
+fn one(mut outputs: Vec<Vec<f32>>) -> Result<Vec<f32>, String> {
+    outputs.pop().ok_or_else(|| "the predictor returned no output".to_string())
 }
 
 /// Runs the DDIM loop of `ddim`'s timesteps.
@@ -126,17 +171,18 @@ pub fn sample_chunk(
             NetInput { sample, timestep: t as f32, obs, images, future, future_on: on }
         }
         let images = query.images.as_deref();
+        let conditional = input(&sample, t, &obs, images, future.as_deref().unwrap_or(&null_future), 1.0);
+        let unconditional = input(&sample, t, &obs, images, &null_future, 0.0);
         let epsilon = match &future {
-            Some(f) if m.future_horizon > 0 => {
-                let conditional = predictor.predict(&input(&sample, t, &obs, images, f, 1.0))?;
-                if query.guidance_weight == 0.0 {
-                    conditional
-                } else {
-                    let unconditional = predictor.predict(&input(&sample, t, &obs, images, &null_future, 0.0))?;
-                    guided_epsilon(&unconditional, &conditional, query.guidance_weight)
-                }
+            Some(_) if m.future_horizon > 0 && query.guidance_weight == 0.0 => one(predictor.predict(&[conditional])?)?,
+            // Both passes of guidance in one call.
+            Some(_) if m.future_horizon > 0 => {
+                let mut both = predictor.predict(&[conditional, unconditional])?.into_iter();
+                let (c, u) = (both.next(), both.next());
+                let (c, u) = c.zip(u).ok_or("the predictor returned fewer outputs than inputs")?;
+                guided_epsilon(&u, &c, query.guidance_weight)
             }
-            _ => predictor.predict(&input(&sample, t, &obs, images, &null_future, 0.0))?,
+            _ => one(predictor.predict(&[unconditional])?)?,
         };
         sample = ddim.step(&epsilon, t, &sample).map_err(|e| e.to_string())?;
         samples.push(sample.clone());
