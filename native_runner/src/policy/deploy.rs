@@ -122,15 +122,14 @@ pub fn run<P: NoisePredictor + Send>(
 ) -> (DeployReport, P) {
     let m = spec.model.clone();
     let mut report = DeployReport::default();
-    let mut ddim =
-        match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps) {
-            Ok(d) => d,
-            Err(e) => {
-                report.stopped = Some(format!("the policy's diffusion settings: {e}"));
-                return (report, predictor);
-            }
-        };
-    ddim.set_timesteps(spec.preset.train.inference_steps).ok();
+    let ddim = match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
+    {
+        Ok(d) => d,
+        Err(e) => {
+            report.stopped = Some(format!("the policy's diffusion settings: {e}"));
+            return (report, predictor);
+        }
+    };
     let (request_tx, request_rx) = mpsc::channel::<Request>();
     let (plan_tx, plan_rx) = mpsc::channel::<Result<(Plan<Vec<f32>>, f64), String>>();
     let action_d = options.action_d.max(1);

@@ -186,6 +186,15 @@ impl Graph {
         output
     }
 
+    /// Gives the value `from` (a node's output) the graph-level name `to`.
+    fn rename(&mut self, from: &str, to: &str) {
+        for node in &mut self.nodes {
+            for output in node.output.iter_mut().filter(|o| o.as_str() == from) {
+                *output = to.to_string();
+            }
+        }
+    }
+
     fn floats(&mut self, name: &str, dims: &[usize], values: &[f32]) -> String {
         assert_eq!(dims.iter().product::<usize>(), values.len(), "initializer {name}");
         let name = self.fresh(name);
@@ -430,9 +439,7 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
     }
     let x = g.layer_norm(&x, &model.final_norm);
     let y = g.linear(&x, &model.head);
-    let last = g.nodes.last_mut().expect("the graph has nodes");
-    last.output = vec!["epsilon".into()];
-    let _ = y;
+    g.rename(&y, "epsilon");
 
     let mut inputs = vec![
         value_info("sample", &[None, Some(h), Some(m.action_dim)]),
