@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use volt_core::control::{ControlConfig, LimitShaper, TargetInterpolator};
-use volt_core::diffusion::{Ddim, Normalizer};
+use volt_core::diffusion::Ddim;
 use volt_core::robot::{JOINTS, PANDA_LIMITS};
 use volt_core::sim::demonstrator::start_configuration;
 
@@ -16,33 +16,7 @@ use super::train::random_query;
 use crate::policy::model::Denoiser;
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
-use crate::policy::{onnx, ObsLayout, PolicySpec, Preset};
-
-/// p50 and p99 of `samples` (milliseconds).
-fn percentiles(samples: &mut [f64]) -> (f64, f64) {
-    samples.sort_by(|a, b| a.total_cmp(b));
-    let at = |p: f64| samples[((samples.len() - 1) as f64 * p).round() as usize];
-    (at(0.5), at(0.99))
-}
-
-/// A spec of `preset`'s shape over 8 joint/gripper values, with `cameras`.
-fn bench_spec(preset: Preset, cameras: &[String]) -> PolicySpec {
-    let columns: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".into()]).collect();
-    let identity = Normalizer { scale: vec![1.0; 8], offset: vec![0.0; 8] };
-    PolicySpec {
-        model: preset.model(8, 8, cameras),
-        preset,
-        obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
-        action_columns: columns,
-        obs_normalizer: identity.clone(),
-        action_normalizer: identity,
-        task: "benchmark".into(),
-        sim_task: None,
-        dataset: "none".into(),
-        seed: 0,
-        total_steps: 1,
-    }
-}
+use crate::policy::{onnx, percentiles, PolicySpec, Preset};
 
 /// Milliseconds per chunk of `chunks` chunks.
 fn chunk_latencies(
@@ -78,7 +52,7 @@ pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Resul
     .ok();
     let cameras = ["front".to_string(), "wrist".to_string()];
     for (name, cams) in [("paper, state", &cameras[..0]), ("paper, 2 cameras 224×224", &cameras[..])] {
-        let spec = bench_spec(Preset::paper(), cams);
+        let spec = PolicySpec::untrained(Preset::paper(), cams);
         device.seed(0);
         let model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
         let path = dir.path().join("bench.onnx");
@@ -106,7 +80,7 @@ pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Resul
     writeln!(out, "training throughput (flex CPU backend, synthetic batches):").ok();
     let mut training = Vec::new();
     for preset in [Preset::cpu(), Preset::paper()] {
-        let spec = bench_spec(preset.clone(), &[]);
+        let spec = PolicySpec::untrained(preset.clone(), &[]);
         let samples_per_s = training_throughput(&spec, args.train_steps)?;
         writeln!(out, "  {:<6} batch {:>3}: {samples_per_s:8.0} samples/s", preset.name, preset.train.batch_size).ok();
         training.push(json!({"preset": preset.name, "samples_per_s": samples_per_s}));

@@ -15,16 +15,8 @@ use serde_json::Value;
 use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 use volt_core::sim::tasks::TaskKind;
 
-use super::demo::{agreement, replay_summary, step};
+use super::demo::{agreement, path as p, replay_summary, s, step};
 use super::prelude::*;
-
-fn s(text: impl AsRef<str>) -> String {
-    text.as_ref().to_string()
-}
-
-fn p(path: &Path) -> String {
-    path.display().to_string()
-}
 
 /// Runs `volt ARGS` in-process, printing the command, and returns its stdout.
 fn captured(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<String, CliError> {

@@ -36,11 +36,11 @@ pub(crate) fn step(args: &[String], out: &mut dyn Write, err: &mut dyn Write) ->
     }
 }
 
-fn s(text: impl AsRef<str>) -> String {
+pub(crate) fn s(text: impl AsRef<str>) -> String {
     text.as_ref().to_string()
 }
 
-fn path(p: &Path) -> String {
+pub(crate) fn path(p: &Path) -> String {
     p.display().to_string()
 }
 

@@ -70,7 +70,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
     let mut options = options(args, &policy);
     let robot = args.robot.as_str();
     if let Some(address) = robot.strip_prefix("franka://") {
-        return franka(address, args, policy, &spec, &options, out);
+        return franka(address, policy, &spec, &options, out);
     }
     match robot {
         "sim" => {
@@ -174,7 +174,6 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
 #[cfg(feature = "franka")]
 fn franka(
     address: &str,
-    _args: &DeployArgs,
     policy: OnnxPolicy,
     spec: &crate::policy::PolicySpec,
     options: &DeployOptions,
@@ -196,7 +195,6 @@ fn franka(
 #[cfg(not(feature = "franka"))]
 fn franka(
     address: &str,
-    _args: &DeployArgs,
     _policy: OnnxPolicy,
     _spec: &crate::policy::PolicySpec,
     _options: &DeployOptions,

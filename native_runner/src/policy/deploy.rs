@@ -93,13 +93,6 @@ struct Request {
     query: ChunkQuery,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
 /// The observation row of an arm state (state columns are joints then gripper; objects come
 /// from `extra`).
 fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
@@ -312,9 +305,7 @@ pub fn run<P: NoisePredictor + Send>(
         drop(request_tx);
         worker.join().expect("the inference thread does not panic")
     });
-    latencies.sort_by(|a, b| a.total_cmp(b));
-    report.inference_ms_p50 = percentile(&latencies, 0.5);
-    report.inference_ms_p99 = percentile(&latencies, 0.99);
+    (report.inference_ms_p50, report.inference_ms_p99) = super::percentiles(&mut latencies);
     (report, predictor)
 }
 

@@ -203,11 +203,43 @@ impl PolicySpec {
     pub const ONNX_KEY: &'static str = "volt.policy";
 }
 
+impl PolicySpec {
+    /// An untrained policy of `preset`'s shape over the Franka's 7 joints and gripper with
+    /// identity normalisers (benchmarks and tests).
+    pub fn untrained(preset: Preset, cameras: &[String]) -> Self {
+        let columns: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
+        let identity = Normalizer { scale: vec![1.0; 8], offset: vec![0.0; 8] };
+        PolicySpec {
+            model: preset.model(8, 8, cameras),
+            preset,
+            obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
+            action_columns: columns,
+            obs_normalizer: identity.clone(),
+            action_normalizer: identity,
+            task: "untrained".into(),
+            sim_task: None,
+            dataset: "none".into(),
+            seed: 0,
+            total_steps: 1,
+        }
+    }
+}
+
+/// p50 and p99 of `samples` (sorted here).
+pub fn percentiles(samples: &mut [f64]) -> (f64, f64) {
+    if samples.is_empty() {
+        return (0.0, 0.0);
+    }
+    samples.sort_by(|a, b| a.total_cmp(b));
+    let at = |p: f64| samples[((samples.len() - 1) as f64 * p).round() as usize];
+    (at(0.5), at(0.99))
+}
+
 #[cfg(test)]
 pub(crate) mod test_support {
     use super::*;
 
-    /// A tiny policy spec over joints and gripper (identity normalisers).
+    /// A tiny untrained policy spec.
     pub fn spec() -> PolicySpec {
         let mut preset = Preset::cpu();
         preset.layers = 1;
@@ -217,20 +249,6 @@ pub(crate) mod test_support {
         preset.pred_horizon = 8;
         preset.action_horizon = 4;
         preset.future_horizon = 2;
-        let columns: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
-        let identity = Normalizer { scale: vec![1.0; 8], offset: vec![0.0; 8] };
-        PolicySpec {
-            model: preset.model(8, 8, &[]),
-            preset,
-            obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
-            action_columns: columns,
-            obs_normalizer: identity.clone(),
-            action_normalizer: identity,
-            task: "test".into(),
-            sim_task: None,
-            dataset: "memory".into(),
-            seed: 0,
-            total_steps: 1,
-        }
+        PolicySpec::untrained(preset, &[])
     }
 }
