@@ -28,10 +28,7 @@ impl Series {
 
     /// The first gripper-like column ("gripper" or "finger" in its name), if any.
     pub fn gripper_column(&self) -> Option<usize> {
-        self.names.iter().position(|n| {
-            let lower = n.to_ascii_lowercase();
-            lower.contains("gripper") || lower.contains("finger")
-        })
+        self.names.iter().position(|n| is_gripper_column(n))
     }
 
     pub fn width(&self) -> usize {
@@ -160,6 +157,20 @@ impl Episode {
             source_position: Some(positions().collect()),
         }
     }
+
+    /// For one version of an index map, the commanded target that led to each step's action
+    /// state: the command recorded one source frame before the action position (never before
+    /// the step itself). None when the episode has no recorded commands.
+    pub fn commanded_actions(&self, version: &Version) -> Option<Series> {
+        let commanded = self.commanded.as_ref()?;
+        Some(commanded.sampled(version.steps.iter().map(|s| (s.action_position - 1.0).max(s.position))))
+    }
+}
+
+/// Whether a state or action column holds the gripper (its name says gripper or finger).
+pub fn is_gripper_column(name: &str) -> bool {
+    let lower = name.to_ascii_lowercase();
+    lower.contains("gripper") || lower.contains("finger")
 }
 
 /// Row `position` (fractional) of a row-major table of `width` columns, linearly interpolated
@@ -235,6 +246,13 @@ mod tests {
         assert_eq!(r.source_frames(), vec![1, 5, 9]);
         assert!(e.source_frames().is_empty());
         assert_eq!(r.timestamps_s, vec![0.0, 0.05, 0.1]);
+        // The commands that led to the reached states 5, 9 and (at the end) 9 again.
+        let commanded = e.commanded_actions(&map.versions[1]).unwrap();
+        assert_eq!(commanded.data, vec![4.0, 40.0, 8.0, 80.0, 9.0, 90.0]);
+        let identity = demo_d(10, 1, 20.0).unwrap();
+        let commanded = e.commanded_actions(&identity.versions[0]).unwrap();
+        assert_eq!(&commanded.data[..4], &[0.0, 0.0, 1.0, 10.0], "×1: the command of the same frame");
+        assert!(Episode { commanded: None, ..e }.commanded_actions(&map.versions[1]).is_none());
     }
 
     #[wasm_bindgen_test(unsupported = test)]

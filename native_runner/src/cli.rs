@@ -108,6 +108,9 @@ pub struct BenchPoliciesArgs {
     /// finished runs in it are reused.
     #[arg(long, default_value = "bench-policies")]
     pub out: PathBuf,
+    /// Policies trained at once (child processes; each uses about one core). Default: the cores.
+    #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
+    pub jobs: usize,
 }
 
 #[derive(Args, Debug)]
@@ -167,6 +170,10 @@ pub struct DeployArgs {
     /// Action-D: execute every N-th action of each chunk.
     #[arg(long, default_value_t = 1)]
     pub action_d: usize,
+    /// The hand's command: binary (open above halfway between the training actions' narrowest
+    /// and widest width, else grasp) or continuous (the predicted width as the target).
+    #[arg(long, default_value = "binary", value_parser = ["binary", "continuous"])]
+    pub gripper: String,
     /// Stop when a joint lags its target by more than this (rad).
     #[arg(long, default_value_t = 0.5)]
     pub tracking_stop_rad: f64,
@@ -191,6 +198,10 @@ pub struct DeployArgs {
     /// ONNX Runtime's intra-op threads (default: every core).
     #[arg(long)]
     pub inference_threads: Option<usize>,
+    /// Write every period's measured state and sent target as CSV (one row per period, all
+    /// rollouts, with their seed).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -231,6 +242,15 @@ pub struct TrainArgs {
     /// state-only policy cannot find randomised objects from joints alone.
     #[arg(long)]
     pub object_poses: bool,
+    /// What the policy learns to output: `commanded` (the recorded command that led to each
+    /// next kept state; the default when every episode records commands, as simulated demos
+    /// do) or `reached` (that state itself, the paper's choice).
+    #[arg(long, value_parser = ["commanded", "reached"])]
+    pub actions: Option<String>,
+    /// relative: the joints' actions are learned as offsets from the latest observed joint
+    /// positions (the gripper stays absolute); absolute: as the positions themselves.
+    #[arg(long, default_value = "relative", value_parser = ["relative", "absolute"])]
+    pub action_frame: String,
     /// Train on the episodes of this simulated task only (sim.json names each episode's task).
     #[arg(long)]
     pub task: Option<String>,

@@ -81,8 +81,10 @@ impl Robot for SimRobot {
         }
         let width = gripper_m.clamp(0.0, GRIPPER_MAX_WIDTH_M);
         self.last_target = (q_target_rad, width);
-        // As in replay: a closed hand keeps squeezing what it holds.
-        self.scene.step_target(q_target_rad, width - GRIP_SQUEEZE_M);
+        // A hand told to open fully opens fully, as the demonstrator's did (its open width is
+        // what the policy saw); a narrower width keeps squeezing what it holds, as in replay.
+        let squeezed = if width >= GRIPPER_MAX_WIDTH_M - 1e-3 { width } else { width - GRIP_SQUEEZE_M };
+        self.scene.step_target(q_target_rad, squeezed);
         Ok(self.observe())
     }
 
@@ -198,5 +200,28 @@ impl Robot for FakeRobot {
 
     fn period_s(&self) -> f64 {
         self.period_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use volt_core::sim::tasks::{layout, TaskKind};
+
+    #[test]
+    fn the_simulated_hand_opens_fully_when_told_and_closes_on_nothing_when_told_to_grasp() {
+        let mut robot = SimRobot::new(&layout(TaskKind::PickAndPlace, 0), &SimConfig::default()).unwrap();
+        let q = robot.state().unwrap().q_rad;
+        let mut state = robot.state().unwrap();
+        for _ in 0..10 {
+            state = robot.step(q, GRIPPER_MAX_WIDTH_M).unwrap();
+        }
+        // Open as the demonstrator's hand was, not a squeeze narrower.
+        assert!(state.gripper_m > GRIPPER_MAX_WIDTH_M - 1e-3, "{}", state.gripper_m);
+        for _ in 0..20 {
+            state = robot.step(q, 0.0).unwrap();
+        }
+        assert!(state.gripper_m < 0.005, "{}", state.gripper_m);
+        assert!(robot.step([9.0; JOINTS], 0.0).is_err(), "targets outside the joint ranges are refused");
     }
 }

@@ -125,13 +125,36 @@ fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stop
     let policy = run.join("policy.onnx");
     let policy = policy.to_str().unwrap();
 
-    // The simulated arm: one judged rollout per seed.
-    let sim = volt(&["deploy", "--policy", policy, "--robot", "sim", "--seeds", "0..2", "--max-steps", "40", "--json"]);
+    // Simulated demos record commands: the policy learns them.
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert_eq!(spec["actions"], "commanded");
+
+    // The simulated arm: one judged rollout per seed, every period traced.
+    let trace = tmp.path().join("trace.csv");
+    let sim = volt(&[
+        "deploy",
+        "--policy",
+        policy,
+        "--robot",
+        "sim",
+        "--seeds",
+        "0..2",
+        "--max-steps",
+        "40",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(sim.status.code(), Some(0), "{}", stderr(&sim));
     let rollouts: serde_json::Value = serde_json::from_str(&stdout(&sim)).unwrap();
     assert_eq!(rollouts.as_array().unwrap().len(), 2);
     assert!(rollouts[0]["report"]["plans"].as_u64().unwrap() >= 1);
     assert_eq!(rollouts[0]["success"], false, "ten training steps do not make a policy");
+    let trace = std::fs::read_to_string(&trace).unwrap();
+    let steps: u64 = rollouts.as_array().unwrap().iter().map(|r| r["report"]["steps"].as_u64().unwrap()).sum();
+    assert_eq!(trace.lines().count() as u64, 1 + steps, "a header and one row per period");
+    assert!(trace.starts_with("seed,step,time_s,q1_rad,") && trace.lines().nth(1).unwrap().starts_with("0,0,"));
 
     // The fake arm: chunks keep coming on the wall clock.
     let fake = volt(&[

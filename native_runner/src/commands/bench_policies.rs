@@ -9,6 +9,7 @@
 //! times against Normal Speed, each labeller's agreement with the ground truth; a table, JSON
 //! and a PNG figure. Normal Speed under 70 % success makes a task's comparison not meaningful.
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 
 use serde_json::Value;
@@ -27,6 +28,73 @@ fn captured(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result
         0 | 3 => Ok(String::from_utf8_lossy(&buffer).into_owned()),
         code => Err(CliError::usage(format!("the benchmark stopped: `volt {}` exited with {code}", args.join(" ")))),
     }
+}
+
+/// A run directory and the `volt` calls that make it, in order.
+type Job = (PathBuf, VecDeque<Vec<String>>);
+
+/// A job whose current call runs as a child process.
+struct Running {
+    job: Job,
+    call: Vec<String>,
+    child: std::process::Child,
+}
+
+/// Runs `jobs` as child processes of this executable, `parallel` at a time: each training runs
+/// on about one core, so two cores train two policies at once. A call's output goes to
+/// `<run>/volt.log`.
+fn run_jobs(jobs: Vec<(PathBuf, Vec<Vec<String>>)>, parallel: usize, out: &mut dyn Write) -> Result<(), CliError> {
+    let exe = std::env::current_exe().map_err(|e| CliError::usage(format!("cannot find the volt executable: {e}")))?;
+    let mut waiting: VecDeque<Job> = jobs.into_iter().map(|(run, calls)| (run, calls.into())).collect();
+    let mut running: Vec<Running> = Vec::new();
+    let start = |mut job: Job, out: &mut dyn Write| -> Result<Option<Running>, CliError> {
+        let Some(call) = job.1.pop_front() else { return Ok(None) };
+        let run = &job.0;
+        std::fs::create_dir_all(run).map_err(|e| CliError::file(run, e))?;
+        let log_path = run.join("volt.log");
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .map_err(|e| CliError::file(&log_path, e))?;
+        let log_err = log.try_clone().map_err(|e| CliError::file(&log_path, e))?;
+        let _ = writeln!(out, "\n$ volt {}   (log: {})", call.join(" "), log_path.display());
+        let _ = out.flush();
+        let child = std::process::Command::new(&exe)
+            .args(&call)
+            .stdout(log)
+            .stderr(log_err)
+            .spawn()
+            .map_err(|e| CliError::usage(format!("cannot start `volt {}`: {e}", call.join(" "))))?;
+        Ok(Some(Running { job, call, child }))
+    };
+    while !waiting.is_empty() || !running.is_empty() {
+        while running.len() < parallel.max(1) {
+            let Some(job) = waiting.pop_front() else { break };
+            running.extend(start(job, out)?);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let mut k = 0;
+        while k < running.len() {
+            let status = running[k].child.try_wait().map_err(|e| CliError::usage(format!("waiting for volt: {e}")))?;
+            let Some(status) = status else {
+                k += 1;
+                continue;
+            };
+            let done = running.swap_remove(k);
+            if !status.success() {
+                for other in &mut running {
+                    let _ = other.child.wait();
+                }
+                return Err(CliError::file(
+                    &done.job.0.join("volt.log"),
+                    format!("`volt {}` failed ({status}); its output is in this log", done.call.join(" ")),
+                ));
+            }
+            running.extend(start(done.job, out)?);
+        }
+    }
+    Ok(())
 }
 
 /// A row of the comparison: how its policies are trained and run.
@@ -268,64 +336,80 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         let policy_path = |row: &str, seed: usize| {
             dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
         };
+        // Every policy this task still needs, trained --jobs at a time (DemoSpeedup's wait for
+        // its proxy, the first Normal Speed policy).
+        let training = |row: &Row, seed: usize| -> Option<Vec<Vec<String>>> {
+            let run = policy_path(&row.name, seed);
+            let onnx = run.join("policy.onnx");
+            if row.action_d_of.is_some() || onnx.is_file() {
+                return None;
+            }
+            let mut call = vec![
+                s("train"),
+                p(&demos),
+                s("--out"),
+                p(&run),
+                s("--preset"),
+                args.preset.clone(),
+                s("--seed"),
+                seed.to_string(),
+                s("--object-poses"),
+                s("--cameras"),
+                s("none"),
+                s("--quiet"),
+            ];
+            if let Some(steps) = args.steps {
+                call.extend([s("--steps"), steps.to_string()]);
+            }
+            if run.join("checkpoints/state.json").is_file() {
+                call.push(s("--resume"));
+            }
+            call.extend(row.train.iter().cloned());
+            Some(vec![call, vec![s("export"), p(&run), s("--onnx"), p(&onnx)]])
+        };
+        let jobs_of = |demospeedup_rows: bool| -> Vec<(PathBuf, Vec<Vec<String>>)> {
+            rows.iter()
+                .filter(|row| (row.name == "DemoSpeedup") == demospeedup_rows)
+                .flat_map(|row| {
+                    (0..args.seeds).filter_map(|seed| Some((policy_path(&row.name, seed), training(row, seed)?)))
+                })
+                .collect()
+        };
+        run_jobs(jobs_of(false), args.jobs, out)?;
+        if !demospeedup.join("volt-label.json").is_file() {
+            // Its proxy: the first Normal Speed policy, queried every 4th step.
+            let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
+            step(
+                &[
+                    s("label"),
+                    p(&demos),
+                    s("--method"),
+                    s("demospeedup"),
+                    s("--policy"),
+                    p(&proxy),
+                    s("--query-every"),
+                    s("4"),
+                    s("--out"),
+                    p(&demospeedup),
+                    s("--force"),
+                ],
+                out,
+                err,
+            )?;
+        }
+        run_jobs(jobs_of(true), args.jobs, out)?;
+
         let mut table = Vec::new();
         let mut normal_times: Vec<f64> = Vec::new();
         let mut normal_success = 0.0;
         for row in &rows {
-            if row.name == "DemoSpeedup" && !demospeedup.join("volt-label.json").is_file() {
-                // Its proxy: the first Normal Speed policy, queried every 4th step.
-                let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
-                step(
-                    &[
-                        s("label"),
-                        p(&demos),
-                        s("--method"),
-                        s("demospeedup"),
-                        s("--policy"),
-                        p(&proxy),
-                        s("--query-every"),
-                        s("4"),
-                        s("--out"),
-                        p(&demospeedup),
-                        s("--force"),
-                    ],
-                    out,
-                    err,
-                )?;
-            }
             let mut per_seed = Vec::new();
             for seed in 0..args.seeds {
                 let (run, action_d) = match &row.action_d_of {
                     Some((of, n)) => (policy_path(of, seed), *n),
                     None => (policy_path(&row.name, seed), 1),
                 };
-                let onnx = run.join("policy.onnx");
-                if row.action_d_of.is_none() && !onnx.is_file() {
-                    let mut call = vec![
-                        s("train"),
-                        p(&demos),
-                        s("--out"),
-                        p(&run),
-                        s("--preset"),
-                        args.preset.clone(),
-                        s("--seed"),
-                        seed.to_string(),
-                        s("--object-poses"),
-                        s("--cameras"),
-                        s("none"),
-                        s("--quiet"),
-                    ];
-                    if let Some(steps) = args.steps {
-                        call.extend([s("--steps"), steps.to_string()]);
-                    }
-                    if run.join("checkpoints/state.json").is_file() {
-                        call.push(s("--resume"));
-                    }
-                    call.extend(row.train.iter().cloned());
-                    step(&call, out, err)?;
-                    step(&[s("export"), p(&run), s("--onnx"), p(&onnx)], out, err)?;
-                }
-                per_seed.push(evaluate(&onnx, task, args, action_d, out, err)?);
+                per_seed.push(evaluate(&run.join("policy.onnx"), task, args, action_d, out, err)?);
             }
             let rates: Vec<f64> = per_seed.iter().map(|e| e.successes as f64 / e.rollouts.max(1) as f64).collect();
             let times: Vec<f64> = per_seed.iter().flat_map(|e| e.times_s.iter().copied()).collect();

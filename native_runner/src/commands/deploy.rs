@@ -8,7 +8,7 @@ use volt_core::sim::tasks::{layout, TaskKind};
 
 use super::prelude::*;
 use crate::policy::data::object_features;
-use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport};
+use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand};
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
 use crate::robots::{FakeArmConfig, FakeRobot, SimRobot};
 
@@ -37,7 +37,36 @@ fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
     options.max_steps = args.max_steps;
     options.tracking_stop_rad = args.tracking_stop_rad;
     options.watchdog_stop_steps = args.watchdog_stop;
+    if args.gripper == "continuous" {
+        options.gripper = GripperCommand::Continuous;
+    }
     options
+}
+
+/// The CSV of `--trace`: per rollout (its seed; 0 off the simulator), per period, the
+/// measured joints and gripper and the target sent (empty where the watchdog held).
+fn write_trace(path: &std::path::Path, runs: &[(u64, &DeployReport)]) -> Result<(), CliError> {
+    let joints = |prefix: &str| (1..=JOINTS).map(|j| format!("{prefix}{j}_rad")).collect::<Vec<_>>().join(",");
+    let mut csv = format!("seed,step,time_s,{},gripper_m,{},target_gripper_m\n", joints("q"), joints("target_q"));
+    for (seed, report) in runs {
+        for point in &report.trace {
+            let state = &point.state;
+            let q: Vec<String> = state.q_rad.iter().map(|v| format!("{v:.6}")).collect();
+            let target: Vec<String> = match &point.target {
+                Some((q, g)) => q.iter().chain(std::iter::once(g)).map(|v| format!("{v:.6}")).collect(),
+                None => vec![String::new(); JOINTS + 1],
+            };
+            csv.push_str(&format!(
+                "{seed},{},{:.3},{},{:.6},{}\n",
+                point.step,
+                state.time_s,
+                q.join(","),
+                state.gripper_m,
+                target.join(",")
+            ));
+        }
+    }
+    crate::output::write_atomic(path, csv.as_bytes())
 }
 
 /// One simulated rollout's result.
@@ -70,7 +99,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
     let mut options = options(args, &policy);
     let robot = args.robot.as_str();
     if let Some(address) = robot.strip_prefix("franka://") {
-        return franka(address, policy, &spec, &options, out);
+        return franka(address, policy, &spec, &options, args.trace.as_deref(), out);
     }
     match robot {
         "sim" => {
@@ -96,6 +125,9 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 policy = back;
                 let (ok, detail) = robot.outcome();
                 rollouts.push(Rollout { seed, success: ok, detail, completion_time_s: robot.done_since_s, report });
+            }
+            if let Some(path) = &args.trace {
+                write_trace(path, &rollouts.iter().map(|r| (r.seed, &r.report)).collect::<Vec<_>>())?;
             }
             let successes = rollouts.iter().filter(|r| r.success).count();
             if args.json {
@@ -146,6 +178,9 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
             }
             let (report, _) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| false);
             let dropped = robot.dropped;
+            if let Some(path) = &args.trace {
+                write_trace(path, &[(0, &report)])?;
+            }
             if args.json {
                 writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
             } else {
@@ -177,6 +212,7 @@ fn franka(
     policy: OnnxPolicy,
     spec: &crate::policy::PolicySpec,
     options: &DeployOptions,
+    trace: Option<&std::path::Path>,
     out: &mut dyn Write,
 ) -> Result<i32, CliError> {
     if !spec.obs.objects.is_empty() {
@@ -188,6 +224,9 @@ fn franka(
     let mut robot = crate::franka_arm::FrankaRobot::connect(address, config)
         .map_err(|e| CliError::usage(format!("--robot franka://{address}: {e}")))?;
     let (report, _) = deploy_run(&mut robot, policy, spec, options, &[], &mut |_| false);
+    if let Some(path) = trace {
+        write_trace(path, &[(0, &report)])?;
+    }
     writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
     Ok(if report.stopped.is_some() { 3 } else { 0 })
 }
@@ -198,6 +237,7 @@ fn franka(
     _policy: OnnxPolicy,
     _spec: &crate::policy::PolicySpec,
     _options: &DeployOptions,
+    _trace: Option<&std::path::Path>,
     _out: &mut dyn Write,
 ) -> Result<i32, CliError> {
     Err(CliError::usage(format!(

@@ -18,7 +18,7 @@ use crate::dataset::Dataset;
 use crate::policy::data::{SourceEpisode, TrainingSet};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
 use crate::policy::train::{load_model, read_spec, TrainOptions, FINAL_MODEL};
-use crate::policy::{onnx, onnx_runtime, PolicySpec, Preset};
+use crate::policy::{onnx, onnx_runtime, ActionSource, PolicySpec, Preset};
 
 /// The burn device named on the command line.
 pub(crate) fn device(name: &str) -> Result<Device, CliError> {
@@ -42,9 +42,11 @@ pub(crate) struct Resampled {
     pub sources: Vec<usize>,
 }
 
-/// Resamples `episodes` by `speedup_of` each (×1 still pairs each step with the next state).
+/// Resamples `episodes` by `speedup_of` each (×1 still pairs each step with the next state),
+/// with `actions` as the action column.
 pub(crate) fn resample_all<'a>(
     episodes: &[&'a Episode],
+    actions: ActionSource,
     mut speedup_of: impl FnMut(&'a Episode) -> Result<Speedup<'a>, CliError>,
 ) -> Result<Resampled, CliError> {
     let mut out = Resampled { episodes: Vec::new(), sources: Vec::new() };
@@ -53,7 +55,16 @@ pub(crate) fn resample_all<'a>(
         let map = index_map(episode, &speedup).map_err(|e| CliError::usage(format!("episode {}: {e}", episode.id)))?;
         for version in &map.versions {
             if version.steps.len() >= 2 {
-                out.episodes.push(episode.resampled(version));
+                let mut resampled = episode.resampled(version);
+                if actions == ActionSource::Commanded {
+                    resampled.action = Some(episode.commanded_actions(version).ok_or_else(|| {
+                        CliError::usage(format!(
+                            "episode {}: --actions commanded, but it records no commands; use --actions reached",
+                            episode.id
+                        ))
+                    })?);
+                }
+                out.episodes.push(resampled);
                 out.sources.push(k);
             }
         }
@@ -171,8 +182,14 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         Some(dir) => episodes.iter().map(|e| labels_for(dir, e, all.len() == 1)).collect::<Result<_, _>>()?,
         None => Vec::new(),
     };
+    let actions = match args.actions.as_deref() {
+        Some("reached") => ActionSource::Reached,
+        Some(_) => ActionSource::Commanded,
+        None if episodes.iter().all(|e| e.commanded.is_some()) => ActionSource::Commanded,
+        None => ActionSource::Reached,
+    };
     let mut next = 0;
-    let resampled = resample_all(&episodes, |_| {
+    let resampled = resample_all(&episodes, actions, |_| {
         let k = next;
         next += 1;
         Ok(match (&args.labels, args.uniform) {
@@ -205,8 +222,15 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         })
         .collect();
     let draft = preset.model(0, 0, &cameras);
-    let set = TrainingSet::new(&sources, args.object_poses, draft.image.clone())
-        .map_err(|e| CliError::file(&args.path, e))?;
+    let relative = args.action_frame == "relative";
+    let set = TrainingSet::new(
+        &sources,
+        args.object_poses,
+        draft.image.clone(),
+        relative,
+        (preset.obs_horizon, preset.pred_horizon),
+    )
+    .map_err(|e| CliError::file(&args.path, e))?;
     let model = preset.model(set.obs.width(), set.action_columns.len(), &cameras);
     let samples = set.samples().len() as u64;
     let total_steps = match (args.steps, preset.epochs) {
@@ -219,6 +243,8 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         model,
         obs: set.obs.clone(),
         action_columns: set.action_columns.clone(),
+        actions,
+        relative_actions: set.relative.clone(),
         obs_normalizer: set.obs_normalizer.clone(),
         action_normalizer: set.action_normalizer.clone(),
         task: first.task.clone(),

@@ -5,12 +5,13 @@
 //! Observations are the episode's state row (joints, gripper), then, when asked, the initial
 //! pose of each object of the simulated scene (x, y, z, yaw) — constant over an episode — and
 //! camera images scaled to the policy's size. Actions are the episode's action rows (a
-//! resampled episode pairs each kept step with the state n steps later) or, for a raw
-//! recording, the next state: the reached pose, as in the paper.
+//! resampled episode pairs each kept step with the state n steps later, the reached pose as in
+//! the paper, or with the recorded command that led there) or, for a raw recording, the next
+//! state.
 
 use burn::prelude::*;
 use volt_core::diffusion::Normalizer;
-use volt_core::episode::Episode;
+use volt_core::episode::{is_gripper_column, Episode};
 use volt_core::sim::tasks::Layout;
 
 use super::model::{ImageConfig, ModelConfig};
@@ -61,7 +62,11 @@ pub struct TrainingSet {
     pub demos: Vec<Demo>,
     pub obs: ObsLayout,
     pub action_columns: Vec<String>,
+    /// (action column, observation column) of the actions learned relative to the latest
+    /// observation (see `PolicySpec::relative_actions`).
+    pub relative: Vec<(usize, usize)>,
     pub obs_normalizer: Normalizer,
+    /// Fitted to the actions as the network sees them (offsets for the relative columns).
     pub action_normalizer: Normalizer,
     pub image: Option<ImageConfig>,
 }
@@ -77,8 +82,15 @@ pub struct Batch {
 impl TrainingSet {
     /// Builds the set. `with_objects` adds the layout's object poses to the observation (every
     /// episode then needs its layout); `image` is the camera path (every episode then needs its
-    /// images).
-    pub fn new(sources: &[SourceEpisode], with_objects: bool, image: Option<ImageConfig>) -> Result<Self, String> {
+    /// images); `relative` learns the joints' actions as offsets from the latest observed joint
+    /// positions, over windows of `pred_horizon` actions after `obs_horizon` observations.
+    pub fn new(
+        sources: &[SourceEpisode],
+        with_objects: bool,
+        image: Option<ImageConfig>,
+        relative: bool,
+        (obs_horizon, pred_horizon): (usize, usize),
+    ) -> Result<Self, String> {
         let first = sources.first().ok_or("the dataset has no episodes")?.episode;
         let state_columns = first.state.names.clone();
         let action_columns = first.action.as_ref().map_or(state_columns.clone(), |a| a.names.clone());
@@ -97,16 +109,52 @@ impl TrainingSet {
         for source in sources {
             demos.push(demo(source, &obs, &action_columns, image.as_ref())?);
         }
+        let relative: Vec<(usize, usize)> = if relative {
+            action_columns
+                .iter()
+                .enumerate()
+                // The gripper stays absolute.
+                .filter(|(_, name)| !is_gripper_column(name))
+                .filter_map(|(a, name)| Some((a, obs.state_columns.iter().position(|s| s == name)?)))
+                .collect()
+        } else {
+            Vec::new()
+        };
         let obs_rows: Vec<f32> = demos.iter().flat_map(|d| d.obs.iter().copied()).collect();
-        let action_rows: Vec<f32> = demos.iter().flat_map(|d| d.actions.iter().copied()).collect();
-        Ok(TrainingSet {
+        let mut set = TrainingSet {
             obs_normalizer: Normalizer::fit(&obs_rows, obs.width()),
-            action_normalizer: Normalizer::fit(&action_rows, action_columns.len()),
+            action_normalizer: Normalizer {
+                scale: vec![1.0; action_columns.len()],
+                offset: vec![0.0; action_columns.len()],
+            },
+            relative,
             demos,
             obs,
             action_columns,
             image,
-        })
+        };
+        // The action normaliser covers every window as the network sees it.
+        let mut action_rows = Vec::new();
+        for (d, t) in set.samples() {
+            action_rows.extend(set.window_actions(d, t, obs_horizon, pred_horizon));
+        }
+        set.action_normalizer = Normalizer::fit(&action_rows, set.action_columns.len());
+        Ok(set)
+    }
+
+    /// The raw actions of sample (d, t)'s window [H × A], offsets from the latest observation
+    /// in the relative columns.
+    fn window_actions(&self, d: usize, t: usize, to: usize, h: usize) -> Vec<f32> {
+        let demo = &self.demos[d];
+        let (s, a) = (self.obs.width(), self.action_columns.len());
+        let last = demo.steps - 1;
+        let mut actions = Vec::with_capacity(h * a);
+        for k in 0..h {
+            let i = (t + k).saturating_sub(to - 1).min(last);
+            actions.extend_from_slice(&demo.actions[i * a..(i + 1) * a]);
+        }
+        super::to_relative(&mut actions, a, &self.relative, &demo.obs[t * s..(t + 1) * s]);
+        actions
     }
 
     /// (demo, step) of every sample.
@@ -123,7 +171,6 @@ impl TrainingSet {
         let mut images = Vec::new();
         for &(d, t) in picks {
             let demo = &self.demos[d];
-            let last = demo.steps - 1;
             for k in 0..to {
                 let i = (t + k).saturating_sub(to - 1);
                 obs.extend(self.obs_normalizer.normalize(&demo.obs[i * s..(i + 1) * s]));
@@ -132,10 +179,7 @@ impl TrainingSet {
                     images.extend(pixels[i * frame..(i + 1) * frame].iter().map(|p| *p as f32 / 255.0));
                 }
             }
-            for k in 0..h {
-                let i = (t + k).saturating_sub(to - 1).min(last);
-                actions.extend(self.action_normalizer.normalize(&demo.actions[i * a..(i + 1) * a]));
-            }
+            actions.extend(self.action_normalizer.normalize(&self.window_actions(d, t, to, h)));
         }
         let b = picks.len();
         let future: Vec<f32> = actions.chunks(h * a).flat_map(|chunk| chunk[..f.min(h) * a].iter().copied()).collect();
@@ -229,4 +273,60 @@ fn demo(
         }
     };
     Ok(Demo { id: id.clone(), obs: obs_rows, actions, images, steps })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use volt_core::episode::Series;
+
+    /// Two joints and a gripper over five frames: joint 1 at 10·t, joint 2 at −t, the gripper
+    /// open then closed.
+    fn episode() -> Episode {
+        let names = vec!["j1".to_string(), "j2".to_string(), "gripper".to_string()];
+        let rows: Vec<Vec<f64>> =
+            (0..5).map(|t| vec![10.0 * t as f64, -(t as f64), if t < 3 { 0.08 } else { 0.0 }]).collect();
+        Episode {
+            id: "e".into(),
+            task: "t".into(),
+            fps: 20.0,
+            timestamps_s: (0..5).map(|t| t as f64 / 20.0).collect(),
+            state: Series::from_rows(names, &rows).unwrap(),
+            action: None,
+            commanded: None,
+            tcp_pose: None,
+            cameras: Vec::new(),
+            source_position: None,
+        }
+    }
+
+    #[test]
+    fn relative_actions_are_offsets_from_the_latest_observation_except_the_gripper() {
+        let episode = episode();
+        let source = SourceEpisode { episode: &episode, layout: None, images: None };
+        let set = TrainingSet::new(&[source], false, None, true, (2, 3)).unwrap();
+        assert_eq!(set.relative, vec![(0, 0), (1, 1)]);
+        // Sample t = 2: observations of frames 1 and 2, actions the next states of frames 1..3
+        // (states 2, 3, 4) less frame 2's joints.
+        let window = set.window_actions(0, 2, 2, 3);
+        assert_eq!(window, vec![0.0, 0.0, 0.08, 10.0, -1.0, 0.0, 20.0, -2.0, 0.0]);
+        // The spec's inverse gives the absolute targets back.
+        let mut absolute = window.clone();
+        crate::policy::to_absolute(&mut absolute, 3, &set.relative, &set.demos[0].obs[2 * 3..3 * 3]);
+        assert_eq!(absolute, vec![20.0, -2.0, 0.08, 30.0, -3.0, 0.0, 40.0, -4.0, 0.0]);
+        // The normaliser covers the offsets, not the positions: joint 1 spans [0, 20] rather
+        // than [10, 40].
+        let lo = (-1.0 - set.action_normalizer.offset[0]) / set.action_normalizer.scale[0];
+        assert!(lo.abs() < 1e-4, "{lo}");
+        let absolute_set = TrainingSet::new(
+            &[SourceEpisode { episode: &episode, layout: None, images: None }],
+            false,
+            None,
+            false,
+            (2, 3),
+        )
+        .unwrap();
+        assert!(absolute_set.relative.is_empty());
+        assert_eq!(absolute_set.window_actions(0, 2, 2, 3)[..3], [20.0, -2.0, 0.08]);
+    }
 }

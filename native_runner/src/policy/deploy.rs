@@ -50,6 +50,56 @@ pub struct DeployOptions {
     pub watchdog_stop_steps: usize,
     pub clock: Clock,
     pub seed: u64,
+    /// How the policy's gripper output commands the hand.
+    pub gripper: GripperCommand,
+}
+
+/// The hand's command from the policy's gripper output. The policy predicts the reached
+/// width, which drifts by millimetres between an open hand and one closed on an object;
+/// like most deployments on the Franka Hand (whose driver is move-or-grasp), the default
+/// thresholds it halfway between the narrowest and widest widths of the training actions:
+/// above, the hand opens to the widest; below, it closes (grasps whatever is between the
+/// fingers).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GripperCommand {
+    Binary {
+        threshold_m: f64,
+        open_m: f64,
+    },
+    /// The predicted width as the target.
+    Continuous,
+}
+
+impl GripperCommand {
+    /// Binary, from the range of the spec's gripper action (the column after the joints);
+    /// continuous where the policy has no gripper column or it never moved in training.
+    pub fn for_spec(spec: &PolicySpec) -> Self {
+        let (Some(&scale), Some(&offset)) =
+            (spec.action_normalizer.scale.get(JOINTS), spec.action_normalizer.offset.get(JOINTS))
+        else {
+            return GripperCommand::Continuous;
+        };
+        // The normaliser maps [narrowest, widest] onto [−1, 1]; a constant column has scale 1.
+        let narrowest = (-1.0 - offset as f64) / scale as f64;
+        let widest = (1.0 - offset as f64) / scale as f64;
+        if scale == 1.0 || scale <= 0.0 || !(narrowest.is_finite() && widest.is_finite()) {
+            return GripperCommand::Continuous;
+        }
+        GripperCommand::Binary { threshold_m: (narrowest + widest) / 2.0, open_m: widest }
+    }
+
+    pub fn command_m(&self, predicted_m: f64) -> f64 {
+        match *self {
+            GripperCommand::Binary { threshold_m, open_m } => {
+                if predicted_m >= threshold_m {
+                    open_m
+                } else {
+                    0.0
+                }
+            }
+            GripperCommand::Continuous => predicted_m,
+        }
+    }
 }
 
 impl DeployOptions {
@@ -65,6 +115,7 @@ impl DeployOptions {
             watchdog_stop_steps: 0,
             clock: Clock::Wall,
             seed: 0,
+            gripper: GripperCommand::for_spec(spec),
         }
     }
 }
@@ -85,6 +136,17 @@ pub struct DeployReport {
     pub stopped: Option<String>,
     /// Whether `done` said the task was done.
     pub done: bool,
+    /// Every period's state and target (for `volt deploy --trace`).
+    #[serde(skip)]
+    pub trace: Vec<TracePoint>,
+}
+
+/// One period of a run: the state reached and the target sent (None: held).
+#[derive(Clone, Debug)]
+pub struct TracePoint {
+    pub step: u64,
+    pub state: ArmState,
+    pub target: Option<([f64; JOINTS], f64)>,
 }
 
 /// One observation sent to the inference worker.
@@ -243,6 +305,7 @@ pub fn run<P: NoisePredictor + Send>(
                     in_flight = true;
                 }
             }
+            let mut sent = None;
             let result = match tick {
                 Tick::Act(action) => {
                     held_in_a_row = 0;
@@ -252,8 +315,10 @@ pub fn run<P: NoisePredictor + Send>(
                     if action.iter().any(|v| !v.is_finite()) {
                         Err(RobotError::BadTarget(format!("step {step}: the policy's action is not finite")))
                     } else {
-                        let gripper = action.get(JOINTS).map_or(state.gripper_m, |g| *g as f64);
+                        let gripper =
+                            action.get(JOINTS).map_or(state.gripper_m, |g| options.gripper.command_m(*g as f64));
                         last_target = Some(q);
+                        sent = Some((q, gripper));
                         robot.step(q, gripper)
                     }
                 }
@@ -272,7 +337,10 @@ pub fn run<P: NoisePredictor + Send>(
             };
             report.steps += 1;
             match result {
-                Ok(next) => state = next,
+                Ok(next) => {
+                    state = next;
+                    report.trace.push(TracePoint { step, state, target: sent });
+                }
                 Err(e) => {
                     report.stopped = Some(e.to_string());
                     let _ = robot.hold();
@@ -344,6 +412,23 @@ mod tests {
     }
 
     #[test]
+    fn the_gripper_opens_above_halfway_between_the_trained_widths_and_grasps_below() {
+        let mut spec = spec();
+        // Gripper widths from 0.06 (closed on an object) to 0.08 m (open).
+        spec.action_normalizer.scale[JOINTS] = 100.0;
+        spec.action_normalizer.offset[JOINTS] = -7.0;
+        let command = GripperCommand::for_spec(&spec);
+        let GripperCommand::Binary { threshold_m, open_m } = command else { panic!("{command:?}") };
+        assert!((threshold_m - 0.07).abs() < 1e-6 && (open_m - 0.08).abs() < 1e-6, "{command:?}");
+        assert_eq!(command.command_m(0.075), open_m);
+        assert_eq!(command.command_m(0.065), 0.0);
+        // A gripper column that never moved in training stays continuous.
+        spec.action_normalizer.scale[JOINTS] = 1.0;
+        assert_eq!(GripperCommand::for_spec(&spec), GripperCommand::Continuous);
+        assert_eq!(GripperCommand::Continuous.command_m(0.031), 0.031);
+    }
+
+    #[test]
     fn fast_inference_keeps_every_period_covered_after_the_first_plan() {
         let spec = spec();
         let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
@@ -352,6 +437,8 @@ mod tests {
         assert!(report.plans >= 3, "{report:?}");
         assert!(report.held_steps <= 2, "only the first periods wait for a plan: {report:?}");
         assert!(report.stopped.is_none());
+        assert_eq!(report.trace.len(), 12, "one trace point per period");
+        assert!(report.trace[0].target.is_none() && report.trace[11].target.is_some());
     }
 
     #[test]

@@ -177,6 +177,29 @@ impl ObsLayout {
     }
 }
 
+/// What a policy's actions are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionSource {
+    /// The state reached at the next kept step (the paper's). Under a controller that lags its
+    /// target by about a period, as a real arm's does, these targets shrink each motion in
+    /// closed loop.
+    #[default]
+    Reached,
+    /// The recorded command that led to that state: what the arm was told, so the same
+    /// controller reproduces the demonstrated motion.
+    Commanded,
+}
+
+impl ActionSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionSource::Reached => "reached",
+            ActionSource::Commanded => "commanded",
+        }
+    }
+}
+
 /// Everything a trained policy needs besides its weights: saved as `run.json` and embedded in
 /// the exported ONNX file's metadata, so a policy file deploys on its own.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -185,6 +208,13 @@ pub struct PolicySpec {
     pub model: ModelConfig,
     pub obs: ObsLayout,
     pub action_columns: Vec<String>,
+    /// Reached states or recorded commands.
+    #[serde(default)]
+    pub actions: ActionSource,
+    /// (action column, observation column) pairs whose action is predicted as an offset from
+    /// the latest observed value (the joints); the others (the gripper) are absolute.
+    #[serde(default)]
+    pub relative_actions: Vec<(usize, usize)>,
     pub obs_normalizer: Normalizer,
     pub action_normalizer: Normalizer,
     /// The task the demos showed (their description).
@@ -201,6 +231,35 @@ pub struct PolicySpec {
 impl PolicySpec {
     /// The ONNX metadata key holding this spec as JSON.
     pub const ONNX_KEY: &'static str = "volt.policy";
+
+    /// Absolute action rows (row-major, A wide) from the network's frame, given the latest raw
+    /// observation row.
+    pub fn absolute_actions(&self, rows: &mut [f32], latest_obs: &[f32]) {
+        to_absolute(rows, self.action_columns.len(), &self.relative_actions, latest_obs);
+    }
+
+    /// The network's frame of absolute action rows.
+    pub fn relative_actions(&self, rows: &mut [f32], latest_obs: &[f32]) {
+        to_relative(rows, self.action_columns.len(), &self.relative_actions, latest_obs);
+    }
+}
+
+/// Adds the reference observation to the relative columns of each row.
+pub fn to_absolute(rows: &mut [f32], width: usize, pairs: &[(usize, usize)], reference: &[f32]) {
+    for row in rows.chunks_mut(width.max(1)) {
+        for &(a, o) in pairs {
+            row[a] += reference[o];
+        }
+    }
+}
+
+/// Subtracts the reference observation from the relative columns of each row.
+pub fn to_relative(rows: &mut [f32], width: usize, pairs: &[(usize, usize)], reference: &[f32]) {
+    for row in rows.chunks_mut(width.max(1)) {
+        for &(a, o) in pairs {
+            row[a] -= reference[o];
+        }
+    }
 }
 
 impl PolicySpec {
@@ -214,6 +273,8 @@ impl PolicySpec {
             preset,
             obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
             action_columns: columns,
+            actions: ActionSource::Reached,
+            relative_actions: Vec::new(),
             obs_normalizer: identity.clone(),
             action_normalizer: identity,
             task: "untrained".into(),

@@ -149,9 +149,14 @@ pub fn sample_chunk(
             query.obs.len()
         ));
     }
+    let latest_obs = &query.obs[(m.obs_horizon - 1) * m.obs_dim..];
     let obs = spec.obs_normalizer.normalize(&query.obs);
     let null_future = vec![0.0; m.future_horizon * a];
-    let future = query.future.as_ref().map(|f| spec.action_normalizer.normalize(f));
+    let future = query.future.as_ref().map(|f| {
+        let mut f = f.clone();
+        spec.relative_actions(&mut f, latest_obs);
+        spec.action_normalizer.normalize(&f)
+    });
     if let Some(f) = &future {
         if f.len() != null_future.len() {
             return Err(format!("EAG needs {} future actions of {a} values", m.future_horizon));
@@ -187,6 +192,13 @@ pub fn sample_chunk(
         sample = ddim.step(&epsilon, t, &sample).map_err(|e| e.to_string())?;
         samples.push(sample.clone());
     }
-    let actions = sample.chunks(a).map(|row| spec.action_normalizer.unnormalize(row)).collect();
+    let actions = sample
+        .chunks(a)
+        .map(|row| {
+            let mut row = spec.action_normalizer.unnormalize(row);
+            spec.absolute_actions(&mut row, latest_obs);
+            row
+        })
+        .collect();
     Ok(ChunkTrace { actions, samples })
 }
