@@ -1,11 +1,12 @@
 //! The backends of the core's `Robot` trait that `volt deploy` drives: the simulated Franka
-//! (the core's rapier scene of a task, with its success predicate) and a fake arm with
+//! (the core's rapier scene of a task, with its success predicate, and optionally its cameras
+//! rendered offscreen for a policy that sees images) and a fake arm with
 //! configurable latency, jitter, dropped commands and faults (what the tests drive the
 //! watchdog and the tracking-error stop with). The real Franka is reached through
 //! `franka://IP`, which needs a build with a Franka driver (see README "Deploying on the
 //! real Franka").
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
@@ -15,6 +16,48 @@ use volt_core::sim::franka::GRIPPER_MAX_WIDTH_M;
 use volt_core::sim::replay::GRIP_SQUEEZE_M;
 use volt_core::sim::scene::{Scene, SimConfig};
 use volt_core::sim::tasks::{Layout, TaskMonitor};
+use volt_core::sim::view::{scene_primitives, view_projection, CameraSpec};
+
+use crate::offscreen::Offscreen;
+use crate::policy::data::chw_bytes;
+
+/// One observation's camera images [cameras × 3 × h × w] in [0, 1], or why rendering failed.
+pub type CameraView = Result<Vec<f32>, String>;
+
+/// The simulated cameras a policy sees, rendered as its training frames were: at the recorded
+/// size, JPEG-compressed as `volt sim demos` stores them, scaled to the policy's size.
+pub struct SimCameras {
+    pub offscreen: Offscreen,
+    /// The cameras as recorded, in the policy's order (all of one size: the offscreen target's).
+    pub specs: Vec<CameraSpec>,
+    /// The policy's image size (width, height).
+    pub size_px: (u32, u32),
+}
+
+impl SimCameras {
+    /// One observation's images [cameras × 3 × h × w] in [0, 1].
+    fn render(&mut self, scene: &Scene, layout: &Layout) -> CameraView {
+        let primitives = scene_primitives(scene, layout);
+        let (q, _) = scene.measured();
+        let tcp = volt_core::robot::hand_pose(&q);
+        let mut out = Vec::new();
+        for camera in &self.specs {
+            let frame =
+                self.offscreen.render(&primitives, &view_projection(camera, &tcp)).map_err(|e| e.to_string())?;
+            let mut jpeg = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, crate::commands::sim::CAMERA_JPEG_QUALITY)
+                .encode_image(&frame)
+                .map_err(|e| format!("camera {}: {e}", camera.name))?;
+            let stored = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
+                .map_err(|e| format!("camera {}: {e}", camera.name))?
+                .to_rgb8();
+            let scaled =
+                image::imageops::resize(&stored, self.size_px.0, self.size_px.1, image::imageops::FilterType::Triangle);
+            out.extend(chw_bytes(&scaled).into_iter().map(|b| b as f32 / 255.0));
+        }
+        Ok(out)
+    }
+}
 
 /// The simulated arm in a task's scene.
 pub struct SimRobot {
@@ -26,6 +69,10 @@ pub struct SimRobot {
     pub success: Rc<Cell<bool>>,
     /// Seconds at which the task was done and stayed done.
     pub done_since_s: Option<f64>,
+    layout: Layout,
+    cameras: Option<SimCameras>,
+    /// The cameras' view after the last period (shared with the deploy loop), or why it failed.
+    pub images: Rc<RefCell<Option<CameraView>>>,
 }
 
 impl SimRobot {
@@ -39,7 +86,28 @@ impl SimRobot {
             last_target: (q0, GRIPPER_MAX_WIDTH_M),
             success: Rc::new(Cell::new(false)),
             done_since_s: None,
+            layout: layout.clone(),
+            cameras: None,
+            images: Rc::new(RefCell::new(None)),
         })
+    }
+
+    /// Renders `cameras` after every period into `images` (the first view at once).
+    pub fn with_cameras(mut self, cameras: SimCameras) -> Self {
+        self.cameras = Some(cameras);
+        self.render_cameras();
+        self
+    }
+
+    /// The camera rig back, for the next rollout.
+    pub fn into_cameras(self) -> Option<SimCameras> {
+        self.cameras
+    }
+
+    fn render_cameras(&mut self) {
+        if let Some(cameras) = &mut self.cameras {
+            *self.images.borrow_mut() = Some(cameras.render(&self.scene, &self.layout));
+        }
     }
 
     pub fn scene(&self) -> &Scene {
@@ -54,6 +122,7 @@ impl SimRobot {
 
     fn observe(&mut self) -> ArmState {
         self.monitor.observe(&self.scene, self.period_s);
+        self.render_cameras();
         let success = self.monitor.outcome(&self.scene).success;
         self.success.set(success);
         if success {

@@ -77,6 +77,21 @@ fn the_image_encoder_path_exports_and_matches_onnx_runtime() {
     let check = export_checked(&run);
     assert!(check.contains("inputs sample, timestep, obs, images, future, future_on"), "{check}");
     assert!(check.contains("within 1e-4"), "{check}");
+    assert_eq!(spec["sim_cameras"].as_array().unwrap().len(), 2, "the cameras as recorded travel with the policy");
+
+    // The simulated arm renders its cameras for the policy each period.
+    let policy = run.join("policy.onnx");
+    let policy = policy.to_str().unwrap();
+    let sim = volt(&["deploy", "--policy", policy, "--robot", "sim", "--max-steps", "12", "--json"]);
+    assert_eq!(sim.status.code(), Some(0), "{}", stderr(&sim));
+    let rollouts: serde_json::Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    let report = &rollouts[0]["report"];
+    assert!(report["plans"].as_u64().unwrap() >= 1, "{report}");
+    assert!(report["stopped"].is_null() || !report["stopped"].as_str().unwrap().contains("camera"), "{report}");
+    // The fake arm has no cameras.
+    let fake = volt(&["deploy", "--policy", policy, "--robot", "fake"]);
+    assert_eq!(fake.status.code(), Some(2));
+    assert!(stderr(&fake).contains("only the simulated arm"), "{}", stderr(&fake));
 }
 
 #[test]

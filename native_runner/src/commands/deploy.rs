@@ -7,10 +7,11 @@ use volt_core::sim::scene::SimConfig;
 use volt_core::sim::tasks::{layout, TaskKind};
 
 use super::prelude::*;
+use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
-use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand};
+use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe};
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
-use crate::robots::{FakeArmConfig, FakeRobot, SimRobot};
+use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
 
 /// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
 pub(crate) fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
@@ -84,11 +85,23 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
     let threads = args.inference_threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let mut policy = OnnxPolicy::open(&args.policy, &library, threads)?;
     let spec = policy.spec.clone();
-    if spec.model.image.is_some() {
-        return Err(CliError::file(
-            &args.policy,
-            "sees camera images; `volt deploy` renders no cameras yet: deploy a state policy (train with --cameras none)",
-        ));
+    let robot = args.robot.as_str();
+    if let Some(image) = &spec.model.image {
+        if robot != "sim" {
+            return Err(CliError::file(
+                &args.policy,
+                format!(
+                    "sees camera images ({}); only the simulated arm (--robot sim) has cameras here",
+                    image.cameras.join(", ")
+                ),
+            ));
+        }
+        if spec.sim_cameras.len() != image.cameras.len() {
+            return Err(CliError::file(
+                &args.policy,
+                "sees cameras that its run did not record (trained on a dataset that is not from `volt sim demos`); the simulator cannot render them",
+            ));
+        }
     }
     if spec.action_columns.len() < JOINTS + 1 {
         return Err(CliError::file(
@@ -97,7 +110,6 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
         ));
     }
     let mut options = options(args, &policy);
-    let robot = args.robot.as_str();
     if let Some(address) = robot.strip_prefix("franka://") {
         return franka(address, policy, &spec, &options, args.trace.as_deref(), out);
     }
@@ -115,16 +127,39 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
             let seeds = parse_seeds(&args.seeds).map_err(|e| CliError::usage(format!("--seeds {e}")))?;
             options.clock = Clock::Simulated { inference_delay_steps: args.inference_delay_steps };
             let mut rollouts = Vec::new();
+            let mut cameras = match &spec.model.image {
+                Some(image) => {
+                    let first = &spec.sim_cameras[0];
+                    Some(SimCameras {
+                        offscreen: Offscreen::new(first.width_px, first.height_px)?,
+                        specs: spec.sim_cameras.clone(),
+                        size_px: (image.width_px as u32, image.height_px as u32),
+                    })
+                }
+                None => None,
+            };
             for seed in seeds {
                 let scene = layout(task, seed);
                 let extra = object_features(&scene, &spec.obs.objects).map_err(|e| CliError::file(&args.policy, e))?;
                 let mut robot = SimRobot::new(&scene, &SimConfig::default()).map_err(CliError::usage)?;
+                if let Some(rig) = cameras.take() {
+                    robot = robot.with_cameras(rig);
+                }
                 let success = robot.success.clone();
+                let view = robot.images.clone();
+                let mut latest_view =
+                    || view.borrow().clone().unwrap_or_else(|| Err("no camera view was rendered".into()));
+                let observe = Observe {
+                    extra: &extra,
+                    images: spec.model.image.is_some().then_some(&mut latest_view as &mut dyn FnMut() -> _),
+                };
                 options.seed = seed;
-                let (report, back) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| success.get());
+                let (report, back) = deploy_run(&mut robot, policy, &spec, &options, observe, &mut |_| success.get());
                 policy = back;
                 let (ok, detail) = robot.outcome();
-                rollouts.push(Rollout { seed, success: ok, detail, completion_time_s: robot.done_since_s, report });
+                let done_since_s = robot.done_since_s;
+                cameras = robot.into_cameras();
+                rollouts.push(Rollout { seed, success: ok, detail, completion_time_s: done_since_s, report });
             }
             if let Some(path) = &args.trace {
                 write_trace(path, &rollouts.iter().map(|r| (r.seed, &r.report)).collect::<Vec<_>>())?;
@@ -176,7 +211,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                     "observes object poses of a scene the fake arm cannot supply",
                 ));
             }
-            let (report, _) = deploy_run(&mut robot, policy, &spec, &options, &extra, &mut |_| false);
+            let (report, _) = deploy_run(&mut robot, policy, &spec, &options, Observe::state(&extra), &mut |_| false);
             let dropped = robot.dropped;
             if let Some(path) = &args.trace {
                 write_trace(path, &[(0, &report)])?;
@@ -223,7 +258,7 @@ fn franka(
     let config = volt_core::control::ControlConfig::default();
     let mut robot = crate::franka_arm::FrankaRobot::connect(address, config)
         .map_err(|e| CliError::usage(format!("--robot franka://{address}: {e}")))?;
-    let (report, _) = deploy_run(&mut robot, policy, spec, options, &[], &mut |_| false);
+    let (report, _) = deploy_run(&mut robot, policy, spec, options, Observe::state(&[]), &mut |_| false);
     if let Some(path) = trace {
         write_trace(path, &[(0, &report)])?;
     }

@@ -209,7 +209,7 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
 }
 
 /// JPEG quality of the rendered camera frames.
-const CAMERA_JPEG_QUALITY: u8 = 85;
+pub(crate) const CAMERA_JPEG_QUALITY: u8 = 85;
 
 /// Every camera's view of every frame of a demo, as JPEG.
 fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -> Result<Vec<Vec<Vec<u8>>>, CliError> {
@@ -353,6 +353,14 @@ pub(crate) fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliE
         layouts.insert(id.to_string(), layout);
     }
     Ok(layouts)
+}
+
+/// The cameras a demo directory's `sim.json` says its demos were recorded with.
+pub(crate) fn read_cameras(path: &Path) -> Result<Vec<CameraSpec>, CliError> {
+    let sim_file = path.join(SIM_FILE);
+    let sim = crate::output::read_json(&sim_file)?;
+    serde_json::from_value(sim["cameras"].clone())
+        .map_err(|e| CliError::file(&sim_file, format!("field \"cameras\": {e}")))
 }
 
 fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {

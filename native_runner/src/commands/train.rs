@@ -239,6 +239,13 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         (None, None) => preset.train.steps,
     }
     .max(1);
+    // The simulated cameras as recorded, in the policy's order.
+    let sim_cameras = if cameras.is_empty() || layouts.is_empty() {
+        Vec::new()
+    } else {
+        let recorded = super::sim::read_cameras(&args.path)?;
+        cameras.iter().filter_map(|name| recorded.iter().find(|c| &c.name == name).cloned()).collect()
+    };
     let spec = PolicySpec {
         model,
         obs: set.obs.clone(),
@@ -249,6 +256,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         action_normalizer: set.action_normalizer.clone(),
         task: first.task.clone(),
         sim_task: layouts.get(&first.id).map(|l| l.task.name().to_string()),
+        sim_cameras,
         dataset: args.path.display().to_string(),
         seed: args.seed,
         total_steps,

@@ -165,16 +165,33 @@ fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
     row
 }
 
+/// What a run observes besides the arm's state.
+pub struct Observe<'a> {
+    /// Appended to each observation row (the object poses of a simulated scene).
+    pub extra: &'a [f32],
+    /// The cameras' view after the last period [cameras × 3 × h × w] in [0, 1], for a policy
+    /// that sees images (None: the robot has no cameras).
+    pub images: Option<&'a mut dyn FnMut() -> Result<Vec<f32>, String>>,
+}
+
+impl<'a> Observe<'a> {
+    /// The arm's state (and `extra`), no cameras.
+    pub fn state(extra: &'a [f32]) -> Self {
+        Observe { extra, images: None }
+    }
+}
+
 /// Runs `predictor` on `robot` until `done` says so, `max_steps` pass or a safety stop.
-/// `extra_obs` is appended to each observation row (the object poses of a simulated scene).
 pub fn run<P: NoisePredictor + Send>(
     robot: &mut dyn Robot,
     predictor: P,
     spec: &PolicySpec,
     options: &DeployOptions,
-    extra_obs: &[f32],
+    observe: Observe,
     done: &mut dyn FnMut(&ArmState) -> bool,
 ) -> (DeployReport, P) {
+    let extra_obs = observe.extra;
+    let mut camera_view = observe.images;
     let m = spec.model.clone();
     let mut report = DeployReport::default();
     let ddim = match Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
@@ -193,6 +210,7 @@ pub fn run<P: NoisePredictor + Send>(
         ChunkSchedule::new(m.obs_horizon, options.executed_steps, options.request_lead);
     let mut latencies = Vec::new();
     let mut history: Vec<Vec<f32>> = Vec::new();
+    let mut image_history: Vec<Vec<f32>> = Vec::new();
     let mut rng = fastrand::Rng::with_seed(options.seed);
     let mut last_target: Option<[f64; JOINTS]> = None;
     let mut held_in_a_row = 0usize;
@@ -228,6 +246,16 @@ pub fn run<P: NoisePredictor + Send>(
             history.push(obs_row(&state, spec, extra_obs));
             if history.len() > m.obs_horizon {
                 history.remove(0);
+            }
+            if m.image.is_some() {
+                match camera_view.as_mut().map(|view| view()) {
+                    Some(Ok(images)) => image_history.push(images),
+                    Some(Err(e)) => report.stopped = Some(format!("the cameras failed: {e}; the arm was held")),
+                    None => report.stopped = Some("the policy sees cameras but the robot has none".into()),
+                }
+                if image_history.len() > m.obs_horizon {
+                    image_history.remove(0);
+                }
             }
             // Plans that came in.
             let mut arrived = Vec::new();
@@ -280,10 +308,15 @@ pub fn run<P: NoisePredictor + Send>(
             let (tick, request) = schedule.tick(step);
             if request && !in_flight {
                 let mut obs = Vec::with_capacity(m.obs_horizon * m.obs_dim);
+                let mut images = m.image.as_ref().map(|_| Vec::new());
                 for k in 0..m.obs_horizon {
                     // Before To observations exist, the first is repeated (as in training).
                     let i = (k + history.len()).saturating_sub(m.obs_horizon);
                     obs.extend(&history[i.min(history.len() - 1)]);
+                    if let Some(images) = &mut images {
+                        let i = (k + image_history.len()).saturating_sub(m.obs_horizon);
+                        images.extend(&image_history[i.min(image_history.len() - 1)]);
+                    }
                 }
                 let window_start = (step + 1).saturating_sub(m.obs_horizon as u64);
                 let future_rows = schedule.future_actions(window_start, m.future_horizon);
@@ -296,7 +329,7 @@ pub fn run<P: NoisePredictor + Send>(
                 report.guided_plans += guides as usize;
                 let query = ChunkQuery {
                     obs,
-                    images: None,
+                    images,
                     future: guides.then(|| future_rows.concat()),
                     guidance_weight: options.guidance_weight.unwrap_or(0.0),
                     noise: super::proxy::normal_noise(&mut rng, m.pred_horizon * m.action_dim),
@@ -432,7 +465,7 @@ mod tests {
     fn fast_inference_keeps_every_period_covered_after_the_first_plan() {
         let spec = spec();
         let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
-        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options(&spec), &[], &mut |_| false);
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options(&spec), Observe::state(&[]), &mut |_| false);
         assert_eq!(report.steps, 12);
         assert!(report.plans >= 3, "{report:?}");
         assert!(report.held_steps <= 2, "only the first periods wait for a plan: {report:?}");
@@ -449,7 +482,7 @@ mod tests {
         let mut options = options(&spec);
         options.max_steps = 30;
         options.watchdog_stop_steps = 5;
-        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, &[], &mut |_| false);
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, Observe::state(&[]), &mut |_| false);
         assert!(report.held_steps >= 5, "{report:?}");
         assert!(report.stopped.as_deref().is_some_and(|s| s.contains("watchdog")), "{report:?}");
     }
@@ -461,7 +494,7 @@ mod tests {
         let mut arm = fake_arm();
         let mut options = options(&spec);
         options.max_steps = 40;
-        let (report, _) = run(&mut arm, predictor, &spec, &options, &[], &mut |_| false);
+        let (report, _) = run(&mut arm, predictor, &spec, &options, Observe::state(&[]), &mut |_| false);
         assert!(report.plans >= 1);
         let stopped = report.stopped.expect("the run stops");
         assert!(stopped.contains("inference failed") && stopped.contains("accelerator"), "{stopped}");
@@ -476,7 +509,7 @@ mod tests {
         let run_once = || {
             let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
             let mut arm = fake_arm();
-            run(&mut arm, predictor, &spec, &options, &[], &mut |_| false).0
+            run(&mut arm, predictor, &spec, &options, Observe::state(&[]), &mut |_| false).0
         };
         let (a, b) = (run_once(), run_once());
         // The first plan, observed at step 0, arrives at step 2: steps 0 and 1 hold.

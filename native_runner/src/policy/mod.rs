@@ -221,6 +221,10 @@ pub struct PolicySpec {
     pub task: String,
     /// The simulated task's name, for demos recorded by `volt sim demos`.
     pub sim_task: Option<String>,
+    /// The simulated cameras of the image path as they were recorded (so `volt deploy` renders
+    /// what the policy was trained on).
+    #[serde(default)]
+    pub sim_cameras: Vec<volt_core::sim::view::CameraSpec>,
     /// The dataset it was trained on and the seed.
     pub dataset: String,
     pub seed: u64,
@@ -279,6 +283,7 @@ impl PolicySpec {
             action_normalizer: identity,
             task: "untrained".into(),
             sim_task: None,
+            sim_cameras: Vec::new(),
             dataset: "none".into(),
             seed: 0,
             total_steps: 1,
