@@ -170,8 +170,9 @@ pub struct DeployArgs {
     /// Action-D: execute every N-th action of each chunk.
     #[arg(long, default_value_t = 1)]
     pub action_d: usize,
-    /// The hand's command: binary (open above halfway between the training actions' narrowest
-    /// and widest width, else grasp) or continuous (the predicted width as the target).
+    /// The hand's command: binary (grasp below 35 % of the way from the training actions'
+    /// narrowest to widest width, open above 65 %, else keep the last command) or continuous
+    /// (the predicted width as the target).
     #[arg(long, default_value = "binary", value_parser = ["binary", "continuous"])]
     pub gripper: String,
     /// Stop when a joint lags its target by more than this (rad).

@@ -54,21 +54,29 @@ pub struct DeployOptions {
     pub gripper: GripperCommand,
 }
 
-/// The hand's command from the policy's gripper output. The policy predicts the reached
-/// width, which drifts by millimetres between an open hand and one closed on an object;
-/// like most deployments on the Franka Hand (whose driver is move-or-grasp), the default
-/// thresholds it halfway between the narrowest and widest widths of the training actions:
-/// above, the hand opens to the widest; below, it closes (grasps whatever is between the
-/// fingers).
+/// The hand's command from the policy's gripper output. The policy predicts a width that
+/// drifts by millimetres between open and closed and, sampled afresh each chunk, can waver
+/// around the middle at the moment of a grasp; like most deployments on the Franka Hand (whose
+/// driver is move-or-grasp), the default makes it binary with hysteresis: the hand grasps when
+/// the prediction falls below 35 % of the way from the narrowest to the widest width of the
+/// training actions, opens to the widest when it rises above 65 %, and keeps its last command
+/// in between.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum GripperCommand {
     Binary {
-        threshold_m: f64,
+        close_below_m: f64,
+        open_above_m: f64,
         open_m: f64,
+        /// The last command (None before the first).
+        closed: Option<bool>,
     },
     /// The predicted width as the target.
     Continuous,
 }
+
+/// Where in the trained range of widths the hand closes and opens.
+const CLOSE_BELOW: f64 = 0.35;
+const OPEN_ABOVE: f64 = 0.65;
 
 impl GripperCommand {
     /// Binary, from the range of the spec's gripper action (the column after the joints);
@@ -85,16 +93,32 @@ impl GripperCommand {
         if scale == 1.0 || scale <= 0.0 || !(narrowest.is_finite() && widest.is_finite()) {
             return GripperCommand::Continuous;
         }
-        GripperCommand::Binary { threshold_m: (narrowest + widest) / 2.0, open_m: widest }
+        let at = |share: f64| narrowest + share * (widest - narrowest);
+        GripperCommand::Binary {
+            close_below_m: at(CLOSE_BELOW),
+            open_above_m: at(OPEN_ABOVE),
+            open_m: widest,
+            closed: None,
+        }
     }
 
-    pub fn command_m(&self, predicted_m: f64) -> f64 {
-        match *self {
-            GripperCommand::Binary { threshold_m, open_m } => {
-                if predicted_m >= threshold_m {
-                    open_m
+    /// The width to command for the policy's `predicted_m`.
+    pub fn command_m(&mut self, predicted_m: f64) -> f64 {
+        match self {
+            GripperCommand::Binary { close_below_m, open_above_m, open_m, closed } => {
+                let now = if predicted_m < *close_below_m {
+                    true
+                } else if predicted_m > *open_above_m {
+                    false
                 } else {
+                    // Between the two: as before, or (at first) by the nearer end.
+                    closed.unwrap_or(predicted_m < (*close_below_m + *open_above_m) / 2.0)
+                };
+                *closed = Some(now);
+                if now {
                     0.0
+                } else {
+                    *open_m
                 }
             }
             GripperCommand::Continuous => predicted_m,
@@ -211,6 +235,7 @@ pub fn run<P: NoisePredictor + Send>(
     let mut latencies = Vec::new();
     let mut history: Vec<Vec<f32>> = Vec::new();
     let mut image_history: Vec<Vec<f32>> = Vec::new();
+    let mut gripper_command = options.gripper;
     let mut rng = fastrand::Rng::with_seed(options.seed);
     let mut last_target: Option<[f64; JOINTS]> = None;
     let mut held_in_a_row = 0usize;
@@ -349,7 +374,7 @@ pub fn run<P: NoisePredictor + Send>(
                         Err(RobotError::BadTarget(format!("step {step}: the policy's action is not finite")))
                     } else {
                         let gripper =
-                            action.get(JOINTS).map_or(state.gripper_m, |g| options.gripper.command_m(*g as f64));
+                            action.get(JOINTS).map_or(state.gripper_m, |g| gripper_command.command_m(*g as f64));
                         last_target = Some(q);
                         sent = Some((q, gripper));
                         robot.step(q, gripper)
@@ -445,16 +470,21 @@ mod tests {
     }
 
     #[test]
-    fn the_gripper_opens_above_halfway_between_the_trained_widths_and_grasps_below() {
+    fn the_gripper_is_binary_with_hysteresis_over_the_trained_widths() {
         let mut spec = spec();
-        // Gripper widths from 0.06 (closed on an object) to 0.08 m (open).
+        // Gripper widths from 0.06 (closed on an object) to 0.08 m (open): close below 0.067,
+        // open above 0.073.
         spec.action_normalizer.scale[JOINTS] = 100.0;
         spec.action_normalizer.offset[JOINTS] = -7.0;
-        let command = GripperCommand::for_spec(&spec);
-        let GripperCommand::Binary { threshold_m, open_m } = command else { panic!("{command:?}") };
-        assert!((threshold_m - 0.07).abs() < 1e-6 && (open_m - 0.08).abs() < 1e-6, "{command:?}");
-        assert_eq!(command.command_m(0.075), open_m);
-        assert_eq!(command.command_m(0.065), 0.0);
+        let mut command = GripperCommand::for_spec(&spec);
+        let GripperCommand::Binary { close_below_m, open_above_m, open_m, .. } = command else { panic!("{command:?}") };
+        assert!((close_below_m - 0.067).abs() < 1e-6 && (open_above_m - 0.073).abs() < 1e-6, "{command:?}");
+        assert!((open_m - 0.08).abs() < 1e-6);
+        assert_eq!(command.command_m(0.071), open_m, "at first, the nearer end");
+        assert_eq!(command.command_m(0.068), open_m, "open until the prediction falls below 35 %");
+        assert_eq!(command.command_m(0.066), 0.0);
+        assert_eq!(command.command_m(0.072), 0.0, "closed until it rises above 65 %");
+        assert_eq!(command.command_m(0.074), open_m);
         // A gripper column that never moved in training stays continuous.
         spec.action_normalizer.scale[JOINTS] = 1.0;
         assert_eq!(GripperCommand::for_spec(&spec), GripperCommand::Continuous);
