@@ -4,7 +4,9 @@
 //! actions while the hand tracks its target, optional Action-D, and the safety layer: targets
 //! checked against the joint limits, a watchdog that holds position while no fresh plan
 //! covers a step, a stop on excessive tracking error, and an inference error held safely and
-//! reported.
+//! reported. The hand's command is made binary with hysteresis (`GripperCommand`); camera
+//! images, for a policy that sees them, come from the caller each period (`Observe`); every
+//! period's state and target is kept in the report's trace.
 //!
 //! Two clocks: `Wall` (the fake and the real arm: inference runs while the arm moves) and
 //! `Simulated` (the rapier arm: the world waits for inference, and a plan is delivered a
