@@ -198,6 +198,16 @@ impl Normalizer {
         row.iter().zip(self.scale.iter().cycle()).zip(self.offset.iter().cycle()).map(|((x, s), o)| x * s + o).collect()
     }
 
+    /// The [lowest, highest] value of dimension `d` that the normaliser was fitted to; None for
+    /// a constant (only shifted) dimension or one it does not have.
+    pub fn range(&self, d: usize) -> Option<(f64, f64)> {
+        let (scale, offset) = (*self.scale.get(d)? as f64, *self.offset.get(d)? as f64);
+        if scale == 1.0 || scale <= 0.0 || !scale.is_finite() || !offset.is_finite() {
+            return None;
+        }
+        Some(((-1.0 - offset) / scale, (1.0 - offset) / scale))
+    }
+
     pub fn unnormalize(&self, row: &[f32]) -> Vec<f32> {
         row.iter()
             .zip(self.scale.iter().cycle())
@@ -318,6 +328,9 @@ mod tests {
         for (a, b) in back.iter().zip([3.0, 6.5, 1.0, 7.0]) {
             assert!((a - b).abs() < 1e-6);
         }
+        assert_eq!(n.range(0), Some((0.0, 4.0)));
+        assert_eq!(n.range(1), None, "a constant column has no range");
+        assert_eq!(n.range(2), None);
     }
 
     #[wasm_bindgen_test(unsupported = test)]

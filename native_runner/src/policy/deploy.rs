@@ -84,17 +84,9 @@ impl GripperCommand {
     /// Binary, from the range of the spec's gripper action (the column after the joints);
     /// continuous where the policy has no gripper column or it never moved in training.
     pub fn for_spec(spec: &PolicySpec) -> Self {
-        let (Some(&scale), Some(&offset)) =
-            (spec.action_normalizer.scale.get(JOINTS), spec.action_normalizer.offset.get(JOINTS))
-        else {
+        let Some((narrowest, widest)) = spec.action_normalizer.range(JOINTS) else {
             return GripperCommand::Continuous;
         };
-        // The normaliser maps [narrowest, widest] onto [−1, 1]; a constant column has scale 1.
-        let narrowest = (-1.0 - offset as f64) / scale as f64;
-        let widest = (1.0 - offset as f64) / scale as f64;
-        if scale == 1.0 || scale <= 0.0 || !(narrowest.is_finite() && widest.is_finite()) {
-            return GripperCommand::Continuous;
-        }
         let at = |share: f64| narrowest + share * (widest - narrowest);
         GripperCommand::Binary {
             close_below_m: at(CLOSE_BELOW),
