@@ -313,10 +313,14 @@ pub struct SimSettings {
     /// Physics steps per second.
     #[arg(long, default_value_t = 1000.0)]
     pub physics_hz: f64,
-    /// Rapier solver iterations per physics step (fewer run faster but let grasped objects
-    /// creep).
-    #[arg(long, default_value_t = 4)]
+    /// Rapier solver iterations (substeps) per physics step while anything is in or near
+    /// contact (fewer run faster; with 2 or 3 a grasped plug creeps between the pads).
+    #[arg(long, default_value_t = volt_core::sim::scene::SimConfig::default().solver_iterations)]
     pub solver_iterations: usize,
+    /// Substeps per physics step while the arm moves alone (no object awake, nothing within
+    /// contact distance of the hand); equal to --solver-iterations, every step runs alike.
+    #[arg(long, default_value_t = volt_core::sim::scene::SimConfig::default().free_space_solver_iterations)]
+    pub free_space_solver_iterations: usize,
     /// How 20 Hz targets are filled in at 1 kHz: cubic (Catmull–Rom, one period behind) or
     /// linear.
     #[arg(long, default_value = "cubic")]

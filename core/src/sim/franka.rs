@@ -5,9 +5,10 @@
 //! Units: metres, radians, seconds. The base stands at the world origin on the table top, z up.
 
 use rapier3d::prelude::*;
-use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+use rapier3d_urdf::{urdf_rs, UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 
 use crate::robot::JOINTS;
+use crate::sim::urdf_fusion::{fuse_fixed_links, FusedLink};
 use crate::sim::SimError;
 
 /// The Panda's URDF, embedded at build time.
@@ -61,9 +62,12 @@ pub struct Arm {
     joint_links: [usize; JOINTS + 2],
     /// One handle of the multibody (any of its joints).
     multibody: MultibodyJointHandle,
+    /// The body that carries the hand (the flange link, once the fixed hand is fused into it),
+    /// and the hand's frame in that body.
     pub hand: RigidBodyHandle,
+    hand_in_body: Pose,
     pub fingers: [RigidBodyHandle; 2],
-    /// Colliders of the hand and the finger pads.
+    /// Colliders of the hand's body (the palm) and of the finger pads.
     pub hand_colliders: Vec<ColliderHandle>,
     pub finger_colliders: [ColliderHandle; 2],
     pub torque_limits_nm: [f32; JOINTS],
@@ -82,7 +86,8 @@ struct LinkMass {
 }
 
 impl Arm {
-    /// Loads `urdf_text` into `world` as a multibody whose root is fixed at the world origin.
+    /// Loads `urdf_text` into `world` as a multibody whose root is fixed at the world origin,
+    /// each link held by a fixed joint fused into its parent (see [`crate::sim::urdf_fusion`]).
     pub fn insert(
         world: &mut PhysicsWorld,
         urdf_text: &str,
@@ -97,8 +102,9 @@ impl Arm {
                 .collision_groups(collision_groups),
             ..Default::default()
         };
-        let (robot, urdf) = UrdfRobot::from_str(urdf_text, options, std::path::Path::new(""))
-            .map_err(|e| SimError::Urdf(format!("{e:#}")))?;
+        let mut urdf = urdf_rs::read_from_string(urdf_text).map_err(|e| SimError::Urdf(format!("{e:#}")))?;
+        let fused = fuse_fixed_links(&mut urdf);
+        let robot = UrdfRobot::from_robot(&urdf, options, std::path::Path::new(""));
         let link_names: Vec<String> = robot.links.iter().map(|l| urdf.links[l.urdf_link_index].name.clone()).collect();
         let joint_names: Vec<String> =
             robot.joints.iter().map(|j| urdf.joints[j.urdf_joint_index].name.clone()).collect();
@@ -110,12 +116,19 @@ impl Arm {
             &mut world.multibody_joints,
             UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
         );
-        let link_body = |name: &str| -> Result<(RigidBodyHandle, &[rapier3d_urdf::UrdfColliderHandle]), SimError> {
+        // A link's body, its colliders, and the link's frame in the body (not the identity
+        // where the link was fused into another).
+        type LinkBody<'h> = (RigidBodyHandle, &'h [rapier3d_urdf::UrdfColliderHandle], Pose);
+        let link_body = |name: &str| -> Result<LinkBody<'_>, SimError> {
+            let (carrier, offset) = match fused.iter().find(|f: &&FusedLink| f.name == name) {
+                Some(f) => (f.into.as_str(), crate::sim::scene::to_pose_f32(&f.offset)),
+                None => (name, Pose::IDENTITY),
+            };
             let i = link_names
                 .iter()
-                .position(|n| n == name)
+                .position(|n| n == carrier)
                 .ok_or_else(|| SimError::Urdf(format!("the URDF has no link `{name}`")))?;
-            Ok((handles.links[i].body, &handles.links[i].colliders))
+            Ok((handles.links[i].body, &handles.links[i].colliders, offset))
         };
         let joint = |name: &str| -> Result<(MultibodyJointHandle, usize), SimError> {
             let i = joint_names
@@ -152,10 +165,10 @@ impl Arm {
             coeff: 1.0,
             offset: 0.0,
         });
-        let (hand, hand_colliders) = link_body("panda_hand")?;
+        let (hand, hand_colliders, hand_in_body) = link_body("panda_hand")?;
         let hand_colliders: Vec<ColliderHandle> = hand_colliders.iter().map(|c| c.handle).collect();
-        let (left, left_colliders) = link_body("panda_leftfinger")?;
-        let (right, right_colliders) = link_body("panda_rightfinger")?;
+        let (left, left_colliders, _) = link_body("panda_leftfinger")?;
+        let (right, right_colliders, _) = link_body("panda_rightfinger")?;
         let pad = |colliders: &[rapier3d_urdf::UrdfColliderHandle], name: &str| {
             colliders
                 .first()
@@ -187,6 +200,7 @@ impl Arm {
             joint_links,
             multibody: multibody.expect("nine joints were found"),
             hand,
+            hand_in_body,
             fingers: [left, right],
             hand_colliders,
             finger_colliders,
@@ -289,6 +303,8 @@ impl Arm {
 
     /// The pose of the tool centre point in the world.
     pub fn tcp_pose(&self, world: &PhysicsWorld) -> Pose {
-        world.bodies[self.hand].position() * Pose::from_translation(Vector::new(0.0, 0.0, TCP_IN_HAND_M as Real))
+        world.bodies[self.hand].position()
+            * self.hand_in_body
+            * Pose::from_translation(Vector::new(0.0, 0.0, TCP_IN_HAND_M as Real))
     }
 }

@@ -7,6 +7,7 @@
 //! - [`demonstrator`]: human-paced demonstrations with ground-truth phases.
 //! - [`replay`]: open-loop replay of (sped-up) demonstrations, with metrics.
 //! - [`tune`]: automatic per-segment rate selection by replay.
+//! - [`urdf_fusion`]: links on fixed joints fused into their parents before the multibody is built.
 //! - [`view`]: what a renderer draws: the bodies as placed unit solids, and the cameras.
 
 pub mod demonstrator;
@@ -15,6 +16,7 @@ pub mod replay;
 pub mod scene;
 pub mod tasks;
 pub mod tune;
+pub mod urdf_fusion;
 pub mod view;
 
 /// Why a simulation cannot be built or run.

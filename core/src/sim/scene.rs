@@ -22,9 +22,16 @@ use crate::sim::SimError;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SimConfig {
     pub physics_hz: f64,
-    /// Rapier solver iterations per physics step: 4, because with 2 a grasped object creeps
-    /// (turns slowly between the finger pads), which open-loop replay cannot follow.
+    /// Rapier solver iterations (substeps) per physics step while anything is in or near
+    /// contact: 4, because with 2 (or 3) a grasped object creeps (turns slowly between the
+    /// finger pads), which open-loop replay cannot follow.
     pub solver_iterations: usize,
+    /// Substeps per physics step while nothing is near contact: no object awake and neither the
+    /// hand nor a finger pad within contact distance of an object or the table (so the arm
+    /// moves alone). Each substep rebuilds the arm's mass matrix, most of a step's cost; 2 track
+    /// the arm's motion as closely (the joint motors are stiff but far from unstable).
+    /// Equal to `solver_iterations`, every step runs alike.
+    pub free_space_solver_iterations: usize,
     pub control: ControlConfig,
     #[serde(skip)]
     pub gains: MotorGains,
@@ -38,6 +45,7 @@ impl Default for SimConfig {
         SimConfig {
             physics_hz: 1000.0,
             solver_iterations: 4,
+            free_space_solver_iterations: 2,
             control: ControlConfig::default(),
             gains: MotorGains::default(),
             urdf: PANDA_URDF.to_string(),
@@ -173,6 +181,15 @@ pub fn to_isometry(pose: &Pose) -> Isometry3<f64> {
     )
 }
 
+/// A double-precision nalgebra isometry as a rapier pose.
+pub fn to_pose_f32(iso: &Isometry3<f64>) -> Pose {
+    let (t, q) = (iso.translation.vector, iso.rotation);
+    Pose::from_parts(
+        Vector::new(t.x as Real, t.y as Real, t.z as Real),
+        Rotation::from_xyzw(q.i as Real, q.j as Real, q.k as Real, q.w as Real),
+    )
+}
+
 impl Scene {
     /// Builds the world with the arm at `q_rad` (gripper `width_m` open) and `objects`.
     pub fn new(
@@ -291,6 +308,21 @@ impl Scene {
         self.arm.finger_colliders.iter().all(|&c| self.touching(c, object))
     }
 
+    /// Whether the next physics step may involve a contact: a free object is awake (carried,
+    /// pushed, settling), or the hand or a finger pad overlaps an object or the table within
+    /// the broad phase's margin (a contact pair exists before the shapes touch).
+    pub fn near_contact(&self) -> bool {
+        let world = &self.world;
+        let awake = self.objects.iter().any(|o| !o.spec.fixed && !world.bodies[o.body].is_sleeping());
+        awake
+            || self.arm.hand_colliders.iter().chain(self.arm.finger_colliders.iter()).any(|&arm| {
+                world.narrow_phase.contact_pairs_with(arm).any(|pair| {
+                    let other = if pair.collider1 == arm { pair.collider2 } else { pair.collider1 };
+                    other == self.table || self.objects.iter().any(|o| o.collider == other)
+                })
+            })
+    }
+
     /// Runs one high-level period (1 / target rate) towards the joint target and gripper width,
     /// through the interpolator, the limit shaper and the joint motors.
     pub fn step_target(&mut self, q_target_rad: [f64; JOINTS], gripper_width_m: f64) {
@@ -305,6 +337,12 @@ impl Scene {
             let inertias = self.arm.reflected_inertias(&self.world);
             self.arm.command(&mut self.world, &q_ref, &dq_ref, self.gripper_target_m, &self.config.gains, &inertias);
             for _ in 0..physics_per_tick {
+                let substeps = if self.near_contact() {
+                    self.config.solver_iterations
+                } else {
+                    self.config.free_space_solver_iterations
+                };
+                self.world.integration_parameters.num_solver_iterations = substeps.max(1);
                 self.world.step();
             }
             self.time_s += control.control_dt_s();

@@ -66,3 +66,32 @@ fn bad_targets_are_refused_or_clamped_before_the_physics() {
     let unknown = "stack-cups".parse::<TaskKind>().unwrap_err();
     assert!(unknown.contains("pick-and-place, push-cup, tower-transfer, plug-insertion, table-sorting"), "{unknown}");
 }
+
+#[test]
+fn the_arm_alone_takes_the_free_space_substeps_and_contact_the_full_ones() {
+    use super::scene::{ObjectSpec, Part, PartShape, Scene};
+    use crate::robot::{hand_pose, PANDA_READY_RAD};
+    let sim = SimConfig::default();
+    assert!(sim.free_space_solver_iterations < sim.solver_iterations);
+    // A free cup far from the hand: awake at first, asleep once it has settled.
+    let cup = super::tasks::layout(TaskKind::PickAndPlace, 0).objects;
+    let mut scene = Scene::new(&sim, &cup, PANDA_READY_RAD, 0.08).unwrap();
+    assert!(scene.near_contact(), "a freshly placed object is awake");
+    scene.hold(4.0);
+    assert!(!scene.near_contact(), "settled objects sleep and the hand is far from everything");
+    // A fixed block as wide as the open hand around the fingertips: near contact, however still.
+    let tcp = hand_pose(&PANDA_READY_RAD).translation.vector;
+    let block = ObjectSpec {
+        name: "block".into(),
+        parts: vec![Part { shape: PartShape::Cuboid { half_extents_m: [0.045; 3] }, offset_m: [0.0; 3] }],
+        mass_kg: 0.1,
+        fixed: true,
+        position_m: [tcp.x, tcp.y, tcp.z],
+        yaw_rad: 0.0,
+        friction: 0.6,
+        color: [1.0; 3],
+    };
+    let mut scene = Scene::new(&sim, &[block], PANDA_READY_RAD, 0.08).unwrap();
+    scene.hold(0.05);
+    assert!(scene.near_contact(), "the block reaches the finger pads");
+}

@@ -48,11 +48,15 @@ impl SimSettings {
                 self.physics_hz
             )));
         }
-        if self.solver_iterations == 0 {
-            return Err(CliError::usage("--solver-iterations 0: give at least 1"));
+        if self.solver_iterations == 0 || self.free_space_solver_iterations == 0 {
+            return Err(CliError::usage("--solver-iterations and --free-space-solver-iterations: give at least 1"));
         }
-        let mut config =
-            SimConfig { physics_hz: self.physics_hz, solver_iterations: self.solver_iterations, ..Default::default() };
+        let mut config = SimConfig {
+            physics_hz: self.physics_hz,
+            solver_iterations: self.solver_iterations,
+            free_space_solver_iterations: self.free_space_solver_iterations,
+            ..Default::default()
+        };
         config.control.interpolation = interpolation;
         Ok(config)
     }
