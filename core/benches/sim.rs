@@ -1,6 +1,7 @@
 //! Simulation speed on one core: the real-time factor of the arm with the table-sorting
-//! objects at 1 kHz (the arm sweeping), and demonstration throughput per task (recording and
-//! replaying, physics only; with cameras, time `volt sim demos`, which renders them).
+//! objects at 1 kHz (the arm sweeping; the objects asleep, so it steps with the free-space
+//! substeps), and demonstration throughput per task (recording and replaying, mostly in or
+//! near contact; physics only; with cameras, time `volt sim demos`, which renders them).
 //! Run: `cargo bench -p volt-core --bench sim` (prints a table; no timing is asserted).
 
 use std::time::Instant;
