@@ -73,9 +73,9 @@ fn the_arm_alone_takes_the_free_space_substeps_and_contact_the_full_ones() {
     use crate::robot::{hand_pose, PANDA_READY_RAD};
     let sim = SimConfig::default();
     assert!(sim.free_space_solver_iterations < sim.solver_iterations);
-    // A free cup far from the hand: awake at first, asleep once it has settled.
-    let cup = super::tasks::layout(TaskKind::PickAndPlace, 0).objects;
-    let mut scene = Scene::new(&sim, &cup, PANDA_READY_RAD, 0.08).unwrap();
+    // The pick-and-place objects, away from the hand: the cup awake at first, asleep once settled.
+    let objects = super::tasks::layout(TaskKind::PickAndPlace, 0).objects;
+    let mut scene = Scene::new(&sim, &objects, PANDA_READY_RAD, 0.08).unwrap();
     assert!(scene.near_contact(), "a freshly placed object is awake");
     scene.hold(4.0);
     assert!(!scene.near_contact(), "settled objects sleep and the hand is far from everything");
