@@ -60,8 +60,11 @@ fn demos_are_a_dataset_with_ground_truth_that_replays() {
     // As recorded, every demo succeeds and the arm tracks within millimetres.
     let replay = volt(&["sim", "replay", dir.to_str().unwrap(), "--json"]);
     assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
+    assert!(!stderr(&replay).contains("other simulation settings"), "{}", stderr(&replay));
     let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
     assert_eq!(summary["successes"], 2, "{summary}");
+    let other = volt(&["sim", "replay", dir.to_str().unwrap(), "--json", "--free-space-solver-iterations", "4"]);
+    assert!(stderr(&other).contains("free_space_solver_iterations 4 (recorded: 2)"), "{}", stderr(&other));
     assert!(summary["replays"][0]["tcp_error_max_mm"].as_f64().unwrap() < 5.0);
 
     // Sped up by the ground truth: shorter, with a full report per step.
@@ -170,6 +173,8 @@ fn the_bundled_demos_have_cameras_ground_truth_and_replay() {
     // As recorded, the bundled demos succeed in physics.
     let replay = volt(&["sim", "replay", bundled.to_str().unwrap(), "--json"]);
     assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
+    // They were recorded before the free-space substeps existed, and the replay says so.
+    assert!(stderr(&replay).contains("free_space_solver_iterations 2 (recorded: not recorded)"), "{}", stderr(&replay));
     let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
     assert_eq!(summary["successes"], 4, "{summary}");
 }

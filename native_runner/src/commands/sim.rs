@@ -385,6 +385,32 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
     Ok(DemoDir { episodes })
 }
 
+/// Warns on `err` when a demo directory's `sim.json` recorded other simulation settings than
+/// the ones this replay runs (demos of an older `volt sim demos`, or other flags): the replay
+/// then runs other physics than the recording, and may not reproduce it.
+fn warn_if_recorded_otherwise(path: &Path, sim: &SimConfig, err: &mut dyn Write) {
+    let Ok(recorded) = crate::output::read_json(&path.join(SIM_FILE)) else { return };
+    let current = serde_json::to_value(sim).expect("the settings serialise");
+    let differing: Vec<String> = current
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(key, now)| recorded["sim"].get(key.as_str()) != Some(*now))
+        .map(|(key, now)| {
+            let then = recorded["sim"].get(key.as_str()).map_or("not recorded".to_string(), |v| v.to_string());
+            format!("{key} {now} (recorded: {then})")
+        })
+        .collect();
+    if !differing.is_empty() {
+        let _ = writeln!(
+            err,
+            "warning: {}: the demos were recorded with other simulation settings than this replay uses: {}",
+            path.join(SIM_FILE).display(),
+            differing.join(", ")
+        );
+    }
+}
+
 /// How one episode is replayed.
 enum ReplayPlan {
     Recorded,
@@ -421,9 +447,10 @@ fn summary_row(id: &str, r: &ReplayReport) -> Value {
 }
 
 /// `volt sim replay`.
-pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
+pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let sim = args.sim.config()?;
     let dir = read_demo_dir(&args.path)?;
+    warn_if_recorded_otherwise(&args.path, &sim, err);
     let rates: Rates =
         args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
     let plans = replay_plans(&args.speed, &dir.episodes)?;
@@ -482,7 +509,7 @@ pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, _err: &mut dyn W
 }
 
 /// `volt sim tune-rates`.
-pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
+pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let sim = args.sim.config()?;
     let candidates: Vec<f64> = args
         .candidates
@@ -501,6 +528,7 @@ pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, _err: &mut dyn
     let options =
         TuneOptions { candidates, limit_hit_share: args.limit_hit_share, tracking_budget_mm: args.tracking_budget_mm };
     let dir = read_demo_dir(&args.path)?;
+    warn_if_recorded_otherwise(&args.path, &sim, err);
     let labels: Vec<Labels> = dir
         .episodes
         .iter()
