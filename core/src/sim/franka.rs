@@ -8,7 +8,7 @@ use rapier3d::prelude::*;
 use rapier3d_urdf::{urdf_rs, UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 
 use crate::robot::JOINTS;
-use crate::sim::urdf_fusion::{fuse_fixed_links, FusedLink};
+use crate::sim::urdf_fusion::fuse_fixed_links;
 use crate::sim::SimError;
 
 /// The Panda's URDF, embedded at build time.
@@ -103,7 +103,7 @@ impl Arm {
             ..Default::default()
         };
         let mut urdf = urdf_rs::read_from_string(urdf_text).map_err(|e| SimError::Urdf(format!("{e:#}")))?;
-        let fused = fuse_fixed_links(&mut urdf);
+        let fused = fuse_fixed_links(&mut urdf).map_err(SimError::Urdf)?;
         let robot = UrdfRobot::from_robot(&urdf, options, std::path::Path::new(""));
         let link_names: Vec<String> = robot.links.iter().map(|l| urdf.links[l.urdf_link_index].name.clone()).collect();
         let joint_names: Vec<String> =
@@ -120,7 +120,7 @@ impl Arm {
         // where the link was fused into another).
         type LinkBody<'h> = (RigidBodyHandle, &'h [rapier3d_urdf::UrdfColliderHandle], Pose);
         let link_body = |name: &str| -> Result<LinkBody<'_>, SimError> {
-            let (carrier, offset) = match fused.iter().find(|f: &&FusedLink| f.name == name) {
+            let (carrier, offset) = match fused.iter().find(|f| f.name == name) {
                 Some(f) => (f.into.as_str(), crate::sim::scene::to_pose_f32(&f.offset)),
                 None => (name, Pose::IDENTITY),
             };

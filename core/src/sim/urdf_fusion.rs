@@ -80,16 +80,18 @@ impl MassPart {
 }
 
 /// Fuses every link held by a fixed joint into its parent, repeatedly, until no fixed joint is
-/// left; returns the fused links with their frames in the links that now carry them.
-pub fn fuse_fixed_links(robot: &mut Robot) -> Vec<FusedLink> {
+/// left; returns the fused links with their frames in the links that now carry them, or which
+/// fixed joint names a link the URDF does not have.
+pub fn fuse_fixed_links(robot: &mut Robot) -> Result<Vec<FusedLink>, String> {
     let mut fused: Vec<FusedLink> = Vec::new();
     while let Some(joint_index) = robot.joints.iter().position(|j| matches!(j.joint_type, JointType::Fixed)) {
         let joint = robot.joints.remove(joint_index);
         let (parent_name, child_name) = (joint.parent.link, joint.child.link);
         let child_in_parent = pose_to_isometry(&joint.origin);
-        let Some(child_index) = robot.links.iter().position(|l| l.name == child_name) else { continue };
+        let missing = |link: &str| format!("fixed joint `{}` names link `{link}`, which the URDF lacks", joint.name);
+        let child_index = robot.links.iter().position(|l| l.name == child_name).ok_or_else(|| missing(&child_name))?;
         let child = robot.links.remove(child_index);
-        let Some(parent) = robot.links.iter_mut().find(|l| l.name == parent_name) else { continue };
+        let parent = robot.links.iter_mut().find(|l| l.name == parent_name).ok_or_else(|| missing(&parent_name))?;
 
         let mass = MassPart::new(&parent.inertial, &Isometry3::identity())
             .combined(&MassPart::new(&child.inertial, &child_in_parent));
@@ -112,7 +114,7 @@ pub fn fuse_fixed_links(robot: &mut Robot) -> Vec<FusedLink> {
         }
         fused.push(FusedLink { name: child_name, into: parent_name, offset: child_in_parent });
     }
-    fused
+    Ok(fused)
 }
 
 #[cfg(test)]
@@ -142,7 +144,7 @@ mod tests {
     #[wasm_bindgen_test(unsupported = test)]
     fn fixed_children_become_part_of_their_parent() {
         let mut robot = rapier3d_urdf::urdf_rs::read_from_string(TWO_BOXES).unwrap();
-        let fused = fuse_fixed_links(&mut robot);
+        let fused = fuse_fixed_links(&mut robot).unwrap();
         let names: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
         assert_eq!(names, ["base", "a", "c"]);
         assert!(robot.joints.iter().all(|j| !matches!(j.joint_type, JointType::Fixed)));
@@ -180,5 +182,11 @@ mod tests {
         assert!((tip.offset.translation.vector - Vector3::new(0.0, 0.2, 0.3)).norm() < 1e-12);
         let b = fused.iter().find(|f| f.name == "b").unwrap();
         assert_eq!((b.into.as_str(), b.offset.translation.vector), ("a", Vector3::new(0.0, 0.2, 0.0)));
+
+        // A fixed joint to a link that is not there is an error that names both.
+        let broken = TWO_BOXES.replace(r#"<child link="tip"/>"#, r#"<child link="tool"/>"#);
+        let mut robot = rapier3d_urdf::urdf_rs::read_from_string(&broken).unwrap();
+        let error = fuse_fixed_links(&mut robot).unwrap_err();
+        assert!(error.contains("`weld2`") && error.contains("`tool`"), "{error}");
     }
 }

@@ -326,28 +326,41 @@ fn write_lerobot_demos(
 /// A demo directory read back: its episodes with their layouts.
 struct DemoDir {
     episodes: Vec<(Episode, Layout)>,
+    /// The simulation settings `sim.json` says the demos were recorded with.
+    recorded_settings: Value,
 }
 
 /// The object layout of each episode of a demo directory, from its `sim.json`, checked
 /// against what the episode's task needs.
 pub(crate) fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliError> {
+    let (sim_file, sim) = read_sim_file(path)?;
+    layouts_in(&sim_file, &sim)
+}
+
+/// A demo directory's `sim.json`: its path and contents.
+fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), CliError> {
     let sim_file = path.join(SIM_FILE);
     if !sim_file.is_file() {
         return Err(CliError::file(path, format!("has no {SIM_FILE}: give a directory written by `volt sim demos`")));
     }
     let sim = crate::output::read_json(&sim_file)?;
+    Ok((sim_file, sim))
+}
+
+/// The layouts of the `sim.json` read from `sim_file` (named in errors).
+fn layouts_in(sim_file: &Path, sim: &Value) -> Result<BTreeMap<String, Layout>, CliError> {
     let mut layouts: BTreeMap<String, Layout> = BTreeMap::new();
     for entry in sim["episodes"].as_array().into_iter().flatten() {
-        let id = entry["id"].as_str().ok_or_else(|| CliError::file(&sim_file, "an episode has no \"id\""))?;
+        let id = entry["id"].as_str().ok_or_else(|| CliError::file(sim_file, "an episode has no \"id\""))?;
         let layout: Layout = serde_json::from_value(entry["layout"].clone())
-            .map_err(|e| CliError::file(&sim_file, format!("episode {id}: field \"layout\": {e}")))?;
+            .map_err(|e| CliError::file(sim_file, format!("episode {id}: field \"layout\": {e}")))?;
         // The success predicates look objects up by name: a layout must have its task's.
         let wanted: Vec<String> =
             volt_core::sim::tasks::layout(layout.task, layout.seed).objects.into_iter().map(|o| o.name).collect();
         let named: Vec<&str> = layout.objects.iter().map(|o| o.name.as_str()).collect();
         if let Some(missing) = wanted.iter().find(|w| !named.contains(&w.as_str())) {
             return Err(CliError::file(
-                &sim_file,
+                sim_file,
                 format!(
                     "episode {id}: field \"layout\" has no object \"{missing}\", which a {} layout needs",
                     layout.task.name()
@@ -368,8 +381,8 @@ pub(crate) fn read_cameras(path: &Path) -> Result<Vec<CameraSpec>, CliError> {
 }
 
 fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
-    let layouts = read_layouts(path)?;
-    let sim_file = path.join(SIM_FILE);
+    let (sim_file, sim) = read_sim_file(path)?;
+    let layouts = layouts_in(&sim_file, &sim)?;
     let options = ReadOptions { rate_hz: Some(20.0), time_base: TimeBase::Log, overrides: Default::default() };
     let dataset = Dataset::open(path, &options)?;
     let mut episodes = Vec::new();
@@ -382,23 +395,23 @@ fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
         })?;
         episodes.push((episode.clone(), layout.clone()));
     }
-    Ok(DemoDir { episodes })
+    Ok(DemoDir { episodes, recorded_settings: sim["sim"].clone() })
 }
 
 /// Warns on `err` when a demo directory's `sim.json` recorded other simulation settings than
 /// the ones this replay runs (demos of an older `volt sim demos`, or other flags): the replay
 /// then runs other physics than the recording, and may not reproduce it.
-fn warn_if_recorded_otherwise(path: &Path, sim: &SimConfig, err: &mut dyn Write) {
-    let Ok(recorded) = crate::output::read_json(&path.join(SIM_FILE)) else { return };
+fn warn_if_recorded_otherwise(path: &Path, dir: &DemoDir, sim: &SimConfig, err: &mut dyn Write) {
     let current = serde_json::to_value(sim).expect("the settings serialise");
     let differing: Vec<String> = current
         .as_object()
         .into_iter()
         .flatten()
-        .filter(|(key, now)| recorded["sim"].get(key.as_str()) != Some(*now))
-        .map(|(key, now)| {
-            let then = recorded["sim"].get(key.as_str()).map_or("not recorded".to_string(), |v| v.to_string());
-            format!("{key} {now} (recorded: {then})")
+        .filter_map(|(key, now)| match dir.recorded_settings.get(key.as_str()) {
+            Some(then) if then == now => None,
+            then => {
+                Some(format!("{key} {now} (recorded: {})", then.map_or("not recorded".to_string(), Value::to_string)))
+            }
         })
         .collect();
     if !differing.is_empty() {
@@ -450,7 +463,7 @@ fn summary_row(id: &str, r: &ReplayReport) -> Value {
 pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let sim = args.sim.config()?;
     let dir = read_demo_dir(&args.path)?;
-    warn_if_recorded_otherwise(&args.path, &sim, err);
+    warn_if_recorded_otherwise(&args.path, &dir, &sim, err);
     let rates: Rates =
         args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
     let plans = replay_plans(&args.speed, &dir.episodes)?;
@@ -528,7 +541,7 @@ pub(crate) fn tune_rates(args: &SimTuneArgs, out: &mut dyn Write, err: &mut dyn 
     let options =
         TuneOptions { candidates, limit_hit_share: args.limit_hit_share, tracking_budget_mm: args.tracking_budget_mm };
     let dir = read_demo_dir(&args.path)?;
-    warn_if_recorded_otherwise(&args.path, &sim, err);
+    warn_if_recorded_otherwise(&args.path, &dir, &sim, err);
     let labels: Vec<Labels> = dir
         .episodes
         .iter()
