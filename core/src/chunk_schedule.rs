@@ -49,6 +49,8 @@ pub struct ChunkSchedule<A> {
     /// in steps, e.g. 4 for SAIL's 4 + 8).
     request_lead: usize,
     running: Option<Plan<A>>,
+    /// The plan the running one replaced, and the step it took over (for a cross-fade).
+    replaced: Option<(Plan<A>, u64)>,
     requested: bool,
 }
 
@@ -59,6 +61,7 @@ impl<A: Clone> ChunkSchedule<A> {
             executed_steps: executed_steps.max(1),
             request_lead,
             running: None,
+            replaced: None,
             requested: false,
         }
     }
@@ -81,9 +84,24 @@ impl<A: Clone> ChunkSchedule<A> {
             let usable = plan.actions.len().saturating_sub(self.obs_horizon - 1).min(self.executed_steps);
             return Err(PlanRefused::TooLate { observed: plan.observed_at, now, usable });
         }
-        self.running = Some(plan);
+        self.replaced = self.running.replace(plan).map(|old| (old, now));
         self.requested = false;
         Ok(())
+    }
+
+    /// For a cross-fade over `blend_steps` steps after a plan takes over: the replaced plan's
+    /// action for step `now` and its weight, (K − k)/(K + 1) at the k-th step of the new plan
+    /// (k = 0 when it took over). None once k ≥ K, or when the replaced plan predicted nothing
+    /// for `now` (its actions past the executed ones count: it predicted them).
+    pub fn fading(&self, now: u64, blend_steps: usize) -> Option<(A, f64)> {
+        let (plan, took_over) = self.replaced.as_ref()?;
+        let k = now.checked_sub(*took_over)? as usize;
+        if k >= blend_steps {
+            return None;
+        }
+        let index = self.obs_horizon - 1 + now.checked_sub(plan.observed_at)? as usize;
+        let action = plan.actions.get(index)?;
+        Some((action.clone(), (blend_steps - k) as f64 / (blend_steps + 1) as f64))
     }
 
     /// The action of step `now`, and whether to start the next inference now.
@@ -182,6 +200,23 @@ mod tests {
         }
         assert_eq!(schedule.tick(28).0, Tick::Hold);
         assert!(schedule.future_actions(28, 4).is_empty());
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn a_replaced_plan_fades_out_over_the_blend_steps() {
+        let mut schedule = ChunkSchedule::new(2, 8, 4);
+        schedule.accept(plan(0, 2, 16), 1).unwrap();
+        assert_eq!(schedule.fading(1, 3), None, "the first plan replaces nothing");
+        // The next plan takes over at step 7; the old one predicted steps up to 14.
+        schedule.accept(plan(5, 2, 16), 7).unwrap();
+        assert_eq!(schedule.fading(7, 3), Some((7, 0.75)));
+        assert_eq!(schedule.fading(8, 3), Some((8, 0.5)));
+        assert_eq!(schedule.fading(9, 3), Some((9, 0.25)));
+        assert_eq!(schedule.fading(10, 3), None, "three steps of blending");
+        assert_eq!(schedule.fading(7, 0), None, "no blending");
+        // A plan that predicted too little for the blend window gives what it has.
+        schedule.accept(plan(12, 2, 16), 26).unwrap();
+        assert_eq!(schedule.fading(26, 3), None, "the plan of step 5 predicted up to step 19");
     }
 
     #[wasm_bindgen_test(unsupported = test)]

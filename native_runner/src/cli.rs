@@ -170,6 +170,10 @@ pub struct DeployArgs {
     /// Action-D: execute every N-th action of each chunk.
     #[arg(long, default_value_t = 1)]
     pub action_d: usize,
+    /// Cross-fade over this many periods from the replaced chunk's actions to the new one's
+    /// (0: switch at once).
+    #[arg(long, default_value_t = 0)]
+    pub blend_steps: usize,
     /// The hand's command: binary (grasp below 35 % of the way from the training actions'
     /// narrowest to widest width, open above 65 %, else keep the last command) or continuous
     /// (the predicted width as the target).
@@ -243,6 +247,10 @@ pub struct TrainArgs {
     /// state-only policy cannot find randomised objects from joints alone.
     #[arg(long)]
     pub object_poses: bool,
+    /// Add the hand's pose (tool centre point position and orientation, by forward kinematics
+    /// of the joints) to the observation, as robomimic's low-dimensional observations do.
+    #[arg(long)]
+    pub hand_pose: bool,
     /// What the policy learns to output: `commanded` (the recorded command that led to each
     /// next kept state; the default when every episode records commands, as simulated demos
     /// do) or `reached` (that state itself, the paper's choice).

@@ -44,7 +44,7 @@ fn losses(run: &Path) -> Vec<(u64, f64)> {
 fn a_state_policy_trains_exports_and_matches_onnx_runtime() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    let printed = train(&run, &["--steps", "40", "--task", "tower-transfer", "--object-poses"]);
+    let printed = train(&run, &["--steps", "40", "--task", "tower-transfer", "--object-poses", "--hand-pose"]);
     assert!(printed.contains("trained 40 steps"), "{printed}");
     for file in ["run.json", "model.bpk", "loss.csv", "loss.png", "checkpoints/optimizer.bpk", "checkpoints/ema.bpk"] {
         assert!(run.join(file).is_file(), "{file} missing");
@@ -59,8 +59,10 @@ fn a_state_policy_trains_exports_and_matches_onnx_runtime() {
     assert!(first > 0.7 && last < first * 0.8, "loss {first} → {last}");
     let spec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
-    // Joints, gripper, and x, y, z, yaw of the three free blocks.
-    assert_eq!(spec["model"]["obs_dim"], 8 + 3 * 4);
+    // Joints, gripper, the hand's position and two rotation columns, and x, y, z, yaw of the
+    // three free blocks.
+    assert_eq!(spec["model"]["obs_dim"], 8 + 9 + 3 * 4);
+    assert_eq!(spec["obs"]["hand_pose"], true);
     assert_eq!(spec["sim_task"], "tower-transfer");
     let check = export_checked(&run);
     assert!(check.contains("within 1e-4"), "{check}");
@@ -135,7 +137,7 @@ fn training_in_slices_resumes_where_it_stopped() {
 fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stops() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-poses"]);
+    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-poses", "--hand-pose"]);
     export_checked(&run);
     let policy = run.join("policy.onnx");
     let policy = policy.to_str().unwrap();

@@ -206,8 +206,9 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
     md.push_str(&format!(
         "Preset `{}`; {} demos per task; {} training seeds per row, {} seeded rollouts per seed. \
-         The observation holds the joints, the gripper and the initial object poses of the simulated scene \
-         (a state-only policy cannot find randomised objects from joints alone); no cameras.\n\n",
+         The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
+         object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
+         alone); no cameras.\n\n",
         args.preset, args.demos, args.seeds, args.rollouts
     ));
     for task in tasks {
@@ -354,6 +355,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 s("--seed"),
                 seed.to_string(),
                 s("--object-poses"),
+                s("--hand-pose"),
                 s("--cameras"),
                 s("none"),
                 s("--quiet"),

@@ -225,6 +225,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
     let relative = args.action_frame == "relative";
     let set = TrainingSet::new(
         &sources,
+        args.hand_pose,
         args.object_poses,
         draft.image.clone(),
         relative,

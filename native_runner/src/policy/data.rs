@@ -80,12 +80,14 @@ pub struct Batch {
 }
 
 impl TrainingSet {
-    /// Builds the set. `with_objects` adds the layout's object poses to the observation (every
-    /// episode then needs its layout); `image` is the camera path (every episode then needs its
+    /// Builds the set. `hand_pose` adds the hand's pose computed from the joints (the state's
+    /// first 7 columns must be the Franka's joints); `with_objects` adds the layout's object
+    /// poses to the observation (every episode then needs its layout); `image` is the camera path (every episode then needs its
     /// images); `relative` learns the joints' actions as offsets from the latest observed joint
     /// positions, over windows of `pred_horizon` actions after `obs_horizon` observations.
     pub fn new(
         sources: &[SourceEpisode],
+        hand_pose: bool,
         with_objects: bool,
         image: Option<ImageConfig>,
         relative: bool,
@@ -104,7 +106,17 @@ impl TrainingSet {
                 ))
             }
         };
-        let obs = ObsLayout { state_columns, objects };
+        if hand_pose {
+            let joints = state_columns.iter().take(volt_core::robot::JOINTS).filter(|c| !is_gripper_column(c)).count();
+            if joints < volt_core::robot::JOINTS {
+                return Err(format!(
+                    "episode {}: the hand pose needs the Franka's 7 joints as the first state columns, the state has {}",
+                    first.id,
+                    state_columns.join(", ")
+                ));
+            }
+        }
+        let obs = ObsLayout { state_columns, hand_pose, objects };
         let mut demos = Vec::with_capacity(sources.len());
         for source in sources {
             demos.push(demo(source, &obs, &action_columns, image.as_ref())?);
@@ -236,8 +248,7 @@ fn demo(
     let mut obs_rows = Vec::with_capacity(steps * obs.width());
     let mut actions = Vec::with_capacity(steps * action_columns.len());
     for t in 0..steps {
-        obs_rows.extend(episode.state.row(t).iter().map(|v| *v as f32));
-        obs_rows.extend(&objects);
+        obs_rows.extend(obs.row(episode.state.row(t), &objects));
         let row = match &episode.action {
             Some(action) => {
                 if action.names != action_columns {
@@ -304,7 +315,7 @@ mod tests {
     fn relative_actions_are_offsets_from_the_latest_observation_except_the_gripper() {
         let episode = episode();
         let source = SourceEpisode { episode: &episode, layout: None, images: None };
-        let set = TrainingSet::new(&[source], false, None, true, (2, 3)).unwrap();
+        let set = TrainingSet::new(&[source], false, false, None, true, (2, 3)).unwrap();
         assert_eq!(set.relative, vec![(0, 0), (1, 1)]);
         // Sample t = 2: observations of frames 1 and 2, actions the next states of frames 1..3
         // (states 2, 3, 4) less frame 2's joints.
@@ -321,6 +332,7 @@ mod tests {
         let absolute_set = TrainingSet::new(
             &[SourceEpisode { episode: &episode, layout: None, images: None }],
             false,
+            false,
             None,
             false,
             (2, 3),
@@ -328,5 +340,26 @@ mod tests {
         .unwrap();
         assert!(absolute_set.relative.is_empty());
         assert_eq!(absolute_set.window_actions(0, 2, 2, 3)[..3], [20.0, -2.0, 0.08]);
+    }
+
+    #[test]
+    fn the_hand_pose_follows_the_state_and_needs_the_franka_joints() {
+        let names: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
+        let q = [0.1, -0.4, 0.2, -2.1, 0.05, 1.9, 0.7];
+        let rows: Vec<Vec<f64>> = (0..3).map(|_| q.iter().copied().chain([0.08]).collect()).collect();
+        let franka = Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() };
+        let source = SourceEpisode { episode: &franka, layout: None, images: None };
+        let set = TrainingSet::new(&[source], true, false, None, true, (2, 3)).unwrap();
+        assert_eq!(set.obs.width(), 8 + crate::policy::HAND_POSE_WIDTH);
+        let row = &set.demos[0].obs[..set.obs.width()];
+        let pose = volt_core::robot::hand_pose(&q);
+        let rotation = pose.rotation.to_rotation_matrix();
+        for (k, expected) in pose.translation.vector.iter().chain(rotation.matrix().column(0).iter()).enumerate() {
+            assert!((row[8 + k] as f64 - expected).abs() < 1e-6, "feature {k}: {} vs {expected}", row[8 + k]);
+        }
+        let three_columns = episode();
+        let source = SourceEpisode { episode: &three_columns, layout: None, images: None };
+        let error = TrainingSet::new(&[source], true, false, None, true, (2, 3)).err().unwrap();
+        assert!(error.contains("7 joints"), "{error}");
     }
 }

@@ -45,6 +45,9 @@ pub struct DeployOptions {
     pub eag_gate: EagGate,
     /// Action-D: keep every n-th action of each chunk (1 = off).
     pub action_d: usize,
+    /// Cross-fade over this many periods from the replaced plan's actions to a new plan's
+    /// (0: switch at once), smoothing the step between chunks.
+    pub blend_steps: usize,
     pub max_steps: usize,
     /// Stop when a joint lags its target by more than this.
     pub tracking_stop_rad: f64,
@@ -128,6 +131,7 @@ impl DeployOptions {
             guidance_weight: Some(0.5),
             eag_gate: EagGate::default(),
             action_d: 1,
+            blend_steps: 0,
             max_steps: 1200,
             tracking_stop_rad: 0.5,
             watchdog_stop_steps: 0,
@@ -176,11 +180,10 @@ struct Request {
 /// The observation row of an arm state (state columns are joints then gripper; objects come
 /// from `extra`).
 fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
-    let mut row: Vec<f32> = state.q_rad.iter().map(|q| *q as f32).collect();
-    row.push(state.gripper_m as f32);
-    row.truncate(spec.obs.state_columns.len());
-    row.extend_from_slice(extra);
-    row
+    let mut values: Vec<f64> = state.q_rad.to_vec();
+    values.push(state.gripper_m);
+    values.truncate(spec.obs.state_columns.len());
+    spec.obs.row(&values, extra)
 }
 
 /// What a run observes besides the arm's state.
@@ -359,8 +362,13 @@ pub fn run<P: NoisePredictor + Send>(
             }
             let mut sent = None;
             let result = match tick {
-                Tick::Act(action) => {
+                Tick::Act(mut action) => {
                     held_in_a_row = 0;
+                    if let Some((old, weight)) = schedule.fading(step, options.blend_steps) {
+                        for (value, old) in action.iter_mut().zip(&old) {
+                            *value = (*value as f64 * (1.0 - weight) + *old as f64 * weight) as f32;
+                        }
+                    }
                     let q: [f64; JOINTS] = std::array::from_fn(|j| {
                         (action[j] as f64).clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j])
                     });

@@ -166,15 +166,50 @@ impl Preset {
 pub struct ObsLayout {
     /// Columns of the episode's state (joints, gripper).
     pub state_columns: Vec<String>,
+    /// Whether the hand's pose follows the state: its tool centre point (x, y, z, m) and the
+    /// first two columns of its rotation matrix, by forward kinematics of the first 7 state
+    /// columns (the Franka's joints), as robomimic's low-dimensional observations carry the
+    /// end effector's pose. What a real arm reports too; it spares a small network learning
+    /// the kinematics from 20 demos.
+    #[serde(default)]
+    pub hand_pose: bool,
     /// Objects of the simulated scene whose initial position (x, y, z) and yaw follow, when the
     /// observation includes them (the `cpu` preset on simulated demos).
     pub objects: Vec<String>,
 }
 
+/// Values of the hand-pose features: position and two rotation columns.
+pub const HAND_POSE_WIDTH: usize = 9;
+
 impl ObsLayout {
     pub fn width(&self) -> usize {
-        self.state_columns.len() + 4 * self.objects.len()
+        self.state_columns.len() + if self.hand_pose { HAND_POSE_WIDTH } else { 0 } + 4 * self.objects.len()
     }
+
+    /// One observation row: the state values, the hand's pose when the layout has it, then
+    /// `objects` (the object features, `4 × objects.len()` values).
+    pub fn row(&self, state: &[f64], objects: &[f32]) -> Vec<f32> {
+        let mut row = Vec::with_capacity(self.width());
+        row.extend(state.iter().map(|v| *v as f32));
+        if self.hand_pose {
+            row.extend(hand_pose_features(state));
+        }
+        row.extend_from_slice(objects);
+        row
+    }
+}
+
+/// The hand-pose features of a state whose first 7 values are the arm's joints (radians).
+pub fn hand_pose_features(state: &[f64]) -> [f32; HAND_POSE_WIDTH] {
+    let mut q = [0.0; volt_core::robot::JOINTS];
+    for (slot, value) in q.iter_mut().zip(state) {
+        *slot = *value;
+    }
+    let pose = volt_core::robot::hand_pose(&q);
+    let rotation = pose.rotation.to_rotation_matrix();
+    let m = rotation.matrix();
+    let t = pose.translation.vector;
+    [t.x, t.y, t.z, m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]].map(|v| v as f32)
 }
 
 /// What a policy's actions are.
@@ -275,7 +310,7 @@ impl PolicySpec {
         PolicySpec {
             model: preset.model(8, 8, cameras),
             preset,
-            obs: ObsLayout { state_columns: columns.clone(), objects: Vec::new() },
+            obs: ObsLayout { state_columns: columns.clone(), hand_pose: false, objects: Vec::new() },
             action_columns: columns,
             actions: ActionSource::Reached,
             relative_actions: Vec::new(),

@@ -22,7 +22,7 @@ pub fn normal_noise(rng: &mut fastrand::Rng, n: usize) -> Vec<f32> {
 }
 
 /// Samples [T × samples × A] (normalised actions) along `episode`, whose observation rows are
-/// its state followed by `extra_obs`.
+/// its state (and hand pose) followed by `extra_obs`.
 pub fn proxy_samples(
     predictor: &mut dyn NoisePredictor,
     spec: &PolicySpec,
@@ -50,11 +50,7 @@ pub fn proxy_samples(
         .map_err(|e| e.to_string())?;
     let steps = episode.frame_count();
     let every = every.max(1);
-    let row = |t: usize| -> Vec<f32> {
-        let mut r: Vec<f32> = episode.state.row(t).iter().map(|v| *v as f32).collect();
-        r.extend_from_slice(extra_obs);
-        r
-    };
+    let row = |t: usize| spec.obs.row(episode.state.row(t), extra_obs);
     let mut rng = fastrand::Rng::with_seed(seed);
     let mut out = vec![0.0; steps * samples * m.action_dim];
     for query_step in (0..steps).step_by(every) {
