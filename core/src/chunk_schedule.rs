@@ -214,9 +214,10 @@ mod tests {
         assert_eq!(schedule.fading(9, 3), Some((9, 0.25)));
         assert_eq!(schedule.fading(10, 3), None, "three steps of blending");
         assert_eq!(schedule.fading(7, 0), None, "no blending");
-        // A plan that predicted too little for the blend window gives what it has.
-        schedule.accept(plan(12, 2, 16), 26).unwrap();
-        assert_eq!(schedule.fading(26, 3), None, "the plan of step 5 predicted up to step 19");
+        // A replaced plan gives what it predicted: the plan of step 5 ends at step 19.
+        schedule.accept(plan(18, 2, 16), 19).unwrap();
+        assert_eq!(schedule.fading(19, 3), Some((19, 0.75)));
+        assert_eq!(schedule.fading(20, 3), None);
     }
 
     #[wasm_bindgen_test(unsupported = test)]
