@@ -132,6 +132,36 @@ impl<A: Clone> ChunkSchedule<A> {
     }
 }
 
+/// Smooths `columns` of a chunk's rows along time: each value becomes the local linear fit at
+/// its step, with Gaussian weights of `sigma_steps` over the chunk's steps (a straight-line
+/// motion passes unchanged, edges included; step-to-step jitter of the sampled actions is
+/// averaged out). `sigma_steps` ≤ 0 leaves the chunk as it is.
+pub fn smooth_chunk(rows: &mut [Vec<f32>], columns: &[usize], sigma_steps: f64) {
+    if sigma_steps <= 0.0 || rows.len() < 3 {
+        return;
+    }
+    let n = rows.len();
+    for &c in columns {
+        let values: Vec<f64> = rows.iter().map(|r| r[c] as f64).collect();
+        for (i, row) in rows.iter_mut().enumerate() {
+            let (mut s0, mut s1, mut s2, mut t0, mut t1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            for (j, y) in values.iter().enumerate().take(n) {
+                let d = j as f64 - i as f64;
+                let w = (-0.5 * (d / sigma_steps).powi(2)).exp();
+                s0 += w;
+                s1 += w * d;
+                s2 += w * d * d;
+                t0 += w * y;
+                t1 += w * d * y;
+            }
+            let determinant = s0 * s2 - s1 * s1;
+            if determinant.abs() > 1e-12 {
+                row[c] = ((s2 * t0 - s1 * t1) / determinant) as f32;
+            }
+        }
+    }
+}
+
 /// Classifier-free guidance: ε = ε_uncond + (1 + w)(ε_cond − ε_uncond).
 pub fn guided_epsilon(unconditional: &[f32], conditional: &[f32], weight: f32) -> Vec<f32> {
     unconditional.iter().zip(conditional).map(|(u, c)| u + (1.0 + weight) * (c - u)).collect()
@@ -218,6 +248,31 @@ mod tests {
         schedule.accept(plan(18, 2, 16), 19).unwrap();
         assert_eq!(schedule.fading(19, 3), Some((19, 0.75)));
         assert_eq!(schedule.fading(20, 3), None);
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn chunk_smoothing_keeps_straight_motion_and_averages_out_jitter() {
+        // Column 0: a ramp with ±0.1 alternating jitter; column 1 (the gripper) untouched.
+        let mut rows: Vec<Vec<f32>> =
+            (0..16).map(|t| vec![0.05 * t as f32 + if t % 2 == 0 { 0.1 } else { -0.1 }, (t % 2) as f32]).collect();
+        let before: Vec<Vec<f32>> = rows.clone();
+        smooth_chunk(&mut rows, &[0], 1.5);
+        for (t, row) in rows.iter().enumerate() {
+            let ramp = 0.05 * t as f32;
+            // One-sided at the edges: the first and last step keep half the jitter.
+            let tolerance = if (2..14).contains(&t) { 0.005 } else { 0.06 };
+            assert!((row[0] - ramp).abs() < tolerance, "step {t}: {} vs {ramp}", row[0]);
+            assert_eq!(row[1], before[t][1]);
+        }
+        let mut line: Vec<Vec<f32>> = (0..16).map(|t| vec![1.0 - 0.2 * t as f32]).collect();
+        let straight = line.clone();
+        smooth_chunk(&mut line, &[0], 2.0);
+        for (a, b) in line.iter().zip(&straight) {
+            assert!((a[0] - b[0]).abs() < 1e-5, "{} vs {}", a[0], b[0]);
+        }
+        let smoothed = rows.clone();
+        smooth_chunk(&mut rows, &[0], 0.0);
+        assert_eq!(rows, smoothed, "sigma 0 is off");
     }
 
     #[wasm_bindgen_test(unsupported = test)]

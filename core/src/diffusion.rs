@@ -102,6 +102,14 @@ impl Ddim {
             .collect())
     }
 
+    /// The noise ε̂ that a predicted clean sample x̂0 implies for `sample` at timestep `t`:
+    /// (x_t − √ᾱ_t·x̂0)/√(1−ᾱ_t), what diffusers' DDIM steps with for `prediction_type="sample"`.
+    pub fn epsilon_from_original(&self, original: &[f32], t: usize, sample: &[f32]) -> Vec<f32> {
+        let alpha_t = self.alphas_cumprod[t.min(self.train_steps() - 1)];
+        let (sqrt_alpha_t, sqrt_beta_t) = (alpha_t.sqrt(), (1.0 - alpha_t).sqrt().max(1e-12));
+        sample.iter().zip(original).map(|(&x, &x0)| (x - sqrt_alpha_t * x0) / sqrt_beta_t).collect()
+    }
+
     /// The predicted clean sample x̂0 at timestep `t` (unclipped), for inspection.
     pub fn predicted_original(&self, epsilon: f32, t: usize, sample: f32) -> f32 {
         let alpha_t = self.alphas_cumprod[t];
@@ -261,6 +269,22 @@ mod tests {
         assert!(close(last[0], 0.3 / ddim.alphas_cumprod[0].sqrt(), 1e-6));
         assert!(ddim.step(&[0.1, 0.2], 84, &[0.5]).is_err());
         assert!(ddim.step(&[0.1], 100, &[0.5]).is_err());
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn a_predicted_clean_sample_implies_the_noise_that_steps_to_it() {
+        let ddim = Ddim::squaredcos_cap_v2(100, 10).unwrap();
+        for t in [0, 50, 90] {
+            let (x0, sample) = ([0.4f32, -0.7], [0.9f32, 0.1]);
+            let epsilon = ddim.epsilon_from_original(&x0, t, &sample);
+            for k in 0..2 {
+                let back = ddim.predicted_original(epsilon[k], t, sample[k]);
+                assert!((back - x0[k]).abs() < 2e-4, "t {t}: {back} vs {}", x0[k]);
+            }
+        }
+        // The last step of DDIM returns the predicted clean sample itself.
+        let last = ddim.step(&ddim.epsilon_from_original(&[0.25], 0, &[0.6]), 0, &[0.6]).unwrap();
+        assert!((last[0] - 0.25).abs() < 1e-4, "{}", last[0]);
     }
 
     #[wasm_bindgen_test(unsupported = test)]

@@ -174,6 +174,10 @@ pub struct DeployArgs {
     /// (0: switch at once).
     #[arg(long, default_value_t = 0)]
     pub blend_steps: usize,
+    /// Smooth each chunk's joint targets along time: a local linear fit with Gaussian weights
+    /// of this width in periods (0: as sampled).
+    #[arg(long, default_value_t = 0.0)]
+    pub smooth_sigma: f64,
     /// The hand's command: binary (grasp below 35 % of the way from the training actions'
     /// narrowest to widest width, open above 65 %, else keep the last command) or continuous
     /// (the predicted width as the target).
@@ -229,6 +233,10 @@ pub struct TrainArgs {
     pub batch_size: Option<usize>,
     #[arg(long)]
     pub learning_rate: Option<f64>,
+    /// What the network predicts: epsilon (the noise, the paper's) or sample (the clean action
+    /// window); default: the preset's.
+    #[arg(long, value_parser = ["epsilon", "sample"])]
+    pub prediction: Option<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Train on the dataset resampled by these labels (a directory of <episode id>.labels.json)

@@ -36,6 +36,7 @@ fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
     options.guidance_weight = (!args.no_eag).then_some(args.guidance);
     options.action_d = args.action_d.max(1);
     options.blend_steps = args.blend_steps;
+    options.smooth_sigma_steps = args.smooth_sigma;
     options.max_steps = args.max_steps;
     options.tracking_stop_rad = args.tracking_stop_rad;
     options.watchdog_stop_steps = args.watchdog_stop;

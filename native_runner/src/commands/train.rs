@@ -148,6 +148,9 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
     if let Some(lr) = args.learning_rate {
         preset.train.learning_rate = lr;
     }
+    if let Some(prediction) = &args.prediction {
+        preset.train.prediction = prediction.parse().map_err(|e| CliError::usage(format!("--prediction: {e}")))?;
+    }
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
     let layouts: BTreeMap<String, Layout> =
         if args.path.join(SIM_FILE).is_file() { read_layouts(&args.path)? } else { BTreeMap::new() };

@@ -16,7 +16,8 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use volt_core::chunk_schedule::{ChunkSchedule, EagGate, Plan, Tick};
+use volt_core::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
+use volt_core::episode::is_gripper_column;
 use volt_core::diffusion::Ddim;
 use volt_core::robot::{hand_pose, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
@@ -45,6 +46,9 @@ pub struct DeployOptions {
     pub eag_gate: EagGate,
     /// Action-D: keep every n-th action of each chunk (1 = off).
     pub action_d: usize,
+    /// Gaussian width (periods) of the local linear smoothing of each chunk's joint targets
+    /// along time (0: as sampled).
+    pub smooth_sigma_steps: f64,
     /// Cross-fade over this many periods from the replaced plan's actions to a new plan's
     /// (0: switch at once), smoothing the step between chunks.
     pub blend_steps: usize,
@@ -132,6 +136,7 @@ impl DeployOptions {
             eag_gate: EagGate::default(),
             action_d: 1,
             blend_steps: 0,
+            smooth_sigma_steps: 0.0,
             max_steps: 1200,
             tracking_stop_rad: 0.5,
             watchdog_stop_steps: 0,
@@ -227,6 +232,9 @@ pub fn run<P: NoisePredictor + Send>(
     let (plan_tx, plan_rx) = mpsc::channel::<Result<(Plan<Vec<f32>>, f64), String>>();
     let action_d = options.action_d.max(1);
     let worker_spec = spec.clone();
+    let smoothed_columns: Vec<usize> =
+        (0..spec.action_columns.len()).filter(|&c| !is_gripper_column(&spec.action_columns[c])).collect();
+    let smooth_sigma_steps = options.smooth_sigma_steps;
     let mut schedule: ChunkSchedule<Vec<f32>> =
         ChunkSchedule::new(m.obs_horizon, options.executed_steps, options.request_lead);
     let mut latencies = Vec::new();
@@ -246,7 +254,9 @@ pub fn run<P: NoisePredictor + Send>(
                 let started = Instant::now();
                 let result = sample_chunk(&mut predictor, &worker_spec, &ddim, &request.query).map(|trace| {
                     // Action-D keeps a_1, a_{1+n}, … of the chunk (REFERENCE §1).
-                    let actions: Vec<Vec<f32>> = trace.actions.into_iter().step_by(action_d).collect();
+                    let mut actions = trace.actions;
+                    smooth_chunk(&mut actions, &smoothed_columns, smooth_sigma_steps);
+                    let actions: Vec<Vec<f32>> = actions.into_iter().step_by(action_d).collect();
                     (Plan { observed_at: request.observed_at, actions }, started.elapsed().as_secs_f64() * 1e3)
                 });
                 if plan_tx.send(result).is_err() {

@@ -38,7 +38,33 @@ pub struct TrainConfig {
     pub future_null_probability: f64,
     pub train_diffusion_steps: usize,
     pub inference_steps: usize,
+    /// What the network predicts: the noise (the paper's) or the clean action window.
+    #[serde(default)]
+    pub prediction: Prediction,
     pub checkpoint_every: u64,
+}
+
+/// The denoising network's target (diffusers' `prediction_type`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// ε, the noise that was added (the paper's and diffusion_policy's).
+    #[default]
+    Epsilon,
+    /// x̂0, the clean (normalised) action window itself; the sampler turns it into the ε the
+    /// scheduler steps with, as diffusers' DDIM does for `prediction_type="sample"`.
+    Sample,
+}
+
+impl std::str::FromStr for Prediction {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "epsilon" => Ok(Prediction::Epsilon),
+            "sample" => Ok(Prediction::Sample),
+            other => Err(format!("unknown prediction \"{other}\": use epsilon or sample")),
+        }
+    }
 }
 
 /// A named set of shapes and hyperparameters.
@@ -95,6 +121,7 @@ impl Preset {
                 future_null_probability: 0.3,
                 train_diffusion_steps: 100,
                 inference_steps: 10,
+                prediction: Prediction::Epsilon,
                 checkpoint_every: 5000,
             },
         }

@@ -7,7 +7,7 @@ use volt_core::chunk_schedule::guided_epsilon;
 use volt_core::diffusion::Ddim;
 
 use super::model::{Denoiser, DenoiserInput};
-use super::PolicySpec;
+use super::{Prediction, PolicySpec};
 
 /// The network's inputs for one sample, normalised (images in [0, 1]).
 #[derive(Clone, Debug)]
@@ -178,7 +178,7 @@ pub fn sample_chunk(
         let images = query.images.as_deref();
         let conditional = input(&sample, t, &obs, images, future.as_deref().unwrap_or(&null_future), 1.0);
         let unconditional = input(&sample, t, &obs, images, &null_future, 0.0);
-        let epsilon = match &future {
+        let prediction = match &future {
             Some(_) if m.future_horizon > 0 && query.guidance_weight == 0.0 => one(predictor.predict(&[conditional])?)?,
             // Both passes of guidance in one call.
             Some(_) if m.future_horizon > 0 => {
@@ -188,6 +188,11 @@ pub fn sample_chunk(
                 guided_epsilon(&u, &c, query.guidance_weight)
             }
             _ => one(predictor.predict(&[unconditional])?)?,
+        };
+        // Guidance is linear, so mixing x̂0 predictions and then converting equals converting first.
+        let epsilon = match spec.preset.train.prediction {
+            Prediction::Epsilon => prediction,
+            Prediction::Sample => ddim.epsilon_from_original(&prediction, t, &sample),
         };
         sample = ddim.step(&epsilon, t, &sample).map_err(|e| e.to_string())?;
         samples.push(sample.clone());

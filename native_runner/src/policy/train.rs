@@ -1,5 +1,5 @@
 //! The training loop, written over burn's autodiff and optimiser (burn-train does not build
-//! from this registry): ε-prediction MSE on DDIM-noised action windows, AdamW with decay only
+//! from this registry): the MSE of the ε (or clean-window) prediction on DDIM-noised action windows, AdamW with decay only
 //! on weights, linear warm-up then cosine learning rate stepped per batch, an EMA copy of the
 //! weights (diffusion_policy's schedule), the future-action tokens dropped to the null token at
 //! random, checkpoints that resume exactly, and the loss curve as CSV and PNG.
@@ -17,7 +17,7 @@ use volt_core::diffusion::{ema_decay, lr_multiplier, Ddim};
 
 use super::data::TrainingSet;
 use super::model::{Denoiser, DenoiserInput};
-use super::PolicySpec;
+use super::{PolicySpec, Prediction};
 use crate::error::CliError;
 
 pub const SPEC_FILE: &str = "run.json";
@@ -279,7 +279,11 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             Tensor::<3>::from_data(TensorData::new(values, [batch_size, 1, 1]), &device)
         };
         let noise = Tensor::<3>::random(batch.actions.shape(), Distribution::Normal(0.0, 1.0), &device);
-        let noisy = batch.actions * coefficient(|a| a.sqrt()) + noise.clone() * coefficient(|a| (1.0 - a).sqrt());
+        let target = match train.prediction {
+            Prediction::Epsilon => noise.clone(),
+            Prediction::Sample => batch.actions.clone(),
+        };
+        let noisy = batch.actions * coefficient(|a| a.sqrt()) + noise * coefficient(|a| (1.0 - a).sqrt());
         let future_on: Vec<f32> =
             (0..batch_size).map(|_| if rng.f64() < train.future_null_probability { 0.0 } else { 1.0 }).collect();
         let input = DenoiserInput {
@@ -293,7 +297,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             future: batch.future,
             future_on: Tensor::from_data(TensorData::new(future_on, [batch_size]), &device),
         };
-        let loss = (model.forward(input) - noise).powi_scalar(2).mean();
+        let loss = (model.forward(input) - target).powi_scalar(2).mean();
         let loss_value: f32 = loss.clone().into_scalar();
         if !loss_value.is_finite() {
             return Err(CliError::usage(format!(
