@@ -133,8 +133,13 @@ impl TrainingSet {
             Vec::new()
         };
         let obs_rows: Vec<f32> = demos.iter().flat_map(|d| d.obs.iter().copied()).collect();
+        let mut obs_normalizer = Normalizer::fit(&obs_rows, obs.width());
+        for c in obs.unit_columns() {
+            obs_normalizer.scale[c] = 1.0;
+            obs_normalizer.offset[c] = 0.0;
+        }
         let mut set = TrainingSet {
-            obs_normalizer: Normalizer::fit(&obs_rows, obs.width()),
+            obs_normalizer,
             action_normalizer: Normalizer {
                 scale: vec![1.0; action_columns.len()],
                 offset: vec![0.0; action_columns.len()],
@@ -356,6 +361,11 @@ mod tests {
         let rotation = pose.rotation.to_rotation_matrix();
         for (k, expected) in pose.translation.vector.iter().chain(rotation.matrix().column(0).iter()).enumerate() {
             assert!((row[8 + k] as f64 - expected).abs() < 1e-6, "feature {k}: {} vs {expected}", row[8 + k]);
+        }
+        // The rotation's unit-vector components are not stretched to their (here: zero) range.
+        assert_eq!(set.obs.unit_columns(), 11..17);
+        for c in 11..17 {
+            assert_eq!((set.obs_normalizer.scale[c], set.obs_normalizer.offset[c]), (1.0, 0.0), "column {c}");
         }
         let three_columns = episode();
         let source = SourceEpisode { episode: &three_columns, layout: None, images: None };

@@ -213,6 +213,19 @@ impl ObsLayout {
         self.state_columns.len() + if self.hand_pose { HAND_POSE_WIDTH } else { 0 } + 4 * self.objects.len()
     }
 
+    /// The columns of the hand's rotation features: unit-vector components, already in
+    /// [−1, 1]. They are normalised as they are: fitted to their range, which a demonstrator
+    /// holding the hand upright keeps under 0.01, they would stretch a tilt of a few degrees at
+    /// deploy time to tens of units, far outside anything the network saw.
+    pub fn unit_columns(&self) -> std::ops::Range<usize> {
+        let start = self.state_columns.len() + 3;
+        if self.hand_pose {
+            start..start + 6
+        } else {
+            start..start
+        }
+    }
+
     /// One observation row: the state values, the hand's pose when the layout has it, then
     /// `objects` (the object features, `4 × objects.len()` values).
     pub fn row(&self, state: &[f64], objects: &[f32]) -> Vec<f32> {
