@@ -17,8 +17,8 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use volt_core::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
-use volt_core::episode::is_gripper_column;
 use volt_core::diffusion::Ddim;
+use volt_core::episode::is_gripper_column;
 use volt_core::robot::{hand_pose, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
 use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};

@@ -7,7 +7,7 @@ use volt_core::chunk_schedule::guided_epsilon;
 use volt_core::diffusion::Ddim;
 
 use super::model::{Denoiser, DenoiserInput};
-use super::{Prediction, PolicySpec};
+use super::{PolicySpec, Prediction};
 
 /// The network's inputs for one sample, normalised (images in [0, 1]).
 #[derive(Clone, Debug)]
@@ -206,4 +206,45 @@ pub fn sample_chunk(
         })
         .collect();
     Ok(ChunkTrace { actions, samples })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::test_support::spec;
+
+    /// Predicts the same clean window whatever it is given.
+    struct Constant(Vec<f32>);
+
+    impl NoisePredictor for Constant {
+        fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String> {
+            Ok(inputs.iter().map(|_| self.0.clone()).collect())
+        }
+    }
+
+    #[test]
+    fn a_sample_predicting_network_is_stepped_to_its_clean_window() {
+        let mut spec = spec();
+        spec.preset.train.prediction = Prediction::Sample;
+        let m = &spec.model;
+        let n = m.pred_horizon * m.action_dim;
+        let clean: Vec<f32> = (0..n).map(|i| (i as f32 / n as f32) * 1.6 - 0.8).collect();
+        let ddim = Ddim::squaredcos_cap_v2(100, 10).unwrap();
+        let query = ChunkQuery {
+            obs: vec![0.0; m.obs_horizon * m.obs_dim],
+            images: None,
+            future: None,
+            guidance_weight: 0.0,
+            noise: (0..n).map(|i| if i % 2 == 0 { 1.3 } else { -0.7 }).collect(),
+        };
+        let trace = sample_chunk(&mut Constant(clean.clone()), &spec, &ddim, &query).unwrap();
+        let last = trace.samples.last().unwrap();
+        for (got, want) in last.iter().zip(&clean) {
+            assert!((got - want).abs() < 1e-3, "{got} vs {want}");
+        }
+        // The same output read as noise steps elsewhere.
+        spec.preset.train.prediction = Prediction::Epsilon;
+        let as_noise = sample_chunk(&mut Constant(clean.clone()), &spec, &ddim, &query).unwrap();
+        assert!(as_noise.samples.last().unwrap().iter().zip(&clean).any(|(a, b)| (a - b).abs() > 0.1));
+    }
 }

@@ -1,8 +1,9 @@
 //! The training loop, written over burn's autodiff and optimiser (burn-train does not build
-//! from this registry): the MSE of the ε (or clean-window) prediction on DDIM-noised action windows, AdamW with decay only
-//! on weights, linear warm-up then cosine learning rate stepped per batch, an EMA copy of the
-//! weights (diffusion_policy's schedule), the future-action tokens dropped to the null token at
-//! random, checkpoints that resume exactly, and the loss curve as CSV and PNG.
+//! from this registry): the MSE of the ε (or clean-window) prediction on DDIM-noised action
+//! windows, AdamW with decay only on weights, linear warm-up then cosine learning rate stepped
+//! per batch, an EMA copy of the weights (diffusion_policy's schedule), the future-action
+//! tokens dropped to the null token at random, checkpoints that resume exactly, and the loss
+//! curve as CSV and PNG.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
