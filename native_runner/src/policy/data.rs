@@ -351,7 +351,7 @@ mod tests {
     fn the_hand_pose_follows_the_state_and_needs_the_franka_joints() {
         let names: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
         let q = [0.1, -0.4, 0.2, -2.1, 0.05, 1.9, 0.7];
-        let rows: Vec<Vec<f64>> = (0..3).map(|_| q.iter().copied().chain([0.08]).collect()).collect();
+        let rows: Vec<Vec<f64>> = (0..5).map(|_| q.iter().copied().chain([0.08]).collect()).collect();
         let franka = Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() };
         let source = SourceEpisode { episode: &franka, layout: None, images: None };
         let set = TrainingSet::new(&[source], true, false, None, true, (2, 3)).unwrap();
