@@ -176,6 +176,12 @@ fn evaluate(
         seeds,
         s("--max-steps"),
         args.max_steps.to_string(),
+        // The chunk filters that lifted a cpu-preset pick-and-place policy from 0 to 4 of 20
+        // successes (README "Diffusion policy").
+        s("--smooth-sigma"),
+        s("2"),
+        s("--blend-steps"),
+        s("3"),
         s("--json"),
     ];
     if action_d > 1 {
