@@ -82,9 +82,10 @@ pub struct Batch {
 impl TrainingSet {
     /// Builds the set. `hand_pose` adds the hand's pose computed from the joints (the state's
     /// first 7 columns must be the Franka's joints); `with_objects` adds the layout's object
-    /// poses to the observation (every episode then needs its layout); `image` is the camera path (every episode then needs its
-    /// images); `relative` learns the joints' actions as offsets from the latest observed joint
-    /// positions, over windows of `pred_horizon` actions after `obs_horizon` observations.
+    /// poses to the observation (every episode then needs its layout); `image` is the camera
+    /// path (every episode then needs its images); `relative` learns the joints' actions as
+    /// offsets from the latest observed joint positions, over windows of `pred_horizon` actions
+    /// after `obs_horizon` observations.
     pub fn new(
         sources: &[SourceEpisode],
         hand_pose: bool,
