@@ -66,10 +66,15 @@ impl<A: Clone> ChunkSchedule<A> {
         }
     }
 
+    /// The index in `plan` of its predicted action for step `now` (it may lie past the chunk).
+    fn predicted_index(&self, plan: &Plan<A>, now: u64) -> Option<usize> {
+        Some(self.obs_horizon - 1 + now.checked_sub(plan.observed_at)? as usize)
+    }
+
     /// The index in `plan` of the action for step `now`, if the plan still covers it.
     fn index(&self, plan: &Plan<A>, now: u64) -> Option<usize> {
-        let ahead = now.checked_sub(plan.observed_at)? as usize;
-        (ahead < self.executed_steps).then_some(self.obs_horizon - 1 + ahead).filter(|&i| i < plan.actions.len())
+        let index = self.predicted_index(plan, now)?;
+        (index + 1 - self.obs_horizon < self.executed_steps && index < plan.actions.len()).then_some(index)
     }
 
     /// Takes a plan that arrived at step `now`; its first actions (those of the steps spent in
@@ -99,8 +104,7 @@ impl<A: Clone> ChunkSchedule<A> {
         if k >= blend_steps {
             return None;
         }
-        let index = self.obs_horizon - 1 + now.checked_sub(plan.observed_at)? as usize;
-        let action = plan.actions.get(index)?;
+        let action = plan.actions.get(self.predicted_index(plan, now)?)?;
         Some((action.clone(), (blend_steps - k) as f64 / (blend_steps + 1) as f64))
     }
 
@@ -140,12 +144,11 @@ pub fn smooth_chunk(rows: &mut [Vec<f32>], columns: &[usize], sigma_steps: f64) 
     if sigma_steps <= 0.0 || rows.len() < 3 {
         return;
     }
-    let n = rows.len();
     for &c in columns {
         let values: Vec<f64> = rows.iter().map(|r| r[c] as f64).collect();
         for (i, row) in rows.iter_mut().enumerate() {
             let (mut s0, mut s1, mut s2, mut t0, mut t1) = (0.0, 0.0, 0.0, 0.0, 0.0);
-            for (j, y) in values.iter().enumerate().take(n) {
+            for (j, y) in values.iter().enumerate() {
                 let d = j as f64 - i as f64;
                 let w = (-0.5 * (d / sigma_steps).powi(2)).exp();
                 s0 += w;
