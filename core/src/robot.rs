@@ -137,6 +137,8 @@ pub struct IkError {
     pub position_error_m: f64,
     pub rotation_error_rad: f64,
     pub iterations: usize,
+    /// The joints where the search stopped, within the limits: the nearest it got.
+    pub nearest_rad: [f64; JOINTS],
 }
 
 /// The 6-vector (position; rotation as a scaled axis) that moves `from` onto `to`.
@@ -184,12 +186,12 @@ pub fn solve_ik(target: &Isometry3<f64>, seed_rad: &[f64; JOINTS]) -> Result<[f6
             return Ok(q);
         }
         if iteration + 1 == MAX_ITERATIONS {
-            return Err(IkError { position_error_m, rotation_error_rad, iterations: MAX_ITERATIONS });
+            return Err(IkError { position_error_m, rotation_error_rad, iterations: MAX_ITERATIONS, nearest_rad: q });
         }
         let jacobian = hand_jacobian(&q);
         let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix6::identity() * DAMPING * DAMPING;
         let Some(jjt_inverse) = jjt.try_inverse() else {
-            return Err(IkError { position_error_m, rotation_error_rad, iterations: iteration });
+            return Err(IkError { position_error_m, rotation_error_rad, iterations: iteration, nearest_rad: q });
         };
         let pseudo_inverse = jacobian.transpose() * jjt_inverse;
         let towards_seed = nalgebra::SVector::<f64, JOINTS>::from_fn(|j, _| seed_rad[j] - q[j]) * NULLSPACE_GAIN;
@@ -278,7 +280,12 @@ mod tests {
             seed = q;
         }
         let far = Isometry3::from_parts(Translation3::new(1.5, 0.0, 0.2), down);
-        assert!(solve_ik(&far, &PANDA_READY_RAD).is_err());
+        let error = solve_ik(&far, &PANDA_READY_RAD).unwrap_err();
+        // The nearest it got: within the limits, the hand stretched towards the target.
+        assert_eq!(PANDA_LIMITS.position_violation(&error.nearest_rad), None);
+        let nearest = hand_pose(&error.nearest_rad).translation.vector;
+        assert!((nearest - far.translation.vector).norm() - error.position_error_m < 1e-9);
+        assert!(nearest.x > hand_pose(&PANDA_READY_RAD).translation.vector.x + 0.2, "{nearest}");
     }
 
     #[wasm_bindgen_test(unsupported = test)]

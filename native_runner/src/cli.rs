@@ -268,6 +268,12 @@ pub struct TrainArgs {
     /// positions (the gripper stays absolute); absolute: as the positions themselves.
     #[arg(long, default_value = "relative", value_parser = ["relative", "absolute"])]
     pub action_frame: String,
+    /// joints: the actions are the arm's joint targets (the paper's); cartesian: the hand's
+    /// target pose (tool centre point and orientation; relative: its position as an offset from
+    /// the observed hand), which `volt deploy` turns into joint targets by inverse kinematics.
+    /// Implies --hand-pose.
+    #[arg(long, default_value = "joints", value_parser = ["joints", "cartesian"])]
+    pub action_space: String,
     /// Train on the episodes of this simulated task only (sim.json names each episode's task).
     #[arg(long)]
     pub task: Option<String>,

@@ -97,6 +97,48 @@ fn the_image_encoder_path_exports_and_matches_onnx_runtime() {
 }
 
 #[test]
+fn a_cartesian_policy_acts_on_the_hand_pose_and_deploys_through_inverse_kinematics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-poses", "--action-space", "cartesian"]);
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert_eq!(spec["action_space"], "cartesian");
+    // The hand's position and two rotation columns, then the gripper; the hand pose is observed.
+    assert_eq!(spec["model"]["action_dim"], 9 + 1);
+    assert_eq!(spec["action_columns"][0], "tcp_x_m");
+    assert_eq!(spec["obs"]["hand_pose"], true);
+    assert_eq!(spec["relative_actions"], serde_json::json!([[0, 8], [1, 9], [2, 10]]));
+    let check = export_checked(&run);
+    assert!(check.contains("within 1e-4"), "{check}");
+    let trace = tmp.path().join("trace.csv");
+    let policy = run.join("policy.onnx");
+    let sim = volt(&[
+        "deploy",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--robot",
+        "sim",
+        "--max-steps",
+        "30",
+        "--tracking-stop-rad",
+        "10",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(sim.status.code(), Some(0), "{}", stderr(&sim));
+    let rollouts: serde_json::Value = serde_json::from_str(&stdout(&sim)).unwrap();
+    let report = &rollouts[0]["report"];
+    assert!(report["stopped"].is_null(), "the hand targets of the trained range are in reach: {report}");
+    assert!(report["plans"].as_u64().unwrap() >= 2, "{report}");
+    assert_eq!(report["steps"], 30);
+    // Joint targets were sent once the first plan came.
+    let sent = std::fs::read_to_string(&trace).unwrap().lines().skip(1).filter(|l| !l.ends_with(",")).count();
+    assert!(sent >= 20, "{sent} periods with a target");
+}
+
+#[test]
 fn training_in_slices_resumes_where_it_stopped() {
     let tmp = tempfile::tempdir().unwrap();
     let whole = tmp.path().join("whole");

@@ -11,6 +11,7 @@ use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
 use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe};
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
+use crate::policy::ActionSpace;
 use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
 
 /// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
@@ -44,6 +45,14 @@ fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
         options.gripper = GripperCommand::Continuous;
     }
     options
+}
+
+/// ", N hand targets out of reach (up to X m)" for a Cartesian run that had some.
+fn ik_misses(report: &DeployReport) -> String {
+    if report.ik_misses == 0 {
+        return String::new();
+    }
+    format!(", {} hand targets out of reach (up to {:.3} m)", report.ik_misses, report.max_ik_miss_m)
 }
 
 /// The CSV of `--trace`: per rollout (its seed; 0 off the simulator), per period, the
@@ -105,10 +114,18 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
             ));
         }
     }
-    if spec.action_columns.len() < JOINTS + 1 {
+    if spec.gripper_action_column().is_none() {
+        let arm_columns = match spec.action_space {
+            ActionSpace::Joints => "7 joints",
+            ActionSpace::Cartesian => "the hand's 9 pose values",
+        };
         return Err(CliError::file(
             &args.policy,
-            format!("acts on {} columns; the Franka needs 7 joints and a gripper", spec.action_columns.len()),
+            format!(
+                "acts on {} columns ({}); the Franka needs {arm_columns} and a gripper",
+                spec.action_columns.len(),
+                spec.action_columns.join(", ")
+            ),
         ));
     }
     let mut options = options(args, &policy);
@@ -173,13 +190,14 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 for r in &rollouts {
                     writeln!(
                         out,
-                        "seed {:>3}: {} in {} ({}), {} chunks, inference p50 {:.1} ms{}",
+                        "seed {:>3}: {} in {} ({}), {} chunks, inference p50 {:.1} ms{}{}",
                         r.seed,
                         if r.success { "success" } else { "failure" },
                         r.completion_time_s.map_or("-".into(), |t| format!("{t:.1} s")),
                         r.detail,
                         r.report.plans,
                         r.report.inference_ms_p50,
+                        ik_misses(&r.report),
                         r.report.stopped.as_ref().map_or(String::new(), |s| format!("; stopped: {s}")),
                     )
                     .ok();
@@ -223,7 +241,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
             } else {
                 writeln!(
                     out,
-                    "fake arm: {} periods, {} chunks ({} refused), {} held by the watchdog, {dropped} commands dropped, inference p50 {:.1} ms p99 {:.1} ms, max tracking error {:.3} rad{}",
+                    "fake arm: {} periods, {} chunks ({} refused), {} held by the watchdog, {dropped} commands dropped, inference p50 {:.1} ms p99 {:.1} ms, max tracking error {:.3} rad{}{}",
                     report.steps,
                     report.plans,
                     report.refused_plans,
@@ -231,6 +249,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                     report.inference_ms_p50,
                     report.inference_ms_p99,
                     report.max_tracking_error_rad,
+                    ik_misses(&report),
                     report.stopped.as_ref().map_or(String::new(), |s| format!("; stopped: {s}"))
                 )
                 .ok();

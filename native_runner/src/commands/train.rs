@@ -15,10 +15,10 @@ use super::resample::labels_for;
 use super::sim::{read_layouts, SIM_FILE};
 use crate::dataset::frames::rgb_frames;
 use crate::dataset::Dataset;
-use crate::policy::data::{SourceEpisode, TrainingSet};
+use crate::policy::data::{SetOptions, SourceEpisode, TrainingSet};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
 use crate::policy::train::{load_model, read_spec, TrainOptions, FINAL_MODEL};
-use crate::policy::{onnx, onnx_runtime, ActionSource, PolicySpec, Preset};
+use crate::policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
 
 /// The burn device named on the command line.
 pub(crate) fn device(name: &str) -> Result<Device, CliError> {
@@ -225,16 +225,17 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         })
         .collect();
     let draft = preset.model(0, 0, &cameras);
-    let relative = args.action_frame == "relative";
-    let set = TrainingSet::new(
-        &sources,
-        args.hand_pose,
-        args.object_poses,
-        draft.image.clone(),
-        relative,
-        (preset.obs_horizon, preset.pred_horizon),
-    )
-    .map_err(|e| CliError::file(&args.path, e))?;
+    let action_space: ActionSpace =
+        args.action_space.parse().map_err(|e| CliError::usage(format!("--action-space: {e}")))?;
+    let options = SetOptions {
+        hand_pose: args.hand_pose,
+        object_poses: args.object_poses,
+        relative: args.action_frame == "relative",
+        action_space,
+        obs_horizon: preset.obs_horizon,
+        pred_horizon: preset.pred_horizon,
+    };
+    let set = TrainingSet::new(&sources, options, draft.image.clone()).map_err(|e| CliError::file(&args.path, e))?;
     let model = preset.model(set.obs.width(), set.action_columns.len(), &cameras);
     let samples = set.samples().len() as u64;
     let total_steps = match (args.steps, preset.epochs) {
@@ -255,6 +256,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         obs: set.obs.clone(),
         action_columns: set.action_columns.clone(),
         actions,
+        action_space,
         relative_actions: set.relative.clone(),
         obs_normalizer: set.obs_normalizer.clone(),
         action_normalizer: set.action_normalizer.clone(),

@@ -15,7 +15,7 @@ use volt_core::episode::{is_gripper_column, Episode};
 use volt_core::sim::tasks::Layout;
 
 use super::model::{ImageConfig, ModelConfig};
-use super::ObsLayout;
+use super::{hand_pose_features, ActionSpace, ObsLayout, CARTESIAN_ACTION_COLUMNS};
 
 /// One demonstration ready for sampling.
 #[derive(Clone, Debug)]
@@ -79,25 +79,29 @@ pub struct Batch {
     pub future: Tensor<3>,
 }
 
+/// What a training set's observations and actions hold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SetOptions {
+    /// Add the hand's pose computed from the joints (the state's first 7 columns must be the
+    /// Franka's joints); implied by Cartesian actions.
+    pub hand_pose: bool,
+    /// Add the layout's object poses to the observation (every episode then needs its layout).
+    pub object_poses: bool,
+    /// Learn the joints' actions (Cartesian: the hand's position) as offsets from the latest
+    /// observation; the gripper (and the hand's rotation) stay absolute.
+    pub relative: bool,
+    pub action_space: ActionSpace,
+    pub obs_horizon: usize,
+    pub pred_horizon: usize,
+}
+
 impl TrainingSet {
-    /// Builds the set. `hand_pose` adds the hand's pose computed from the joints (the state's
-    /// first 7 columns must be the Franka's joints); `with_objects` adds the layout's object
-    /// poses to the observation (every episode then needs its layout); `image` is the camera
-    /// path (every episode then needs its images); `relative` learns the joints' actions as
-    /// offsets from the latest observed joint positions, over windows of `pred_horizon` actions
-    /// after `obs_horizon` observations.
-    pub fn new(
-        sources: &[SourceEpisode],
-        hand_pose: bool,
-        with_objects: bool,
-        image: Option<ImageConfig>,
-        relative: bool,
-        (obs_horizon, pred_horizon): (usize, usize),
-    ) -> Result<Self, String> {
+    /// Builds the set; `image` is the camera path (every episode then needs its images).
+    pub fn new(sources: &[SourceEpisode], options: SetOptions, image: Option<ImageConfig>) -> Result<Self, String> {
         let first = sources.first().ok_or("the dataset has no episodes")?.episode;
         let state_columns = first.state.names.clone();
-        let action_columns = first.action.as_ref().map_or(state_columns.clone(), |a| a.names.clone());
-        let objects = match (with_objects, sources[0].layout) {
+        let recorded_actions = first.action.as_ref().map_or(state_columns.clone(), |a| a.names.clone());
+        let objects = match (options.object_poses, sources[0].layout) {
             (false, _) => Vec::new(),
             (true, Some(layout)) => observed_objects(layout),
             (true, None) => {
@@ -107,22 +111,46 @@ impl TrainingSet {
                 ))
             }
         };
-        if hand_pose {
-            let joints = state_columns.iter().take(volt_core::robot::JOINTS).filter(|c| !is_gripper_column(c)).count();
-            if joints < volt_core::robot::JOINTS {
-                return Err(format!(
-                    "episode {}: the hand pose needs the Franka's 7 joints as the first state columns, the state has {}",
-                    first.id,
-                    state_columns.join(", ")
-                ));
-            }
+        let cartesian = options.action_space == ActionSpace::Cartesian;
+        let hand_pose = options.hand_pose || cartesian;
+        let franka_joints = |columns: &[String]| {
+            columns.iter().take(volt_core::robot::JOINTS).filter(|c| !is_gripper_column(c)).count()
+                == volt_core::robot::JOINTS
+        };
+        if hand_pose && !franka_joints(&state_columns) {
+            return Err(format!(
+                "episode {}: the hand pose needs the Franka's 7 joints as the first state columns, the state has {}",
+                first.id,
+                state_columns.join(", ")
+            ));
         }
+        if cartesian && !franka_joints(&recorded_actions) {
+            return Err(format!(
+                "episode {}: Cartesian actions need the Franka's 7 joints as the first action columns, the actions are {}",
+                first.id,
+                recorded_actions.join(", ")
+            ));
+        }
+        let action_columns: Vec<String> = if cartesian {
+            CARTESIAN_ACTION_COLUMNS
+                .iter()
+                .map(|c| c.to_string())
+                .chain(recorded_actions[volt_core::robot::JOINTS..].iter().cloned())
+                .collect()
+        } else {
+            recorded_actions.clone()
+        };
         let obs = ObsLayout { state_columns, hand_pose, objects };
         let mut demos = Vec::with_capacity(sources.len());
         for source in sources {
-            demos.push(demo(source, &obs, &action_columns, image.as_ref())?);
+            demos.push(demo(source, &obs, &recorded_actions, options.action_space, image.as_ref())?);
         }
-        let relative: Vec<(usize, usize)> = if relative {
+        let relative: Vec<(usize, usize)> = if !options.relative {
+            Vec::new()
+        } else if cartesian {
+            // The hand's position against the observed hand position.
+            (0..3).map(|k| (k, obs.state_columns.len() + k)).collect()
+        } else {
             action_columns
                 .iter()
                 .enumerate()
@@ -130,8 +158,6 @@ impl TrainingSet {
                 .filter(|(_, name)| !is_gripper_column(name))
                 .filter_map(|(a, name)| Some((a, obs.state_columns.iter().position(|s| s == name)?)))
                 .collect()
-        } else {
-            Vec::new()
         };
         let obs_rows: Vec<f32> = demos.iter().flat_map(|d| d.obs.iter().copied()).collect();
         let mut obs_normalizer = Normalizer::fit(&obs_rows, obs.width());
@@ -154,7 +180,7 @@ impl TrainingSet {
         // The action normaliser covers every window as the network sees it.
         let mut action_rows = Vec::new();
         for (d, t) in set.samples() {
-            action_rows.extend(set.window_actions(d, t, obs_horizon, pred_horizon));
+            action_rows.extend(set.window_actions(d, t, options.obs_horizon, options.pred_horizon));
         }
         set.action_normalizer = Normalizer::fit(&action_rows, set.action_columns.len());
         Ok(set)
@@ -225,10 +251,13 @@ pub fn chw_bytes(image: &image::RgbImage) -> Vec<u8> {
     out
 }
 
+/// One demo's rows; `action_columns` are the recorded ones, turned into the hand's pose when
+/// the action space is Cartesian.
 fn demo(
     source: &SourceEpisode,
     obs: &ObsLayout,
     action_columns: &[String],
+    action_space: ActionSpace,
     image: Option<&ImageConfig>,
 ) -> Result<Demo, String> {
     let episode = source.episode;
@@ -264,7 +293,13 @@ fn demo(
             }
             None => episode.state.row((t + 1).min(steps - 1)),
         };
-        actions.extend(row.iter().map(|v| *v as f32));
+        match action_space {
+            ActionSpace::Joints => actions.extend(row.iter().map(|v| *v as f32)),
+            ActionSpace::Cartesian => {
+                actions.extend(hand_pose_features(row));
+                actions.extend(row[volt_core::robot::JOINTS..].iter().map(|v| *v as f32));
+            }
+        }
     }
     if let Some(i) = obs_rows.iter().chain(&actions).position(|v| !v.is_finite()) {
         return Err(format!("episode {id}: value {i} of its observations or actions is not a finite number"));
@@ -295,7 +330,9 @@ fn demo(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::policy::hand_pose_from_features;
     use volt_core::episode::Series;
+    use volt_core::robot::hand_pose;
 
     /// Two joints and a gripper over five frames: joint 1 at 10·t, joint 2 at −t, the gripper
     /// open then closed.
@@ -321,7 +358,7 @@ mod tests {
     fn relative_actions_are_offsets_from_the_latest_observation_except_the_gripper() {
         let episode = episode();
         let source = SourceEpisode { episode: &episode, layout: None, images: None };
-        let set = TrainingSet::new(&[source], false, false, None, true, (2, 3)).unwrap();
+        let set = TrainingSet::new(&[source], options(false, true, ActionSpace::Joints), None).unwrap();
         assert_eq!(set.relative, vec![(0, 0), (1, 1)]);
         // Sample t = 2: observations of frames 1 and 2, actions the next states of frames 1..3
         // (states 2, 3, 4) less frame 2's joints.
@@ -337,11 +374,8 @@ mod tests {
         assert!(lo.abs() < 1e-4, "{lo}");
         let absolute_set = TrainingSet::new(
             &[SourceEpisode { episode: &episode, layout: None, images: None }],
-            false,
-            false,
+            options(false, false, ActionSpace::Joints),
             None,
-            false,
-            (2, 3),
         )
         .unwrap();
         assert!(absolute_set.relative.is_empty());
@@ -355,7 +389,7 @@ mod tests {
         let rows: Vec<Vec<f64>> = (0..5).map(|_| q.iter().copied().chain([0.08]).collect()).collect();
         let franka = Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() };
         let source = SourceEpisode { episode: &franka, layout: None, images: None };
-        let set = TrainingSet::new(&[source], true, false, None, true, (2, 3)).unwrap();
+        let set = TrainingSet::new(&[source], options(true, true, ActionSpace::Joints), None).unwrap();
         assert_eq!(set.obs.width(), 8 + crate::policy::HAND_POSE_WIDTH);
         let row = &set.demos[0].obs[..set.obs.width()];
         let pose = volt_core::robot::hand_pose(&q);
@@ -370,7 +404,82 @@ mod tests {
         }
         let three_columns = episode();
         let source = SourceEpisode { episode: &three_columns, layout: None, images: None };
-        let error = TrainingSet::new(&[source], true, false, None, true, (2, 3)).err().unwrap();
+        let error = TrainingSet::new(&[source], options(true, true, ActionSpace::Joints), None).err().unwrap();
         assert!(error.contains("7 joints"), "{error}");
+        let error = TrainingSet::new(
+            &[SourceEpisode { episode: &three_columns, layout: None, images: None }],
+            options(false, true, ActionSpace::Cartesian),
+            None,
+        )
+        .err()
+        .unwrap();
+        assert!(error.contains("7 joints"), "{error}");
+    }
+
+    /// A Franka episode whose joints move: q(t) = q0 + 0.05 t on every joint.
+    fn moving_franka() -> (Episode, impl Fn(usize) -> [f64; 7]) {
+        let names: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
+        let q0 = [0.1, -0.4, 0.2, -2.1, 0.05, 1.9, 0.7];
+        let q = move |t: usize| q0.map(|v| v + 0.05 * t as f64);
+        let rows: Vec<Vec<f64>> = (0..5).map(|t| q(t).iter().copied().chain([0.08]).collect()).collect();
+        (Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() }, q)
+    }
+
+    #[test]
+    fn cartesian_actions_are_the_hand_pose_of_each_target_relative_in_position() {
+        let (franka, q) = moving_franka();
+        let source = SourceEpisode { episode: &franka, layout: None, images: None };
+        // Without --hand-pose: Cartesian actions imply it.
+        let set = TrainingSet::new(&[source], options(false, true, ActionSpace::Cartesian), None).unwrap();
+        assert!(set.obs.hand_pose);
+        assert_eq!(set.action_columns.len(), crate::policy::HAND_POSE_WIDTH + 1);
+        assert_eq!(set.action_columns[..3], ["tcp_x_m", "tcp_y_m", "tcp_z_m"]);
+        assert_eq!(set.action_columns[9], "gripper");
+        assert_eq!(set.relative, vec![(0, 8), (1, 9), (2, 10)]);
+        // Sample t = 2, first action: the target is the next state, frame 2 + 0 − 1 + 1 = 2.
+        let window = set.window_actions(0, 2, 2, 3);
+        let (observed, target) = (hand_pose(&q(2)), hand_pose(&q(2)));
+        let expected = target.translation.vector - observed.translation.vector;
+        for k in 0..3 {
+            assert!((window[k] as f64 - expected[k]).abs() < 1e-6, "position {k}: {}", window[k]);
+        }
+        // The second action is frame 3's pose: offset from frame 2's position, rotation absolute.
+        let next = hand_pose(&q(3));
+        let offset = next.translation.vector - observed.translation.vector;
+        let row = &window[10..20];
+        assert!((nalgebra::Vector3::new(row[0], row[1], row[2]).cast::<f64>() - offset).norm() < 1e-6);
+        let mut absolute = row.to_vec();
+        crate::policy::to_absolute(&mut absolute, 10, &set.relative, &set.demos[0].obs[2 * 17..3 * 17]);
+        let back = hand_pose_from_features(&absolute).unwrap();
+        assert!((back.translation.vector - next.translation.vector).norm() < 1e-5);
+        assert!(back.rotation.angle_to(&next.rotation) < 1e-5);
+        assert!((row[9] - 0.08).abs() < 1e-7, "the gripper stays as recorded");
+    }
+
+    #[test]
+    fn hand_poses_come_back_from_their_features_even_when_skewed() {
+        let q = [0.3, -0.2, 0.1, -1.9, 0.2, 1.7, 0.4];
+        let pose = hand_pose(&q);
+        let mut features = hand_pose_features(&q);
+        let back = hand_pose_from_features(&features).unwrap();
+        assert!((back.translation.vector - pose.translation.vector).norm() < 1e-6);
+        assert!(back.rotation.angle_to(&pose.rotation) < 1e-5);
+        // A network's output: the columns a little too long and not quite orthogonal.
+        for (k, v) in features[3..].iter_mut().enumerate() {
+            *v = *v * 1.05 + if k == 4 { 0.02 } else { 0.0 };
+        }
+        let skewed = hand_pose_from_features(&features).unwrap();
+        let m = skewed.rotation.to_rotation_matrix();
+        assert!((m.matrix().transpose() * m.matrix() - nalgebra::Matrix3::identity()).norm() < 1e-9);
+        assert!(skewed.rotation.angle_to(&pose.rotation) < 0.05);
+        // Parallel columns have no rotation.
+        let mut parallel = features;
+        parallel.copy_within(3..6, 6);
+        assert!(hand_pose_from_features(&parallel).is_none());
+        assert!(hand_pose_from_features(&features[..8]).is_none());
+    }
+
+    fn options(hand_pose: bool, relative: bool, action_space: ActionSpace) -> SetOptions {
+        SetOptions { hand_pose, object_poses: false, relative, action_space, obs_horizon: 2, pred_horizon: 3 }
     }
 }

@@ -19,10 +19,10 @@ use std::time::{Duration, Instant};
 use volt_core::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
 use volt_core::diffusion::Ddim;
 use volt_core::episode::is_gripper_column;
-use volt_core::robot::{hand_pose, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
+use volt_core::robot::{hand_pose, solve_ik, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
 use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};
-use super::PolicySpec;
+use super::{hand_pose_from_features, ActionSpace, PolicySpec};
 
 /// How inference time relates to the arm's.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -88,10 +88,11 @@ const CLOSE_BELOW: f64 = 0.35;
 const OPEN_ABOVE: f64 = 0.65;
 
 impl GripperCommand {
-    /// Binary, from the range of the spec's gripper action (the column after the joints);
-    /// continuous where the policy has no gripper column or it never moved in training.
+    /// Binary, from the range of the spec's gripper action; continuous where the policy has no
+    /// gripper column or it never moved in training.
     pub fn for_spec(spec: &PolicySpec) -> Self {
-        let Some((narrowest, widest)) = spec.action_normalizer.range(JOINTS) else {
+        let Some((narrowest, widest)) = spec.gripper_action_column().and_then(|c| spec.action_normalizer.range(c))
+        else {
             return GripperCommand::Continuous;
         };
         let at = |share: f64| narrowest + share * (widest - narrowest);
@@ -159,6 +160,10 @@ pub struct DeployReport {
     pub inference_ms_p50: f64,
     pub inference_ms_p99: f64,
     pub max_tracking_error_rad: f64,
+    /// Periods whose Cartesian target was out of reach (the nearest joints were sent), and
+    /// the largest distance of the hand from such a target.
+    pub ik_misses: usize,
+    pub max_ik_miss_m: f64,
     /// Why the run stopped early (tracking error, watchdog, robot, inference error).
     pub stopped: Option<String>,
     /// Whether `done` said the task was done.
@@ -189,6 +194,48 @@ fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
     values.push(state.gripper_m);
     values.truncate(spec.obs.state_columns.len());
     spec.obs.row(&values, extra)
+}
+
+/// A Cartesian target the inverse kinematics could not reach exactly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IkMiss {
+    pub position_error_m: f64,
+    pub rotation_error_rad: f64,
+}
+
+/// The joint targets (clamped to the limits) of one absolute action row: its first 7 values,
+/// or, for a Cartesian policy, the inverse kinematics of its hand pose from `seed_rad` (the
+/// previous target, so that consecutive solutions stay on one branch). A hand pose out of
+/// reach gives the nearest joints the search found — as a joint policy's targets past the
+/// limits are clamped to them — and how far they are from it.
+pub fn joint_target(
+    spec: &PolicySpec,
+    action: &[f32],
+    seed_rad: &[f64; JOINTS],
+) -> Result<([f64; JOINTS], Option<IkMiss>), String> {
+    if action.iter().any(|v| !v.is_finite()) {
+        return Err("the policy's action is not finite".into());
+    }
+    let (q, miss) = match spec.action_space {
+        ActionSpace::Joints => {
+            if action.len() < JOINTS {
+                return Err(format!("the policy's action has {} values, not 7 joints", action.len()));
+            }
+            (std::array::from_fn(|j| action[j] as f64), None)
+        }
+        ActionSpace::Cartesian => {
+            let pose = hand_pose_from_features(action)
+                .ok_or("the policy's hand target has no rotation (its two columns are parallel)")?;
+            match solve_ik(&pose, seed_rad) {
+                Ok(q) => (q, None),
+                Err(e) => (
+                    e.nearest_rad,
+                    Some(IkMiss { position_error_m: e.position_error_m, rotation_error_rad: e.rotation_error_rad }),
+                ),
+            }
+        }
+    };
+    Ok((std::array::from_fn(|j| q[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j])), miss))
 }
 
 /// What a run observes besides the arm's state.
@@ -379,17 +426,22 @@ pub fn run<P: NoisePredictor + Send>(
                             *value = (*value as f64 * (1.0 - weight) + *old as f64 * weight) as f32;
                         }
                     }
-                    let q: [f64; JOINTS] = std::array::from_fn(|j| {
-                        (action[j] as f64).clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j])
-                    });
-                    if action.iter().any(|v| !v.is_finite()) {
-                        Err(RobotError::BadTarget(format!("step {step}: the policy's action is not finite")))
-                    } else {
-                        let gripper =
-                            action.get(JOINTS).map_or(state.gripper_m, |g| gripper_command.command_m(*g as f64));
-                        last_target = Some(q);
-                        sent = Some((q, gripper));
-                        robot.step(q, gripper)
+                    let seed = last_target.unwrap_or(state.q_rad);
+                    match joint_target(spec, &action, &seed) {
+                        Err(why) => Err(RobotError::BadTarget(format!("step {step}: {why}"))),
+                        Ok((q, miss)) => {
+                            if let Some(miss) = miss {
+                                report.ik_misses += 1;
+                                report.max_ik_miss_m = report.max_ik_miss_m.max(miss.position_error_m);
+                            }
+                            let gripper = spec
+                                .gripper_action_column()
+                                .and_then(|c| action.get(c))
+                                .map_or(state.gripper_m, |g| gripper_command.command_m(*g as f64));
+                            last_target = Some(q);
+                            sent = Some((q, gripper));
+                            robot.step(q, gripper)
+                        }
                     }
                 }
                 Tick::Hold => {
@@ -501,6 +553,38 @@ mod tests {
         spec.action_normalizer.scale[JOINTS] = 1.0;
         assert_eq!(GripperCommand::for_spec(&spec), GripperCommand::Continuous);
         assert_eq!(GripperCommand::Continuous.command_m(0.031), 0.031);
+    }
+
+    #[test]
+    fn a_cartesian_action_becomes_the_joints_that_reach_its_hand_pose() {
+        let mut spec = spec();
+        spec.action_space = ActionSpace::Cartesian;
+        let seed = start_configuration().unwrap();
+        let mut goal = seed;
+        goal[0] += 0.05;
+        goal[3] -= 0.04;
+        let mut action: Vec<f32> = crate::policy::hand_pose_features(&goal).to_vec();
+        action.push(0.08);
+        let (q, miss) = joint_target(&spec, &action, &seed).unwrap();
+        let (reached, wanted) = (hand_pose(&q), hand_pose(&goal));
+        assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-4);
+        assert!(reached.rotation.angle_to(&wanted.rotation) < 1e-3);
+        assert_eq!(miss, None);
+        // Two metres away is out of reach: the nearest joints, within the limits, and the miss.
+        let mut far = action.clone();
+        far[0] += 2.0;
+        let (q, miss) = joint_target(&spec, &far, &seed).unwrap();
+        assert!(miss.is_some_and(|m| m.position_error_m > 1.0), "{miss:?}");
+        assert_eq!(PANDA_LIMITS.position_violation(&q), None);
+        // Parallel columns are no rotation.
+        let mut parallel = action.clone();
+        parallel.copy_within(3..6, 6);
+        assert!(joint_target(&spec, &parallel, &seed).unwrap_err().contains("rotation"));
+        // A joint policy's action is its first 7 values, clamped to the limits.
+        spec.action_space = ActionSpace::Joints;
+        let mut joints: Vec<f32> = goal.iter().map(|v| *v as f32).collect();
+        joints[0] = 9.0;
+        assert_eq!(joint_target(&spec, &joints, &seed).unwrap().0[0], PANDA_LIMITS.q_max_rad[0]);
     }
 
     #[test]

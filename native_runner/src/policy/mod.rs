@@ -252,6 +252,63 @@ pub fn hand_pose_features(state: &[f64]) -> [f32; HAND_POSE_WIDTH] {
     [t.x, t.y, t.z, m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]].map(|v| v as f32)
 }
 
+/// The inverse of the hand-pose features' layout: the pose whose tool centre point is at
+/// `features[0..3]` (m) with a rotation whose first two columns point along `features[3..6]`
+/// and `features[6..9]` (made orthonormal by Gram–Schmidt, as for the 6D rotation
+/// representation of Zhou et al., so a network's slightly skewed output is still a rotation).
+/// None when the two columns are (nearly) parallel or not finite.
+pub fn hand_pose_from_features(features: &[f32]) -> Option<nalgebra::Isometry3<f64>> {
+    use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+    let value = |k: usize| features.get(k).map(|v| *v as f64);
+    let vector = |k: usize| Some(Vector3::new(value(k)?, value(k + 1)?, value(k + 2)?));
+    let (position, first, second) = (vector(0)?, vector(3)?, vector(6)?);
+    let x = first.try_normalize(1e-6)?;
+    let y = (second - x * x.dot(&second)).try_normalize(1e-6)?;
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, x.cross(&y)]));
+    position.iter().all(|v| v.is_finite()).then(|| {
+        nalgebra::Isometry3::from_parts(Translation3::from(position), UnitQuaternion::from_rotation_matrix(&rotation))
+    })
+}
+
+/// The joints or the hand: the space a policy's actions live in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionSpace {
+    /// The arm's 7 joint targets (rad), then the gripper (the paper's).
+    #[default]
+    Joints,
+    /// The hand's target pose — tool centre point (m) and the first two columns of its rotation
+    /// matrix, the hand-pose features' layout — then the gripper; `volt deploy` turns each into
+    /// joint targets by the core's inverse kinematics, seeded at the previous target. Reaching an
+    /// object then is nearly linear in its observed position: the network need not learn the
+    /// arm's kinematics from the demos.
+    Cartesian,
+}
+
+impl ActionSpace {
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionSpace::Joints => "joints",
+            ActionSpace::Cartesian => "cartesian",
+        }
+    }
+}
+
+impl std::str::FromStr for ActionSpace {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "joints" => Ok(ActionSpace::Joints),
+            "cartesian" => Ok(ActionSpace::Cartesian),
+            other => Err(format!("unknown action space \"{other}\": use joints or cartesian")),
+        }
+    }
+}
+
+/// The names of a Cartesian policy's hand-target columns.
+pub const CARTESIAN_ACTION_COLUMNS: [&str; HAND_POSE_WIDTH] =
+    ["tcp_x_m", "tcp_y_m", "tcp_z_m", "tcp_r11", "tcp_r21", "tcp_r31", "tcp_r12", "tcp_r22", "tcp_r32"];
+
 /// What a policy's actions are.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -286,6 +343,9 @@ pub struct PolicySpec {
     /// Reached states or recorded commands.
     #[serde(default)]
     pub actions: ActionSource,
+    /// Joint targets or the hand's target pose.
+    #[serde(default)]
+    pub action_space: ActionSpace,
     /// (action column, observation column) pairs whose action is predicted as an offset from
     /// the latest observed value (the joints); the others (the gripper) are absolute.
     #[serde(default)]
@@ -315,6 +375,16 @@ impl PolicySpec {
     /// observation row.
     pub fn absolute_actions(&self, rows: &mut [f32], latest_obs: &[f32]) {
         to_absolute(rows, self.action_columns.len(), &self.relative_actions, latest_obs);
+    }
+
+    /// The action column of the gripper, the one after the arm's (7 joints or the hand's
+    /// 9 pose values), if the policy has one.
+    pub fn gripper_action_column(&self) -> Option<usize> {
+        let arm = match self.action_space {
+            ActionSpace::Joints => volt_core::robot::JOINTS,
+            ActionSpace::Cartesian => HAND_POSE_WIDTH,
+        };
+        (self.action_columns.len() > arm).then_some(arm)
     }
 
     /// The network's frame of absolute action rows.
@@ -353,6 +423,7 @@ impl PolicySpec {
             obs: ObsLayout { state_columns: columns.clone(), hand_pose: false, objects: Vec::new() },
             action_columns: columns,
             actions: ActionSource::Reached,
+            action_space: ActionSpace::Joints,
             relative_actions: Vec::new(),
             obs_normalizer: identity.clone(),
             action_normalizer: identity,
