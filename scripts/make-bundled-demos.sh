@@ -6,7 +6,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
-cargo build --locked --release -p volt
+# The dev build: its simulation crates are built at opt-level 3 (Cargo.toml), as the tests use them.
+cargo build --locked -p volt
 mkdir -p assets/demos
-target/release/volt sim demos --task pick-and-place,push-cup,tower-transfer,plug-insertion --n 1 --seed 0 \
+target/debug/volt sim demos --task pick-and-place,push-cup,tower-transfer,plug-insertion --n 1 --seed 0 \
   --camera-size 160x120 --out assets/demos/sim --force

@@ -173,8 +173,8 @@ fn the_bundled_demos_have_cameras_ground_truth_and_replay() {
     // As recorded, the bundled demos succeed in physics.
     let replay = volt(&["sim", "replay", bundled.to_str().unwrap(), "--json"]);
     assert_eq!(replay.status.code(), Some(0), "{}", stderr(&replay));
-    // They were recorded before the free-space substeps existed, and the replay says so.
-    assert!(stderr(&replay).contains("free_space_solver_iterations 2 (recorded: not recorded)"), "{}", stderr(&replay));
+    // They were recorded with the current simulation settings: the replay warns of nothing.
+    assert!(!stderr(&replay).contains("recorded:"), "{}", stderr(&replay));
     let summary: serde_json::Value = serde_json::from_str(&stdout(&replay)).unwrap();
     assert_eq!(summary["successes"], 4, "{summary}");
 }
