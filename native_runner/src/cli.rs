@@ -1064,6 +1064,12 @@ pub struct DemoArgs {
     /// The model the server serves.
     #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
     pub model: String,
+    /// Add DemoSpeedup's lane: train its proxy, a Normal Speed policy (`cpu` preset, the joints
+    /// and the hand pose), for this many steps, export it and label with it (queried every 4th
+    /// step). 0: left out. The proxy's entropy means something after a few thousand steps
+    /// (about 25 minutes on 2 cores for 3000); fewer only show the steps.
+    #[arg(long, default_value_t = 0)]
+    pub demospeedup_steps: u64,
     /// Rates of the resampling and the replays.
     #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
     pub rates: String,

@@ -59,3 +59,23 @@ fn with_an_endpoint_the_vlm_labels_get_a_lane_and_a_replay() {
     let labels = std::fs::read_to_string(out.join("labels/volt/push-cup-0000.labels.json")).unwrap();
     assert!(labels.contains("Qwen/Qwen3-VL-8B-Instruct-FP8"), "{labels}");
 }
+
+#[test]
+fn demospeedup_gets_a_lane_from_a_proxy_policy_trained_on_the_demos() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let run = volt(&["demo", "--no-serve", "--out", out.to_str().unwrap(), "--demospeedup-steps", "20"]);
+    let printed = stdout(&run);
+    assert!(run.status.success(), "{printed}\n{}", volt_tests::stderr(&run));
+    for command in ["$ volt train ", "$ volt export ", "--method demospeedup --policy "] {
+        assert!(printed.contains(command), "{command} missing from:\n{printed}");
+    }
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let plans = report["plans"].as_array().unwrap();
+    let names: Vec<&str> = plans.iter().map(|p| p["plan"].as_str().unwrap()).collect();
+    assert_eq!(names, ["as recorded (×1)", "Demo-D uniform ×4", "sail", "demospeedup", "ground truth"]);
+    assert!(plans[3]["frame_accuracy"].as_f64().is_some_and(|a| (0.0..=1.0).contains(&a)));
+    let labels = std::fs::read_to_string(out.join("labels/demospeedup/push-cup-0000.labels.json")).unwrap();
+    assert!(labels.contains("proxy_policy"), "{labels}");
+    assert!(out.join("proxy/policy.onnx").is_file());
+}

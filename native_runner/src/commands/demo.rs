@@ -1,6 +1,6 @@
 //! `volt demo`: the whole product on the bundled simulated demos (or fresh ones). Each step is
 //! one `volt` command, printed before it runs so that it can be repeated by hand: label with
-//! SAIL (and the VLM when an endpoint is given), compare every labelling with the ground-truth
+//! SAIL (the VLM when an endpoint is given, DemoSpeedup when its proxy is to be trained), compare every labelling with the ground-truth
 //! phases, resample by SAIL's labels, replay in physics as recorded, at uniform ×4 (Demo-D)
 //! and by each labelling; then a summary table, `report.md` and `report.json`, and the label
 //! editor served over the demos with every labelling as a lane.
@@ -139,6 +139,32 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         labellers.insert(0, ("volt", labels_dir("volt")));
     } else {
         let _ = writeln!(out, "\n(no --endpoint: the VLM labeller is left out; give a vLLM server to add its lane)");
+    }
+    if args.demospeedup_steps > 0 {
+        // DemoSpeedup's proxy: a Normal Speed policy of the demos (the tasks may be mixed, so
+        // the observation is the joints and the hand pose, no object poses).
+        let proxy = o.join("proxy");
+        let steps = args.demospeedup_steps.to_string();
+        let train =
+            ["train", &path(&data), "--out", &path(&proxy), "--preset", "cpu", "--steps", &steps, "--hand-pose"];
+        step(&train.map(s), out, err)?;
+        let policy = path(&proxy.join("policy.onnx"));
+        step(&["export", &path(&proxy), "--onnx", &policy].map(s), out, err)?;
+        let dir = labels_dir("demospeedup");
+        let label = [
+            "label",
+            &path(&data),
+            "--method",
+            "demospeedup",
+            "--policy",
+            &policy,
+            "--query-every",
+            "4",
+            "--out",
+            &path(&dir),
+        ];
+        step(&label.map(s), out, err)?;
+        labellers.push(("demospeedup", dir));
     }
     for (_, dir) in &labellers {
         step(&[s("labels"), s("compare"), path(dir), path(&truth)], out, err)?;
