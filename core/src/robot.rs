@@ -175,23 +175,62 @@ pub fn hand_jacobian(q_rad: &[f64; JOINTS]) -> nalgebra::SMatrix<f64, 6, JOINTS>
 /// ```
 pub fn solve_ik(target: &Isometry3<f64>, seed_rad: &[f64; JOINTS]) -> Result<[f64; JOINTS], IkError> {
     const MAX_ITERATIONS: usize = 500;
-    const MAX_STEP_RAD: f64 = 0.1;
     const DAMPING: f64 = 1e-3;
+    let search = damped_least_squares(target, seed_rad, DAMPING, MAX_ITERATIONS);
+    if search.converged {
+        Ok(search.q_rad)
+    } else {
+        Err(search.error)
+    }
+}
+
+/// Joints that move the tool centre point towards a hand target that moves a little each
+/// period (a policy's Cartesian actions): at most `max_iterations` damped least-squares steps
+/// from `from_rad` (the previous target), each step's damping `damping` (m, or rad) large
+/// enough that near a singularity — where the exact solution swings the joints far for a
+/// millimetre of hand motion — the joints move little and the hand falls a little short
+/// instead, as a Cartesian velocity controller does. Returns the joints and, when the target
+/// was not reached to 10 µm / 50 µrad, how far off they leave the hand.
+pub fn track_hand_target(
+    target: &Isometry3<f64>,
+    from_rad: &[f64; JOINTS],
+    damping: f64,
+    max_iterations: usize,
+) -> ([f64; JOINTS], Option<IkError>) {
+    let search = damped_least_squares(target, from_rad, damping, max_iterations.max(1));
+    (search.q_rad, (!search.converged).then_some(search.error))
+}
+
+/// Where a damped least-squares search ended.
+struct IkSearch {
+    q_rad: [f64; JOINTS],
+    converged: bool,
+    /// The residual (meaningful when not converged).
+    error: IkError,
+}
+
+fn damped_least_squares(
+    target: &Isometry3<f64>,
+    seed_rad: &[f64; JOINTS],
+    damping: f64,
+    max_iterations: usize,
+) -> IkSearch {
+    const MAX_STEP_RAD: f64 = 0.1;
     const NULLSPACE_GAIN: f64 = 0.2;
     let mut q = *seed_rad;
     let mut error = pose_error(&hand_pose(&q), target);
-    for iteration in 0..MAX_ITERATIONS {
+    let mut iteration = 0;
+    loop {
         let (position_error_m, rotation_error_rad) = (error.fixed_rows::<3>(0).norm(), error.fixed_rows::<3>(3).norm());
-        if position_error_m < 1e-5 && rotation_error_rad < 5e-5 {
-            return Ok(q);
-        }
-        if iteration + 1 == MAX_ITERATIONS {
-            return Err(IkError { position_error_m, rotation_error_rad, iterations: MAX_ITERATIONS, nearest_rad: q });
+        let converged = position_error_m < 1e-5 && rotation_error_rad < 5e-5;
+        let residual = IkError { position_error_m, rotation_error_rad, iterations: iteration, nearest_rad: q };
+        if converged || iteration == max_iterations {
+            return IkSearch { q_rad: q, converged, error: residual };
         }
         let jacobian = hand_jacobian(&q);
-        let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix6::identity() * DAMPING * DAMPING;
+        let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix6::identity() * damping * damping;
         let Some(jjt_inverse) = jjt.try_inverse() else {
-            return Err(IkError { position_error_m, rotation_error_rad, iterations: iteration, nearest_rad: q });
+            return IkSearch { q_rad: q, converged: false, error: residual };
         };
         let pseudo_inverse = jacobian.transpose() * jjt_inverse;
         let towards_seed = nalgebra::SVector::<f64, JOINTS>::from_fn(|j, _| seed_rad[j] - q[j]) * NULLSPACE_GAIN;
@@ -206,8 +245,8 @@ pub fn solve_ik(target: &Isometry3<f64>, seed_rad: &[f64; JOINTS]) -> Result<[f6
             q[j] = (q[j] + step[j]).clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j]);
         }
         error = pose_error(&hand_pose(&q), target);
+        iteration += 1;
     }
-    unreachable!("the loop returns on its last iteration")
 }
 
 #[cfg(test)]
@@ -286,6 +325,30 @@ mod tests {
         let nearest = hand_pose(&error.nearest_rad).translation.vector;
         assert!((nearest - far.translation.vector).norm() - error.position_error_m < 1e-9);
         assert!(nearest.x > hand_pose(&PANDA_READY_RAD).translation.vector.x + 0.2, "{nearest}");
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn tracking_a_hand_target_near_a_singularity_moves_the_joints_less_than_exact_ik() {
+        // Joint 2 near zero lines joints 1 and 3 up (the shoulder singularity).
+        let q = [0.0, 0.02, 0.0, -1.6, 0.0, 1.6, 0.785];
+        let mut target = hand_pose(&q);
+        target.translation.vector.y += 0.003;
+        let exact = solve_ik(&target, &q).unwrap();
+        let (tracked, miss) = track_hand_target(&target, &q, 0.05, 20);
+        let moved = |to: &[f64; JOINTS]| (0..JOINTS).map(|j| (to[j] - q[j]).abs()).fold(0.0, f64::max);
+        assert!(moved(&tracked) < moved(&exact), "tracked {} rad, exact {} rad", moved(&tracked), moved(&exact));
+        let reached = hand_pose(&tracked).translation.vector;
+        assert!((reached - target.translation.vector).norm() < 0.003, "it still moves the hand most of the way");
+        if let Some(miss) = miss {
+            assert!(miss.position_error_m < 0.003 && miss.iterations == 20, "{miss:?}");
+        }
+        // Away from singularities a small damping reaches the target as exact IK does.
+        let seed = PANDA_READY_RAD;
+        let mut target = hand_pose(&seed);
+        target.translation.vector.x += 0.02;
+        let (q, miss) = track_hand_target(&target, &seed, 0.01, 50);
+        assert_eq!(miss, None);
+        assert!((hand_pose(&q).translation.vector - target.translation.vector).norm() < 1e-5);
     }
 
     #[wasm_bindgen_test(unsupported = test)]

@@ -178,6 +178,11 @@ pub struct DeployArgs {
     /// of this width in periods (0: as sampled).
     #[arg(long, default_value_t = 0.0)]
     pub smooth_sigma: f64,
+    /// A Cartesian policy's inverse kinematics: the damping (m) of its damped least-squares
+    /// steps from the previous target (at most 20 per period). Near a singularity a larger
+    /// value moves the joints less and leaves the hand a little short of its target.
+    #[arg(long, default_value_t = crate::policy::deploy::DEFAULT_IK_DAMPING_M)]
+    pub ik_damping: f64,
     /// The hand's command: binary (grasp below 35 % of the way from the training actions'
     /// narrowest to widest width, open above 65 %, else keep the last command) or continuous
     /// (the predicted width as the target).

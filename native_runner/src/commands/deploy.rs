@@ -38,6 +38,7 @@ fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
     options.action_d = args.action_d.max(1);
     options.blend_steps = args.blend_steps;
     options.smooth_sigma_steps = args.smooth_sigma;
+    options.ik_damping_m = args.ik_damping;
     options.max_steps = args.max_steps;
     options.tracking_stop_rad = args.tracking_stop_rad;
     options.watchdog_stop_steps = args.watchdog_stop;

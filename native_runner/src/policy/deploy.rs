@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use volt_core::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
 use volt_core::diffusion::Ddim;
 use volt_core::episode::is_gripper_column;
-use volt_core::robot::{hand_pose, solve_ik, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
+use volt_core::robot::{hand_pose, track_hand_target, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
 use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};
 use super::{hand_pose_from_features, ActionSpace, PolicySpec};
@@ -52,6 +52,8 @@ pub struct DeployOptions {
     /// Cross-fade over this many periods from the replaced plan's actions to a new plan's
     /// (0: switch at once), smoothing the step between chunks.
     pub blend_steps: usize,
+    /// A Cartesian policy's inverse kinematics: the damping of its least-squares steps.
+    pub ik_damping_m: f64,
     pub max_steps: usize,
     /// Stop when a joint lags its target by more than this.
     pub tracking_stop_rad: f64,
@@ -138,6 +140,7 @@ impl DeployOptions {
             action_d: 1,
             blend_steps: 0,
             smooth_sigma_steps: 0.0,
+            ik_damping_m: DEFAULT_IK_DAMPING_M,
             max_steps: 1200,
             tracking_stop_rad: 0.5,
             watchdog_stop_steps: 0,
@@ -196,6 +199,10 @@ fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
     spec.obs.row(&values, extra)
 }
 
+/// The damping of a Cartesian policy's inverse kinematics, and its steps per period.
+pub const DEFAULT_IK_DAMPING_M: f64 = 0.05;
+const IK_STEPS_PER_PERIOD: usize = 20;
+
 /// A Cartesian target the inverse kinematics could not reach exactly.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IkMiss {
@@ -204,14 +211,16 @@ pub struct IkMiss {
 }
 
 /// The joint targets (clamped to the limits) of one absolute action row: its first 7 values,
-/// or, for a Cartesian policy, the inverse kinematics of its hand pose from `seed_rad` (the
-/// previous target, so that consecutive solutions stay on one branch). A hand pose out of
-/// reach gives the nearest joints the search found — as a joint policy's targets past the
-/// limits are clamped to them — and how far they are from it.
+/// or, for a Cartesian policy, damped least-squares steps towards its hand pose from
+/// `seed_rad` (the previous target, so that consecutive solutions stay on one branch; the
+/// core's `track_hand_target` with `ik_damping_m`). A hand pose not reached — out of reach, or
+/// damped near a singularity — gives the joints the steps ended at, as a joint policy's
+/// targets past the limits are clamped to them, and how far off they leave the hand.
 pub fn joint_target(
     spec: &PolicySpec,
     action: &[f32],
     seed_rad: &[f64; JOINTS],
+    ik_damping_m: f64,
 ) -> Result<([f64; JOINTS], Option<IkMiss>), String> {
     if action.iter().any(|v| !v.is_finite()) {
         return Err("the policy's action is not finite".into());
@@ -226,13 +235,10 @@ pub fn joint_target(
         ActionSpace::Cartesian => {
             let pose = hand_pose_from_features(action)
                 .ok_or("the policy's hand target has no rotation (its two columns are parallel)")?;
-            match solve_ik(&pose, seed_rad) {
-                Ok(q) => (q, None),
-                Err(e) => (
-                    e.nearest_rad,
-                    Some(IkMiss { position_error_m: e.position_error_m, rotation_error_rad: e.rotation_error_rad }),
-                ),
-            }
+            let (q, miss) = track_hand_target(&pose, seed_rad, ik_damping_m, IK_STEPS_PER_PERIOD);
+            let miss =
+                miss.map(|e| IkMiss { position_error_m: e.position_error_m, rotation_error_rad: e.rotation_error_rad });
+            (q, miss)
         }
     };
     Ok((std::array::from_fn(|j| q[j].clamp(PANDA_LIMITS.q_min_rad[j], PANDA_LIMITS.q_max_rad[j])), miss))
@@ -427,7 +433,7 @@ pub fn run<P: NoisePredictor + Send>(
                         }
                     }
                     let seed = last_target.unwrap_or(state.q_rad);
-                    match joint_target(spec, &action, &seed) {
+                    match joint_target(spec, &action, &seed, options.ik_damping_m) {
                         Err(why) => Err(RobotError::BadTarget(format!("step {step}: {why}"))),
                         Ok((q, miss)) => {
                             if let Some(miss) = miss {
@@ -565,26 +571,27 @@ mod tests {
         goal[3] -= 0.04;
         let mut action: Vec<f32> = crate::policy::hand_pose_features(&goal).to_vec();
         action.push(0.08);
-        let (q, miss) = joint_target(&spec, &action, &seed).unwrap();
+        let (q, miss) = joint_target(&spec, &action, &seed, DEFAULT_IK_DAMPING_M).unwrap();
         let (reached, wanted) = (hand_pose(&q), hand_pose(&goal));
         assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-4);
         assert!(reached.rotation.angle_to(&wanted.rotation) < 1e-3);
-        assert_eq!(miss, None);
+        // A 2 cm move within one period's damped steps: left short by under 0.1 mm.
+        assert!(miss.is_none_or(|m| m.position_error_m < 1e-4), "{miss:?}");
         // Two metres away is out of reach: the nearest joints, within the limits, and the miss.
         let mut far = action.clone();
         far[0] += 2.0;
-        let (q, miss) = joint_target(&spec, &far, &seed).unwrap();
+        let (q, miss) = joint_target(&spec, &far, &seed, DEFAULT_IK_DAMPING_M).unwrap();
         assert!(miss.is_some_and(|m| m.position_error_m > 1.0), "{miss:?}");
         assert_eq!(PANDA_LIMITS.position_violation(&q), None);
         // Parallel columns are no rotation.
         let mut parallel = action.clone();
         parallel.copy_within(3..6, 6);
-        assert!(joint_target(&spec, &parallel, &seed).unwrap_err().contains("rotation"));
+        assert!(joint_target(&spec, &parallel, &seed, DEFAULT_IK_DAMPING_M).unwrap_err().contains("rotation"));
         // A joint policy's action is its first 7 values, clamped to the limits.
         spec.action_space = ActionSpace::Joints;
         let mut joints: Vec<f32> = goal.iter().map(|v| *v as f32).collect();
         joints[0] = 9.0;
-        assert_eq!(joint_target(&spec, &joints, &seed).unwrap().0[0], PANDA_LIMITS.q_max_rad[0]);
+        assert_eq!(joint_target(&spec, &joints, &seed, DEFAULT_IK_DAMPING_M).unwrap().0[0], PANDA_LIMITS.q_max_rad[0]);
     }
 
     #[test]
