@@ -78,14 +78,15 @@ pub enum BenchCommand {
 
 #[derive(Args, Debug)]
 pub struct BenchPoliciesArgs {
-    /// Simulated tasks, comma-separated.
-    #[arg(long, default_value = "pick-and-place,tower-transfer")]
+    /// Simulated tasks, comma-separated (push-cup first: the task where the cpu preset's Normal
+    /// Speed policy succeeds often enough for the comparison to mean something).
+    #[arg(long, default_value = "push-cup,pick-and-place")]
     pub tasks: String,
     /// cpu (2 cores) or paper (a GPU).
     #[arg(long, default_value = "cpu")]
     pub preset: String,
     /// Demos recorded per task.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 100)]
     pub demos: usize,
     /// Training seeds per row.
     #[arg(long, default_value_t = 3)]
@@ -93,7 +94,8 @@ pub struct BenchPoliciesArgs {
     /// Seeded rollouts per trained policy.
     #[arg(long, default_value_t = 20)]
     pub rollouts: usize,
-    /// Optimiser steps per policy (default: the preset's).
+    /// Optimiser steps per policy (default: 6000 with cpu — what a push-cup policy of 100 demos
+    /// needed to succeed in 18 of 20 rollouts — and the preset's epochs with paper).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Periods (20 Hz) before a rollout is stopped.

@@ -19,6 +19,10 @@ use volt_core::sim::tasks::TaskKind;
 use super::demo::{agreement, path as p, replay_summary, s, step};
 use super::prelude::*;
 
+/// Optimiser steps of a `cpu`-preset policy here (the preset's own 3000 are too few for any
+/// task: 6000 gave push-cup's Normal Speed 18 of 20 successes).
+const CPU_STEPS: u64 = 6000;
+
 /// Runs `volt ARGS` in-process, printing the command, and returns its stdout.
 fn captured(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<String, CliError> {
     let _ = writeln!(out, "\n$ volt {}", args.join(" "));
@@ -366,7 +370,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 s("none"),
                 s("--quiet"),
             ];
-            if let Some(steps) = args.steps {
+            if let Some(steps) = args.steps.or((args.preset == "cpu").then_some(CPU_STEPS)) {
                 call.extend([s("--steps"), steps.to_string()]);
             }
             if run.join("checkpoints/state.json").is_file() {
