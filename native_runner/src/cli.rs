@@ -1074,7 +1074,8 @@ pub struct DemoArgs {
     /// Add DemoSpeedup's lane: train its proxy, a Normal Speed policy (`cpu` preset, the joints
     /// and the hand pose), for this many steps, export it and label with it (queried every 4th
     /// step). 0: left out. The proxy's entropy means something after a few thousand steps
-    /// (about 25 minutes on 2 cores for 3000); fewer only show the steps.
+    /// (training runs at 120–160 samples/s per core here: 3000 steps of 64 take 20–27 min);
+    /// fewer only show the steps.
     #[arg(long, default_value_t = 0)]
     pub demospeedup_steps: u64,
     /// Rates of the resampling and the replays.

@@ -1,9 +1,10 @@
 //! `volt demo`: the whole product on the bundled simulated demos (or fresh ones). Each step is
 //! one `volt` command, printed before it runs so that it can be repeated by hand: label with
-//! SAIL (the VLM when an endpoint is given, DemoSpeedup when its proxy is to be trained), compare every labelling with the ground-truth
-//! phases, resample by SAIL's labels, replay in physics as recorded, at uniform ×4 (Demo-D)
-//! and by each labelling; then a summary table, `report.md` and `report.json`, and the label
-//! editor served over the demos with every labelling as a lane.
+//! SAIL (the VLM when an endpoint is given, DemoSpeedup when its proxy is to be trained),
+//! compare every labelling with the ground-truth phases, resample by SAIL's labels, replay in
+//! physics as recorded, at uniform ×4 (Demo-D) and by each labelling; then a summary table,
+//! `report.md` and `report.json`, and the label editor served over the demos with every
+//! labelling as a lane.
 
 use std::path::PathBuf;
 use std::sync::Arc;

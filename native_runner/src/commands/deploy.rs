@@ -9,7 +9,9 @@ use volt_core::sim::tasks::{layout, TaskKind};
 use super::prelude::*;
 use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
-use crate::policy::deploy::{run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe};
+use crate::policy::deploy::{
+    run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
+};
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
 use crate::policy::ActionSpace;
 use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
@@ -48,12 +50,17 @@ fn options(args: &DeployArgs, policy: &OnnxPolicy) -> DeployOptions {
     options
 }
 
-/// ", N hand targets out of reach (up to X m)" for a Cartesian run that had some.
+/// ", N hand targets missed by over 5 mm (up to X m)" for a Cartesian run that had some.
 fn ik_misses(report: &DeployReport) -> String {
     if report.ik_misses == 0 {
         return String::new();
     }
-    format!(", {} hand targets out of reach (up to {:.3} m)", report.ik_misses, report.max_ik_miss_m)
+    format!(
+        ", {} hand targets missed by over {:.0} mm (up to {:.3} m)",
+        report.ik_misses,
+        IK_MISS_REPORTED_M * 1e3,
+        report.max_ik_miss_m
+    )
 }
 
 /// The CSV of `--trace`: per rollout (its seed; 0 off the simulator), per period, the

@@ -477,6 +477,9 @@ mod tests {
         parallel.copy_within(3..6, 6);
         assert!(hand_pose_from_features(&parallel).is_none());
         assert!(hand_pose_from_features(&features[..8]).is_none());
+        let mut not_finite = features;
+        not_finite[1] = f32::NAN;
+        assert!(hand_pose_from_features(&not_finite).is_none());
     }
 
     fn options(hand_pose: bool, relative: bool, action_space: ActionSpace) -> SetOptions {

@@ -163,8 +163,9 @@ pub struct DeployReport {
     pub inference_ms_p50: f64,
     pub inference_ms_p99: f64,
     pub max_tracking_error_rad: f64,
-    /// Periods whose Cartesian target was out of reach (the nearest joints were sent), and
-    /// the largest distance of the hand from such a target.
+    /// Periods whose joint targets leave a Cartesian target's hand more than
+    /// `IK_MISS_REPORTED_M` short of it (out of reach, or damped near a singularity), and the
+    /// largest such distance over the run.
     pub ik_misses: usize,
     pub max_ik_miss_m: f64,
     /// Why the run stopped early (tracking error, watchdog, robot, inference error).
@@ -202,6 +203,8 @@ fn obs_row(state: &ArmState, spec: &PolicySpec, extra: &[f32]) -> Vec<f32> {
 /// The damping of a Cartesian policy's inverse kinematics, and its steps per period.
 pub const DEFAULT_IK_DAMPING_M: f64 = 0.05;
 const IK_STEPS_PER_PERIOD: usize = 20;
+/// A shortfall the report counts: the damped steps leave fractions of a millimetre as a rule.
+pub const IK_MISS_REPORTED_M: f64 = 0.005;
 
 /// A Cartesian target the inverse kinematics could not reach exactly.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -437,8 +440,8 @@ pub fn run<P: NoisePredictor + Send>(
                         Err(why) => Err(RobotError::BadTarget(format!("step {step}: {why}"))),
                         Ok((q, miss)) => {
                             if let Some(miss) = miss {
-                                report.ik_misses += 1;
                                 report.max_ik_miss_m = report.max_ik_miss_m.max(miss.position_error_m);
+                                report.ik_misses += (miss.position_error_m > IK_MISS_REPORTED_M) as usize;
                             }
                             let gripper = spec
                                 .gripper_action_column()

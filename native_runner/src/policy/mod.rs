@@ -259,15 +259,15 @@ pub fn hand_pose_features(state: &[f64]) -> [f32; HAND_POSE_WIDTH] {
 /// None when the two columns are (nearly) parallel or not finite.
 pub fn hand_pose_from_features(features: &[f32]) -> Option<nalgebra::Isometry3<f64>> {
     use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-    let value = |k: usize| features.get(k).map(|v| *v as f64);
-    let vector = |k: usize| Some(Vector3::new(value(k)?, value(k + 1)?, value(k + 2)?));
-    let (position, first, second) = (vector(0)?, vector(3)?, vector(6)?);
-    let x = first.try_normalize(1e-6)?;
-    let y = (second - x * x.dot(&second)).try_normalize(1e-6)?;
+    let features = features.get(..HAND_POSE_WIDTH).filter(|f| f.iter().all(|v| v.is_finite()))?;
+    let vector = |k: usize| Vector3::new(features[k] as f64, features[k + 1] as f64, features[k + 2] as f64);
+    let x = vector(3).try_normalize(1e-6)?;
+    let y = (vector(6) - x * x.dot(&vector(6))).try_normalize(1e-6)?;
     let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, x.cross(&y)]));
-    position.iter().all(|v| v.is_finite()).then(|| {
-        nalgebra::Isometry3::from_parts(Translation3::from(position), UnitQuaternion::from_rotation_matrix(&rotation))
-    })
+    Some(nalgebra::Isometry3::from_parts(
+        Translation3::from(vector(0)),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    ))
 }
 
 /// The joints or the hand: the space a policy's actions live in.
