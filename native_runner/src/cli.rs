@@ -107,12 +107,19 @@ pub struct BenchPoliciesArgs {
     #[arg(long)]
     pub model: Option<String>,
     /// The output directory (demos, labels, runs, report.md, report.json, one PNG per task);
-    /// finished runs in it are reused.
+    /// what it already holds is reused: demos in <task>/demos (your own `volt sim demos`
+    /// recording works), finished runs in <task>/runs.
     #[arg(long, default_value = "bench-policies")]
     pub out: PathBuf,
     /// Policies trained at once (child processes; each uses about one core). Default: the cores.
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     pub jobs: usize,
+    /// The rows to train and report, comma-separated, of: normal, demo-d2, demo-d4, sail, vlm
+    /// (with --endpoint), gt, xlarge, demospeedup, action-d2, action-d4 (default: all). Normal
+    /// Speed is always in: the other rows are compared with it, Action-D runs it and
+    /// DemoSpeedup's proxy is it.
+    #[arg(long)]
+    pub rows: Option<String>,
 }
 
 #[derive(Args, Debug)]

@@ -379,4 +379,34 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(task["rows"][4]["frame_accuracy"], 1.0, "the ground-truth row agrees with itself");
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
+
+    // Again with a few rows: the demos and finished runs are reused, nothing is trained.
+    let again = volt(&[
+        "bench",
+        "policies",
+        "--tasks",
+        "push-cup",
+        "--demos",
+        "2",
+        "--seeds",
+        "1",
+        "--rollouts",
+        "1",
+        "--steps",
+        "4",
+        "--max-steps",
+        "20",
+        "--rows",
+        "action-d2,sail",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let printed = stdout(&again);
+    assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
+    assert!(!printed.contains("$ volt train ") && !printed.contains("$ volt sim demos "), "{printed}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows: Vec<&str> =
+        report["tasks"][0]["rows"].as_array().unwrap().iter().map(|r| r["row"].as_str().unwrap()).collect();
+    assert_eq!(rows, ["Normal Speed", "SAIL", "Action-D ×2"]);
 }

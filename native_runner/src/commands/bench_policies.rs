@@ -101,9 +101,31 @@ fn run_jobs(jobs: Vec<(PathBuf, Vec<Vec<String>>)>, parallel: usize, out: &mut d
     Ok(())
 }
 
+/// The rows `--rows` names, in the report's order.
+const ROW_KEYS: [&str; 10] =
+    ["normal", "demo-d2", "demo-d4", "sail", "vlm", "gt", "xlarge", "demospeedup", "action-d2", "action-d4"];
+
+/// The row keys `--rows` asks for (every row without it); Normal Speed always, since the other
+/// rows are compared with it, Action-D runs it and DemoSpeedup's proxy is it.
+fn selected_rows(list: Option<&str>) -> Result<Vec<&'static str>, CliError> {
+    let Some(list) = list else { return Ok(ROW_KEYS.to_vec()) };
+    let mut keys = vec!["normal"];
+    for name in list.split(',').map(str::trim).filter(|name| !name.is_empty()) {
+        let key = ROW_KEYS.iter().find(|key| key.eq_ignore_ascii_case(name)).ok_or_else(|| {
+            CliError::usage(format!("--rows: unknown row \"{name}\"; the rows are {}", ROW_KEYS.join(", ")))
+        })?;
+        if !keys.contains(key) {
+            keys.push(key);
+        }
+    }
+    Ok(keys)
+}
+
 /// A row of the comparison: how its policies are trained and run.
 #[derive(Clone, Debug)]
 struct Row {
+    /// Its `--rows` key.
+    key: &'static str,
     name: String,
     /// Extra `volt train` arguments (resampling).
     train: Vec<String>,
@@ -210,6 +232,11 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     if args.seeds == 0 || args.rollouts == 0 || args.demos == 0 {
         return Err(CliError::usage("--demos, --seeds and --rollouts must be at least 1"));
     }
+    let wanted = selected_rows(args.rows.as_deref())?;
+    let wants = |key: &str| wanted.contains(&key);
+    if wants("vlm") && args.rows.is_some() && args.endpoint.is_none() {
+        return Err(CliError::usage("--rows vlm needs --endpoint (the vLLM server that labels the demos)"));
+    }
     let root = &args.out;
     std::fs::create_dir_all(root).map_err(|e| CliError::file(root, e))?;
     let mut report_tasks = Vec::new();
@@ -252,19 +279,34 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         let truth = demos.join(super::sim::GROUND_TRUTH_DIR);
         let labels_dir = dir.join("labels");
         let sail = labels_dir.join("sail");
-        step(&[s("label"), p(&demos), s("--method"), s("sail"), s("--out"), p(&sail), s("--force")], out, err)?;
+        if wants("sail") {
+            step(&[s("label"), p(&demos), s("--method"), s("sail"), s("--out"), p(&sail), s("--force")], out, err)?;
+        }
         let mut rows = vec![
-            Row { name: s("Normal Speed"), train: vec![], action_d_of: None, labels: None },
-            Row { name: s("Demo-D ×2"), train: vec![s("--uniform"), s("2")], action_d_of: None, labels: None },
-            Row { name: s("Demo-D ×4"), train: vec![s("--uniform"), s("4")], action_d_of: None, labels: None },
+            Row { key: "normal", name: s("Normal Speed"), train: vec![], action_d_of: None, labels: None },
             Row {
+                key: "demo-d2",
+                name: s("Demo-D ×2"),
+                train: vec![s("--uniform"), s("2")],
+                action_d_of: None,
+                labels: None,
+            },
+            Row {
+                key: "demo-d4",
+                name: s("Demo-D ×4"),
+                train: vec![s("--uniform"), s("4")],
+                action_d_of: None,
+                labels: None,
+            },
+            Row {
+                key: "sail",
                 name: s("SAIL"),
                 train: vec![s("--labels"), p(&sail), s("--rates"), rates_arg.clone()],
                 action_d_of: None,
                 labels: Some(sail.clone()),
             },
         ];
-        if let Some(endpoint) = &args.endpoint {
+        if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
             let vlm = labels_dir.join("vlm");
             let mut call = vec![
                 s("label"),
@@ -282,6 +324,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             }
             step(&call, out, err)?;
             rows.push(Row {
+                key: "vlm",
                 name: s("VOLT (VLM)"),
                 train: vec![s("--labels"), p(&vlm), s("--rates"), rates_arg.clone()],
                 action_d_of: None,
@@ -289,6 +332,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             });
         }
         rows.push(Row {
+            key: "gt",
             name: s("VOLT (GT phases)"),
             train: vec![s("--labels"), p(&truth), s("--rates"), rates_arg.clone()],
             action_d_of: None,
@@ -305,20 +349,22 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 step(&call, out, err)?;
                 Ok(replay_summary(&report)?.0)
             };
-        let as_recorded = replay(&[], "x1", out, err)?;
         let mut xlarge = rates_arg.clone();
-        for (k, factor) in [1.5, 2.0, 3.0].into_iter().enumerate() {
-            let candidate =
-                format!("speed-up={},maintain-speed={}", rates.speed_up * factor, rates.maintain_speed * factor);
-            let ok =
-                replay(&[s("--labels"), p(&truth), s("--rates"), candidate.clone()], &format!("xlarge{k}"), out, err)?;
-            if ok + 1 >= as_recorded {
-                xlarge = candidate;
-            } else {
-                break;
+        if wants("xlarge") {
+            let as_recorded = replay(&[], "x1", out, err)?;
+            for (k, factor) in [1.5, 2.0, 3.0].into_iter().enumerate() {
+                let candidate =
+                    format!("speed-up={},maintain-speed={}", rates.speed_up * factor, rates.maintain_speed * factor);
+                let plan = [s("--labels"), p(&truth), s("--rates"), candidate.clone()];
+                if replay(&plan, &format!("xlarge{k}"), out, err)? + 1 >= as_recorded {
+                    xlarge = candidate;
+                } else {
+                    break;
+                }
             }
         }
         rows.push(Row {
+            key: "xlarge",
             name: format!("VOLT xLarge ({})", xlarge.replace("speed-up=", "×").replace(",maintain-speed=", "/×")),
             train: vec![s("--labels"), p(&truth), s("--rates"), xlarge],
             action_d_of: None,
@@ -326,23 +372,27 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         });
         let demospeedup = labels_dir.join("demospeedup");
         rows.push(Row {
+            key: "demospeedup",
             name: s("DemoSpeedup"),
             train: vec![s("--labels"), p(&demospeedup), s("--rates"), rates_arg.clone()],
             action_d_of: None,
             labels: Some(demospeedup.clone()),
         });
         rows.push(Row {
+            key: "action-d2",
             name: s("Action-D ×2"),
             train: vec![],
             action_d_of: Some((s("Normal Speed"), 2)),
             labels: None,
         });
         rows.push(Row {
+            key: "action-d4",
             name: s("Action-D ×4"),
             train: vec![],
             action_d_of: Some((s("Normal Speed"), 4)),
             labels: None,
         });
+        rows.retain(|row| wants(row.key));
 
         let policy_path = |row: &str, seed: usize| {
             dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
@@ -381,14 +431,14 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         };
         let jobs_of = |demospeedup_rows: bool| -> Vec<(PathBuf, Vec<Vec<String>>)> {
             rows.iter()
-                .filter(|row| (row.name == "DemoSpeedup") == demospeedup_rows)
+                .filter(|row| (row.key == "demospeedup") == demospeedup_rows)
                 .flat_map(|row| {
                     (0..args.seeds).filter_map(|seed| Some((policy_path(&row.name, seed), training(row, seed)?)))
                 })
                 .collect()
         };
         run_jobs(jobs_of(false), args.jobs, out)?;
-        if !demospeedup.join("volt-label.json").is_file() {
+        if wants("demospeedup") && !demospeedup.join("volt-label.json").is_file() {
             // Its proxy: the first Normal Speed policy, queried every 4th step.
             let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
             step(
@@ -427,11 +477,11 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             let times: Vec<f64> = per_seed.iter().flat_map(|e| e.times_s.iter().copied()).collect();
             let (success, success_se) = mean_se(&rates);
             let (time, time_se) = mean_se(&times);
-            if row.name == "Normal Speed" {
+            if row.key == "normal" {
                 normal_times = times.clone();
                 normal_success = success;
             }
-            let test = if row.name == "Normal Speed" { None } else { anova(&normal_times, &times) };
+            let test = if row.key == "normal" { None } else { anova(&normal_times, &times) };
             let agreement = match &row.labels {
                 Some(dir) if dir != &truth => Some(agreement(dir, &truth, err)?),
                 Some(_) => Some((1.0, 1.0)),
@@ -515,5 +565,14 @@ mod tests {
         assert!(anova(&[1.0], &[2.0, 3.0]).is_none());
         let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
         assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rows_are_chosen_by_key_with_normal_speed_always_in() {
+        assert_eq!(selected_rows(None).unwrap(), ROW_KEYS.to_vec());
+        assert_eq!(selected_rows(Some("SAIL, demospeedup,sail")).unwrap(), vec!["normal", "sail", "demospeedup"]);
+        assert_eq!(selected_rows(Some("normal")).unwrap(), vec!["normal"]);
+        let message = selected_rows(Some("sail,volt-xl")).unwrap_err().to_string();
+        assert!(message.contains("volt-xl") && message.contains("xlarge"), "{message}");
     }
 }
