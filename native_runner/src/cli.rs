@@ -111,7 +111,8 @@ pub struct BenchPoliciesArgs {
     /// recording works), finished runs in <task>/runs.
     #[arg(long, default_value = "bench-policies")]
     pub out: PathBuf,
-    /// Policies trained at once (child processes; each uses about one core). Default: the cores.
+    /// Policies trained (then evaluated) at once, as child processes of about one core each.
+    /// Default: the cores.
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     pub jobs: usize,
     /// The rows to train and report, comma-separated, of: normal, demo-d2, demo-d4, sail, vlm

@@ -380,7 +380,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
 
-    // Again with a few rows: the demos and finished runs are reused, nothing is trained.
+    // Again with a few rows: the demos, finished runs and their rollouts are reused.
     let again = volt(&[
         "bench",
         "policies",
@@ -403,7 +403,10 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     ]);
     let printed = stdout(&again);
     assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
-    assert!(!printed.contains("$ volt train ") && !printed.contains("$ volt sim demos "), "{printed}");
+    for command in ["$ volt train ", "$ volt sim demos ", "$ volt deploy "] {
+        assert!(!printed.contains(command), "{command} again:\n{printed}");
+    }
+    assert!(printed.contains("SAIL (seed 0): "), "{printed}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let rows: Vec<&str> =

@@ -23,54 +23,67 @@ use super::prelude::*;
 /// task: 6000 gave push-cup's Normal Speed 18 of 20 successes).
 const CPU_STEPS: u64 = 6000;
 
-/// Runs `volt ARGS` in-process, printing the command, and returns its stdout.
-fn captured(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<String, CliError> {
-    let _ = writeln!(out, "\n$ volt {}", args.join(" "));
-    let argv: Vec<String> = std::iter::once(s("volt")).chain(args.iter().cloned()).collect();
-    let mut buffer = Vec::new();
-    match crate::cli::run(argv, &mut buffer, err) {
-        0 | 3 => Ok(String::from_utf8_lossy(&buffer).into_owned()),
-        code => Err(CliError::usage(format!("the benchmark stopped: `volt {}` exited with {code}", args.join(" ")))),
-    }
+/// One `volt` call of a job: its arguments, and the file its standard output is written to
+/// (whole, or not at all) instead of the job's log.
+struct Call {
+    args: Vec<String>,
+    stdout: Option<PathBuf>,
 }
 
-/// A run directory and the `volt` calls that make it, in order.
-type Job = (PathBuf, VecDeque<Vec<String>>);
+/// `volt` calls that run in order, their output in `log`.
+struct Job {
+    log: PathBuf,
+    calls: VecDeque<Call>,
+}
 
 /// A job whose current call runs as a child process.
 struct Running {
     job: Job,
-    call: Vec<String>,
+    args: Vec<String>,
+    stdout: Option<PathBuf>,
     child: std::process::Child,
 }
 
-/// Runs `jobs` as child processes of this executable, `parallel` at a time: each training runs
-/// on about one core, so two cores train two policies at once. A call's output goes to
-/// `<run>/volt.log`.
-fn run_jobs(jobs: Vec<(PathBuf, Vec<Vec<String>>)>, parallel: usize, out: &mut dyn Write) -> Result<(), CliError> {
+/// Where a call's standard output is written before it is complete.
+fn partial(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".partial");
+    PathBuf::from(name)
+}
+
+/// Runs `jobs` as child processes of this executable, `parallel` at a time: each training or
+/// rollout batch runs on about one core, so two cores run two at once.
+fn run_jobs(jobs: Vec<Job>, parallel: usize, out: &mut dyn Write) -> Result<(), CliError> {
     let exe = std::env::current_exe().map_err(|e| CliError::usage(format!("cannot find the volt executable: {e}")))?;
-    let mut waiting: VecDeque<Job> = jobs.into_iter().map(|(run, calls)| (run, calls.into())).collect();
+    let mut waiting: VecDeque<Job> = jobs.into();
     let mut running: Vec<Running> = Vec::new();
     let start = |mut job: Job, out: &mut dyn Write| -> Result<Option<Running>, CliError> {
-        let Some(call) = job.1.pop_front() else { return Ok(None) };
-        let run = &job.0;
-        std::fs::create_dir_all(run).map_err(|e| CliError::file(run, e))?;
-        let log_path = run.join("volt.log");
+        let Some(call) = job.calls.pop_front() else { return Ok(None) };
+        let log_path = job.log.clone();
+        if let Some(dir) = log_path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| CliError::file(dir, e))?;
+        }
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&log_path)
             .map_err(|e| CliError::file(&log_path, e))?;
-        let log_err = log.try_clone().map_err(|e| CliError::file(&log_path, e))?;
-        let _ = writeln!(out, "\n$ volt {}   (log: {})", call.join(" "), log_path.display());
+        let stdout = match &call.stdout {
+            Some(file) => {
+                let file = partial(file);
+                std::fs::File::create(&file).map_err(|e| CliError::file(&file, e))?
+            }
+            None => log.try_clone().map_err(|e| CliError::file(&log_path, e))?,
+        };
+        let _ = writeln!(out, "\n$ volt {}   (log: {})", call.args.join(" "), log_path.display());
         let _ = out.flush();
         let child = std::process::Command::new(&exe)
-            .args(&call)
-            .stdout(log)
-            .stderr(log_err)
+            .args(&call.args)
+            .stdout(stdout)
+            .stderr(log)
             .spawn()
-            .map_err(|e| CliError::usage(format!("cannot start `volt {}`: {e}", call.join(" "))))?;
-        Ok(Some(Running { job, call, child }))
+            .map_err(|e| CliError::usage(format!("cannot start `volt {}`: {e}", call.args.join(" "))))?;
+        Ok(Some(Running { job, args: call.args, stdout: call.stdout, child }))
     };
     while !waiting.is_empty() || !running.is_empty() {
         while running.len() < parallel.max(1) {
@@ -86,14 +99,21 @@ fn run_jobs(jobs: Vec<(PathBuf, Vec<Vec<String>>)>, parallel: usize, out: &mut d
                 continue;
             };
             let done = running.swap_remove(k);
-            if !status.success() {
+            // deploy exits with 3 when a rollout fails: its report is still whole.
+            if !(status.success() || done.stdout.is_some() && status.code() == Some(3)) {
                 for other in &mut running {
                     let _ = other.child.wait();
                 }
+                if let Some(file) = &done.stdout {
+                    let _ = std::fs::remove_file(partial(file));
+                }
                 return Err(CliError::file(
-                    &done.job.0.join("volt.log"),
-                    format!("`volt {}` failed ({status}); its output is in this log", done.call.join(" ")),
+                    &done.job.log,
+                    format!("`volt {}` failed ({status}); its output is in this log", done.args.join(" ")),
                 ));
+            }
+            if let Some(file) = &done.stdout {
+                std::fs::rename(partial(file), file).map_err(|e| CliError::file(file, e))?;
             }
             running.extend(start(done.job, out)?);
         }
@@ -180,26 +200,31 @@ fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     Some((f, p))
 }
 
-/// Rollouts of `policy` in the task's seeded scenes.
-fn evaluate(
-    policy: &Path,
-    task: TaskKind,
-    args: &BenchPoliciesArgs,
-    action_d: usize,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Result<Evaluated, CliError> {
-    let seeds = format!("{}..{}", 10_000, 10_000 + args.rollouts);
+/// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
+fn evaluation_file(run: &Path, args: &BenchPoliciesArgs, action_d: usize) -> PathBuf {
+    let action_d = if action_d > 1 { format!("-action-d{action_d}") } else { String::new() };
+    run.join(format!("rollouts-{}x{}{action_d}.json", args.rollouts, args.max_steps))
+}
+
+/// The `volt deploy` job that writes `evaluation_file`: seeded rollouts of the run's policy in
+/// the task's scenes. None when that file is newer than the policy (its rollouts are reused).
+fn evaluation_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, action_d: usize) -> Option<Job> {
+    let file = evaluation_file(run, args, action_d);
+    let policy = run.join("policy.onnx");
+    let modified = |path: &Path| std::fs::metadata(path).and_then(|m| m.modified()).ok();
+    if matches!((modified(&file), modified(&policy)), (Some(report), Some(policy)) if report >= policy) {
+        return None;
+    }
     let mut call = vec![
         s("deploy"),
         s("--policy"),
-        p(policy),
+        p(&policy),
         s("--robot"),
         s("sim"),
         s("--task"),
         s(task.name()),
         s("--seeds"),
-        seeds,
+        format!("{}..{}", 10_000, 10_000 + args.rollouts),
         s("--max-steps"),
         args.max_steps.to_string(),
         // The chunk filters that lifted a cpu-preset pick-and-place policy from 0 to 4 of 20
@@ -213,14 +238,22 @@ fn evaluate(
     if action_d > 1 {
         call.extend([s("--action-d"), action_d.to_string()]);
     }
-    let printed = captured(&call, out, err)?;
-    let rollouts: Value =
-        serde_json::from_str(&printed).map_err(|e| CliError::file(policy, format!("deploy's report: {e}")))?;
-    let rollouts = rollouts.as_array().cloned().unwrap_or_default();
-    let successes = rollouts.iter().filter(|r| r["success"] == true).count();
-    let times_s = rollouts.iter().filter_map(|r| r["completion_time_s"].as_f64()).collect();
-    let _ = writeln!(out, "  {successes}/{} successes", rollouts.len());
-    Ok(Evaluated { successes, rollouts: rollouts.len(), times_s })
+    let mut log = file.clone();
+    log.set_extension("log");
+    Some(Job { log, calls: VecDeque::from([Call { args: call, stdout: Some(file) }]) })
+}
+
+/// The successes and completion times of an `evaluation_file`.
+fn read_evaluation(file: &Path) -> Result<Evaluated, CliError> {
+    let rollouts = crate::output::read_json(file)?;
+    let rollouts = rollouts
+        .as_array()
+        .ok_or_else(|| CliError::file(file, "is not a list of rollouts (volt deploy --json's report)"))?;
+    Ok(Evaluated {
+        successes: rollouts.iter().filter(|r| r["success"] == true).count(),
+        rollouts: rollouts.len(),
+        times_s: rollouts.iter().filter_map(|r| r["completion_time_s"].as_f64()).collect(),
+    })
 }
 
 pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
@@ -399,7 +432,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         };
         // Every policy this task still needs, trained --jobs at a time (DemoSpeedup's wait for
         // its proxy, the first Normal Speed policy).
-        let training = |row: &Row, seed: usize| -> Option<Vec<Vec<String>>> {
+        let training = |row: &Row, seed: usize| -> Option<Job> {
             let run = policy_path(&row.name, seed);
             let onnx = run.join("policy.onnx");
             if row.action_d_of.is_some() || onnx.is_file() {
@@ -427,14 +460,14 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 call.push(s("--resume"));
             }
             call.extend(row.train.iter().cloned());
-            Some(vec![call, vec![s("export"), p(&run), s("--onnx"), p(&onnx)]])
+            let export = vec![s("export"), p(&run), s("--onnx"), p(&onnx)];
+            let calls = [call, export].map(|args| Call { args, stdout: None });
+            Some(Job { log: run.join("volt.log"), calls: calls.into() })
         };
-        let jobs_of = |demospeedup_rows: bool| -> Vec<(PathBuf, Vec<Vec<String>>)> {
+        let jobs_of = |demospeedup_rows: bool| -> Vec<Job> {
             rows.iter()
                 .filter(|row| (row.key == "demospeedup") == demospeedup_rows)
-                .flat_map(|row| {
-                    (0..args.seeds).filter_map(|seed| Some((policy_path(&row.name, seed), training(row, seed)?)))
-                })
+                .flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed)))
                 .collect()
         };
         run_jobs(jobs_of(false), args.jobs, out)?;
@@ -461,17 +494,35 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         }
         run_jobs(jobs_of(true), args.jobs, out)?;
 
+        // Every row's rollouts, --jobs policies at a time.
+        let evaluated = |row: &Row, seed: usize| match &row.action_d_of {
+            Some((of, n)) => (policy_path(of, seed), *n),
+            None => (policy_path(&row.name, seed), 1),
+        };
+        let evaluations = rows
+            .iter()
+            .flat_map(|row| (0..args.seeds).map(move |seed| (row, seed)))
+            .filter_map(|(row, seed)| {
+                let (run, action_d) = evaluated(row, seed);
+                evaluation_job(&run, task, args, action_d)
+            })
+            .collect();
+        run_jobs(evaluations, args.jobs, out)?;
+
         let mut table = Vec::new();
         let mut normal_times: Vec<f64> = Vec::new();
         let mut normal_success = 0.0;
         for row in &rows {
             let mut per_seed = Vec::new();
             for seed in 0..args.seeds {
-                let (run, action_d) = match &row.action_d_of {
-                    Some((of, n)) => (policy_path(of, seed), *n),
-                    None => (policy_path(&row.name, seed), 1),
-                };
-                per_seed.push(evaluate(&run.join("policy.onnx"), task, args, action_d, out, err)?);
+                let (run, action_d) = evaluated(row, seed);
+                let evaluation = read_evaluation(&evaluation_file(&run, args, action_d))?;
+                let _ = writeln!(
+                    out,
+                    "{} (seed {seed}): {}/{} successes",
+                    row.name, evaluation.successes, evaluation.rollouts
+                );
+                per_seed.push(evaluation);
             }
             let rates: Vec<f64> = per_seed.iter().map(|e| e.successes as f64 / e.rollouts.max(1) as f64).collect();
             let times: Vec<f64> = per_seed.iter().flat_map(|e| e.times_s.iter().copied()).collect();
