@@ -270,6 +270,11 @@ pub struct TrainArgs {
     /// state-only policy cannot find randomised objects from joints alone.
     #[arg(long)]
     pub object_poses: bool,
+    /// Add each object's initial position relative to the hand's tool centre point (object −
+    /// hand, m) to the observation: the reach as one feature. Implies --object-poses and
+    /// --hand-pose.
+    #[arg(long)]
+    pub object_offsets: bool,
     /// Add the hand's pose (tool centre point position and orientation, by forward kinematics
     /// of the joints) to the observation, as robomimic's low-dimensional observations do.
     #[arg(long)]

@@ -100,7 +100,7 @@ fn the_image_encoder_path_exports_and_matches_onnx_runtime() {
 fn a_cartesian_policy_acts_on_the_hand_pose_and_deploys_through_inverse_kinematics() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-poses", "--action-space", "cartesian"]);
+    train(&run, &["--steps", "10", "--task", "pick-and-place", "--object-offsets", "--action-space", "cartesian"]);
     let spec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
     assert_eq!(spec["action_space"], "cartesian");
@@ -108,6 +108,9 @@ fn a_cartesian_policy_acts_on_the_hand_pose_and_deploys_through_inverse_kinemati
     assert_eq!(spec["model"]["action_dim"], 9 + 1);
     assert_eq!(spec["action_columns"][0], "tcp_x_m");
     assert_eq!(spec["obs"]["hand_pose"], true);
+    // Joints and gripper, the hand, cup and plate (x, y, z, yaw), then both less the hand.
+    assert_eq!(spec["obs"]["object_offsets"], true);
+    assert_eq!(spec["model"]["obs_dim"], 8 + 9 + 2 * 4 + 2 * 3);
     assert_eq!(spec["relative_actions"], serde_json::json!([[0, 8], [1, 9], [2, 10]]));
     let check = export_checked(&run);
     assert!(check.contains("within 1e-4"), "{check}");

@@ -151,6 +151,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
     if let Some(prediction) = &args.prediction {
         preset.train.prediction = prediction.parse().map_err(|e| CliError::usage(format!("--prediction: {e}")))?;
     }
+    let object_poses = args.object_poses || args.object_offsets;
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
     let layouts: BTreeMap<String, Layout> =
         if args.path.join(SIM_FILE).is_file() { read_layouts(&args.path)? } else { BTreeMap::new() };
@@ -167,7 +168,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
     let all = dataset.episodes();
     let episodes: Vec<&Episode> = chosen.iter().map(|&k| all[k]).collect();
     let first = *episodes.first().ok_or_else(|| CliError::file(&args.path, "has no episodes"))?;
-    if args.object_poses {
+    if object_poses {
         let tasks: std::collections::BTreeSet<&str> =
             episodes.iter().filter_map(|e| layouts.get(&e.id)).map(|l| l.task.name()).collect();
         if tasks.len() > 1 {
@@ -202,10 +203,10 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
             (None, None) => Speedup::Original,
         })
     })?;
-    if args.object_poses && layouts.is_empty() {
+    if object_poses && layouts.is_empty() {
         return Err(CliError::file(
             &args.path,
-            format!("has no {SIM_FILE}: --object-poses needs simulated demos (volt sim demos)"),
+            format!("has no {SIM_FILE}: --object-poses and --object-offsets need simulated demos (volt sim demos)"),
         ));
     }
     let cameras = chosen_cameras(args.cameras.as_deref(), &preset, first)?;
@@ -229,7 +230,8 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
         args.action_space.parse().map_err(|e| CliError::usage(format!("--action-space: {e}")))?;
     let options = SetOptions {
         hand_pose: args.hand_pose,
-        object_poses: args.object_poses,
+        object_poses,
+        object_offsets: args.object_offsets,
         relative: args.action_frame == "relative",
         action_space,
         obs_horizon: preset.obs_horizon,

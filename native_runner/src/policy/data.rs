@@ -87,6 +87,9 @@ pub struct SetOptions {
     pub hand_pose: bool,
     /// Add the layout's object poses to the observation (every episode then needs its layout).
     pub object_poses: bool,
+    /// Add each object's position relative to the hand too (implies the object poses and the
+    /// hand pose).
+    pub object_offsets: bool,
     /// Learn the joints' actions (Cartesian: the hand's position) as offsets from the latest
     /// observation; the gripper (and the hand's rotation) stay absolute.
     pub relative: bool,
@@ -101,7 +104,7 @@ impl TrainingSet {
         let first = sources.first().ok_or("the dataset has no episodes")?.episode;
         let state_columns = first.state.names.clone();
         let recorded_actions = first.action.as_ref().map_or(state_columns.clone(), |a| a.names.clone());
-        let objects = match (options.object_poses, sources[0].layout) {
+        let objects = match (options.object_poses || options.object_offsets, sources[0].layout) {
             (false, _) => Vec::new(),
             (true, Some(layout)) => observed_objects(layout),
             (true, None) => {
@@ -112,7 +115,7 @@ impl TrainingSet {
             }
         };
         let cartesian = options.action_space == ActionSpace::Cartesian;
-        let hand_pose = options.hand_pose || cartesian;
+        let hand_pose = options.hand_pose || cartesian || options.object_offsets;
         let franka_joints = |columns: &[String]| {
             columns.iter().take(volt_core::robot::JOINTS).filter(|c| !is_gripper_column(c)).count()
                 == volt_core::robot::JOINTS
@@ -140,7 +143,7 @@ impl TrainingSet {
         } else {
             recorded_actions.clone()
         };
-        let obs = ObsLayout { state_columns, hand_pose, objects };
+        let obs = ObsLayout { state_columns, hand_pose, objects, object_offsets: options.object_offsets };
         let mut demos = Vec::with_capacity(sources.len());
         for source in sources {
             demos.push(demo(source, &obs, &recorded_actions, options.action_space, image.as_ref())?);
@@ -482,7 +485,46 @@ mod tests {
         assert!(hand_pose_from_features(&not_finite).is_none());
     }
 
+    #[test]
+    fn object_offsets_are_each_objects_position_less_the_hands() {
+        let names: Vec<String> = (1..=7).map(|j| format!("panda_joint{j}")).chain(["gripper".to_string()]).collect();
+        let q = |t: usize| [0.1 + 0.05 * t as f64, -0.4, 0.2, -2.1, 0.05, 1.9, 0.7];
+        let rows: Vec<Vec<f64>> = (0..5).map(|t| q(t).iter().copied().chain([0.08]).collect()).collect();
+        let franka = Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() };
+        let layout = volt_core::sim::tasks::layout(volt_core::sim::tasks::TaskKind::PickAndPlace, 3);
+        let source = || SourceEpisode { episode: &franka, layout: Some(&layout), images: None };
+        let offsets = SetOptions { object_offsets: true, ..options(false, true, ActionSpace::Joints) };
+        let set = TrainingSet::new(&[source()], offsets, None).unwrap();
+        // The offsets imply the hand pose and the object poses.
+        assert!(set.obs.hand_pose && set.obs.object_offsets);
+        assert_eq!(set.obs.objects, ["cup", "plate"]);
+        let poses = 8 + crate::policy::HAND_POSE_WIDTH + 4 * 2;
+        assert_eq!(set.obs.width(), poses + 3 * 2);
+        let width = set.obs.width();
+        for t in [0, 4] {
+            let row = &set.demos[0].obs[t * width..(t + 1) * width];
+            let hand = hand_pose(&q(t)).translation.vector;
+            for (k, name) in ["cup", "plate"].iter().enumerate() {
+                let object = layout.objects.iter().find(|o| &o.name == name).unwrap().position_m;
+                for axis in 0..3 {
+                    let offset = row[poses + 3 * k + axis] as f64;
+                    assert!((offset - (object[axis] - hand[axis])).abs() < 1e-6, "{name} axis {axis} at t {t}");
+                }
+            }
+        }
+        let plain = TrainingSet::new(&[source()], options(false, true, ActionSpace::Joints), None).unwrap();
+        assert_eq!(plain.obs.width(), 8, "no objects unless asked for");
+    }
+
     fn options(hand_pose: bool, relative: bool, action_space: ActionSpace) -> SetOptions {
-        SetOptions { hand_pose, object_poses: false, relative, action_space, obs_horizon: 2, pred_horizon: 3 }
+        SetOptions {
+            hand_pose,
+            object_poses: false,
+            object_offsets: false,
+            relative,
+            action_space,
+            obs_horizon: 2,
+            pred_horizon: 3,
+        }
     }
 }

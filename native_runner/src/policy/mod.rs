@@ -203,6 +203,11 @@ pub struct ObsLayout {
     /// Objects of the simulated scene whose initial position (x, y, z) and yaw follow, when the
     /// observation includes them (the `cpu` preset on simulated demos).
     pub objects: Vec<String>,
+    /// Whether each object's initial position relative to the hand's tool centre point
+    /// (object − hand, x, y, z in m) follows the objects (needs `hand_pose`): where to reach
+    /// as one feature, instead of a difference the network must learn to take.
+    #[serde(default)]
+    pub object_offsets: bool,
 }
 
 /// Values of the hand-pose features: position and two rotation columns.
@@ -210,7 +215,10 @@ pub const HAND_POSE_WIDTH: usize = 9;
 
 impl ObsLayout {
     pub fn width(&self) -> usize {
-        self.state_columns.len() + if self.hand_pose { HAND_POSE_WIDTH } else { 0 } + 4 * self.objects.len()
+        self.state_columns.len()
+            + if self.hand_pose { HAND_POSE_WIDTH } else { 0 }
+            + 4 * self.objects.len()
+            + if self.object_offsets { 3 * self.objects.len() } else { 0 }
     }
 
     /// The columns of the hand's rotation features: unit-vector components, already in
@@ -227,14 +235,21 @@ impl ObsLayout {
     }
 
     /// One observation row: the state values, the hand's pose when the layout has it, then
-    /// `objects` (the object features, `4 × objects.len()` values).
+    /// `objects` (the object features, `4 × objects.len()` values) and, when the layout has
+    /// them, the objects' offsets from the hand.
     pub fn row(&self, state: &[f64], objects: &[f32]) -> Vec<f32> {
         let mut row = Vec::with_capacity(self.width());
         row.extend(state.iter().map(|v| *v as f32));
+        let hand = hand_pose_features(state);
         if self.hand_pose {
-            row.extend(hand_pose_features(state));
+            row.extend(hand);
         }
         row.extend_from_slice(objects);
+        if self.object_offsets {
+            for object in objects.chunks_exact(4) {
+                row.extend((0..3).map(|k| object[k] - hand[k]));
+            }
+        }
         row
     }
 }
@@ -420,7 +435,12 @@ impl PolicySpec {
         PolicySpec {
             model: preset.model(8, 8, cameras),
             preset,
-            obs: ObsLayout { state_columns: columns.clone(), hand_pose: false, objects: Vec::new() },
+            obs: ObsLayout {
+                state_columns: columns.clone(),
+                hand_pose: false,
+                objects: Vec::new(),
+                object_offsets: false,
+            },
             action_columns: columns,
             actions: ActionSource::Reached,
             action_space: ActionSpace::Joints,
