@@ -275,7 +275,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     let mut report_tasks = Vec::new();
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
     md.push_str(&format!(
-        "Preset `{}`; {} demos per task; {} training seeds per row, {} seeded rollouts per seed. \
+        "Preset `{}`; {} demos per task; {} training seed(s) per row, {} seeded rollouts per seed. \
          The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras.\n\n",
@@ -545,6 +545,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 "speedup_vs_normal": if normal_times.is_empty() { Value::Null } else { json!(mean_se(&normal_times).0 / time) },
                 "anova_f": test.map(|t| t.0), "anova_p": test.map(|t| t.1),
                 "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
+                "successes": per_seed.iter().map(|e| e.successes).sum::<usize>(),
                 "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
             }));
         }
@@ -561,15 +562,22 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             let num = |v: &Value, digits: usize| {
                 v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
             };
+            // The success's standard error is over training seeds: none with one.
+            let success_se = match args.seeds {
+                1 => String::new(),
+                _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
+            };
             md.push_str(&format!(
-                "| {} | {:.0} % ± {:.0} | {} ± {} | {} | {} | {} | {} |\n",
+                "| {} | {:.0} %{success_se} ({}/{}) | {} ± {} | {} | {} | {} | {} |\n",
                 r["row"].as_str().unwrap_or_default(),
                 r["success"].as_f64().unwrap_or(0.0) * 100.0,
-                r["success_se"].as_f64().unwrap_or(0.0) * 100.0,
+                r["successes"],
+                r["rollouts"],
                 num(&r["completion_time_s"], 1),
                 num(&r["completion_time_se"], 1),
                 num(&r["speedup_vs_normal"], 2),
                 match (r["anova_f"].as_f64(), r["anova_p"].as_f64()) {
+                    (Some(f), Some(p)) if p < 1e-3 => format!("{f:.1}, {p:.1e}"),
                     (Some(f), Some(p)) => format!("{f:.1}, {p:.3}"),
                     _ => "–".into(),
                 },
