@@ -395,6 +395,10 @@ pub struct SimDemosArgs {
     /// The person's wobble and tremor (1 = typical, 0 = none).
     #[arg(long, default_value_t = 1.0)]
     pub noise: f64,
+    /// How far (m) each free reach may end off its mark (uniform over a horizontal disc); the
+    /// precise approach after it lines the hand up again, so the demos show corrections.
+    #[arg(long, default_value_t = 0.0)]
+    pub aim_error_m: f64,
     /// Record without the front and wrist cameras (no rendering).
     #[arg(long)]
     pub no_cameras: bool,

@@ -37,11 +37,22 @@ pub struct DemoConfig {
     pub hesitation_probability: f64,
     /// Seconds the person holds still at the end.
     pub final_hold_s: f64,
+    /// How far (m) a free reach may end from where the plan wants it, uniformly over a
+    /// horizontal disc: the precise approach that follows lines the hand up again, so the demos
+    /// show a policy how to correct a misplaced hand (0: every reach ends on its mark).
+    pub aim_error_m: f64,
 }
 
 impl Default for DemoConfig {
     fn default() -> Self {
-        DemoConfig { fps: 20.0, pace: 1.0, noise: 1.0, hesitation_probability: 0.4, final_hold_s: 0.5 }
+        DemoConfig {
+            fps: 20.0,
+            pace: 1.0,
+            noise: 1.0,
+            hesitation_probability: 0.4,
+            final_hold_s: 0.5,
+            aim_error_m: 0.0,
+        }
     }
 }
 
@@ -159,7 +170,12 @@ fn stretches(legs: &[Leg], config: &DemoConfig, rng: &mut fastrand::Rng) -> Vec<
         if leg.may_hesitate && (Some(i) == forced || rng.f64() < config.hesitation_probability) {
             out.extend(hesitation(position, yaw, pitch, gripper, rng));
         }
-        let to = Vector3::from(leg.to_m);
+        let mut to = Vector3::from(leg.to_m);
+        // Only free legs miss; with no aim error nothing is drawn, so such demos stay as before.
+        if leg.may_hesitate && config.aim_error_m > 0.0 {
+            let (radius, angle) = (config.aim_error_m * rng.f64().sqrt(), std::f64::consts::TAU * rng.f64());
+            to += Vector3::new(radius * angle.cos(), radius * angle.sin(), 0.0);
+        }
         let distance = (to - position).norm() + 0.05 * ((leg.yaw_rad - yaw).abs() + (leg.pitch_rad - pitch).abs());
         let speed = leg.speed_m_s * pace * (0.9 + 0.2 * rng.f64());
         let duration_s = (distance / speed).max(leg.min_duration_s);
@@ -306,10 +322,10 @@ pub fn demonstrate(
     config: &DemoConfig,
     created_at: &str,
 ) -> Result<Demo, SimError> {
-    if !(config.fps > 0.0 && config.pace > 0.0 && config.noise >= 0.0) {
+    if !(config.fps > 0.0 && config.pace > 0.0 && config.noise >= 0.0 && (0.0..=0.1).contains(&config.aim_error_m)) {
         return Err(SimError::Config(format!(
-            "demonstrator: fps {}, pace {} and noise {} must be positive",
-            config.fps, config.pace, config.noise
+            "demonstrator: fps {}, pace {} and noise {} must be positive and the aim error {} m within [0, 0.1]",
+            config.fps, config.pace, config.noise, config.aim_error_m
         )));
     }
     let layout = layout(task, seed);

@@ -34,6 +34,37 @@ fn a_demo_is_deterministic_labelled_and_replays_at_x1() {
 }
 
 #[test]
+fn a_demonstrator_who_misses_the_mark_lines_the_hand_up_again_before_the_grasp() {
+    let aimed = DemoConfig { aim_error_m: 0.03, ..DemoConfig::default() };
+    let record = |config: &DemoConfig| {
+        demonstrate(TaskKind::PickAndPlace, 2, &SimConfig::default(), config, "2026-12-14T00:00:00Z").unwrap()
+    };
+    // The hand's distance from the cup's axis (m) as it starts down from the hover (12 cm
+    // above the grasp) and where the gripper is told to close.
+    let off_axis = |d: &super::demonstrator::Demo| {
+        let cup = d.layout.objects.iter().find(|o| o.name == "cup").unwrap().position_m;
+        let commanded = d.episode.commanded.as_ref().unwrap();
+        let closes = (0..commanded.rows()).find(|&t| commanded.row(t)[7] < 0.01).unwrap();
+        let distance = |t: usize| {
+            let q: [f64; 7] = d.episode.state.row(t)[..7].try_into().unwrap();
+            let tcp = crate::robot::hand_pose(&q).translation.vector;
+            ((tcp.x - cup[0]).hypot(tcp.y - cup[1]), tcp.z)
+        };
+        let descending = (0..closes).find(|&t| distance(t).1 < 0.15).unwrap();
+        (distance(descending).0, distance(closes).0)
+    };
+    let (exact_hover, exact_grasp) = off_axis(&record(&DemoConfig::default()));
+    let missed = record(&aimed);
+    let (missed_hover, missed_grasp) = off_axis(&missed);
+    assert!(exact_hover < 0.004 && exact_grasp < 0.003, "{exact_hover} {exact_grasp}");
+    assert!((0.008..0.033).contains(&missed_hover), "the reach ends off the mark: {missed_hover} m");
+    assert!(missed_grasp < 0.003, "lined up again for the grasp: {missed_grasp} m");
+    assert!(missed.outcome.success, "{}", missed.outcome.detail);
+    let wild = DemoConfig { aim_error_m: 0.5, ..DemoConfig::default() };
+    assert!(demonstrate(TaskKind::PickAndPlace, 2, &SimConfig::default(), &wild, "").is_err());
+}
+
+#[test]
 fn the_tower_falls_at_uniform_x4_but_not_with_ground_truth_labels() {
     let d = demo(TaskKind::TowerTransfer, 1);
     let sim = SimConfig::default();

@@ -107,7 +107,8 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
     if args.n == 0 {
         return Err(CliError::usage("--n 0: ask for at least one demo"));
     }
-    let demo_config = DemoConfig { pace: args.pace, noise: args.noise, ..Default::default() };
+    let demo_config =
+        DemoConfig { pace: args.pace, noise: args.noise, aim_error_m: args.aim_error_m, ..Default::default() };
     let lerobot = match args.format {
         OutputFormat::Mcap => false,
         OutputFormat::Lerobot => true,
