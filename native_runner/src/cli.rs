@@ -94,8 +94,9 @@ pub struct BenchPoliciesArgs {
     /// Seeded rollouts per trained policy.
     #[arg(long, default_value_t = 20)]
     pub rollouts: usize,
-    /// Optimiser steps per policy (default: 6000 with cpu — what a push-cup policy of 100 demos
-    /// needed to succeed in 18 of 20 rollouts — and the preset's epochs with paper).
+    /// Optimiser steps per policy (default with cpu: what each task's Normal Speed policy of 100
+    /// demos needed to pass 70 % here — 12000 for pick-and-place, which also learns Cartesian
+    /// targets, 6000 for the others; with paper: the preset's epochs).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Periods (20 Hz) before a rollout is stopped.

@@ -18,10 +18,18 @@ use volt_core::sim::tasks::TaskKind;
 
 use super::demo::{agreement, path as p, replay_summary, s, step};
 use super::prelude::*;
+use crate::policy::ActionSpace;
 
-/// Optimiser steps of a `cpu`-preset policy here (the preset's own 3000 are too few for any
-/// task: 6000 gave push-cup's Normal Speed 18 of 20 successes).
-const CPU_STEPS: u64 = 6000;
+/// How a task's policies are trained with the `cpu` preset: optimiser steps and action space,
+/// what made each task's Normal Speed policy pass 70 % here (the preset's own 3000 steps are too
+/// few for any task). Push-cup: 6000 steps of joint targets, 18 of 20 rollouts; pick-and-place:
+/// 12000 steps of Cartesian targets, 15 of 20 (6000 gave 3 of 20, joint targets 4 of 20).
+fn cpu_training(task: TaskKind) -> (u64, ActionSpace) {
+    match task {
+        TaskKind::PickAndPlace => (12_000, ActionSpace::Cartesian),
+        _ => (6000, ActionSpace::Joints),
+    }
+}
 
 /// One `volt` call of a job: its arguments, and the file its standard output is written to
 /// (whole, or not at all) instead of the job's log.
@@ -453,8 +461,12 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 s("none"),
                 s("--quiet"),
             ];
-            if let Some(steps) = args.steps.or((args.preset == "cpu").then_some(CPU_STEPS)) {
+            let (cpu_steps, cpu_action_space) = cpu_training(task);
+            if let Some(steps) = args.steps.or((args.preset == "cpu").then_some(cpu_steps)) {
                 call.extend([s("--steps"), steps.to_string()]);
+            }
+            if args.preset == "cpu" {
+                call.extend([s("--action-space"), s(cpu_action_space.name())]);
             }
             if run.join("checkpoints/state.json").is_file() {
                 call.push(s("--resume"));
