@@ -378,7 +378,10 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     // Four optimiser steps make no policy: the report must not pass the rows off as a result.
     assert_eq!(task["meaningful"], false);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(md.contains("**Not meaningful:**"), "{md}");
+    assert!(
+        md.contains("**Not meaningful:**") && md.contains("Each policy: 4 optimiser steps, joint targets."),
+        "{md}"
+    );
     assert_eq!(task["rows"][4]["frame_accuracy"], 1.0, "the ground-truth row agrees with itself");
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");

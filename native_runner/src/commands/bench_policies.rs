@@ -563,6 +563,17 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         }
         let meaningful = normal_success >= 0.7;
         md.push_str(&format!("## {}\n\n", task.name()));
+        if args.preset == "cpu" {
+            let (steps, action_space) = cpu_training(task);
+            md.push_str(&format!(
+                "Each policy: {} optimiser steps, {} targets.\n\n",
+                args.steps.unwrap_or(steps),
+                match action_space {
+                    ActionSpace::Joints => "joint",
+                    ActionSpace::Cartesian => "Cartesian (the hand's pose)",
+                }
+            ));
+        }
         if !meaningful {
             md.push_str(&format!(
                 "**Not meaningful:** Normal Speed succeeds in {:.0} % of rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
