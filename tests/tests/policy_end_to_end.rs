@@ -335,24 +335,19 @@ fn a_normal_speed_policy_is_demospeedups_proxy() {
 fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("bench");
-    let run = volt(&[
-        "bench",
-        "policies",
-        "--tasks",
-        "push-cup",
-        "--demos",
-        "2",
-        "--seeds",
-        "1",
-        "--rollouts",
-        "1",
-        "--steps",
-        "4",
-        "--max-steps",
-        "20",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    // Two demos, one seed, one rollout, four optimiser steps: every row, quickly.
+    let bench = |rows: &[&str]| {
+        let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
+        args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--out", out.to_str().unwrap()]);
+        args.extend(rows);
+        volt(&args)
+    };
+    let report_rows = || -> Vec<String> {
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        report["tasks"][0]["rows"].as_array().unwrap().iter().map(|r| r["row"].as_str().unwrap().to_string()).collect()
+    };
+    let run = bench(&[]);
     let printed = stdout(&run);
     assert_eq!(run.status.code(), Some(0), "{printed}\n{}", stderr(&run));
     for command in [
@@ -368,11 +363,11 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let task = &report["tasks"][0];
-    let rows: Vec<&str> = task["rows"].as_array().unwrap().iter().map(|r| r["row"].as_str().unwrap()).collect();
+    let rows = report_rows();
     assert_eq!(rows[..4], ["Normal Speed", "Demo-D ×2", "Demo-D ×4", "SAIL"]);
     assert!(
-        rows.contains(&"DemoSpeedup")
-            && rows.contains(&"Action-D ×4")
+        rows.iter().any(|r| r == "DemoSpeedup")
+            && rows.iter().any(|r| r == "Action-D ×4")
             && rows.iter().any(|r| r.starts_with("VOLT xLarge"))
     );
     // Four optimiser steps make no policy: the report must not pass the rows off as a result.
@@ -387,35 +382,12 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(&png[..4], b"\x89PNG");
 
     // Again with a few rows: the demos, finished runs and their rollouts are reused.
-    let again = volt(&[
-        "bench",
-        "policies",
-        "--tasks",
-        "push-cup",
-        "--demos",
-        "2",
-        "--seeds",
-        "1",
-        "--rollouts",
-        "1",
-        "--steps",
-        "4",
-        "--max-steps",
-        "20",
-        "--rows",
-        "action-d2,sail",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let again = bench(&["--rows", "action-d2,sail"]);
     let printed = stdout(&again);
     assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
     for command in ["$ volt train ", "$ volt sim demos ", "$ volt deploy "] {
         assert!(!printed.contains(command), "{command} again:\n{printed}");
     }
     assert!(printed.contains("SAIL (seed 0): "), "{printed}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    let rows: Vec<&str> =
-        report["tasks"][0]["rows"].as_array().unwrap().iter().map(|r| r["row"].as_str().unwrap()).collect();
-    assert_eq!(rows, ["Normal Speed", "SAIL", "Action-D ×2"]);
+    assert_eq!(report_rows(), ["Normal Speed", "SAIL", "Action-D ×2"]);
 }

@@ -47,8 +47,7 @@ struct Job {
 /// A job whose current call runs as a child process.
 struct Running {
     job: Job,
-    args: Vec<String>,
-    stdout: Option<PathBuf>,
+    call: Call,
     child: std::process::Child,
 }
 
@@ -91,7 +90,7 @@ fn run_jobs(jobs: Vec<Job>, parallel: usize, out: &mut dyn Write) -> Result<(), 
             .stderr(log)
             .spawn()
             .map_err(|e| CliError::usage(format!("cannot start `volt {}`: {e}", call.args.join(" "))))?;
-        Ok(Some(Running { job, args: call.args, stdout: call.stdout, child }))
+        Ok(Some(Running { job, call, child }))
     };
     while !waiting.is_empty() || !running.is_empty() {
         while running.len() < parallel.max(1) {
@@ -108,19 +107,19 @@ fn run_jobs(jobs: Vec<Job>, parallel: usize, out: &mut dyn Write) -> Result<(), 
             };
             let done = running.swap_remove(k);
             // deploy exits with 3 when a rollout fails: its report is still whole.
-            if !(status.success() || done.stdout.is_some() && status.code() == Some(3)) {
+            if !(status.success() || done.call.stdout.is_some() && status.code() == Some(3)) {
                 for other in &mut running {
                     let _ = other.child.wait();
                 }
-                if let Some(file) = &done.stdout {
+                if let Some(file) = &done.call.stdout {
                     let _ = std::fs::remove_file(partial(file));
                 }
                 return Err(CliError::file(
                     &done.job.log,
-                    format!("`volt {}` failed ({status}); its output is in this log", done.args.join(" ")),
+                    format!("`volt {}` failed ({status}); its output is in this log", done.call.args.join(" ")),
                 ));
             }
-            if let Some(file) = &done.stdout {
+            if let Some(file) = &done.call.stdout {
                 std::fs::rename(partial(file), file).map_err(|e| CliError::file(file, e))?;
             }
             running.extend(start(done.job, out)?);

@@ -240,12 +240,12 @@ impl ObsLayout {
     pub fn row(&self, state: &[f64], objects: &[f32]) -> Vec<f32> {
         let mut row = Vec::with_capacity(self.width());
         row.extend(state.iter().map(|v| *v as f32));
-        let hand = hand_pose_features(state);
-        if self.hand_pose {
+        let hand = (self.hand_pose || self.object_offsets).then(|| hand_pose_features(state));
+        if let Some(hand) = hand.filter(|_| self.hand_pose) {
             row.extend(hand);
         }
         row.extend_from_slice(objects);
-        if self.object_offsets {
+        if let Some(hand) = hand.filter(|_| self.object_offsets) {
             for object in objects.chunks_exact(4) {
                 row.extend((0..3).map(|k| object[k] - hand[k]));
             }
