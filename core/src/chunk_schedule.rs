@@ -71,10 +71,16 @@ impl<A: Clone> ChunkSchedule<A> {
         Some(self.obs_horizon - 1 + now.checked_sub(plan.observed_at)? as usize)
     }
 
+    /// How many of `plan`'s actions are executed, counted from its observation step: the action
+    /// horizon, or fewer when the chunk is shorter (Action-D thins a chunk before it arrives).
+    fn usable(&self, plan: &Plan<A>) -> usize {
+        plan.actions.len().saturating_sub(self.obs_horizon - 1).min(self.executed_steps)
+    }
+
     /// The index in `plan` of the action for step `now`, if the plan still covers it.
     fn index(&self, plan: &Plan<A>, now: u64) -> Option<usize> {
         let index = self.predicted_index(plan, now)?;
-        (index + 1 - self.obs_horizon < self.executed_steps && index < plan.actions.len()).then_some(index)
+        (index + 1 - self.obs_horizon < self.usable(plan)).then_some(index)
     }
 
     /// Takes a plan that arrived at step `now`; its first actions (those of the steps spent in
@@ -86,8 +92,7 @@ impl<A: Clone> ChunkSchedule<A> {
             }
         }
         if self.index(&plan, now).is_none() {
-            let usable = plan.actions.len().saturating_sub(self.obs_horizon - 1).min(self.executed_steps);
-            return Err(PlanRefused::TooLate { observed: plan.observed_at, now, usable });
+            return Err(PlanRefused::TooLate { observed: plan.observed_at, now, usable: self.usable(&plan) });
         }
         self.replaced = self.running.replace(plan).map(|old| (old, now));
         self.requested = false;
@@ -120,7 +125,7 @@ impl<A: Clone> ChunkSchedule<A> {
             self.requested = true;
             return (Tick::Hold, first);
         };
-        let left = (plan.observed_at + self.executed_steps as u64).saturating_sub(now) as usize;
+        let left = (plan.observed_at + self.usable(plan) as u64).saturating_sub(now) as usize;
         let request = !self.requested && left <= self.request_lead.max(1);
         if request {
             self.requested = true;
@@ -233,6 +238,23 @@ mod tests {
         }
         assert_eq!(schedule.tick(28).0, Tick::Hold);
         assert!(schedule.future_actions(28, 4).is_empty());
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn a_chunk_shorter_than_the_action_horizon_asks_for_the_next_as_early_as_it_runs_out() {
+        // To = 2, 8 executed, ask 4 steps ahead; Action-D ×4 has thinned a 16-action chunk to 4,
+        // of which 3 are for steps from the observation on.
+        let mut schedule = ChunkSchedule::new(2, 8, 4);
+        schedule.tick(0);
+        schedule.accept(plan(0, 2, 4), 1).unwrap();
+        assert_eq!(schedule.tick(1), (Tick::Act(1), true), "2 actions left: ask at once, not after 8");
+        assert_eq!(schedule.tick(2), (Tick::Act(2), false));
+        assert_eq!(schedule.tick(3).0, Tick::Hold, "the chunk has run out");
+        assert_eq!(
+            schedule.accept(plan(0, 2, 4), 3),
+            Err(PlanRefused::TooLate { observed: 0, now: 3, usable: 3 }),
+            "a plan counts only the actions it has"
+        );
     }
 
     #[wasm_bindgen_test(unsupported = test)]

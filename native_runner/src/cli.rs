@@ -178,7 +178,8 @@ pub struct DeployArgs {
     /// No conditioning on the previous chunk.
     #[arg(long)]
     pub no_eag: bool,
-    /// Action-D: execute every N-th action of each chunk.
+    /// Action-D: execute every N-th action of each chunk (unguided: EAG needs the previous chunk's
+    /// actions at the policy's own rate).
     #[arg(long, default_value_t = 1)]
     pub action_d: usize,
     /// Cross-fade over this many periods from the replaced chunk's actions to the new one's

@@ -374,20 +374,31 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(task["meaningful"], false);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        md.contains("**Not meaningful:**") && md.contains("Each policy: 4 optimiser steps, joint targets."),
+        md.contains("**Not meaningful:**") && md.contains("2 demos. Each policy: 4 optimiser steps, joint targets."),
         "{md}"
     );
     assert_eq!(task["rows"][4]["frame_accuracy"], 1.0, "the ground-truth row agrees with itself");
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
 
-    // Again with a few rows: the demos, finished runs and their rollouts are reused.
+    // Again with a few rows: the demos, labels, finished runs and their rollouts are reused.
     let again = bench(&["--rows", "action-d2,sail"]);
     let printed = stdout(&again);
     assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
-    for command in ["$ volt train ", "$ volt sim demos ", "$ volt deploy "] {
+    for command in ["$ volt train ", "$ volt sim demos ", "$ volt label ", "$ volt deploy "] {
         assert!(!printed.contains(command), "{command} again:\n{printed}");
     }
     assert!(printed.contains("SAIL (seed 0): "), "{printed}");
     assert_eq!(report_rows(), ["Normal Speed", "SAIL", "Action-D ×2"]);
+
+    // Labels newer than the policy trained on them: that policy is trained again from the start.
+    let later = std::time::SystemTime::now() + std::time::Duration::from_secs(5);
+    let sail_report = out.join("push-cup/labels/sail/volt-label.json");
+    std::fs::File::options().append(true).open(&sail_report).unwrap().set_modified(later).unwrap();
+    let relabelled = bench(&["--rows", "sail"]);
+    let printed = stdout(&relabelled);
+    assert_eq!(relabelled.status.code(), Some(0), "{printed}\n{}", stderr(&relabelled));
+    let trained: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt train ")).collect();
+    assert!(trained.len() == 1 && trained[0].contains("SAIL-seed0") && !trained[0].contains("--resume"), "{printed}");
+    assert!(printed.contains("$ volt deploy ") && !printed.contains("$ volt label "), "{printed}");
 }

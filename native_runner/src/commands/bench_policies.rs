@@ -17,6 +17,7 @@ use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 use volt_core::sim::tasks::TaskKind;
 
 use super::demo::{agreement, path as p, replay_summary, s, step};
+use super::label::LABEL_REPORT;
 use super::prelude::*;
 use crate::policy::ActionSpace;
 
@@ -182,6 +183,12 @@ fn mean_se(values: &[f64]) -> (f64, f64) {
     (mean, (var / n).sqrt())
 }
 
+/// Whether Normal Speed's `successes` of `rollouts` reach the 70 % that makes a comparison
+/// meaningful, counted in whole rollouts (a mean of per-seed rates may fall a rounding short).
+fn clears_the_bar(successes: usize, rollouts: usize) -> bool {
+    rollouts > 0 && successes * 10 >= rollouts * 7
+}
+
 /// One-way ANOVA of two groups: (F, p).
 fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     if a.len() < 2 || b.len() < 2 {
@@ -203,8 +210,20 @@ fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
         return None;
     }
     let f = (between / df1) / (within / df2);
-    let p = 1.0 - FisherSnedecor::new(df1, df2).ok()?.cdf(f);
+    // The survival function keeps its precision where 1 − cdf would round to 0.
+    let p = FisherSnedecor::new(df1, df2).ok()?.sf(f);
     Some((f, p))
+}
+
+/// When a file was last written; None when it is not there.
+fn modified(path: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(path).and_then(|m| m.modified()).ok()
+}
+
+/// Whether `output` is there and at least as new as each of the `inputs` that is (what is
+/// reused; an older one is made again).
+fn fresh(output: &Path, inputs: &[&Path]) -> bool {
+    modified(output).is_some_and(|made| inputs.iter().filter_map(|i| modified(i)).all(|input| made >= input))
 }
 
 /// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
@@ -218,8 +237,7 @@ fn evaluation_file(run: &Path, args: &BenchPoliciesArgs, action_d: usize) -> Pat
 fn evaluation_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, action_d: usize) -> Option<Job> {
     let file = evaluation_file(run, args, action_d);
     let policy = run.join("policy.onnx");
-    let modified = |path: &Path| std::fs::metadata(path).and_then(|m| m.modified()).ok();
-    if matches!((modified(&file), modified(&policy)), (Some(report), Some(policy)) if report >= policy) {
+    if policy.is_file() && fresh(&file, &[&policy]) {
         return None;
     }
     let mut call = vec![
@@ -282,11 +300,11 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     let mut report_tasks = Vec::new();
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
     md.push_str(&format!(
-        "Preset `{}`; {} demos per task; {} training seed(s) per row, {} seeded rollouts per seed. \
+        "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed. \
          The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras.\n\n",
-        args.preset, args.demos, args.seeds, args.rollouts
+        args.preset, args.seeds, args.rollouts
     ));
     for task in tasks {
         let dir = root.join(task.name());
@@ -314,12 +332,16 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 err,
             )?;
         }
+        let demo_count = super::sim::read_layouts(&demos)?.len();
         let rates = task.paper_rates();
         let rates_arg = format!("speed-up={},maintain-speed={}", rates.speed_up, rates.maintain_speed);
         let truth = demos.join(super::sim::GROUND_TRUTH_DIR);
+        let recorded = demos.join(super::sim::SIM_FILE);
         let labels_dir = dir.join("labels");
+        // A labelling is reused while it is newer than the demos (and, for DemoSpeedup, its proxy).
+        let labelled = |labels: &Path, inputs: &[&Path]| fresh(&labels.join(LABEL_REPORT), inputs);
         let sail = labels_dir.join("sail");
-        if wants("sail") {
+        if wants("sail") && !labelled(&sail, &[&recorded]) {
             step(&[s("label"), p(&demos), s("--method"), s("sail"), s("--out"), p(&sail), s("--force")], out, err)?;
         }
         let mut rows = vec![
@@ -348,21 +370,23 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         ];
         if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
             let vlm = labels_dir.join("vlm");
-            let mut call = vec![
-                s("label"),
-                p(&demos),
-                s("--method"),
-                s("volt"),
-                s("--endpoint"),
-                endpoint.clone(),
-                s("--out"),
-                p(&vlm),
-                s("--force"),
-            ];
-            if let Some(model) = &args.model {
-                call.extend([s("--model"), model.clone()]);
+            if !labelled(&vlm, &[&recorded]) {
+                let mut call = vec![
+                    s("label"),
+                    p(&demos),
+                    s("--method"),
+                    s("volt"),
+                    s("--endpoint"),
+                    endpoint.clone(),
+                    s("--out"),
+                    p(&vlm),
+                    s("--force"),
+                ];
+                if let Some(model) = &args.model {
+                    call.extend([s("--model"), model.clone()]);
+                }
+                step(&call, out, err)?;
             }
-            step(&call, out, err)?;
             rows.push(Row {
                 key: "vlm",
                 name: s("VOLT (VLM)"),
@@ -439,10 +463,16 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         };
         // Every policy this task still needs, trained --jobs at a time (DemoSpeedup's wait for
         // its proxy, the first Normal Speed policy).
+        // A policy (or its checkpoint) is reused while it is newer than the demos and the labels
+        // it trains on; an older one is trained again from the start.
         let training = |row: &Row, seed: usize| -> Option<Job> {
             let run = policy_path(&row.name, seed);
             let onnx = run.join("policy.onnx");
-            if row.action_d_of.is_some() || onnx.is_file() {
+            let labels = row.train.iter().position(|a| a == "--labels").map(|i| PathBuf::from(&row.train[i + 1]));
+            let label_report = labels.map(|dir| dir.join(LABEL_REPORT));
+            let inputs: Vec<&Path> =
+                [Some(recorded.as_path()), label_report.as_deref()].into_iter().flatten().collect();
+            if row.action_d_of.is_some() || fresh(&onnx, &inputs) {
                 return None;
             }
             let mut call = vec![
@@ -467,7 +497,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             if args.preset == "cpu" {
                 call.extend([s("--action-space"), s(cpu_action_space.name())]);
             }
-            if run.join("checkpoints/state.json").is_file() {
+            if fresh(&run.join("checkpoints/state.json"), &inputs) {
                 call.push(s("--resume"));
             }
             call.extend(row.train.iter().cloned());
@@ -482,9 +512,9 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 .collect()
         };
         run_jobs(jobs_of(false), args.jobs, out)?;
-        if wants("demospeedup") && !demospeedup.join("volt-label.json").is_file() {
-            // Its proxy: the first Normal Speed policy, queried every 4th step.
-            let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
+        // Its proxy: the first Normal Speed policy, queried every 4th step.
+        let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
+        if wants("demospeedup") && !labelled(&demospeedup, &[&recorded, &proxy]) {
             step(
                 &[
                     s("label"),
@@ -522,7 +552,8 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
 
         let mut table = Vec::new();
         let mut normal_times: Vec<f64> = Vec::new();
-        let mut normal_success = 0.0;
+        // Normal Speed's successes and rollouts over all its seeds.
+        let mut normal_counts = (0, 0);
         for row in &rows {
             let mut per_seed = Vec::new();
             for seed in 0..args.seeds {
@@ -541,7 +572,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             let (time, time_se) = mean_se(&times);
             if row.key == "normal" {
                 normal_times = times.clone();
-                normal_success = success;
+                normal_counts = per_seed.iter().fold((0, 0), |(k, n), e| (k + e.successes, n + e.rollouts));
             }
             let test = if row.key == "normal" { None } else { anova(&normal_times, &times) };
             let agreement = match &row.labels {
@@ -560,23 +591,26 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
             }));
         }
-        let meaningful = normal_success >= 0.7;
+        let meaningful = clears_the_bar(normal_counts.0, normal_counts.1);
         md.push_str(&format!("## {}\n\n", task.name()));
-        if args.preset == "cpu" {
-            let (steps, action_space) = cpu_training(task);
-            md.push_str(&format!(
-                "Each policy: {} optimiser steps, {} targets.\n\n",
-                args.steps.unwrap_or(steps),
-                match action_space {
+        // What the policies were trained with, as their runs record it (reused runs included).
+        let mut trainings = std::collections::BTreeSet::new();
+        for row in rows.iter().filter(|row| row.action_d_of.is_none()) {
+            for seed in 0..args.seeds {
+                let spec = crate::policy::train::read_spec(&policy_path(&row.name, seed))?;
+                let targets = match spec.action_space {
                     ActionSpace::Joints => "joint",
                     ActionSpace::Cartesian => "Cartesian (the hand's pose)",
-                }
-            ));
+                };
+                trainings.insert(format!("{} optimiser steps, {targets} targets", spec.total_steps));
+            }
         }
+        let trainings: Vec<String> = trainings.into_iter().collect();
+        md.push_str(&format!("{demo_count} demos. Each policy: {}.\n\n", trainings.join("; or ")));
         if !meaningful {
             md.push_str(&format!(
-                "**Not meaningful:** Normal Speed succeeds in {:.0} % of rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
-                normal_success * 100.0
+                "**Not meaningful:** Normal Speed succeeds in {} of {} rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
+                normal_counts.0, normal_counts.1
             ));
         }
         md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain |\n|---|---|---|---|---|---|---|\n");
@@ -644,8 +678,21 @@ mod tests {
         assert!((f - 13.5).abs() < 1e-9, "{f}");
         assert!((p - 0.02131).abs() < 1e-4, "{p}");
         assert!(anova(&[1.0], &[2.0, 3.0]).is_none());
+        // Far apart: scipy.stats.f_oneway gives F = 684, p = 6.668e-26 (1 − cdf would be 0).
+        let spread: Vec<f64> = (0..20).map(|i| (i % 5) as f64).collect();
+        let (slow, fast): (Vec<f64>, Vec<f64>) = spread.iter().map(|d| (15.0 + d, 3.0 + d)).unzip();
+        let (f, p) = anova(&slow, &fast).unwrap();
+        assert!((f - 684.0).abs() < 1e-6, "{f}");
+        assert!((p / 6.668256513158975e-26 - 1.0).abs() < 1e-6, "{p:e}");
         let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
         assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn seventy_percent_is_counted_in_whole_rollouts() {
+        // Three seeds of 14/20: their mean rate is 0.6999…98 in floating point.
+        assert!(clears_the_bar(42, 60) && clears_the_bar(14, 20));
+        assert!(!clears_the_bar(41, 60) && !clears_the_bar(0, 0));
     }
 
     #[test]

@@ -13,6 +13,9 @@ use super::dataset::read_episodes;
 use super::prelude::*;
 use crate::dataset::output_dir::OutputDir;
 
+/// The report a labelling writes beside its labels (method, settings, per-episode summary).
+pub const LABEL_REPORT: &str = "volt-label.json";
+
 /// The gripper signal SAIL forces waypoints at: the named (or first gripper-like) column of
 /// the commands, else of the state, made binary at the middle of its range (open / closed),
 /// since a measured finger width changes a little on every frame.
@@ -252,7 +255,7 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
         }));
     }
     let report = json!({"method": method, "dataset": args.path, "episodes": summary});
-    write_json_atomic(&output.path().join("volt-label.json"), &report)?;
+    write_json_atomic(&output.path().join(LABEL_REPORT), &report)?;
     let target = output.commit()?;
     let _ = writeln!(out, "{}: {} episodes labelled by {method}", target.display(), labelled.len());
     Ok(0)

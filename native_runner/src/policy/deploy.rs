@@ -408,8 +408,12 @@ pub fn run<P: NoisePredictor + Send>(
                 }
                 let window_start = (step + 1).saturating_sub(m.obs_horizon as u64);
                 let future_rows = schedule.future_actions(window_start, m.future_horizon);
+                // EAG conditions on the previous chunk's next actions at the policy's own rate;
+                // a chunk thinned by Action-D has none, so Action-D runs unguided.
                 let guides = match (options.guidance_weight, last_target) {
-                    (Some(_), Some(target)) if future_rows.len() == m.future_horizon && m.future_horizon > 0 => {
+                    (Some(_), Some(target))
+                        if action_d == 1 && future_rows.len() == m.future_horizon && m.future_horizon > 0 =>
+                    {
                         options.eag_gate.guides(&hand_pose(&target), &hand_pose(&state.q_rad))
                     }
                     _ => false,
@@ -651,5 +655,31 @@ mod tests {
         // The first plan, observed at step 0, arrives at step 2: steps 0 and 1 hold.
         assert_eq!(a.held_steps, 2, "{a:?}");
         assert_eq!((a.plans, a.held_steps, a.refused_plans), (b.plans, b.held_steps, b.refused_plans));
+    }
+
+    #[test]
+    fn action_d_asks_for_the_next_chunk_when_its_thinned_chunk_runs_out_and_runs_unguided() {
+        let spec = spec();
+        // To = 2, 8 predicted, 4 executed; ×2 leaves 4 actions, 3 of them from the observation
+        // on. Delivered 2 periods late, a plan covers 2 periods: asked for with 1 left, the next
+        // arrives after one held period (with the action horizon's 4 counted, after two).
+        let mut options = options(&spec);
+        options.clock = Clock::Simulated { inference_delay_steps: 2 };
+        options.max_steps = 40;
+        options.request_lead = 1;
+        options.action_d = 2;
+        options.guidance_weight = Some(0.5);
+        // The gate always open: only Action-D turns the guidance off.
+        options.eag_gate = EagGate { position_m: f64::INFINITY, orientation_rad: f64::INFINITY };
+        let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, Observe::state(&[]), &mut |_| false);
+        assert!(report.stopped.is_none(), "{report:?}");
+        assert!(report.held_steps <= 2 + 38 / 2 + 1, "one period in two held at most: {report:?}");
+        assert_eq!(report.guided_plans, 0, "{report:?}");
+        // At the policy's own rate the same plans are guided.
+        options.action_d = 1;
+        let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
+        let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, Observe::state(&[]), &mut |_| false);
+        assert!(report.guided_plans > 0, "{report:?}");
     }
 }

@@ -151,7 +151,7 @@ pub(crate) fn read_batch(
         write_atomic(&output.path().join(name), labels.to_json().as_bytes())?;
     }
     write_json_atomic(
-        &output.path().join("volt-label.json"),
+        &output.path().join(crate::commands::label::LABEL_REPORT),
         &json!({"method": "volt", "batch": results, "episodes": report}),
     )?;
     let target = output.commit()?;
