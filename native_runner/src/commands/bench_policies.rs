@@ -303,7 +303,8 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed. \
          The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
-         alone); no cameras.\n\n",
+         alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
+         error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's.\n\n",
         args.preset, args.seeds, args.rollouts
     ));
     for task in tasks {

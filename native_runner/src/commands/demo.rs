@@ -45,19 +45,22 @@ pub(crate) fn path(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// Mean agreement of every episode's labels in `dir` with the ground truth in `truth`:
-/// (frame accuracy, IoU of maintain-speed).
+/// Agreement of every episode's labels in `dir` with the ground truth in `truth`: (frame
+/// accuracy over all frames, as `volt labels compare` counts it; mean IoU of maintain-speed over
+/// the episodes where either labelling has some, 1 when none has).
 pub(crate) fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64), CliError> {
     let (theirs, truths) = (read_labellings(dir, err)?, read_labellings(truth, err)?);
-    let (mut accuracy, mut iou) = (0.0, 0.0);
+    let (mut same_frames, mut frames, mut ious) = (0.0, 0, Vec::new());
     for (id, truth_labels) in &truths {
         let labels = theirs.get(id).ok_or_else(|| CliError::file(dir, format!("has no labels of episode {id}")))?;
         let a = compare(labels, truth_labels).map_err(|e| CliError::file(dir, format!("episode {id}: {e}")))?;
-        accuracy += a.frame_accuracy;
-        iou += a.iou.get(&SegmentKind::MaintainSpeed).copied().flatten().unwrap_or(0.0);
+        same_frames += a.frame_accuracy * a.frames as f64;
+        frames += a.frames;
+        ious.extend(a.iou.get(&SegmentKind::MaintainSpeed).copied().flatten());
     }
-    let n = truths.len().max(1) as f64;
-    Ok((accuracy / n, iou / n))
+    let accuracy = if frames > 0 { same_frames / frames as f64 } else { 1.0 };
+    let iou = if ious.is_empty() { 1.0 } else { ious.iter().sum::<f64>() / ious.len() as f64 };
+    Ok((accuracy, iou))
 }
 
 /// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
@@ -270,4 +273,46 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
     let dataset = Dataset::open(&data, &recording.read_options()?)?;
     let catalog = Arc::new(Catalog::new(dataset, &data, lanes, human)?);
     super::serve::serve(catalog, &data, &args.listen, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use volt_core::schema::{labels_file_name, Labels, Provenance, Segment};
+    use SegmentKind::{MaintainSpeed as M, SpeedUp as S};
+
+    fn write_labels(dir: &Path, id: &str, spans: &[(u64, u64, SegmentKind)]) {
+        let segments = spans
+            .iter()
+            .map(|&(start_frame, end_frame, kind)| Segment {
+                start_frame,
+                end_frame,
+                kind,
+                subtask: String::new(),
+                reasoning: String::new(),
+            })
+            .collect();
+        let labels = Labels {
+            episode_id: id.into(),
+            fps: 20.0,
+            frame_count: spans.last().unwrap().1 + 1,
+            segments,
+            provenance: Provenance::new("test", "0", "now"),
+        };
+        std::fs::write(dir.join(labels_file_name(id).unwrap()), labels.to_json()).unwrap();
+    }
+
+    #[test]
+    fn agreement_counts_every_frame_and_the_episodes_that_have_maintain_speed() {
+        let (theirs, truth) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        // 100 frames, all speed-up in both; 10 frames maintain-speed labelled speed-up.
+        write_labels(theirs.path(), "long", &[(0, 99, S)]);
+        write_labels(truth.path(), "long", &[(0, 99, S)]);
+        write_labels(theirs.path(), "short", &[(0, 9, S)]);
+        write_labels(truth.path(), "short", &[(0, 9, M)]);
+        let (accuracy, iou) = agreement(theirs.path(), truth.path(), &mut Vec::new()).unwrap();
+        assert!((accuracy - 100.0 / 110.0).abs() < 1e-12, "{accuracy}");
+        assert_eq!(iou, 0.0, "the one episode with maintain-speed misses it all");
+        assert_eq!(agreement(truth.path(), truth.path(), &mut Vec::new()).unwrap(), (1.0, 1.0));
+    }
 }
