@@ -381,15 +381,17 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
 
-    // Again with a few rows: the demos, labels, finished runs and their rollouts are reused.
-    let again = bench(&["--rows", "action-d2,sail"]);
+    // Again with a few rows: the demos, labels, replays, finished runs and their rollouts are reused.
+    let again = bench(&["--rows", "action-d2,sail,xlarge"]);
     let printed = stdout(&again);
     assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
-    for command in ["$ volt train ", "$ volt sim demos ", "$ volt label ", "$ volt deploy "] {
+    for command in ["$ volt train ", "$ volt sim demos ", "$ volt label ", "$ volt sim replay ", "$ volt deploy "] {
         assert!(!printed.contains(command), "{command} again:\n{printed}");
     }
     assert!(printed.contains("SAIL (seed 0): "), "{printed}");
-    assert_eq!(report_rows(), ["Normal Speed", "SAIL", "Action-D ×2"]);
+    let rows = report_rows();
+    assert!(rows.len() == 4 && rows[..2] == ["Normal Speed", "SAIL"] && rows[3] == "Action-D ×2", "{rows:?}");
+    assert!(rows[2].starts_with("VOLT xLarge"), "{rows:?}");
 
     // Labels newer than the policy trained on them: that policy is trained again from the start.
     let later = std::time::SystemTime::now() + std::time::Duration::from_secs(5);

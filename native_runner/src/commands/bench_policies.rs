@@ -405,13 +405,15 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         });
 
         // VOLT xLarge: the ground-truth labels at the highest rates whose replay still succeeds
-        // as often as the recording (within one demo).
+        // as often as the recording (within one demo). Replays newer than the demos are reused.
         let replay =
             |plan: &[String], name: &str, out: &mut dyn Write, err: &mut dyn Write| -> Result<usize, CliError> {
                 let report = dir.join("replays").join(format!("{name}.json"));
-                let mut call = vec![s("sim"), s("replay"), p(&demos), s("--report"), p(&report)];
-                call.extend(plan.iter().cloned());
-                step(&call, out, err)?;
+                if !fresh(&report, &[&recorded]) {
+                    let mut call = vec![s("sim"), s("replay"), p(&demos), s("--report"), p(&report)];
+                    call.extend(plan.iter().cloned());
+                    step(&call, out, err)?;
+                }
                 Ok(replay_summary(&report)?.0)
             };
         let mut xlarge = rates_arg.clone();
