@@ -465,9 +465,9 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
         };
         // Every policy this task still needs, trained --jobs at a time (DemoSpeedup's wait for
-        // its proxy, the first Normal Speed policy).
-        // A policy (or its checkpoint) is reused while it is newer than the demos and the labels
-        // it trains on; an older one is trained again from the start.
+        // its proxy, the first Normal Speed policy). A policy (or its checkpoint) is reused while
+        // it is newer than the demos and the labels it trains on; an older one is trained again
+        // from the start.
         let training = |row: &Row, seed: usize| -> Option<Job> {
             let run = policy_path(&row.name, seed);
             let onnx = run.join("policy.onnx");
