@@ -23,6 +23,9 @@ const KIND_RGB: [[u8; 3]; 2] = [[230, 126, 34], [52, 120, 200]];
 /// The physics view's background (linear 0.55, 0.6, 0.68 stored as sRGB).
 const PHYSICS_BACKGROUND: [u8; 3] = [196, 203, 215];
 
+/// The playhead's colour (volt_app::timeline::PLAYHEAD_COLOR).
+const PLAYHEAD_RGB: [u8; 3] = [230, 40, 60];
+
 /// A horizontal band of kind-coloured pixels: a lane as drawn.
 #[derive(Clone, Copy, Debug)]
 struct Band {
@@ -62,6 +65,11 @@ fn lanes(shot: &RgbaImage) -> Vec<Band> {
     }
     bands.retain(|b| b.bottom - b.top >= 10);
     bands
+}
+
+/// The x of the playhead's line where it crosses row `y`.
+fn playhead_x(shot: &RgbaImage, y: u32) -> Option<u32> {
+    (0..shot.width()).find(|&x| (0..3).all(|i| (shot.get_pixel(x, y)[i] as i32 - PLAYHEAD_RGB[i] as i32).abs() <= 30))
 }
 
 fn wait_for<T>(what: &str, timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> T {
@@ -111,27 +119,46 @@ fn edit_and_save_in_the_browser() {
     let x_of = |frame: f64| lane.left as f32 + (frame / frames as f64) as f32 * (lane.right - lane.left + 1) as f32;
 
     // Click the middle of the human lane: the playhead goes there; S splits, 1 makes the
-    // second half speed-up.
+    // second half speed-up. A click whose press and release a slow frame keeps apart for
+    // longer than egui's click time is a long press: it is clicked again until the playhead
+    // (seen crossing the ground-truth lane above, clear of the pointer's tooltip) is there.
     let middle = frames / 2;
-    browser.click(x_of(middle as f64 + 0.5), lane.center_y());
-    std::thread::sleep(Duration::from_millis(300));
+    let (click_x, above) = (x_of(middle as f64 + 0.5), bands[0].center_y() as u32);
+    let mut clicks = 0;
+    wait_for("the playhead at the click", Duration::from_secs(60), || {
+        let there = playhead_x(&browser.screenshot(), above).is_some_and(|x| (x as f32 - click_x).abs() <= 3.0);
+        if !there {
+            clicks += 1;
+            browser.click(click_x, lane.center_y());
+        }
+        there.then_some(())
+    });
+    eprintln!("the playhead moved after {clicks} click(s)");
     browser.keys(&[], &["s", "1"]);
-    // Off the lanes, so that no segment is drawn hovered.
-    browser.actions(serde_json::json!([{"type": "pointer", "id": "mouse", "actions": [
-        {"type": "pointerMove", "duration": 50, "x": 5, "y": 5}]}]));
-    std::thread::sleep(Duration::from_millis(300));
-    // Drag the new boundary to 30 % of the episode, then save with Ctrl+S.
-    let target = (frames as f64 * 0.3).round();
-    let split_frame = wait_for("the split", Duration::from_secs(10), || {
+    // The first speed-up pixel of the human lane, as a frame, with the pointer off the lanes
+    // (so that no segment is drawn hovered).
+    let boundary_frame = || {
+        browser.actions(serde_json::json!([{"type": "pointer", "id": "mouse", "actions": [
+            {"type": "pointerMove", "duration": 50, "x": 5, "y": 5}]}]));
         let shot = browser.screenshot();
         shot.save(repo().join("target/editor-e2e.png")).unwrap();
         let y = lane.center_y() as u32;
         let x =
             (lane.left..lane.right).find(|&x| shot.get_pixel(x, y)[0] > 200 && is_kind_colour(shot.get_pixel(x, y)))?;
         Some(((x - lane.left) as f64 / (lane.right - lane.left + 1) as f64 * frames as f64).round())
+    };
+    let split_frame = wait_for("the split", Duration::from_secs(30), boundary_frame);
+    // Drag the new boundary to 30 % of the episode (again from where it is, should a slow
+    // frame lose the drag), then save with Ctrl+S.
+    let target = (frames as f64 * 0.3).round();
+    wait_for("the boundary at 30 %", Duration::from_secs(60), || {
+        let at = boundary_frame()?;
+        if (at - target).abs() <= 3.0 {
+            return Some(());
+        }
+        browser.drag((x_of(at), lane.center_y()), (x_of(target), lane.center_y()), 10);
+        None
     });
-    browser.drag((x_of(split_frame), lane.center_y()), (x_of(target), lane.center_y()), 10);
-    std::thread::sleep(Duration::from_millis(300));
     browser.keys(&[CONTROL], &["s"]);
 
     let file = human.join(format!("{id}.labels.json"));

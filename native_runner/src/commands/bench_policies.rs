@@ -177,7 +177,7 @@ fn mean_se(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
     if values.len() < 2 {
-        return (mean, 0.0);
+        return (mean, f64::NAN); // one value has no standard error
     }
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
     (mean, (var / n).sqrt())
@@ -464,10 +464,9 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         let policy_path = |row: &str, seed: usize| {
             dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
         };
-        // Every policy this task still needs, trained --jobs at a time (DemoSpeedup's wait for
-        // its proxy, the first Normal Speed policy). A policy (or its checkpoint) is reused while
-        // it is newer than the demos and the labels it trains on; an older one is trained again
-        // from the start.
+        // Every policy this task still needs, trained --jobs at a time. A policy (or its
+        // checkpoint) is reused while it is newer than the demos and the labels it trains on; an
+        // older one is trained again from the start.
         let training = |row: &Row, seed: usize| -> Option<Job> {
             let run = policy_path(&row.name, seed);
             let onnx = run.join("policy.onnx");
@@ -508,15 +507,19 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             let calls = [call, export].map(|args| Call { args, stdout: None });
             Some(Job { log: run.join("volt.log"), calls: calls.into() })
         };
-        let jobs_of = |demospeedup_rows: bool| -> Vec<Job> {
+        let jobs_of = |pick: &dyn Fn(&Row) -> bool| -> Vec<Job> {
             rows.iter()
-                .filter(|row| (row.key == "demospeedup") == demospeedup_rows)
+                .filter(|row| pick(row))
                 .flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed)))
                 .collect()
         };
-        run_jobs(jobs_of(false), args.jobs, out)?;
-        // Its proxy: the first Normal Speed policy, queried every 4th step.
+        // DemoSpeedup's proxy: the first Normal Speed policy, queried every 4th step. When it
+        // is already trained, DemoSpeedup's policies train beside the others.
         let proxy = policy_path("Normal Speed", 0).join("policy.onnx");
+        let proxy_trained = rows.iter().filter(|row| row.key == "normal").all(|row| training(row, 0).is_none());
+        if !proxy_trained {
+            run_jobs(jobs_of(&|row| row.key != "demospeedup"), args.jobs, out)?;
+        }
         if wants("demospeedup") && !labelled(&demospeedup, &[&recorded, &proxy]) {
             step(
                 &[
@@ -536,7 +539,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 err,
             )?;
         }
-        run_jobs(jobs_of(true), args.jobs, out)?;
+        run_jobs(jobs_of(&|row| proxy_trained || row.key == "demospeedup"), args.jobs, out)?;
 
         // Every row's rollouts, --jobs policies at a time.
         let evaluated = |row: &Row, seed: usize| match &row.action_d_of {
@@ -627,13 +630,13 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
             };
             md.push_str(&format!(
-                "| {} | {:.0} %{success_se} ({}/{}) | {} ± {} | {} | {} | {} | {} |\n",
+                "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} |\n",
                 r["row"].as_str().unwrap_or_default(),
                 r["success"].as_f64().unwrap_or(0.0) * 100.0,
                 r["successes"],
                 r["rollouts"],
                 num(&r["completion_time_s"], 1),
-                num(&r["completion_time_se"], 1),
+                r["completion_time_se"].as_f64().map_or(String::new(), |se| format!(" ± {se:.1}")),
                 num(&r["speedup_vs_normal"], 2),
                 match (r["anova_f"].as_f64(), r["anova_p"].as_f64()) {
                     (Some(f), Some(p)) if p < 1e-3 => format!("{f:.1}, {p:.1e}"),
@@ -689,6 +692,7 @@ mod tests {
         assert!((p / 6.668256513158975e-26 - 1.0).abs() < 1e-6, "{p:e}");
         let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
         assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!(mean_se(&[4.8]).1.is_nan(), "one completion time has no standard error");
     }
 
     #[test]
