@@ -15,7 +15,7 @@ use volt_core::sim::demonstrator::start_configuration;
 use volt_core::sim::franka::GRIPPER_MAX_WIDTH_M;
 use volt_core::sim::replay::GRIP_SQUEEZE_M;
 use volt_core::sim::scene::{Scene, SimConfig};
-use volt_core::sim::tasks::{Layout, TaskMonitor};
+use volt_core::sim::tasks::{Layout, Outcome, TaskMonitor};
 use volt_core::sim::view::{scene_primitives, view_projection, CameraSpec};
 
 use crate::offscreen::Offscreen;
@@ -114,10 +114,9 @@ impl SimRobot {
         &self.scene
     }
 
-    /// The task's outcome now (success, and a line on what happened).
-    pub fn outcome(&self) -> (bool, String) {
-        let outcome = self.monitor.outcome(&self.scene);
-        (outcome.success, outcome.detail)
+    /// The task's outcome now.
+    pub fn outcome(&self) -> Outcome {
+        self.monitor.outcome(&self.scene)
     }
 
     fn observe(&mut self) -> ArmState {

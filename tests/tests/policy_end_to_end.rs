@@ -213,6 +213,12 @@ fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stop
     assert_eq!(rollouts.as_array().unwrap().len(), 2);
     assert!(rollouts[0]["report"]["plans"].as_u64().unwrap() >= 1);
     assert_eq!(rollouts[0]["success"], false, "ten training steps do not make a policy");
+    // Why, in a few words the bench counts: the task's finding at the end, or the safety stop.
+    let failure = rollouts[0]["failure"].as_str().unwrap();
+    assert!(
+        ["tipped", "not on the plate", "not released", "spilled", "tracking-error stop"].contains(&failure),
+        "{failure}"
+    );
     let trace = std::fs::read_to_string(&trace).unwrap();
     let steps: u64 = rollouts.as_array().unwrap().iter().map(|r| r["report"]["steps"].as_u64().unwrap()).sum();
     assert_eq!(trace.lines().count() as u64, 1 + steps, "a header and one row per period");
@@ -378,6 +384,13 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         "{md}"
     );
     assert_eq!(task["rows"][4]["frame_accuracy"], 1.0, "the ground-truth row agrees with itself");
+    // Every failed rollout is counted under its cause.
+    for row in task["rows"].as_array().unwrap() {
+        let failed = row["rollouts"].as_u64().unwrap() - row["successes"].as_u64().unwrap();
+        let counted: u64 = row["failures"].as_array().unwrap().iter().map(|f| f["rollouts"].as_u64().unwrap()).sum();
+        assert_eq!(counted, failed, "{row}");
+    }
+    assert!(md.contains("| IoU maintain | failures |"), "{md}");
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
 

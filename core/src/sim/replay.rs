@@ -26,6 +26,8 @@ pub const SETTLE_S: f64 = 1.0;
 pub struct ReplayReport {
     pub success: bool,
     pub detail: String,
+    /// Why the task failed, in a few words (the task's `Outcome::failure`).
+    pub failure: Option<String>,
     /// Seconds from the start until the task was done and stayed done (None: never).
     pub completion_time_s: Option<f64>,
     /// Seconds of actions replayed.
@@ -201,6 +203,7 @@ impl Replayer {
         ReplayReport {
             success: outcome.success,
             detail: outcome.detail,
+            failure: outcome.failure,
             completion_time_s: if outcome.success { self.done_since } else { None },
             duration_s: self.duration_s,
             steps: self.steps.len(),

@@ -70,9 +70,10 @@ fn the_tower_falls_at_uniform_x4_but_not_with_ground_truth_labels() {
     let sim = SimConfig::default();
     let uniform = replay_sped_up(&d.layout, &d.episode, &Speedup::Uniform(4), &sim).unwrap();
     assert!(!uniform.success && uniform.detail.contains("fell"), "{}", uniform.detail);
+    assert_eq!(uniform.failure.as_deref(), Some("tower fell"));
     let rates = Rates { speed_up: 4.0, maintain_speed: 2.0 };
     let labelled = replay_sped_up(&d.layout, &d.episode, &Speedup::Labels(&d.ground_truth, rates, 0), &sim).unwrap();
-    assert!(labelled.success, "{}", labelled.detail);
+    assert!(labelled.success && labelled.failure.is_none(), "{}", labelled.detail);
     assert!(labelled.duration_s < 0.5 * d.episode.frame_count() as f64 / d.episode.fps);
     assert!(uniform.limit_hits_total > labelled.limit_hits_total);
 }

@@ -703,8 +703,16 @@ pub struct Outcome {
     pub success: bool,
     /// What was checked, or what went wrong.
     pub detail: String,
+    /// Why the task failed, in a few words that repeat across rollouts (for counting); none
+    /// on success.
+    pub failure: Option<String>,
     /// How far the objects that should have stayed put moved (largest, m).
     pub disturbance_m: f64,
+}
+
+/// The first of `checks` that failed (a check is failed when its flag is set).
+fn first_failure(checks: &[(bool, &str)]) -> Option<String> {
+    checks.iter().find(|(failed, _)| *failed).map(|(_, what)| what.to_string())
 }
 
 /// Watches a task while it runs (things that can go wrong on the way) and judges the end.
@@ -767,7 +775,7 @@ impl TaskMonitor {
     pub fn outcome(&self, scene: &Scene) -> Outcome {
         let horizontal = |a: Vector3<f64>, b: Vector3<f64>| ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
         let released = |name: &str| !scene.hand_touches(name);
-        let (success, detail, disturbance_m) = match self.layout.task {
+        let (success, detail, failure, disturbance_m) = match self.layout.task {
             TaskKind::PickAndPlace => {
                 let (cup, plate) = (scene.position_of("cup"), scene.position_of("plate"));
                 let on_plate = horizontal(cup, plate) < PLATE_RADIUS_M - CUP_RADIUS_M * 0.5
@@ -782,7 +790,13 @@ impl TaskMonitor {
                     spill_acceleration_m_s2(),
                     if self.spilled { ", spilled" } else { "" }
                 );
-                (ok, detail, self.moved(scene, "plate"))
+                let failure = first_failure(&[
+                    (self.spilled, "spilled"),
+                    (!upright, "tipped"),
+                    (!on_plate, "not on the plate"),
+                    (!released("cup"), "not released"),
+                ]);
+                (ok, detail, failure, self.moved(scene, "plate"))
             }
             TaskKind::PushCup => {
                 let (cup, bowl) = (scene.position_of("cup"), scene.position_of("bowl"));
@@ -790,6 +804,12 @@ impl TaskMonitor {
                 let bowl_moved = self.moved(scene, "bowl");
                 let upright = scene.tilt_of("cup") < 0.15 && cup.z.abs() < 0.005;
                 let ok = (-0.004..0.012).contains(&gap) && bowl_moved < 0.015 && upright;
+                let failure = first_failure(&[
+                    (!upright, "tipped"),
+                    (bowl_moved >= 0.015, "bowl moved"),
+                    (gap >= 0.012, "short of the bowl"),
+                    (gap < -0.004, "pushed into the bowl"),
+                ]);
                 (
                     ok,
                     format!(
@@ -798,6 +818,7 @@ impl TaskMonitor {
                         bowl_moved * 1e3,
                         if upright { "upright" } else { "tipped" }
                     ),
+                    failure,
                     bowl_moved,
                 )
             }
@@ -824,14 +845,28 @@ impl TaskMonitor {
                 } else {
                     "the tower is not on the platform".to_string()
                 };
-                (ok, detail, 0.0)
+                let failure = first_failure(&[
+                    (!stacked, "tower fell"),
+                    (!on_platform, "not on the platform"),
+                    (!released("block-bottom"), "not released"),
+                ]);
+                (ok, detail, failure, 0.0)
             }
             TaskKind::PlugInsertion => {
                 let (plug, socket) = (scene.position_of("plug"), scene.position_of("socket"));
                 let off_m = horizontal(plug, socket);
                 let depth_ok = plug.z < 0.012;
-                let ok = depth_ok && off_m < SOCKET_HOLE_M / 2.0 && scene.tilt_of("plug") < 0.2 && released("plug");
-                (ok, format!("plug bottom at {:.1} mm, {:.1} mm off the socket's axis", plug.z * 1e3, off_m * 1e3), 0.0)
+                let (on_axis, level) = (off_m < SOCKET_HOLE_M / 2.0, scene.tilt_of("plug") < 0.2);
+                let ok = depth_ok && on_axis && level && released("plug");
+                let failure = first_failure(&[
+                    (!on_axis, "off the socket's axis"),
+                    (!depth_ok, "not inserted"),
+                    (!level, "tilted"),
+                    (!released("plug"), "not released"),
+                ]);
+                let detail =
+                    format!("plug bottom at {:.1} mm, {:.1} mm off the socket's axis", plug.z * 1e3, off_m * 1e3);
+                (ok, detail, failure, 0.0)
             }
             TaskKind::TableSorting => {
                 let plate = scene.position_of("plate");
@@ -849,9 +884,10 @@ impl TaskMonitor {
                 };
                 let placed = [on_plate("apple"), on_plate("orange"), in_basket("jar"), in_basket("box")];
                 let count = placed.iter().filter(|p| **p).count();
-                (count == 4, format!("{count} of 4 objects where they belong"), self.moved(scene, "plate"))
+                let failure = (count < 4).then(|| format!("{count} of 4 sorted"));
+                (count == 4, format!("{count} of 4 objects where they belong"), failure, self.moved(scene, "plate"))
             }
         };
-        Outcome { success, detail, disturbance_m }
+        Outcome { success, detail, failure, disturbance_m }
     }
 }

@@ -168,6 +168,21 @@ struct Evaluated {
     successes: usize,
     rollouts: usize,
     times_s: Vec<f64>,
+    /// Why each failed rollout failed (`volt deploy`'s `failure`).
+    failures: Vec<String>,
+}
+
+/// Failures counted by cause, the most frequent first: (cause, count).
+fn count_failures(failures: &[String]) -> Vec<(String, usize)> {
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for failure in failures {
+        match counts.iter_mut().find(|(cause, _)| cause == failure) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((failure.clone(), 1)),
+        }
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    counts
 }
 
 fn mean_se(values: &[f64]) -> (f64, f64) {
@@ -278,6 +293,11 @@ fn read_evaluation(file: &Path) -> Result<Evaluated, CliError> {
         successes: rollouts.iter().filter(|r| r["success"] == true).count(),
         rollouts: rollouts.len(),
         times_s: rollouts.iter().filter_map(|r| r["completion_time_s"].as_f64()).collect(),
+        failures: rollouts
+            .iter()
+            .filter(|r| r["success"] != true)
+            .map(|r| r["failure"].as_str().unwrap_or("not recorded").to_string())
+            .collect(),
     })
 }
 
@@ -595,6 +615,10 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
                 "successes": per_seed.iter().map(|e| e.successes).sum::<usize>(),
                 "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
+                "failures": count_failures(&per_seed.iter().flat_map(|e| e.failures.iter().cloned()).collect::<Vec<_>>())
+                    .into_iter()
+                    .map(|(cause, n)| json!({"cause": cause, "rollouts": n}))
+                    .collect::<Vec<_>>(),
             }));
         }
         let meaningful = clears_the_bar(normal_counts.0, normal_counts.1);
@@ -619,7 +643,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 normal_counts.0, normal_counts.1
             ));
         }
-        md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain | failures |\n|---|---|---|---|---|---|---|---|\n");
         for r in &table {
             let num = |v: &Value, digits: usize| {
                 v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
@@ -630,7 +654,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
             };
             md.push_str(&format!(
-                "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} |\n",
+                "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} |\n",
                 r["row"].as_str().unwrap_or_default(),
                 r["success"].as_f64().unwrap_or(0.0) * 100.0,
                 r["successes"],
@@ -645,6 +669,14 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 },
                 num(&r["frame_accuracy"], 3),
                 num(&r["iou_maintain"], 2),
+                match r["failures"].as_array().map(Vec::as_slice).unwrap_or_default() {
+                    [] => "–".to_string(),
+                    failures => failures
+                        .iter()
+                        .map(|f| format!("{} {}", f["rollouts"], f["cause"].as_str().unwrap_or_default()))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                },
             ));
         }
         md.push('\n');
@@ -693,6 +725,18 @@ mod tests {
         let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
         assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
         assert!(mean_se(&[4.8]).1.is_nan(), "one completion time has no standard error");
+    }
+
+    #[test]
+    fn failures_are_counted_by_cause_the_most_frequent_first() {
+        let failures: Vec<String> =
+            ["tipped", "spilled", "tracking-error stop", "spilled", "tipped", "spilled"].map(String::from).into();
+        let counts = count_failures(&failures);
+        assert_eq!(
+            counts,
+            [("spilled", 3), ("tipped", 2), ("tracking-error stop", 1)].map(|(c, n)| (c.to_string(), n))
+        );
+        assert!(count_failures(&[]).is_empty());
     }
 
     #[test]

@@ -11,6 +11,7 @@ use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
 use crate::policy::deploy::{
     run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
+    TRACKING_ERROR_STOP,
 };
 use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
 use crate::policy::ActionSpace;
@@ -95,6 +96,9 @@ struct Rollout {
     seed: u64,
     success: bool,
     detail: String,
+    /// Why it failed, in a few words that repeat across rollouts: the safety stop, or what
+    /// the task found wrong at the end.
+    failure: Option<String>,
     completion_time_s: Option<f64>,
     report: DeployReport,
 }
@@ -183,10 +187,23 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 options.seed = seed;
                 let (report, back) = deploy_run(&mut robot, policy, &spec, &options, observe, &mut |_| success.get());
                 policy = back;
-                let (ok, detail) = robot.outcome();
+                let outcome = robot.outcome();
+                let failure = match &report.stopped {
+                    _ if outcome.success => None,
+                    Some(stop) if stop.starts_with(TRACKING_ERROR_STOP) => Some("tracking-error stop".to_string()),
+                    Some(stop) => Some(format!("stopped: {stop}")),
+                    None => outcome.failure,
+                };
                 let done_since_s = robot.done_since_s;
                 cameras = robot.into_cameras();
-                rollouts.push(Rollout { seed, success: ok, detail, completion_time_s: done_since_s, report });
+                rollouts.push(Rollout {
+                    seed,
+                    success: outcome.success,
+                    detail: outcome.detail,
+                    failure,
+                    completion_time_s: done_since_s,
+                    report,
+                });
             }
             if let Some(path) = &args.trace {
                 write_trace(path, &rollouts.iter().map(|r| (r.seed, &r.report)).collect::<Vec<_>>())?;

@@ -450,6 +450,7 @@ fn summary_row(id: &str, r: &ReplayReport) -> Value {
         "episode": id,
         "success": r.success,
         "detail": r.detail,
+        "failure": r.failure,
         "duration_s": r.duration_s,
         "completion_time_s": r.completion_time_s,
         "tcp_error_mean_mm": r.tcp_error_mean_mm,

@@ -151,6 +151,9 @@ impl DeployOptions {
     }
 }
 
+/// How the stop on excessive tracking error starts its message in `DeployReport::stopped`.
+pub const TRACKING_ERROR_STOP: &str = "tracking error";
+
 /// What a run did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct DeployReport {
@@ -487,7 +490,7 @@ pub fn run<P: NoisePredictor + Send>(
                 report.max_tracking_error_rad = report.max_tracking_error_rad.max(error);
                 if error > options.tracking_stop_rad && report.stopped.is_none() {
                     report.stopped = Some(format!(
-                        "tracking error {error:.3} rad exceeds the stop at {:.3} rad; the arm was held",
+                        "{TRACKING_ERROR_STOP} {error:.3} rad exceeds the stop at {:.3} rad; the arm was held",
                         options.tracking_stop_rad
                     ));
                 }
