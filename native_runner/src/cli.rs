@@ -102,6 +102,14 @@ pub struct BenchPoliciesArgs {
     /// Periods (20 Hz) before a rollout is stopped.
     #[arg(long, default_value_t = 900)]
     pub max_steps: usize,
+    /// `volt deploy --smooth-sigma` for every row's rollouts (the default lifted a cpu-preset
+    /// pick-and-place policy from 0 to 4 of 20 successes); rollouts at another value are kept
+    /// in their own files.
+    #[arg(long, default_value_t = 2.0)]
+    pub smooth_sigma: f64,
+    /// `volt deploy --blend-steps` for every row's rollouts.
+    #[arg(long, default_value_t = 3)]
+    pub blend_steps: usize,
     /// A vLLM endpoint: adds the VLM's labels as a row.
     #[arg(long)]
     pub endpoint: Option<String>,

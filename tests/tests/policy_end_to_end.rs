@@ -406,6 +406,16 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(rows.len() == 4 && rows[..2] == ["Normal Speed", "SAIL"] && rows[3] == "Action-D ×2", "{rows:?}");
     assert!(rows[2].starts_with("VOLT xLarge"), "{rows:?}");
 
+    // Other chunk filters: new rollouts in their own files, the same policies.
+    let filtered = bench(&["--rows", "sail", "--smooth-sigma", "1", "--blend-steps", "0"]);
+    let printed = stdout(&filtered);
+    assert_eq!(filtered.status.code(), Some(0), "{printed}\n{}", stderr(&filtered));
+    let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
+    assert!(deploys.len() == 2 && deploys.iter().all(|d| d.contains("--smooth-sigma 1 --blend-steps 0")), "{printed}");
+    assert!(!printed.contains("$ volt train "), "{printed}");
+    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20-sigma1-blend0.json").is_file());
+    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20.json").is_file());
+
     // Labels newer than the policy trained on them: that policy is trained again from the start.
     let later = std::time::SystemTime::now() + std::time::Duration::from_secs(5);
     let sail_report = out.join("push-cup/labels/sail/volt-label.json");

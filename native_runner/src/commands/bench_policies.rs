@@ -242,9 +242,19 @@ fn fresh(output: &Path, inputs: &[&Path]) -> bool {
 }
 
 /// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
+/// The first scene seed of the rollouts: far from the demos' (1000 on), so no rollout runs a
+/// training layout.
+const FIRST_ROLLOUT_SEED: usize = 10_000;
+
 fn evaluation_file(run: &Path, args: &BenchPoliciesArgs, action_d: usize) -> PathBuf {
     let action_d = if action_d > 1 { format!("-action-d{action_d}") } else { String::new() };
-    run.join(format!("rollouts-{}x{}{action_d}.json", args.rollouts, args.max_steps))
+    // Rollouts with the default chunk filters keep the plain name.
+    let filters = if (args.smooth_sigma, args.blend_steps) == (2.0, 3) {
+        String::new()
+    } else {
+        format!("-sigma{}-blend{}", args.smooth_sigma, args.blend_steps)
+    };
+    run.join(format!("rollouts-{}x{}{filters}{action_d}.json", args.rollouts, args.max_steps))
 }
 
 /// The `volt deploy` job that writes `evaluation_file`: seeded rollouts of the run's policy in
@@ -264,15 +274,13 @@ fn evaluation_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, action_d
         s("--task"),
         s(task.name()),
         s("--seeds"),
-        format!("{}..{}", 10_000, 10_000 + args.rollouts),
+        format!("{FIRST_ROLLOUT_SEED}..{}", FIRST_ROLLOUT_SEED + args.rollouts),
         s("--max-steps"),
         args.max_steps.to_string(),
-        // The chunk filters that lifted a cpu-preset pick-and-place policy from 0 to 4 of 20
-        // successes (README "Diffusion policy").
         s("--smooth-sigma"),
-        s("2"),
+        args.smooth_sigma.to_string(),
         s("--blend-steps"),
-        s("3"),
+        args.blend_steps.to_string(),
         s("--json"),
     ];
     if action_d > 1 {
@@ -320,12 +328,18 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     let mut report_tasks = Vec::new();
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
     md.push_str(&format!(
-        "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed. \
-         The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
+        "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
+         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`). The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
          error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's.\n\n",
-        args.preset, args.seeds, args.rollouts
+        args.preset,
+        args.seeds,
+        args.rollouts,
+        FIRST_ROLLOUT_SEED + args.rollouts,
+        args.max_steps,
+        args.smooth_sigma,
+        args.blend_steps
     ));
     for task in tasks {
         let dir = root.join(task.name());
