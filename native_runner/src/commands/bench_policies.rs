@@ -241,11 +241,11 @@ fn fresh(output: &Path, inputs: &[&Path]) -> bool {
     modified(output).is_some_and(|made| inputs.iter().filter_map(|i| modified(i)).all(|input| made >= input))
 }
 
-/// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
 /// The first scene seed of the rollouts: far from the demos' (1000 on), so no rollout runs a
 /// training layout.
 const FIRST_ROLLOUT_SEED: usize = 10_000;
 
+/// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
 fn evaluation_file(run: &Path, args: &BenchPoliciesArgs, action_d: usize) -> PathBuf {
     let action_d = if action_d > 1 { format!("-action-d{action_d}") } else { String::new() };
     // Rollouts with the default chunk filters keep the plain name.
@@ -329,7 +329,8 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
     md.push_str(&format!(
         "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
-         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`). The observation holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
+         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`). The observation \
+         holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
          error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's.\n\n",
