@@ -775,13 +775,13 @@ impl TaskMonitor {
     pub fn outcome(&self, scene: &Scene) -> Outcome {
         let horizontal = |a: Vector3<f64>, b: Vector3<f64>| ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
         let released = |name: &str| !scene.hand_touches(name);
-        let (success, detail, failure, disturbance_m) = match self.layout.task {
+        // A task succeeds when none of its checks failed.
+        let (detail, failure, disturbance_m) = match self.layout.task {
             TaskKind::PickAndPlace => {
                 let (cup, plate) = (scene.position_of("cup"), scene.position_of("plate"));
                 let on_plate = horizontal(cup, plate) < PLATE_RADIUS_M - CUP_RADIUS_M * 0.5
                     && (cup.z - (plate.z + PLATE_HEIGHT_M)).abs() < 0.006;
                 let upright = scene.tilt_of("cup") < 0.15;
-                let ok = on_plate && upright && !self.spilled && released("cup");
                 let detail = format!(
                     "cup {} the plate, {}, peak acceleration {:.2} m/s² (spills above {:.2}){}",
                     if on_plate { "on" } else { "not on" },
@@ -796,22 +796,20 @@ impl TaskMonitor {
                     (!on_plate, "not on the plate"),
                     (!released("cup"), "not released"),
                 ]);
-                (ok, detail, failure, self.moved(scene, "plate"))
+                (detail, failure, self.moved(scene, "plate"))
             }
             TaskKind::PushCup => {
                 let (cup, bowl) = (scene.position_of("cup"), scene.position_of("bowl"));
                 let gap = horizontal(cup, bowl) - BOWL_RADIUS_M - CUP_RADIUS_M;
                 let bowl_moved = self.moved(scene, "bowl");
                 let upright = scene.tilt_of("cup") < 0.15 && cup.z.abs() < 0.005;
-                let ok = (-0.004..0.012).contains(&gap) && bowl_moved < 0.015 && upright;
                 let failure = first_failure(&[
                     (!upright, "tipped"),
                     (bowl_moved >= 0.015, "bowl moved"),
-                    (gap >= 0.012, "short of the bowl"),
+                    (gap >= 0.012 || gap.is_nan(), "short of the bowl"),
                     (gap < -0.004, "pushed into the bowl"),
                 ]);
                 (
-                    ok,
                     format!(
                         "cup {:.1} mm from the bowl's side, bowl moved {:.1} mm, cup {}",
                         gap * 1e3,
@@ -834,7 +832,6 @@ impl TaskMonitor {
                     && horizontal(blocks[1], blocks[0]) < 0.015
                     && horizontal(blocks[2], blocks[1]) < 0.015;
                 let on_platform = horizontal(blocks[0], platform) < PLATFORM_M[0] / 2.0;
-                let ok = stacked && on_platform && released("block-bottom");
                 let detail = if stacked && on_platform {
                     "the tower stands on the platform".to_string()
                 } else if !stacked {
@@ -850,14 +847,13 @@ impl TaskMonitor {
                     (!on_platform, "not on the platform"),
                     (!released("block-bottom"), "not released"),
                 ]);
-                (ok, detail, failure, 0.0)
+                (detail, failure, 0.0)
             }
             TaskKind::PlugInsertion => {
                 let (plug, socket) = (scene.position_of("plug"), scene.position_of("socket"));
                 let off_m = horizontal(plug, socket);
                 let depth_ok = plug.z < 0.012;
                 let (on_axis, level) = (off_m < SOCKET_HOLE_M / 2.0, scene.tilt_of("plug") < 0.2);
-                let ok = depth_ok && on_axis && level && released("plug");
                 let failure = first_failure(&[
                     (!on_axis, "off the socket's axis"),
                     (!depth_ok, "not inserted"),
@@ -866,7 +862,7 @@ impl TaskMonitor {
                 ]);
                 let detail =
                     format!("plug bottom at {:.1} mm, {:.1} mm off the socket's axis", plug.z * 1e3, off_m * 1e3);
-                (ok, detail, failure, 0.0)
+                (detail, failure, 0.0)
             }
             TaskKind::TableSorting => {
                 let plate = scene.position_of("plate");
@@ -885,9 +881,9 @@ impl TaskMonitor {
                 let placed = [on_plate("apple"), on_plate("orange"), in_basket("jar"), in_basket("box")];
                 let count = placed.iter().filter(|p| **p).count();
                 let failure = (count < 4).then(|| format!("{count} of 4 sorted"));
-                (count == 4, format!("{count} of 4 objects where they belong"), failure, self.moved(scene, "plate"))
+                (format!("{count} of 4 objects where they belong"), failure, self.moved(scene, "plate"))
             }
         };
-        Outcome { success, detail, failure, disturbance_m }
+        Outcome { success: failure.is_none(), detail, failure, disturbance_m }
     }
 }

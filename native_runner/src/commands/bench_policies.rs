@@ -174,14 +174,12 @@ struct Evaluated {
 
 /// Failures counted by cause, the most frequent first: (cause, count).
 fn count_failures(failures: &[String]) -> Vec<(String, usize)> {
-    let mut counts: Vec<(String, usize)> = Vec::new();
+    let mut by_cause = std::collections::BTreeMap::new();
     for failure in failures {
-        match counts.iter_mut().find(|(cause, _)| cause == failure) {
-            Some((_, n)) => *n += 1,
-            None => counts.push((failure.clone(), 1)),
-        }
+        *by_cause.entry(failure.clone()).or_insert(0) += 1;
     }
-    counts.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    let mut counts: Vec<(String, usize)> = by_cause.into_iter().collect();
+    counts.sort_by_key(|(_, n)| std::cmp::Reverse(*n)); // stable: ties stay in alphabetical order
     counts
 }
 
