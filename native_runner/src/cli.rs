@@ -104,9 +104,15 @@ pub struct BenchPoliciesArgs {
     pub max_steps: usize,
     /// `volt deploy --smooth-sigma` for every row's rollouts (the default lifted a cpu-preset
     /// pick-and-place policy from 0 to 4 of 20 successes); rollouts at another value are kept
-    /// in their own files.
-    #[arg(long, default_value_t = 2.0)]
-    pub smooth_sigma: f64,
+    /// in their own files. Several values, comma-separated (e.g. 1,2,4,6): each policy first
+    /// runs every one on the validation scenes (`--validation-rollouts`, none of them an
+    /// evaluation scene) and is evaluated at the one that succeeded most often there (then the
+    /// fastest, then the first listed).
+    #[arg(long, value_delimiter = ',', default_value = "2")]
+    pub smooth_sigma: Vec<f64>,
+    /// Seeded validation scenes per policy and smoothing width when --smooth-sigma lists several.
+    #[arg(long, default_value_t = 10)]
+    pub validation_rollouts: usize,
     /// `volt deploy --blend-steps` for every row's rollouts.
     #[arg(long, default_value_t = 3)]
     pub blend_steps: usize,

@@ -416,6 +416,34 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20-sigma1-blend0.json").is_file());
     assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20.json").is_file());
 
+    // Several smoothing widths: each policy runs them all on its validation scenes, then its
+    // evaluation at the one it chose (with nothing succeeding, the first listed).
+    let tuned = bench(&["--rows", "sail", "--smooth-sigma", "1,2", "--validation-rollouts", "1"]);
+    let printed = stdout(&tuned);
+    assert_eq!(tuned.status.code(), Some(0), "{printed}\n{}", stderr(&tuned));
+    let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
+    let validations = deploys.iter().filter(|d| d.contains("--seeds 20000..20001")).count();
+    assert!(deploys.len() == 6 && validations == 4, "{printed}");
+    assert!(
+        printed.contains("SAIL (seed 0) on the validation scenes: σ 1 0/1, σ 2 0/1; evaluated at σ 1"),
+        "{printed}"
+    );
+    for file in
+        ["validation-1x20-sigma1-blend3.json", "validation-1x20-sigma2-blend3.json", "rollouts-1x20-sigma1-blend3.json"]
+    {
+        assert!(out.join("push-cup/runs/SAIL-seed0").join(file).is_file(), "{file}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let sail = &report["tasks"][0]["rows"][1];
+    assert_eq!(sail["smooth_sigma"], serde_json::json!([1.0]), "{sail}");
+    assert_eq!(sail["validation"][0]["candidates"].as_array().unwrap().len(), 2, "{sail}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("| failures | smoothing σ |") && md.contains("chosen from 1, 2 on 1 validation scenes"),
+        "{md}"
+    );
+
     // Labels newer than the policy trained on them: that policy is trained again from the start.
     let later = std::time::SystemTime::now() + std::time::Duration::from_secs(5);
     let sail_report = out.join("push-cup/labels/sail/volt-label.json");

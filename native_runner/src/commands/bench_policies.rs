@@ -242,27 +242,59 @@ fn fresh(output: &Path, inputs: &[&Path]) -> bool {
 /// The first scene seed of the rollouts: far from the demos' (1000 on), so no rollout runs a
 /// training layout.
 const FIRST_ROLLOUT_SEED: usize = 10_000;
+/// The first scene seed of the validation rollouts that choose the smoothing: neither a demo's
+/// nor an evaluation scene.
+const FIRST_VALIDATION_SEED: usize = 20_000;
 
-/// The rollouts' report of a policy run at Action-D `action_d` (1: none), in its run directory.
-fn evaluation_file(run: &Path, args: &BenchPoliciesArgs, action_d: usize) -> PathBuf {
-    let action_d = if action_d > 1 { format!("-action-d{action_d}") } else { String::new() };
-    // Rollouts with the default chunk filters keep the plain name.
-    let filters = if (args.smooth_sigma, args.blend_steps) == (2.0, 3) {
-        String::new()
-    } else {
-        format!("-sigma{}-blend{}", args.smooth_sigma, args.blend_steps)
-    };
-    run.join(format!("rollouts-{}x{}{filters}{action_d}.json", args.rollouts, args.max_steps))
+/// Which scenes a batch of rollouts runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Scenes {
+    /// The scenes every row is reported on.
+    Evaluation,
+    /// The scenes a policy's smoothing width is chosen on.
+    Validation,
 }
 
-/// The `volt deploy` job that writes `evaluation_file`: seeded rollouts of the run's policy in
+impl Scenes {
+    fn seeds(self, args: &BenchPoliciesArgs) -> std::ops::Range<usize> {
+        match self {
+            Scenes::Evaluation => FIRST_ROLLOUT_SEED..FIRST_ROLLOUT_SEED + args.rollouts,
+            Scenes::Validation => FIRST_VALIDATION_SEED..FIRST_VALIDATION_SEED + args.validation_rollouts,
+        }
+    }
+}
+
+/// How one batch of a policy's rollouts runs: its scenes, the width of the chunk smoothing and
+/// the Action-D factor (1: none).
+#[derive(Clone, Copy, Debug)]
+struct Rollouts {
+    scenes: Scenes,
+    smooth_sigma: f64,
+    action_d: usize,
+}
+
+/// The rollouts' report (`volt deploy --json`), in the policy's run directory.
+fn rollouts_file(run: &Path, args: &BenchPoliciesArgs, batch: Rollouts) -> PathBuf {
+    let action_d = if batch.action_d > 1 { format!("-action-d{}", batch.action_d) } else { String::new() };
+    let (prefix, plain) = match batch.scenes {
+        Scenes::Evaluation => ("rollouts", (batch.smooth_sigma, args.blend_steps) == (2.0, 3)),
+        Scenes::Validation => ("validation", false),
+    };
+    // Evaluation rollouts with the default chunk filters keep the plain name.
+    let filters = if plain { String::new() } else { format!("-sigma{}-blend{}", batch.smooth_sigma, args.blend_steps) };
+    let count = batch.scenes.seeds(args).len();
+    run.join(format!("{prefix}-{count}x{}{filters}{action_d}.json", args.max_steps))
+}
+
+/// The `volt deploy` job that writes `rollouts_file`: seeded rollouts of the run's policy in
 /// the task's scenes. None when that file is newer than the policy (its rollouts are reused).
-fn evaluation_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, action_d: usize) -> Option<Job> {
-    let file = evaluation_file(run, args, action_d);
+fn rollouts_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, batch: Rollouts) -> Option<Job> {
+    let file = rollouts_file(run, args, batch);
     let policy = run.join("policy.onnx");
     if policy.is_file() && fresh(&file, &[&policy]) {
         return None;
     }
+    let seeds = batch.scenes.seeds(args);
     let mut call = vec![
         s("deploy"),
         s("--policy"),
@@ -272,24 +304,39 @@ fn evaluation_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, action_d
         s("--task"),
         s(task.name()),
         s("--seeds"),
-        format!("{FIRST_ROLLOUT_SEED}..{}", FIRST_ROLLOUT_SEED + args.rollouts),
+        format!("{}..{}", seeds.start, seeds.end),
         s("--max-steps"),
         args.max_steps.to_string(),
         s("--smooth-sigma"),
-        args.smooth_sigma.to_string(),
+        batch.smooth_sigma.to_string(),
         s("--blend-steps"),
         args.blend_steps.to_string(),
         s("--json"),
     ];
-    if action_d > 1 {
-        call.extend([s("--action-d"), action_d.to_string()]);
+    if batch.action_d > 1 {
+        call.extend([s("--action-d"), batch.action_d.to_string()]);
     }
     let mut log = file.clone();
     log.set_extension("log");
     Some(Job { log, calls: VecDeque::from([Call { args: call, stdout: Some(file) }]) })
 }
 
-/// The successes and completion times of an `evaluation_file`.
+/// The smoothing width a policy is evaluated at, of `validated` (each width with its
+/// validation rollouts): the most successes, then the shortest mean completion time, then the
+/// first listed.
+fn choose_smoothing(validated: &[(f64, Evaluated)]) -> f64 {
+    let mean_time = |e: &Evaluated| mean_se(&e.times_s).0;
+    let mut best = &validated[0];
+    for candidate in &validated[1..] {
+        let (c, b) = (&candidate.1, &best.1);
+        if c.successes > b.successes || c.successes == b.successes && c.successes > 0 && mean_time(c) < mean_time(b) {
+            best = candidate;
+        }
+    }
+    best.0
+}
+
+/// The successes and completion times of a `rollouts_file`.
 fn read_evaluation(file: &Path) -> Result<Evaluated, CliError> {
     let rollouts = crate::output::read_json(file)?;
     let rollouts = rollouts
@@ -316,6 +363,17 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     if args.seeds == 0 || args.rollouts == 0 || args.demos == 0 {
         return Err(CliError::usage("--demos, --seeds and --rollouts must be at least 1"));
     }
+    if args.smooth_sigma.is_empty() || args.smooth_sigma.iter().any(|sigma| !sigma.is_finite() || *sigma < 0.0) {
+        return Err(CliError::usage(
+            "--smooth-sigma: give one or more widths in periods, each 0 or more (e.g. 2 or 1,2,4,6)",
+        ));
+    }
+    let tuning = args.smooth_sigma.len() > 1;
+    if tuning && args.validation_rollouts == 0 {
+        return Err(CliError::usage(
+            "--validation-rollouts must be at least 1 when --smooth-sigma lists several widths",
+        ));
+    }
     let wanted = selected_rows(args.rows.as_deref())?;
     let wants = |key: &str| wanted.contains(&key);
     if wants("vlm") && args.rows.is_some() && args.endpoint.is_none() {
@@ -325,9 +383,23 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
     std::fs::create_dir_all(root).map_err(|e| CliError::file(root, e))?;
     let mut report_tasks = Vec::new();
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
+    let sigmas: Vec<String> = args.smooth_sigma.iter().map(f64::to_string).collect();
+    let smoothing = if tuning {
+        format!(
+            " Each policy's `--smooth-sigma` σ was chosen from {} on {} validation scenes of its own (seeds \
+             {}..{}, none of them an evaluation scene): the width with the most successes, then the shortest \
+             mean completion time, then the first listed; the table's last column gives it per seed.",
+            sigmas.join(", "),
+            args.validation_rollouts,
+            FIRST_VALIDATION_SEED,
+            FIRST_VALIDATION_SEED + args.validation_rollouts
+        )
+    } else {
+        String::new()
+    };
     md.push_str(&format!(
         "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
-         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`). The observation \
+         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`).{smoothing} The observation \
          holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
@@ -337,7 +409,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         args.rollouts,
         FIRST_ROLLOUT_SEED + args.rollouts,
         args.max_steps,
-        args.smooth_sigma,
+        if tuning { "σ" } else { &sigmas[0] },
         args.blend_steps
     ));
     for task in tasks {
@@ -574,18 +646,71 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         }
         run_jobs(jobs_of(&|row| proxy_trained || row.key == "demospeedup"), args.jobs, out)?;
 
-        // Every row's rollouts, --jobs policies at a time.
+        // Every row's rollouts, --jobs policies at a time: with several smoothing widths, first
+        // each one on the validation scenes, then the evaluation at the width each policy chose.
         let evaluated = |row: &Row, seed: usize| match &row.action_d_of {
             Some((of, n)) => (policy_path(of, seed), *n),
             None => (policy_path(&row.name, seed), 1),
         };
-        let evaluations = rows
+        let policies: Vec<(usize, usize)> =
+            (0..rows.len()).flat_map(|r| (0..args.seeds).map(move |seed| (r, seed))).collect();
+        let validation_batch = |row: &Row, seed: usize, smooth_sigma: f64| {
+            let (run, action_d) = evaluated(row, seed);
+            (run, Rollouts { scenes: Scenes::Validation, smooth_sigma, action_d })
+        };
+        if tuning {
+            let rows = &rows;
+            let validations = policies
+                .iter()
+                .flat_map(|&(r, seed)| {
+                    args.smooth_sigma.iter().map(move |&sigma| validation_batch(&rows[r], seed, sigma))
+                })
+                .filter_map(|(run, batch)| rollouts_job(&run, task, args, batch))
+                .collect();
+            run_jobs(validations, args.jobs, out)?;
+        }
+        // The width each policy is evaluated at, by row and seed, and what chose it.
+        let mut chosen = vec![Vec::new(); rows.len()];
+        let mut validation_report = vec![Vec::new(); rows.len()];
+        for &(r, seed) in &policies {
+            if !tuning {
+                chosen[r].push(args.smooth_sigma[0]);
+                continue;
+            }
+            let mut validated = Vec::new();
+            for &sigma in &args.smooth_sigma {
+                let (run, batch) = validation_batch(&rows[r], seed, sigma);
+                validated.push((sigma, read_evaluation(&rollouts_file(&run, args, batch))?));
+            }
+            let sigma = choose_smoothing(&validated);
+            let _ = writeln!(
+                out,
+                "{} (seed {seed}) on the validation scenes: {}; evaluated at σ {sigma}",
+                rows[r].name,
+                validated
+                    .iter()
+                    .map(|(sigma, e)| format!("σ {sigma} {}/{}", e.successes, e.rollouts))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            validation_report[r].push(json!({
+                "seed": seed,
+                "chosen_smooth_sigma": sigma,
+                "candidates": validated.iter().map(|(sigma, e)| json!({
+                    "smooth_sigma": sigma, "successes": e.successes, "rollouts": e.rollouts,
+                    "completion_time_s": mean_se(&e.times_s).0,
+                })).collect::<Vec<_>>(),
+            }));
+            chosen[r].push(sigma);
+        }
+        let evaluation_batch = |r: usize, seed: usize| {
+            let (run, action_d) = evaluated(&rows[r], seed);
+            (run, Rollouts { scenes: Scenes::Evaluation, smooth_sigma: chosen[r][seed], action_d })
+        };
+        let evaluations = policies
             .iter()
-            .flat_map(|row| (0..args.seeds).map(move |seed| (row, seed)))
-            .filter_map(|(row, seed)| {
-                let (run, action_d) = evaluated(row, seed);
-                evaluation_job(&run, task, args, action_d)
-            })
+            .map(|&(r, seed)| evaluation_batch(r, seed))
+            .filter_map(|(run, batch)| rollouts_job(&run, task, args, batch))
             .collect();
         run_jobs(evaluations, args.jobs, out)?;
 
@@ -593,11 +718,11 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         let mut normal_times: Vec<f64> = Vec::new();
         // Normal Speed's successes and rollouts over all its seeds.
         let mut normal_counts = (0, 0);
-        for row in &rows {
+        for (r, row) in rows.iter().enumerate() {
             let mut per_seed = Vec::new();
             for seed in 0..args.seeds {
-                let (run, action_d) = evaluated(row, seed);
-                let evaluation = read_evaluation(&evaluation_file(&run, args, action_d))?;
+                let (run, batch) = evaluation_batch(r, seed);
+                let evaluation = read_evaluation(&rollouts_file(&run, args, batch))?;
                 let _ = writeln!(
                     out,
                     "{} (seed {seed}): {}/{} successes",
@@ -628,6 +753,8 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
                 "successes": per_seed.iter().map(|e| e.successes).sum::<usize>(),
                 "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
+                "smooth_sigma": chosen[r],
+                "validation": validation_report[r],
                 "failures": count_failures(&per_seed.iter().flat_map(|e| e.failures.iter().cloned()).collect::<Vec<_>>())
                     .into_iter()
                     .map(|(cause, n)| json!({"cause": cause, "rollouts": n}))
@@ -656,7 +783,12 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 normal_counts.0, normal_counts.1
             ));
         }
-        md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain | failures |\n|---|---|---|---|---|---|---|---|\n");
+        md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain | failures |");
+        md.push_str(if tuning {
+            " smoothing σ |\n|---|---|---|---|---|---|---|---|---|\n"
+        } else {
+            "\n|---|---|---|---|---|---|---|---|\n"
+        });
         for r in &table {
             let num = |v: &Value, digits: usize| {
                 v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
@@ -691,6 +823,18 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                         .join(", "),
                 },
             ));
+            if tuning {
+                // The width each seed's policy chose on the validation scenes.
+                let sigmas: Vec<String> = r["smooth_sigma"]
+                    .as_array()
+                    .map(Vec::as_slice)
+                    .unwrap_or_default()
+                    .iter()
+                    .filter_map(|sigma| sigma.as_f64().map(|sigma| sigma.to_string()))
+                    .collect();
+                md.pop(); // the row's newline
+                md.push_str(&format!(" {} |\n", sigmas.join(", ")));
+            }
         }
         md.push('\n');
         let bars: Vec<crate::plot::Bar> = table
@@ -750,6 +894,22 @@ mod tests {
             [("spilled", 3), ("tipped", 2), ("tracking-error stop", 1)].map(|(c, n)| (c.to_string(), n))
         );
         assert!(count_failures(&[]).is_empty());
+    }
+
+    #[test]
+    fn the_smoothing_with_the_most_validation_successes_then_the_fastest_is_chosen() {
+        let validated = |successes: usize, times_s: &[f64]| Evaluated {
+            successes,
+            rollouts: 10,
+            times_s: times_s.to_vec(),
+            failures: vec![String::from("tipped"); 10 - successes],
+        };
+        let most = [(1.0, validated(3, &[9.0; 3])), (2.0, validated(5, &[9.5; 5])), (4.0, validated(4, &[8.0; 4]))];
+        assert_eq!(choose_smoothing(&most), 2.0);
+        let tied = [(2.0, validated(5, &[9.5; 5])), (6.0, validated(5, &[9.1; 5])), (4.0, validated(5, &[9.3; 5]))];
+        assert_eq!(choose_smoothing(&tied), 6.0, "the fastest of equal successes");
+        let none = [(2.0, validated(0, &[])), (6.0, validated(0, &[]))];
+        assert_eq!(choose_smoothing(&none), 2.0, "nothing succeeds: the first listed");
     }
 
     #[test]
