@@ -136,12 +136,13 @@ impl Browser {
         self.command("POST", "actions", &json!({"actions": sources}));
     }
 
-    /// A click at (x, y) CSS pixels.
+    /// A click at (x, y) CSS pixels: the release follows the press at once, so both usually
+    /// reach the app in one frame (egui times a click by its frames: press and release in frames
+    /// further apart than its click time, as when the machine is busy, make a long press).
     pub fn click(&self, x: f32, y: f32) {
         self.actions(json!([pointer(&[
             json!({"type": "pointerMove", "duration": 50, "x": x as i64, "y": y as i64}),
             json!({"type": "pointerDown", "button": 0}),
-            json!({"type": "pause", "duration": 80}),
             json!({"type": "pointerUp", "button": 0}),
         ])]));
     }
