@@ -798,8 +798,21 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 1 => String::new(),
                 _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
             };
+            // With several widths, the last column: the one each seed's policy chose.
+            let smoothing = if tuning {
+                let sigmas: Vec<String> = r["smooth_sigma"]
+                    .as_array()
+                    .map(Vec::as_slice)
+                    .unwrap_or_default()
+                    .iter()
+                    .filter_map(|sigma| sigma.as_f64().map(|sigma| sigma.to_string()))
+                    .collect();
+                format!(" {} |", sigmas.join(", "))
+            } else {
+                String::new()
+            };
             md.push_str(&format!(
-                "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} |\n",
+                "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} |{smoothing}\n",
                 r["row"].as_str().unwrap_or_default(),
                 r["success"].as_f64().unwrap_or(0.0) * 100.0,
                 r["successes"],
@@ -823,18 +836,6 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                         .join(", "),
                 },
             ));
-            if tuning {
-                // The width each seed's policy chose on the validation scenes.
-                let sigmas: Vec<String> = r["smooth_sigma"]
-                    .as_array()
-                    .map(Vec::as_slice)
-                    .unwrap_or_default()
-                    .iter()
-                    .filter_map(|sigma| sigma.as_f64().map(|sigma| sigma.to_string()))
-                    .collect();
-                md.pop(); // the row's newline
-                md.push_str(&format!(" {} |\n", sigmas.join(", ")));
-            }
         }
         md.push('\n');
         let bars: Vec<crate::plot::Bar> = table
