@@ -486,3 +486,51 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(trained.len() == 1 && trained[0].contains("SAIL-seed0") && !trained[0].contains("--resume"), "{printed}");
     assert!(printed.contains("$ volt deploy ") && !printed.contains("$ volt label "), "{printed}");
 }
+
+#[test]
+fn the_vlm_row_labels_the_demos_videos_through_the_endpoint() {
+    const MODEL: &str = "Qwen/Qwen3-VL-8B-Instruct-FP8";
+    let server = volt_tests::standin::StandIn::start(MODEL);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("bench");
+    let bench = || {
+        let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
+        args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--rows", "normal,vlm"]);
+        args.extend(["--endpoint", &server.url, "--model", MODEL, "--out", out.to_str().unwrap()]);
+        volt(&args)
+    };
+    let run = bench();
+    let printed = stdout(&run);
+    assert_eq!(run.status.code(), Some(0), "{printed}\n{}", stderr(&run));
+    // The policies' demos have no cameras; the VLM watched a recording of the same demos with them.
+    assert_eq!(server.requests().len(), 2, "one request per demo");
+    let asked = serde_json::to_string(&server.requests()[0]).unwrap();
+    assert!(asked.contains("data:video/jpeg;base64,"), "the request carries the demo's video");
+    let recorded = |folder: &str| -> serde_json::Value {
+        let sim: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("push-cup").join(folder).join("sim.json")).unwrap())
+                .unwrap();
+        sim["cameras"].clone()
+    };
+    assert_eq!(recorded("demos"), serde_json::json!([]), "the policies' demos have no cameras");
+    assert_eq!(recorded("videos").as_array().unwrap().len(), 2, "front and wrist for the VLM");
+    let trained: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt train ")).collect();
+    assert!(trained.iter().any(|t| t.contains("labels/vlm --rates speed-up=4,maintain-speed=2")), "{printed}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = report["tasks"][0]["rows"].as_array().unwrap();
+    let vlm = rows.iter().find(|r| r["row"] == "VOLT (VLM)").expect("a VLM row");
+    let accuracy = vlm["frame_accuracy"].as_f64().unwrap();
+    // The stand-in marks only each demo's last second maintain-speed: it agrees with the ground
+    // truth in part.
+    assert!(accuracy > 0.0 && accuracy < 1.0, "{vlm}");
+
+    // Again: the videos, the labels and the policies are reused, nothing is asked twice.
+    let again = bench();
+    let printed = stdout(&again);
+    assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
+    for command in ["$ volt sim demos ", "$ volt label ", "$ volt train "] {
+        assert!(!printed.contains(command), "{command} again:\n{printed}");
+    }
+    assert_eq!(server.requests().len(), 2);
+}

@@ -98,6 +98,7 @@ fn a_reply_that_stays_bad_is_a_failure_and_the_others_are_kept() {
     assert!(stderr(&output).contains("episode episode_000001"), "{}", stderr(&output));
     assert!(out.join("episode_000000.labels.json").is_file());
     assert!(!out.join("episode_000001.labels.json").exists());
+    assert!(!out.join("volt-label.json").exists(), "no report while an episode is unlabelled");
     let saved: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("replies/episode_000001.json")).unwrap()).unwrap();
     assert_eq!(saved["raw_reply"], "still no");
@@ -106,6 +107,11 @@ fn a_reply_that_stays_bad_is_a_failure_and_the_others_are_kept() {
     let again = label(&server.url, &out, &[]);
     assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
     assert_eq!(server.requests().len(), before + 1);
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("volt-label.json")).unwrap()).unwrap();
+    let episodes: Vec<&str> =
+        report["episodes"].as_array().unwrap().iter().map(|e| e["episode"].as_str().unwrap()).collect();
+    assert_eq!(episodes, ["episode_000000", "episode_000001"], "the report covers both runs' episodes");
+    assert_eq!(report["episodes"][1]["file"], "episode_000001.labels.json");
 }
 
 #[test]

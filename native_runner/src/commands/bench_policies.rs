@@ -261,6 +261,25 @@ fn fresh(output: &Path, inputs: &[&Path]) -> bool {
     modified(output).is_some_and(|made| inputs.iter().filter_map(|i| modified(i)).all(|input| made >= input))
 }
 
+/// Whether the demos recorded with cameras for the VLM (`filmed`, a `sim.json`) are the
+/// policies' demos (`recorded`): the simulation is deterministic, so the same seeds give the same
+/// episodes frame for frame, which the two files' episode lists (ids, frame counts, object
+/// layouts) show; labels of other episodes would train the policies on misplaced phases.
+fn same_episodes(recorded: &Path, filmed: &Path) -> Result<(), CliError> {
+    let episodes = |file: &Path| crate::output::read_json(file).map(|sim| sim["episodes"].clone());
+    if episodes(recorded)? != episodes(filmed)? {
+        return Err(CliError::file(
+            filmed,
+            format!(
+                "its episodes (ids, frames, layouts) differ from {}'s: the demos recorded with cameras for the VLM \
+                 are not the policies' demos; remove both folders and run the bench again",
+                recorded.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The preset and the optimiser steps a run (`volt train --out RUN`) was planned with, by its
 /// run.json; none for a run that has not started.
 fn planned_training(run: &Path) -> Option<(String, u64)> {
@@ -474,25 +493,17 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         for sub in ["replays", "labels", "runs"] {
             std::fs::create_dir_all(dir.join(sub)).map_err(|e| CliError::file(&dir, e))?;
         }
+        // The task's demos (seeds from 1000 on): without cameras for the policies, which see none.
+        let record = |into: &Path, cameras: bool, out: &mut dyn Write, err: &mut dyn Write| {
+            let mut call = vec![s("sim"), s("demos"), s("--task"), s(task.name()), s("--n"), args.demos.to_string()];
+            call.extend([s("--seed"), s("1000"), s("--out"), p(into), s("--force")]);
+            if !cameras {
+                call.push(s("--no-cameras"));
+            }
+            step(&call, out, err)
+        };
         if !demos.join(super::sim::SIM_FILE).is_file() {
-            step(
-                &[
-                    s("sim"),
-                    s("demos"),
-                    s("--task"),
-                    s(task.name()),
-                    s("--n"),
-                    args.demos.to_string(),
-                    s("--seed"),
-                    s("1000"),
-                    s("--no-cameras"),
-                    s("--out"),
-                    p(&demos),
-                    s("--force"),
-                ],
-                out,
-                err,
-            )?;
+            record(&demos, false, out, err)?;
         }
         let demo_count = super::sim::read_layouts(&demos)?.len();
         let rates = task.paper_rates();
@@ -531,11 +542,18 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             },
         ];
         if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
+            // The VLM watches videos: the same demos recorded again with the cameras, for it alone.
+            let videos = dir.join("videos");
+            let filmed = videos.join(super::sim::SIM_FILE);
+            if !fresh(&filmed, &[&recorded]) {
+                record(&videos, true, out, err)?;
+            }
+            same_episodes(&recorded, &filmed)?;
             let vlm = labels_dir.join("vlm");
-            if !labelled(&vlm, &[&recorded]) {
+            if !labelled(&vlm, &[&recorded, &filmed]) {
                 let mut call = vec![
                     s("label"),
-                    p(&demos),
+                    p(&videos),
                     s("--method"),
                     s("volt"),
                     s("--endpoint"),
@@ -942,6 +960,22 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn labels_of_videos_recorded_for_the_vlm_must_be_of_the_policies_demos() {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = |name: &str, frames: u64| {
+            let path = dir.path().join(name);
+            let episodes = serde_json::json!({"cameras": [], "episodes": [{"id": "push-cup-1000", "frames": frames}]});
+            crate::output::write_json_atomic(&path, &episodes).unwrap();
+            path
+        };
+        let (recorded, filmed) = (sim("demos.json", 412), sim("videos.json", 412));
+        assert!(same_episodes(&recorded, &filmed).is_ok());
+        let other = sim("other.json", 411);
+        let refused = same_episodes(&recorded, &other).unwrap_err().to_string();
+        assert!(refused.contains("other.json") && refused.contains("differ from"), "{refused}");
+    }
 
     #[test]
     fn a_run_tells_the_preset_and_steps_it_was_planned_with() {

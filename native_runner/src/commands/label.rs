@@ -179,6 +179,21 @@ fn label_demospeedup(
     Ok((labels, json!({"entropy": result.entropy, "clusters": result.clusters})))
 }
 
+/// One episode's entry in the report (`volt-label.json`): its labels file, frames, segments and
+/// maintain-speed frames, and what the labeller adds (`detail`).
+pub(crate) fn episode_summary(labels: &Labels, file: &str, detail: serde_json::Value) -> serde_json::Value {
+    let maintain: u64 =
+        labels.segments.iter().filter(|s| s.kind == SegmentKind::MaintainSpeed).map(|s| s.len_frames()).sum();
+    json!({
+        "episode": labels.episode_id,
+        "file": file,
+        "frames": labels.frame_count,
+        "segments": labels.segments.len(),
+        "maintain_frames": maintain,
+        "detail": detail,
+    })
+}
+
 /// The labels directory of a run that writes labels.
 pub(crate) fn out_dir(args: &LabelArgs) -> Result<&Path, CliError> {
     args.out.as_deref().ok_or_else(|| CliError::usage("give the labels directory to write with --out DIR"))
@@ -235,24 +250,16 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     for (labels, detail) in &labelled {
         let name = labels_file_name(&labels.episode_id).expect("checked above");
         write_atomic(&output.path().join(&name), labels.to_json().as_bytes())?;
-        let maintain: u64 =
-            labels.segments.iter().filter(|s| s.kind == SegmentKind::MaintainSpeed).map(|s| s.len_frames()).sum();
+        let entry = episode_summary(labels, &name, detail.clone());
         let _ = writeln!(
             err,
             "  {}: {} frames, {} segments, {:.0}% maintain-speed",
             labels.episode_id,
             labels.frame_count,
             labels.segments.len(),
-            100.0 * maintain as f64 / labels.frame_count as f64
+            100.0 * entry["maintain_frames"].as_f64().unwrap_or(0.0) / labels.frame_count as f64
         );
-        summary.push(json!({
-            "episode": labels.episode_id,
-            "file": name,
-            "frames": labels.frame_count,
-            "segments": labels.segments.len(),
-            "maintain_frames": maintain,
-            "detail": detail,
-        }));
+        summary.push(entry);
     }
     let report = json!({"method": method, "dataset": args.path, "episodes": summary});
     write_json_atomic(&output.path().join(LABEL_REPORT), &report)?;

@@ -333,5 +333,21 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
         frames_prepared as f64 / prepare_s.max(1e-9)
     );
     let _ = writeln!(out, "  time       {seconds:.2} s");
-    Ok(if r.failed.is_empty() { 0 } else { 1 })
+    if !r.failed.is_empty() {
+        return Ok(1);
+    }
+    // Every episode is labelled: the report the other labellers write, last, so that its
+    // presence says the labelling is whole.
+    let mut summary = Vec::new();
+    for episode in &episodes {
+        let name = labels_file_name(&episode.id).map_err(|e| CliError::file(&args.path, e))?;
+        let path = out_dir.join(&name);
+        let text = std::fs::read_to_string(&path).map_err(|e| CliError::file(&path, e))?;
+        let labels = Labels::from_json(&text).map_err(|e| CliError::file(&path, e))?.labels;
+        summary.push(crate::commands::label::episode_summary(&labels, &name, Value::Null));
+    }
+    let report =
+        serde_json::json!({"method": "volt", "dataset": args.path, "model": args.volt.model, "episodes": summary});
+    write_json_atomic(&out_dir.join(crate::commands::label::LABEL_REPORT), &report)?;
+    Ok(0)
 }
