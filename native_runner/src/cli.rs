@@ -75,7 +75,7 @@ pub enum BenchCommand {
     Inference(BenchInferenceArgs),
     /// The paper's comparison in simulation: policies trained on Normal Speed, Demo-D, each
     /// labelling and VOLT xLarge, Action-D at execution time; success, completion time, ANOVA.
-    Policies(BenchPoliciesArgs),
+    Policies(Box<BenchPoliciesArgs>),
 }
 
 #[derive(Args, Debug)]
@@ -142,6 +142,10 @@ pub struct BenchPoliciesArgs {
     /// .tools/onnxruntime/ of the checkout); looked for before anything is trained.
     #[arg(long)]
     pub onnxruntime: Option<PathBuf>,
+    /// The burn device every policy trains on: cpu (flex), wgpu or cuda (a volt built with
+    /// `--features wgpu|cuda`; checked before anything is trained).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 #[derive(Args, Debug)]

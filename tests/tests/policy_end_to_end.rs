@@ -384,6 +384,11 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(stderr(&missing).contains("/no/such/libonnxruntime.so"), "{}", stderr(&missing));
     assert!(!out.join("push-cup").exists(), "nothing is made before the check");
+    // Nor could any policy train on a device this volt was built without.
+    let no_gpu = bench(&["--device", "cuda"]);
+    assert_eq!(no_gpu.status.code(), Some(2));
+    assert!(stderr(&no_gpu).contains("--features cuda"), "{}", stderr(&no_gpu));
+    assert!(!out.join("push-cup").exists(), "nothing is made before the check");
     let run = bench(&[]);
     let printed = stdout(&run);
     assert_eq!(run.status.code(), Some(0), "{printed}\n{}", stderr(&run));
@@ -391,6 +396,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         "$ volt sim demos ",
         "$ volt label ",
         "$ volt train ",
+        "--device cpu",
         "$ volt export ",
         "$ volt deploy ",
         "--method demospeedup",

@@ -433,8 +433,10 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         return Err(CliError::usage(format!("--tasks names {} twice", again.name())));
     }
     crate::policy::Preset::named(&args.preset).map_err(|e| CliError::usage(format!("--preset: {e}")))?;
-    // Every rollout needs ONNX Runtime: better missed now than after hours of training.
+    // Every rollout needs ONNX Runtime, every training the device: better missed now than after
+    // hours of training.
     let library = crate::policy::onnx_runtime::find_library(args.onnxruntime.as_deref())?;
+    super::train::device(&args.device)?;
     if args.seeds == 0 || args.rollouts == 0 || args.demos == 0 {
         return Err(CliError::usage("--demos, --seeds and --rollouts must be at least 1"));
     }
@@ -677,6 +679,8 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
                 s("--hand-pose"),
                 s("--cameras"),
                 s("none"),
+                s("--device"),
+                args.device.clone(),
                 s("--quiet"),
             ];
             if let Some(steps) = steps {

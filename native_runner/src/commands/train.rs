@@ -26,13 +26,21 @@ pub(crate) fn device(name: &str) -> Result<Device, CliError> {
         "cpu" => Ok(Device::default()),
         #[cfg(feature = "wgpu")]
         "wgpu" => Ok(Device::wgpu(Default::default())),
+        #[cfg(not(feature = "wgpu"))]
+        "wgpu" => Err(built_without(name)),
         #[cfg(feature = "cuda")]
         "cuda" => Ok(Device::cuda(0)),
-        "wgpu" | "cuda" => Err(CliError::usage(format!(
-            "--device {name}: this volt was built without it; rebuild with `cargo build --release -p volt --features {name}`"
-        ))),
+        #[cfg(not(feature = "cuda"))]
+        "cuda" => Err(built_without(name)),
         other => Err(CliError::usage(format!("--device {other}: use cpu, wgpu or cuda"))),
     }
+}
+
+#[cfg(not(all(feature = "wgpu", feature = "cuda")))]
+fn built_without(device: &str) -> CliError {
+    CliError::usage(format!(
+        "--device {device}: this volt was built without it; rebuild with `cargo build --release -p volt --features {device}`"
+    ))
 }
 
 /// Episodes resampled as a training run asks: every version of every demo.
