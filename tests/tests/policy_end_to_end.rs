@@ -512,14 +512,14 @@ fn the_vlm_row_labels_the_demos_videos_through_the_endpoint() {
     assert_eq!(server.requests().len(), 2, "one request per demo");
     let asked = serde_json::to_string(&server.requests()[0]).unwrap();
     assert!(asked.contains("data:video/jpeg;base64,"), "the request carries the demo's video");
-    let recorded = |folder: &str| -> serde_json::Value {
+    let cameras_of = |folder: &str| -> serde_json::Value {
         let sim: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("push-cup").join(folder).join("sim.json")).unwrap())
                 .unwrap();
         sim["cameras"].clone()
     };
-    assert_eq!(recorded("demos"), serde_json::json!([]), "the policies' demos have no cameras");
-    assert_eq!(recorded("videos").as_array().unwrap().len(), 2, "front and wrist for the VLM");
+    assert_eq!(cameras_of("demos"), serde_json::json!([]), "the policies' demos have no cameras");
+    assert_eq!(cameras_of("videos").as_array().unwrap().len(), 2, "front and wrist for the VLM");
     let trained: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt train ")).collect();
     assert!(trained.iter().any(|t| t.contains("labels/vlm --rates speed-up=4,maintain-speed=2")), "{printed}");
     let report: serde_json::Value =

@@ -182,16 +182,19 @@ fn label_demospeedup(
 /// One episode's entry in the report (`volt-label.json`): its labels file, frames, segments and
 /// maintain-speed frames, and what the labeller adds (`detail`).
 pub(crate) fn episode_summary(labels: &Labels, file: &str, detail: serde_json::Value) -> serde_json::Value {
-    let maintain: u64 =
-        labels.segments.iter().filter(|s| s.kind == SegmentKind::MaintainSpeed).map(|s| s.len_frames()).sum();
     json!({
         "episode": labels.episode_id,
         "file": file,
         "frames": labels.frame_count,
         "segments": labels.segments.len(),
-        "maintain_frames": maintain,
+        "maintain_frames": maintain_frames(labels),
         "detail": detail,
     })
+}
+
+/// Frames of an episode's maintain-speed segments.
+fn maintain_frames(labels: &Labels) -> u64 {
+    labels.segments.iter().filter(|s| s.kind == SegmentKind::MaintainSpeed).map(|s| s.len_frames()).sum()
 }
 
 /// The labels directory of a run that writes labels.
@@ -250,16 +253,15 @@ pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) ->
     for (labels, detail) in &labelled {
         let name = labels_file_name(&labels.episode_id).expect("checked above");
         write_atomic(&output.path().join(&name), labels.to_json().as_bytes())?;
-        let entry = episode_summary(labels, &name, detail.clone());
         let _ = writeln!(
             err,
             "  {}: {} frames, {} segments, {:.0}% maintain-speed",
             labels.episode_id,
             labels.frame_count,
             labels.segments.len(),
-            100.0 * entry["maintain_frames"].as_f64().unwrap_or(0.0) / labels.frame_count as f64
+            100.0 * maintain_frames(labels) as f64 / labels.frame_count as f64
         );
-        summary.push(entry);
+        summary.push(episode_summary(labels, &name, detail.clone()));
     }
     let report = json!({"method": method, "dataset": args.path, "episodes": summary});
     write_json_atomic(&output.path().join(LABEL_REPORT), &report)?;

@@ -341,9 +341,7 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
     let mut summary = Vec::new();
     for episode in &episodes {
         let name = labels_file_name(&episode.id).map_err(|e| CliError::file(&args.path, e))?;
-        let path = out_dir.join(&name);
-        let text = std::fs::read_to_string(&path).map_err(|e| CliError::file(&path, e))?;
-        let labels = Labels::from_json(&text).map_err(|e| CliError::file(&path, e))?.labels;
+        let labels = crate::labels_input::read_label_file(&out_dir.join(&name))?.labels;
         summary.push(crate::commands::label::episode_summary(&labels, &name, Value::Null));
     }
     let report =
