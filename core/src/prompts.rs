@@ -14,7 +14,7 @@ use crate::timecode::format_timecode;
 /// A system prompt and a user prompt template.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct PromptSet {
-    /// `paper`, `simple`, or the name of a directory it was read from.
+    /// `paper`, `volt-rs`, `simple`, or the name of a directory it was read from.
     pub name: String,
     pub system: String,
     pub user_template: String,
@@ -32,10 +32,20 @@ pub enum PromptError {
 }
 
 impl PromptSet {
-    /// The VOLT prompts (`prompts/system.md`, `prompts/user.md`). See `prompts/README.md`
-    /// for their source and their status.
+    /// The VOLT paper's prompts, word for word (`prompts/system.md`, `prompts/user.md`; see
+    /// `prompts/README.md` for the source).
     pub fn paper() -> Self {
         Self::embedded("paper", include_str!("../../prompts/system.md"), include_str!("../../prompts/user.md"))
+    }
+
+    /// VOLT-rs's own wording of the paper's rules, from before the paper's text was at hand
+    /// (`prompts/volt-rs/`): the comparison's other prompt.
+    pub fn volt_rs() -> Self {
+        Self::embedded(
+            "volt-rs",
+            include_str!("../../prompts/volt-rs/system.md"),
+            include_str!("../../prompts/volt-rs/user.md"),
+        )
     }
 
     /// The ablation's goal-only prompt (`prompts/simple/`).
@@ -201,13 +211,26 @@ mod tests {
 
     #[wasm_bindgen_test(unsupported = test)]
     fn embedded_prompts_have_their_placeholders() {
-        for set in [PromptSet::paper(), PromptSet::simple()] {
+        for set in [PromptSet::paper(), PromptSet::volt_rs(), PromptSet::simple()] {
             let user = set.render_user("Push the cup.", 46.1);
             assert!(user.contains("Push the cup.") && user.contains("00:46.10"), "{user}");
             assert!(!user.contains('{'), "{user}");
             assert!(set.system.contains("segment_type"));
         }
         assert!(PromptSet::paper().system.contains("maintain-speed"));
+    }
+
+    /// `prompts/` holds the paper's text: the committed copy of `../shared/paper-prompts/`
+    /// with its placeholders filled in renders the same, whitespace aside.
+    #[wasm_bindgen_test(unsupported = test)]
+    fn the_default_prompt_is_the_papers_word_for_word() {
+        let words = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+        let paper = PromptSet::paper();
+        assert_eq!(words(&paper.system), words(include_str!("../../tests/fixtures/paper-prompts/system.md")));
+        let expected = include_str!("../../tests/fixtures/paper-prompts/user.md")
+            .replace("<|video-description|>", "push the cup")
+            .replace("<|video-length|>", "00:20.00");
+        assert_eq!(words(&paper.render_user("push the cup", 20.0)), words(&expected));
     }
 
     #[wasm_bindgen_test(unsupported = test)]
@@ -248,6 +271,7 @@ mod tests {
         assert_eq!(base.hash(), RenderedPrompt::new(&PromptSet::paper(), &all, "Insert the plug.", 20.0).hash());
         let others = [
             RenderedPrompt::new(&PromptSet::simple(), &all, "Insert the plug.", 20.0),
+            RenderedPrompt::new(&PromptSet::volt_rs(), &all, "Insert the plug.", 20.0),
             RenderedPrompt::new(&PromptSet::paper(), &all[1..], "Insert the plug.", 20.0),
             RenderedPrompt::new(&PromptSet::paper(), &all, "Insert the peg.", 20.0),
             RenderedPrompt::new(&PromptSet::paper(), &all, "Insert the plug.", 21.0),

@@ -507,12 +507,17 @@ impl SegmentReader<'_> {
         let text = value.as_str().ok_or_else(|| {
             LabelError::segment(index, key, format!("is {}; use \"speed-up\" or \"maintain-speed\"", kind_of(value)))
         })?;
-        let (kind, canonical) = SegmentKind::parse_lenient(text).ok_or_else(|| {
-            LabelError::segment(
-                index,
-                key,
-                format!("\"{text}\" is not a segment type; use \"speed-up\" or \"maintain-speed\""),
-            )
+        // The paper's prompt calls maintain-speed segments "precise" in its rules, and its format
+        // line offers "speed-up/maintain-speed": the first is a choice, the second is none.
+        let precise = text.trim().eq_ignore_ascii_case("precise");
+        let parsed = if precise { Some((SegmentKind::MaintainSpeed, false)) } else { SegmentKind::parse_lenient(text) };
+        let (kind, canonical) = parsed.ok_or_else(|| {
+            let why = if text.contains('/') {
+                format!("\"{text}\" is the prompt's list of choices, not a choice")
+            } else {
+                format!("\"{text}\" is not a segment type")
+            };
+            LabelError::segment(index, key, format!("{why}; use \"speed-up\" or \"maintain-speed\""))
         })?;
         if !canonical {
             self.warnings
@@ -594,5 +599,43 @@ mod tests {
         let response: Value = serde_json::json!({"choices":[{"message":{"content":"[]"},"finish_reason":"length"}]});
         assert_eq!(completion_content(&response).unwrap(), ("[]".to_string(), Some("length".to_string())));
         assert!(completion_content(&serde_json::json!({})).unwrap_err().to_string().contains("choices"));
+    }
+
+    /// What the paper's prompt asks for: a concise analysis, then the segments in a ```json
+    /// fence, pretty-printed, each with reasoning before its "speed-up/maintain-speed" choice.
+    const PAPER_STYLE: &str = "The robot first moves through free space toward the cup, then pushes it; \
+pushing moves an object that is not grasped, so it keeps its speed.\n\n**Segments:**\n\n```json\n[\n    {\n        \
+\"start_time\": \"00:00.00\",\n        \"end_time\": \"00:03.95\",\n        \"subtask\": \"Moving towards the cup\",\n        \
+\"reasoning\": \"No contact: speed-up.\",\n        \"segment_type\": \"speed-up\"\n    },\n    {\n        \
+\"start_time\": \"00:04.00\",\n        \"end_time\": \"00:09.95\",\n        \"subtask\": \"Pushing the cup\",\n        \
+\"reasoning\": \"Not grasped; fast motion would tip it.\",\n        \"segment_type\": \"maintain-speed\"\n    }\n]\n```\n\n\
+These labels keep the push at demonstrated speed.";
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn the_papers_reply_format_reads_without_warnings() {
+        let n = parse_reply(PAPER_STYLE, &context(), &NormalizeOptions::default()).unwrap();
+        assert!(n.warnings.is_empty(), "{:?}", n.warnings);
+        let kinds: Vec<_> = n.labels.iter().map(|s| (s.start_frame, s.end_frame, s.kind)).collect();
+        assert_eq!(kinds, vec![(0, 79, SegmentKind::SpeedUp), (80, 199, SegmentKind::MaintainSpeed)]);
+        assert_eq!(n.labels[1].subtask, "Pushing the cup");
+        // The same inside a chat completion's content.
+        let response = serde_json::json!({"choices": [{"message": {"content": PAPER_STYLE}, "finish_reason": "stop"}]});
+        let (content, _) = completion_content(&response).unwrap();
+        assert_eq!(parse_reply(&content, &context(), &NormalizeOptions::default()).unwrap().labels, n.labels);
+    }
+
+    #[wasm_bindgen_test(unsupported = test)]
+    fn the_papers_words_for_the_kinds_are_read_or_refused_clearly() {
+        let precise = PAPER_STYLE.replacen("\"maintain-speed\"", "\"precise\"", 1);
+        let n = parse_reply(&precise, &context(), &NormalizeOptions::default()).unwrap();
+        assert_eq!(n.labels[1].kind, SegmentKind::MaintainSpeed);
+        assert!(
+            n.warnings.iter().any(|w| w.message.contains("\"precise\" read as \"maintain-speed\"")),
+            "{:?}",
+            n.warnings
+        );
+        let echoed = PAPER_STYLE.replacen("\"speed-up\"\n", "\"speed-up/maintain-speed\"\n", 1);
+        let err = parse_reply(&echoed, &context(), &NormalizeOptions::default()).unwrap_err().to_string();
+        assert!(err.contains("segment 0") && err.contains("list of choices"), "{err}");
     }
 }

@@ -1016,10 +1016,35 @@ pub struct PlanArgs {
 /// Which prompt wording to use.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PromptChoice {
-    /// The full prompt with guidelines and reasoning (prompts/).
+    /// The VOLT paper's system and user prompts, word for word (prompts/).
     Paper,
+    /// VOLT-rs's own wording of the paper's rules (prompts/volt-rs/).
+    VoltRs,
     /// The ablation's goal-only prompt (prompts/simple/).
     Simple,
+}
+
+impl PromptChoice {
+    /// The embedded prompt set of this name.
+    pub fn embedded(self) -> volt_core::prompts::PromptSet {
+        match self {
+            PromptChoice::Paper => volt_core::prompts::PromptSet::paper(),
+            PromptChoice::VoltRs => volt_core::prompts::PromptSet::volt_rs(),
+            PromptChoice::Simple => volt_core::prompts::PromptSet::simple(),
+        }
+    }
+}
+
+/// A length of video: seconds (`20`, `19.5`) or `mm:ss.ff` (`00:20.00`).
+fn video_length_s(text: &str) -> Result<f64, String> {
+    let parsed = volt_core::timecode::parse_timecode(text).map_err(|e| e.to_string())?;
+    if parsed.form == volt_core::timecode::TimeForm::FrameNumber {
+        return Err(format!("{text:?} is a frame number; give seconds or mm:ss.ff"));
+    }
+    if !(parsed.value.is_finite() && parsed.value > 0.0) {
+        return Err(format!("{text:?}: the video must be longer than zero"));
+    }
+    Ok(parsed.value)
 }
 
 /// How in-context examples are shown.
@@ -1039,8 +1064,8 @@ pub struct PromptArgs {
     /// The task description given to the VLM.
     #[arg(long)]
     pub task: String,
-    /// Length of the video in seconds (the user prompt says `00:00.00 - <length>`).
-    #[arg(long)]
+    /// Length of the video, in seconds or as mm:ss.ff (the user prompt says `00:00.00 - <length>`).
+    #[arg(long, value_parser = video_length_s)]
     pub video_length: f64,
     #[arg(long, value_enum, default_value = "paper")]
     pub prompt: PromptChoice,

@@ -29,3 +29,6 @@ pub mod policy;
 pub mod prompt_dir;
 pub mod robots;
 pub mod vlm_client;
+
+/// The object layouts of a `volt sim demos` directory's sim.json.
+pub use commands::sim::read_layouts;

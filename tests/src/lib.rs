@@ -1,6 +1,8 @@
 //! Helpers of the end-to-end tests in `tests/tests/`: running the `volt` binary that
-//! `cargo test --workspace` builds (target/<profile>/volt) from the repository root.
+//! `cargo test --workspace` builds (target/<profile>/volt) from the repository root; and the
+//! mutation harness over every reader ([`fuzz`], the `volt-fuzz` binary).
 
+pub mod fuzz;
 pub mod standin;
 pub mod webdriver;
 

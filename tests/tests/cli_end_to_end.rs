@@ -135,6 +135,36 @@ fn prompt_renders_and_leaves_out_the_tasks_own_example() {
     assert_ne!(text.lines().last(), stdout(&output).lines().last());
 }
 
+/// The Done-when of the paper's prompts: `volt prompt` prints the paper's system and user
+/// prompts exactly (whitespace aside), as the committed copy of ../shared/paper-prompts/ reads.
+#[test]
+fn prompt_prints_the_papers_prompts_word_for_word() {
+    let output = volt(&["prompt", "--task", "push the cup", "--video-length", "00:20.00"]);
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    let text = stdout(&output);
+    let section = |header: &str| {
+        let start = text.find(header).unwrap_or_else(|| panic!("no {header:?} in {text}")) + header.len();
+        let rest = &text[start..];
+        rest[..rest.find("\n=== ").unwrap_or(rest.len())].to_string()
+    };
+    let words = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let fixture = |name: &str| std::fs::read_to_string(repo().join("tests/fixtures/paper-prompts").join(name)).unwrap();
+    assert_eq!(words(&section("=== system (paper)\n")), words(&fixture("system.md")));
+    let user = section("=== user\n");
+    let user = user.trim_end().rsplit_once('\n').map(|(prompt, _hash)| prompt.to_string()).unwrap();
+    let expected =
+        fixture("user.md").replace("<|video-description|>", "push the cup").replace("<|video-length|>", "00:20.00");
+    assert_eq!(words(&user), words(&expected));
+    // Seconds mean the same length; volt-rs is the other wording; a frame number is refused.
+    let seconds = volt(&["prompt", "--task", "push the cup", "--video-length", "20"]);
+    assert_eq!(stdout(&seconds), text);
+    let ours = volt(&["prompt", "--task", "push the cup", "--video-length", "20", "--prompt", "volt-rs"]);
+    assert!(stdout(&ours).contains("=== system (volt-rs)") && stdout(&ours).lines().last() != text.lines().last());
+    let frames = volt(&["prompt", "--task", "push the cup", "--video-length", "#40"]);
+    assert_eq!(frames.status.code(), Some(2));
+    assert!(stderr(&frames).contains("frame number"), "{}", stderr(&frames));
+}
+
 #[test]
 fn a_labels_directory_is_checked_file_by_file() {
     let output = volt(&["labels", "check", "assets/labels/example"]);

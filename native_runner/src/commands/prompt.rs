@@ -4,13 +4,9 @@ use super::prelude::*;
 
 /// `volt prompt`.
 pub(crate) fn run(args: &PromptArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    if !(args.video_length.is_finite() && args.video_length > 0.0) {
-        return Err(CliError::usage("--video-length must be a positive number of seconds"));
-    }
-    let set = match (&args.prompts, args.prompt) {
-        (Some(dir), _) => crate::prompt_dir::load_prompt_set(dir)?,
-        (None, PromptChoice::Paper) => volt_core::prompts::PromptSet::paper(),
-        (None, PromptChoice::Simple) => volt_core::prompts::PromptSet::simple(),
+    let set = match &args.prompts {
+        Some(dir) => crate::prompt_dir::load_prompt_set(dir)?,
+        None => args.prompt.embedded(),
     };
     let examples = match args.examples {
         ExamplesChoice::Text | ExamplesChoice::Video => crate::prompt_dir::load_examples(args.prompts.as_deref())?,

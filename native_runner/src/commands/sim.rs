@@ -333,7 +333,7 @@ struct DemoDir {
 
 /// The object layout of each episode of a demo directory, from its `sim.json`, checked
 /// against what the episode's task needs.
-pub(crate) fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliError> {
+pub fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliError> {
     let (sim_file, sim) = read_sim_file(path)?;
     layouts_in(&sim_file, &sim)
 }

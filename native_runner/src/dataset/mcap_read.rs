@@ -6,16 +6,24 @@
 //! onto the control-rate grid. A camera frame in the episode is a reference `TOPIC#ORDINAL`
 //! (the ordinal-th message of that topic in the file); the writer fetches it in its own pass.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
 
-use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use mcap::read::ChannelAccumulator;
+use mcap::records::Record;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use serde::Serialize;
 use volt_core::align::{self, AlignmentError};
 use volt_core::episode::{Camera, Episode, Series};
 
+use super::mcap_check::{self, McapLayout, Tracked, OPCODE_CHANNEL, OPCODE_DATA_END, OPCODE_MESSAGE, OPCODE_SCHEMA};
 use super::messages::{Carries, Codec, JointSample};
 use super::topics::{self, ChannelInfo, TopicMap, TopicOverrides};
 use crate::error::CliError;
@@ -100,10 +108,126 @@ pub fn parse_frame_ref(reference: &str) -> Option<(&str, u64)> {
     Some((topic, ordinal.parse().ok()?))
 }
 
-/// Opens a file for the streaming message reader.
-pub fn message_reader(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, CliError> {
+/// The messages of a file in file order, streamed after its layout check ([`mcap_check`]): no
+/// record longer than the file can hold is ever buffered, every record's own fields are checked
+/// before the mcap crate parses it, and an error names the file and how far the reader had come.
+pub struct Messages {
+    path: PathBuf,
+    source: Tracked<BufReader<File>>,
+    consumed: Arc<AtomicU64>,
+    reader: LinearReader,
+    channels: ChannelAccumulator<'static>,
+    /// Past the data section: the summary repeats schemas and channels and holds no messages.
+    past_data_end: bool,
+    done: bool,
+}
+
+impl Messages {
+    fn fail(&mut self, problem: impl std::fmt::Display) -> CliError {
+        self.done = true;
+        let reached = self.consumed.load(Ordering::Relaxed);
+        corrupt(&self.path, format!("in the first {reached} bytes: {problem}"))
+    }
+
+    fn next_message(&mut self) -> Result<Option<mcap::Message<'static>>, CliError> {
+        while let Some(event) = self.reader.next_event() {
+            let (opcode, data) = match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let read = loop {
+                        match self.source.read(self.reader.insert(need)) {
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            other => break other,
+                        }
+                    };
+                    let read = read.map_err(|e| CliError::file(&self.path, format!("cannot read: {e}")))?;
+                    self.reader.notify_read(read);
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
+                Err(e) => return Err(self.fail(e)),
+            };
+            if let Err(problem) = mcap_check::check_fields(opcode, data) {
+                return Err(self.fail(problem));
+            }
+            let record = match opcode {
+                OPCODE_DATA_END => {
+                    self.past_data_end = true;
+                    continue;
+                }
+                OPCODE_SCHEMA | OPCODE_CHANNEL | OPCODE_MESSAGE if !self.past_data_end => {
+                    mcap::parse_record(opcode, data)
+                }
+                OPCODE_MESSAGE => {
+                    return Err(self.fail("a message follows the data end record (a stray data end inside a chunk?)"))
+                }
+                _ => continue,
+            };
+            let added = match record {
+                Ok(Record::Schema { header, data }) => self.channels.add_schema(header, Cow::Owned(data.into_owned())),
+                Ok(Record::Channel(channel)) => self.channels.add_channel(channel),
+                Ok(Record::Message { header, data }) => {
+                    let Some(channel) = self.channels.get(header.channel_id) else {
+                        let problem = format!(
+                            "message {} is on channel {}, which no channel record defined before it",
+                            header.sequence, header.channel_id
+                        );
+                        return Err(self.fail(problem));
+                    };
+                    return Ok(Some(mcap::Message {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data: Cow::Owned(data.into_owned()),
+                    }));
+                }
+                Ok(_) => Ok(()),
+                Err(e) => Err(e),
+            };
+            if let Err(e) = added {
+                return Err(self.fail(e));
+            }
+        }
+        self.done = true;
+        Ok(None)
+    }
+}
+
+impl Iterator for Messages {
+    type Item = Result<mcap::Message<'static>, CliError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        self.next_message().transpose()
+    }
+}
+
+/// Checks the layout of the file at `path` and opens it for the streaming message reader.
+pub fn messages(path: &Path) -> Result<Messages, CliError> {
+    checked_messages(path, &mcap_check::check(path)?)
+}
+
+/// The messages of a file whose layout was checked.
+fn checked_messages(path: &Path, layout: &McapLayout) -> Result<Messages, CliError> {
     let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
-    Ok(mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file)))
+    let (source, consumed) = Tracked::new(BufReader::with_capacity(1 << 20, file));
+    let options = LinearReaderOptions::default().with_record_length_limit(record_limit(layout));
+    Ok(Messages {
+        path: path.to_path_buf(),
+        source,
+        consumed,
+        reader: LinearReader::new_with_options(options),
+        channels: ChannelAccumulator::default(),
+        past_data_end: false,
+        done: false,
+    })
+}
+
+/// The mcap crate's record-length limit for a checked file.
+fn record_limit(layout: &McapLayout) -> usize {
+    usize::try_from(layout.record_limit_bytes).unwrap_or(usize::MAX)
 }
 
 /// Names the problem with a file the MCAP reader refused.
@@ -111,12 +235,16 @@ pub fn corrupt(path: &Path, error: impl std::fmt::Display) -> CliError {
     CliError::file(path, format!("not a readable MCAP file (truncated or corrupt?): {error}"))
 }
 
-/// The summary section (channels, statistics, chunk indexes), if the file has one.
-pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, CliError> {
+/// The summary section (channels, statistics, chunk indexes), if the file has one; the file's
+/// layout must have been checked.
+fn read_summary(path: &Path, layout: &McapLayout) -> Result<Option<mcap::Summary>, CliError> {
     let mut file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
-    let mut reader = SummaryReader::new();
+    let options = SummaryReaderOptions::default()
+        .with_file_size(layout.file_bytes)
+        .with_record_length_limit(record_limit(layout));
+    let mut reader = SummaryReader::new_with_options(options);
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| corrupt(path, e))? {
+        match event.map_err(|e| corrupt(path, format!("summary section: {e}")))? {
             SummaryReadEvent::ReadRequest(need) => {
                 let read = file.read(reader.insert(need)).map_err(|e| CliError::file(path, e))?;
                 reader.notify_read(read);
@@ -137,13 +265,13 @@ struct Scan {
     joints: HashMap<String, JointStream>,
 }
 
-fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
+fn scan(path: &Path, layout: &McapLayout, time_base: TimeBase) -> Result<Scan, CliError> {
     let mut channels: Vec<ChannelInfo> = Vec::new();
     let mut index_of: HashMap<u16, usize> = HashMap::new();
     let mut times_ns: HashMap<String, Vec<u64>> = HashMap::new();
     let mut joints: HashMap<String, JointStream> = HashMap::new();
-    for message in message_reader(path)? {
-        let message = message.map_err(|e| corrupt(path, e))?;
+    for message in checked_messages(path, layout)? {
+        let message = message?;
         let slot = *index_of.entry(message.channel.id).or_insert_with(|| {
             let schema = message.channel.schema.as_deref();
             let schema_name = schema.map(|s| s.name.clone()).unwrap_or_default();
@@ -193,6 +321,7 @@ fn scan(path: &Path, time_base: TimeBase) -> Result<Scan, CliError> {
 
 fn read_metadata(
     path: &Path,
+    layout: &McapLayout,
     summary: Option<&mcap::Summary>,
 ) -> Result<BTreeMap<String, BTreeMap<String, String>>, CliError> {
     // Metadata records sit in the data section; the summary indexes them.
@@ -203,7 +332,17 @@ fn read_metadata(
     let mut file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
     let mut out = BTreeMap::new();
     for index in &summary.metadata_indexes {
-        // The index gives the whole record: opcode, length, body.
+        // The index gives the whole record: opcode, length, body, all inside the file.
+        let inside = index.offset.checked_add(index.length).is_some_and(|end| end <= layout.file_bytes);
+        if !inside {
+            return Err(corrupt(
+                path,
+                format!(
+                    "metadata index {:?} points at {} bytes from byte {}, past the end of the {}-byte file",
+                    index.name, index.length, index.offset, layout.file_bytes
+                ),
+            ));
+        }
         let mut record = vec![0u8; index.length as usize];
         file.seek(std::io::SeekFrom::Start(index.offset))
             .and_then(|_| file.read_exact(&mut record))
@@ -228,11 +367,12 @@ fn read_metadata(
 
 /// Reads a recording: scans it, maps its topics, splits and aligns its episodes.
 pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliError> {
-    let file_bytes = std::fs::metadata(path).map_err(|e| CliError::file(path, e))?.len();
-    let summary = read_summary(path)?;
+    let layout = mcap_check::check(path)?;
+    let file_bytes = layout.file_bytes;
+    let summary = read_summary(path, &layout)?;
     let compression = summary.as_ref().and_then(|s| s.chunk_indexes.first()).map(|c| c.compression.clone());
-    let scan = scan(path, options.time_base)?;
-    let metadata = read_metadata(path, summary.as_ref())?;
+    let scan = scan(path, &layout, options.time_base)?;
+    let metadata = read_metadata(path, &layout, summary.as_ref())?;
     if scan.channels.is_empty() {
         return Err(CliError::file(path, "the file holds no messages"));
     }
@@ -449,8 +589,8 @@ pub fn for_each_image(
     let path = &recording.path;
     // Counted per topic, as the scan's frame references are (a topic may span channels).
     let mut ordinals: HashMap<String, u64> = HashMap::new();
-    for message in message_reader(path)? {
-        let message = message.map_err(|e| corrupt(path, e))?;
+    for message in messages(path)? {
+        let message = message?;
         let topic = message.channel.topic.as_str();
         let ordinal = ordinals.entry(topic.to_string()).or_insert(0);
         let this = *ordinal;
@@ -458,8 +598,9 @@ pub fn for_each_image(
         if !wanted.contains(&(topic.to_string(), this)) {
             continue;
         }
-        let codec =
-            recording.channel(topic).and_then(|c| c.codec.as_ref()).expect("wanted images come from image topics");
+        let codec = recording.channel(topic).and_then(|c| c.codec.as_ref()).ok_or_else(|| {
+            CliError::file(path, format!("topic {topic} has no image codec (the file changed since it was read?)"))
+        })?;
         let picture = codec
             .decode_image(&message.data)
             .map_err(|e| CliError::file(path, format!("topic {topic}, message {this}: {e}")))?;

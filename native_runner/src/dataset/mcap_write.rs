@@ -19,7 +19,7 @@ use volt_core::episode::Episode;
 use volt_core::schema::Labels;
 use volt_core::timecode::nearest_frame;
 
-use super::mcap_read::{corrupt, message_reader, parse_frame_ref, JointPart, McapEpisode, McapRecording};
+use super::mcap_read::{messages, parse_frame_ref, JointPart, McapEpisode, McapRecording};
 use super::messages::{segment_event, Codec, JointSample, EVENT_SCHEMA};
 use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
 use crate::error::CliError;
@@ -237,8 +237,8 @@ pub fn write(
                 )
             })
             .collect();
-        for message in message_reader(&recording.path)? {
-            let message = message.map_err(|e| corrupt(&recording.path, e))?;
+        for message in messages(&recording.path)? {
+            let message = message?;
             let ordinal = ordinals.entry(message.channel.id).or_insert(0);
             let this = *ordinal;
             *ordinal += 1;

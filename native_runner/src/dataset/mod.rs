@@ -5,7 +5,8 @@
 //! - [`protobuf`]: Foxglove's protobuf schemas through their own descriptors.
 //! - [`messages`]: the ROS 2 and Foxglove message types, per encoding.
 //! - [`topics`]: which topic is the state, the command, each camera, the episode marker.
-//! - [`mcap_read`] / [`mcap_write`]: MCAP recordings; [`mcap_export`]: other episodes as ROS 2 MCAP.
+//! - [`mcap_read`] / [`mcap_write`]: MCAP recordings; [`mcap_export`]: other episodes as ROS 2 MCAP;
+//!   [`mcap_check`]: every length in an MCAP file checked against the file before it is read.
 //! - [`lerobot_read`] / [`lerobot_write`]: LeRobot datasets (reads v3.0 and v2.1, writes v3.0).
 //! - [`h5`]: HDF5 access for [`robomimic`] (one file of demos) and [`aloha`] (a folder of
 //!   episode files), each read and written.
@@ -19,6 +20,7 @@ pub mod frames;
 pub mod h5;
 pub mod lerobot_read;
 pub mod lerobot_write;
+pub mod mcap_check;
 pub mod mcap_export;
 pub mod mcap_read;
 pub mod mcap_write;

@@ -164,10 +164,9 @@ impl RequestPlan {
         if !(args.volt.fps.is_finite() && args.volt.fps > 0.0) {
             return Err(CliError::usage("--fps must be a positive frame rate, e.g. 2"));
         }
-        let set = match (&args.volt.prompts, args.volt.prompt) {
-            (Some(dir), _) => crate::prompt_dir::load_prompt_set(dir)?,
-            (None, PromptChoice::Paper) => PromptSet::paper(),
-            (None, PromptChoice::Simple) => PromptSet::simple(),
+        let set = match &args.volt.prompts {
+            Some(dir) => crate::prompt_dir::load_prompt_set(dir)?,
+            None => args.volt.prompt.embedded(),
         };
         let examples = match args.volt.examples {
             ExamplesChoice::Text | ExamplesChoice::Video => {
