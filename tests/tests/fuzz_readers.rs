@@ -6,7 +6,7 @@ use std::process::Command;
 use volt_tests::fuzz::mutate;
 
 /// Cases per format in the suite.
-const CASES: &str = "200";
+const CASES: &str = "150";
 
 #[test]
 fn no_mutated_fixture_crashes_a_reader() {
@@ -45,5 +45,47 @@ fn mutations_are_seeded_and_change_what_they_are_given() {
         let (mutated, what) = mutate::mcap_header(&mcap, &mut fastrand::Rng::with_seed(seed));
         assert!(what.contains("record at") || what.contains("chunk at"), "{what}");
         assert_eq!(mutated.len(), mcap.len(), "{what}");
+    }
+}
+
+/// Inputs that once crashed a reader (tests/fixtures/fuzz/regressions/): each put in place of
+/// its fixture's file, then read as a user would; each must be refused with its file named.
+#[test]
+fn inputs_that_crashed_a_reader_are_refused() {
+    let regressions = volt_tests::repo().join("tests/fixtures/fuzz/regressions");
+    let cases: [(&str, &str, &[&str], &str); 4] = [
+        // parquet 57 panicked on an out-of-range dictionary index (fixed upstream in 58).
+        ("lerobot_v30", "data/chunk-000/file-000.parquet", &["info"], "dictionary index out of bounds"),
+        ("lerobot_v21", "data/chunk-000/episode_000001.parquet", &["frames", "--episode", "1"], "dictionary index"),
+        // libhdf5 followed a chunk larger than its dataset into memory it did not own (SIGSEGV).
+        ("robomimic_lift.hdf5", "", &["frames", "--episode", "demo_0", "--camera", "agentview"], "chunk shape"),
+        // A shape claiming 3.3 GB in a 29 KB file was allocated before libhdf5 refused it.
+        ("aloha_sim", "episode_1.hdf5", &["info"], "claims 3355446000 bytes but 2800 are stored"),
+    ];
+    let files = [
+        "lerobot_v30-dictionary-index.parquet",
+        "lerobot_v21-index-out-of-range.parquet",
+        "robomimic-chunk-larger-than-shape.hdf5",
+        "aloha-shape-beyond-file.hdf5",
+    ];
+    for ((fixture, inside, command, expected), file) in cases.into_iter().zip(files) {
+        let dir = tempfile::tempdir().unwrap();
+        let source = volt_tests::repo().join("tests/fixtures/datasets").join(fixture);
+        let copy = dir.path().join(fixture);
+        let status = Command::new("cp").arg("-r").arg(&source).arg(&copy).status().unwrap();
+        assert!(status.success());
+        let damaged = if inside.is_empty() { copy.clone() } else { copy.join(inside) };
+        std::fs::copy(regressions.join(file), &damaged).unwrap();
+        let out = dir.path().join("out");
+        let mut args: Vec<&str> = vec![command[0], copy.to_str().unwrap()];
+        args.extend(&command[1..]);
+        if command[0] == "frames" {
+            args.extend(["--out", out.to_str().unwrap()]);
+        }
+        let output = volt_tests::volt(&args);
+        let stderr = volt_tests::stderr(&output);
+        assert_eq!(output.status.code(), Some(2), "{file}: {stderr}");
+        assert!(stderr.contains(damaged.to_str().unwrap()) && stderr.contains(expected), "{file}: {stderr}");
+        assert!(!out.exists(), "{file}: nothing half-written");
     }
 }

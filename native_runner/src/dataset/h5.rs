@@ -2,6 +2,12 @@
 //! `hdf5-metno` binding of the system's libhdf5: numeric tables read as `f64` whatever their
 //! stored type, uint8 image stacks read one frame at a time, string, integer and boolean
 //! attributes, and every failure named by file, group and dataset.
+//!
+//! libhdf5 trusts a file's layout: a shape that claims gigabytes is allocated, a corrupt chunk
+//! index is followed into memory it does not own. So before any dataset is read its storage is
+//! checked against the file ([`H5::check_storage`]): contiguous data must lie inside the file
+//! and hold what the shape claims; every chunk of chunked data must sit inside the file at a
+//! position of the dataset's grid, and together decompress to no more than deflate can make.
 
 use std::path::{Path, PathBuf};
 
@@ -75,13 +81,90 @@ pub struct ImageStack {
 pub struct H5 {
     pub path: PathBuf,
     pub file: File,
+    /// The file's size: every stored byte of a dataset lies inside it.
+    pub file_bytes: u64,
+    /// Datasets whose storage was checked (a chunk index is walked once, not every frame).
+    checked: std::sync::Mutex<std::collections::HashSet<String>>,
 }
+
+/// Deflate's largest possible ratio (a run of one byte): what a compressed chunk can claim.
+const DEFLATE_MAX_RATIO: u64 = 1032;
 
 impl H5 {
     pub fn open(path: &Path) -> Result<Self, CliError> {
         hdf5::silence_errors(true);
+        let file_bytes = std::fs::metadata(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?.len();
         let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open as HDF5: {e}")))?;
-        Ok(H5 { path: path.to_path_buf(), file })
+        Ok(H5 { path: path.to_path_buf(), file, file_bytes, checked: Default::default() })
+    }
+
+    /// Checks that the dataset at `path` stores what its shape and type claim, inside the file,
+    /// before libhdf5 reads any of it.
+    pub fn check_storage(&self, dataset: &Dataset, path: &str) -> Result<(), CliError> {
+        if self.checked.lock().expect("check set").contains(path) {
+            return Ok(());
+        }
+        self.check_unseen_storage(dataset, path)?;
+        self.checked.lock().expect("check set").insert(path.to_string());
+        Ok(())
+    }
+
+    fn check_unseen_storage(&self, dataset: &Dataset, path: &str) -> Result<(), CliError> {
+        let bad = |problem: String| self.error(path, format!("{problem}; the file is corrupt"));
+        let shape = dataset.shape();
+        let element_bytes = dataset.dtype().map_err(|e| bad(format!("unreadable type ({e})")))?.size() as u64;
+        let elements = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d as u64));
+        let claimed = elements
+            .and_then(|n| n.checked_mul(element_bytes))
+            .ok_or_else(|| bad(format!("shape {shape:?} of {element_bytes}-byte values overflows")))?;
+        if !dataset.is_chunked() {
+            if claimed == 0 {
+                return Ok(());
+            }
+            let stored = dataset.storage_size();
+            let inside =
+                dataset.offset().and_then(|at| at.checked_add(stored)).is_some_and(|end| end <= self.file_bytes);
+            if stored < claimed || !inside {
+                return Err(bad(format!(
+                    "shape {shape:?} claims {claimed} bytes but {stored} are stored{}",
+                    if inside { String::new() } else { format!(", not inside the {}-byte file", self.file_bytes) }
+                )));
+            }
+            return Ok(());
+        }
+        let chunk = dataset.chunk().unwrap_or_default();
+        // libhdf5's own rule when it writes: a chunk is no larger than a fixed dimension.
+        let max = dataset.space().map(|s| s.maxdims()).unwrap_or_default();
+        let fits = chunk.len() == shape.len()
+            && max.len() == shape.len()
+            && chunk.iter().zip(&max).all(|(&c, m)| c > 0 && m.is_none_or(|m| c <= m.max(1)));
+        if !fits {
+            return Err(bad(format!("chunk shape {chunk:?} does not fit shape {shape:?}")));
+        }
+        let grid: u64 = shape.iter().zip(&chunk).map(|(&d, &c)| d.div_ceil(c) as u64).product();
+        let count = dataset.num_chunks().ok_or_else(|| bad("its chunk index cannot be read".into()))? as u64;
+        if count > grid {
+            return Err(bad(format!("{count} chunks stored for a grid of {grid}")));
+        }
+        let chunk_bytes = chunk.iter().map(|&c| c as u64).product::<u64>() * element_bytes;
+        let mut stored = 0u64;
+        for index in 0..count as usize {
+            let info = dataset.chunk_info(index).ok_or_else(|| bad(format!("chunk {index} cannot be read")))?;
+            let on_grid = info.offset.len() == shape.len()
+                && info.offset.iter().zip(&shape).zip(&chunk).all(|((&o, &d), &c)| o < d as u64 && o % c as u64 == 0);
+            let inside = info.addr.checked_add(info.size).is_some_and(|end| end <= self.file_bytes);
+            if !on_grid || !inside || info.size > chunk_bytes.max(1) * DEFLATE_MAX_RATIO {
+                return Err(bad(format!(
+                    "chunk {index} at {:?} ({} bytes at byte {}) is off the dataset's grid or outside the file",
+                    info.offset, info.size, info.addr
+                )));
+            }
+            stored += info.size;
+        }
+        if claimed > stored.saturating_mul(DEFLATE_MAX_RATIO) + count * chunk_bytes {
+            return Err(bad(format!("shape {shape:?} claims {claimed} bytes from {stored} stored")));
+        }
+        Ok(())
     }
 
     /// An error about `what` (a group or dataset path inside the file).
@@ -147,6 +230,7 @@ impl H5 {
         if !numeric {
             return Err(self.error(path, "is not numeric; expected floating-point or integer values"));
         }
+        self.check_storage(dataset, path)?;
         let data = dataset.read_raw::<f64>().map_err(|e| self.error(path, format!("cannot read: {e}")))?;
         Ok(Table { rows, cols, data, one_d })
     }
@@ -159,7 +243,10 @@ impl H5 {
             return Err(self.error(path, format!("has shape {shape:?}; images must be [frames, height, width, 3]")));
         };
         match stored_type(&dataset) {
-            Some(TypeDescriptor::Unsigned(hdf5::types::IntSize::U1)) => Ok(ImageStack { frames, height, width }),
+            Some(TypeDescriptor::Unsigned(hdf5::types::IntSize::U1)) => {
+                self.check_storage(&dataset, path)?;
+                Ok(ImageStack { frames, height, width })
+            }
             other => Err(self.error(
                 path,
                 format!(
@@ -214,6 +301,7 @@ impl H5 {
     /// A dataset of strings (robomimic's filter keys: fixed-length byte strings).
     pub fn strings(&self, path: &str) -> Result<Vec<String>, CliError> {
         let dataset = self.dataset(path, "a filter key lists demo names")?;
+        self.check_storage(&dataset, path)?;
         if let Ok(v) = dataset.read_raw::<FixedAscii<256>>() {
             return Ok(v.iter().map(|s| s.as_str().to_string()).collect());
         }

@@ -144,7 +144,7 @@ fn write_parquet(path: &Path, batch: RecordBatch, metadata: Option<(String, Stri
     let fail = |e: parquet::errors::ParquetError| CliError::file(path, format!("cannot write: {e}"));
     let mut schema = batch.schema().as_ref().clone();
     if let Some((key, value)) = metadata {
-        schema = schema.with_metadata([(key, value)].into());
+        schema = schema.with_metadata(std::collections::BTreeMap::from([(key, value)]));
     }
     let batch = batch.with_schema(Arc::new(schema)).map_err(|e| CliError::file(path, e))?;
     let file = File::create(path).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;

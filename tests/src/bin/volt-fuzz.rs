@@ -4,8 +4,9 @@
 //! volt-fuzz [--cases N] [--format F] [--seed S] [--work DIR]
 //! ```
 //! prints, per format, the cases run and how many were read, refused and crashed, and where
-//! the first crashing case's files were kept; exits 1 if any case crashed. `worker …` is how
-//! the driver runs the cases, one process at a time.
+//! the first crashing case's files were kept; exits 1 if any case crashed.
+//! `volt-fuzz case --format F --seed S --first N` writes case N's files (to reproduce one) and
+//! prints where. `worker …` is how the driver runs the cases, one process at a time.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,6 +20,7 @@ const USAGE: &str = "usage: volt-fuzz [--cases N] [--format F] [--seed S] [--wor
 
 struct Args {
     worker: bool,
+    case: bool,
     cases: u64,
     first: u64,
     format: Option<String>,
@@ -29,6 +31,7 @@ struct Args {
 fn parse(mut args: impl Iterator<Item = String>) -> Result<Args, String> {
     let mut parsed = Args {
         worker: false,
+        case: false,
         cases: 200,
         first: 0,
         format: None,
@@ -40,6 +43,7 @@ fn parse(mut args: impl Iterator<Item = String>) -> Result<Args, String> {
         let number = |text: String| text.parse::<u64>().map_err(|_| format!("{arg} {text:?}: not a whole number"));
         match arg.as_str() {
             "worker" => parsed.worker = true,
+            "case" => parsed.case = true,
             "--cases" => parsed.cases = number(value()?)?,
             "--first" => parsed.first = number(value()?)?,
             "--seed" => parsed.seed = number(value()?)?,
@@ -76,6 +80,14 @@ fn run() -> Result<ExitCode, String> {
         })?],
         None => formats::FORMATS.iter().collect(),
     };
+    if args.case {
+        let format = chosen[0];
+        let dir = args.work.join(format.name).join(format!("case-{}", args.first));
+        let (input, what) =
+            fuzz::prepare(format, args.seed, args.first, &dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        println!("{}\n{what}", input.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     if args.worker {
         let format = chosen[0];
         let work = args.work.join(format.name);
