@@ -89,3 +89,46 @@ fn inputs_that_crashed_a_reader_are_refused() {
         assert!(!out.exists(), "{file}: nothing half-written");
     }
 }
+
+/// One damaged recording among good ones: the commands over many episodes stop before writing
+/// anything and say which file, and which of how many, it was.
+#[test]
+fn a_bad_file_in_a_directory_stops_the_run_with_nothing_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let demos = volt_tests::repo().join("assets/demos/sim");
+    for name in ["pick-and-place-0000.mcap", "push-cup-0000.mcap", "tower-transfer-0000.mcap"] {
+        std::fs::copy(demos.join(name), dir.path().join(name)).unwrap();
+    }
+    let damaged = dir.path().join("push-cup-0000.mcap");
+    let bytes = std::fs::read(&damaged).unwrap();
+    std::fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
+    let out = dir.path().join("out");
+    let labels = demos.join("ground_truth");
+    let data = dir.path().to_str().unwrap();
+    let runs: [Vec<&str>; 3] = [
+        vec!["info", data],
+        vec!["label", data, "--method", "sail", "--out", out.to_str().unwrap()],
+        vec![
+            "resample",
+            data,
+            "--labels",
+            labels.to_str().unwrap(),
+            "--rates",
+            "speed-up=4,maintain-speed=2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    ];
+    for args in runs {
+        let output = volt_tests::volt(&args);
+        let stderr = volt_tests::stderr(&output);
+        assert_eq!(output.status.code(), Some(2), "volt {}: {stderr}", args[0]);
+        assert!(
+            stderr.contains(damaged.to_str().unwrap()) && stderr.contains("file 2 of 3"),
+            "volt {}: {stderr}",
+            args[0]
+        );
+        assert!(stderr.contains("stopped before writing anything"), "volt {}: {stderr}", args[0]);
+        assert!(!out.exists(), "volt {}: nothing written", args[0]);
+    }
+}

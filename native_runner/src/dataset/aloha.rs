@@ -71,7 +71,7 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<AlohaDataset, CliError> {
         return Err(CliError::file(path, "holds no episode_N.hdf5 files"));
     }
     let fps = fps.unwrap_or(DEFAULT_FPS);
-    let episodes: Vec<AlohaEpisode> = files.iter().map(|f| read_episode(f, fps)).collect::<Result<_, _>>()?;
+    let episodes = super::read_each(&files, path, |f| read_episode(f, fps))?;
     let width = episodes[0].episode.state.width();
     if let Some(e) = episodes.iter().find(|e| e.episode.state.width() != width) {
         return Err(CliError::file(

@@ -69,11 +69,15 @@ pub enum Dataset {
 
 impl Dataset {
     /// Reads the dataset at `path` (with `options`: MCAP's topics and clock, the control rate).
+    ///
+    /// Every recording is read before any command writes anything, so one bad file in a
+    /// directory stops the run with nothing written, its error naming the file (a command that
+    /// skipped it would write a dataset silently missing episodes).
     pub fn open(path: &Path, options: &mcap_read::ReadOptions) -> Result<Self, CliError> {
         match kind_of(path)? {
             DatasetKind::Mcap => {
                 let files = mcap_files(path)?;
-                Ok(Dataset::Mcap(files.iter().map(|f| mcap_read::read(f, options)).collect::<Result<_, _>>()?))
+                Ok(Dataset::Mcap(read_each(&files, path, |f| mcap_read::read(f, options))?))
             }
             DatasetKind::LeRobot => Ok(Dataset::LeRobot(lerobot_read::read(path)?)),
             DatasetKind::Robomimic => Ok(Dataset::Robomimic(robomimic::read(path, options.rate_hz)?)),
@@ -115,6 +119,33 @@ impl Dataset {
             Dataset::Aloha(d) => d.episodes[episode].path.clone(),
         }
     }
+}
+
+/// Reads every file of a dataset directory `dir` in turn; the first that fails stops the run,
+/// its error saying which of how many it was and that nothing was written.
+pub(crate) fn read_each<T>(
+    files: &[PathBuf],
+    dir: &Path,
+    read: impl Fn(&Path) -> Result<T, CliError>,
+) -> Result<Vec<T>, CliError> {
+    let count = files.len();
+    files
+        .iter()
+        .enumerate()
+        .map(|(k, file)| {
+            read(file).map_err(|e| match count {
+                1 => e,
+                _ => CliError {
+                    message: format!(
+                        "{} (file {} of {count} in {}; stopped before writing anything: fix the file or move it out)",
+                        e.message,
+                        k + 1,
+                        dir.display()
+                    ),
+                },
+            })
+        })
+        .collect()
 }
 
 const WHAT_IS_A_DATASET: &str = "give an .mcap file or a directory of them, a LeRobot dataset directory, a robomimic .hdf5 file, or an ALOHA directory of episode_N.hdf5 (or one of them)";
