@@ -129,12 +129,18 @@ impl Example {
     }
 }
 
-/// The examples shipped in `prompts/examples/`, sorted by file name.
+/// The examples shipped in `prompts/examples/`, sorted by file name: three written ones (text)
+/// and the bundled simulated demos with their ground-truth labels (with videos; each is left
+/// out for its own task by [`examples_for`]).
 pub fn builtin_examples() -> Vec<(String, Example)> {
     let files = [
         ("drawer.json", include_str!("../../prompts/examples/drawer.json")),
         ("hang_mug.json", include_str!("../../prompts/examples/hang_mug.json")),
+        ("pick-and-place-0000.json", include_str!("../../prompts/examples/pick-and-place-0000.json")),
+        ("plug-insertion-0000.json", include_str!("../../prompts/examples/plug-insertion-0000.json")),
+        ("push-cup-0000.json", include_str!("../../prompts/examples/push-cup-0000.json")),
         ("stack_blocks.json", include_str!("../../prompts/examples/stack_blocks.json")),
+        ("tower-transfer-0000.json", include_str!("../../prompts/examples/tower-transfer-0000.json")),
     ];
     files
         .iter()
@@ -241,16 +247,18 @@ mod tests {
     }
 
     #[wasm_bindgen_test(unsupported = test)]
-    fn examples_are_valid_answers_of_other_tasks() {
+    fn examples_are_valid_answers_and_never_shown_for_their_own_task() {
         let examples = builtin_examples();
-        assert!(examples.len() >= 3);
+        assert_eq!(examples.len(), 7);
         for (name, example) in &examples {
             let context = ReplyContext::new(example.fps, example.frame_count);
             let parsed = parse_reply(&example.answer_json(), &context, &NormalizeOptions::default()).unwrap();
             assert!(parsed.warnings.is_empty(), "{name}: {:?}", parsed.warnings);
-            for paper_task in ["pick and place", "push cup", "tower", "plug", "sort"] {
-                assert!(!example.task.to_lowercase().contains(paper_task), "{name} overlaps a paper task");
-            }
+            // The simulated demos carry videos; each is left out when labelling its own task.
+            assert_eq!(example.video.is_some(), name.ends_with("-0000.json"), "{name}");
+            let (kept, left_out) = examples_for(&examples, &example.task);
+            assert_eq!(left_out, vec![name.clone()]);
+            assert_eq!(kept.len(), examples.len() - 1);
         }
     }
 

@@ -32,6 +32,9 @@ pub enum Command {
     Plan(PlanArgs),
     /// Render the VLM prompt for a task, as it would be sent, with its hash.
     Prompt(PromptArgs),
+    /// Make in-context examples for the VLM from labelled episodes (task, video, answer), laid
+    /// out like prompts/examples/ for --prompts DIR.
+    Examples(ExamplesArgs),
     /// AWE waypoints of a trajectory, printed as JSON {"waypoints": [...], "max_error": e}.
     Waypoints(WaypointsArgs),
     /// The main job on the bundled simulated demos: label them (SAIL, and the VLM with
@@ -687,9 +690,10 @@ pub struct VoltArgs {
     /// A directory laid out like prompts/ to use instead.
     #[arg(long, value_name = "DIR")]
     pub prompts: Option<PathBuf>,
-    /// How in-context examples are sent: with their videos, as text, or not at all.
-    #[arg(long, value_enum, default_value = "text")]
-    pub examples: ExamplesChoice,
+    /// How in-context examples are sent: with their videos, as text, or not at all (default:
+    /// video where the examples have videos, as the bundled ones do; else text).
+    #[arg(long, value_enum)]
+    pub examples: Option<ExamplesChoice>,
     /// The task description of episodes that have none.
     #[arg(long)]
     pub task: Option<String>,
@@ -1060,6 +1064,31 @@ pub enum ExamplesChoice {
 }
 
 #[derive(Args, Debug)]
+pub struct ExamplesArgs {
+    /// The dataset (any kind `volt info` reads).
+    pub path: PathBuf,
+    /// The labels directory (<episode id>.labels.json); episodes without one are left out.
+    #[arg(long)]
+    pub labels: PathBuf,
+    /// The examples directory to write (<episode id>.json and .mp4).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    /// The camera shown (default: the first fixed one).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second of the video (the labeller's --fps).
+    #[arg(long, default_value_t = 2.0)]
+    pub fps: f64,
+    /// Frames scaled down to at most this many pixels on their longer side.
+    #[arg(long, default_value_t = 640)]
+    pub max_side: u32,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
+#[derive(Args, Debug)]
 pub struct PromptArgs {
     /// The task description given to the VLM.
     #[arg(long)]
@@ -1072,7 +1101,8 @@ pub struct PromptArgs {
     /// A directory laid out like prompts/ (system.md, user.md, examples/) to use instead.
     #[arg(long, value_name = "DIR")]
     pub prompts: Option<PathBuf>,
-    #[arg(long, value_enum, default_value = "text")]
+    /// Examples shown (video and text render the same text; none leaves them out).
+    #[arg(long, value_enum, default_value = "video")]
     pub examples: ExamplesChoice,
     /// Print the rendered prompt as JSON.
     #[arg(long)]
@@ -1192,6 +1222,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Labels(LabelsCommand::Compare(args)) => labels::compare(&args, out, err),
         Command::Plan(args) => plan::run(&args, out, err),
         Command::Prompt(args) => prompt::run(&args, out, err),
+        Command::Examples(args) => crate::commands::vlm_label::examples::run(&args, out),
         Command::Waypoints(args) => waypoints::run(&args, out),
         Command::Demo(args) => crate::commands::demo::run(&args, out, err),
         Command::App(args) => crate::desktop::run(&args).map(|()| 0),

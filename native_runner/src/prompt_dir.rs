@@ -17,6 +17,18 @@ pub fn load_prompt_set(dir: &Path) -> Result<PromptSet, CliError> {
     PromptSet::from_texts(&dir.display().to_string(), &system, &user).map_err(CliError::usage)
 }
 
+/// The videos of the bundled examples (`prompts/examples/*.mp4`), by file name: kept out of
+/// `volt-core` so the browser app does not carry them.
+pub fn bundled_video(file: &str) -> Option<&'static [u8]> {
+    let videos: [(&str, &[u8]); 4] = [
+        ("pick-and-place-0000.mp4", include_bytes!("../../prompts/examples/pick-and-place-0000.mp4")),
+        ("plug-insertion-0000.mp4", include_bytes!("../../prompts/examples/plug-insertion-0000.mp4")),
+        ("push-cup-0000.mp4", include_bytes!("../../prompts/examples/push-cup-0000.mp4")),
+        ("tower-transfer-0000.mp4", include_bytes!("../../prompts/examples/tower-transfer-0000.mp4")),
+    ];
+    videos.iter().find(|(name, _)| *name == file).map(|(_, bytes)| *bytes)
+}
+
 /// The examples in `dir/examples/` (sorted by file name), or the embedded ones when `dir` is
 /// `None` or has no `examples/` folder.
 pub fn load_examples(dir: Option<&Path>) -> Result<Vec<(String, Example)>, CliError> {

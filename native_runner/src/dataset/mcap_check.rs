@@ -406,7 +406,7 @@ mod tests {
     #[test]
     fn a_good_file_passes_and_bounds_its_records() {
         let bytes = std::fs::read(FIXTURE).unwrap();
-        let layout = check(&write(&bytes).path().to_path_buf()).unwrap();
+        let layout = check(write(&bytes).path()).unwrap();
         assert_eq!(layout.file_bytes, bytes.len() as u64);
         assert!(layout.record_limit_bytes >= layout.file_bytes);
     }

@@ -123,8 +123,7 @@ pub struct Messages {
 }
 
 impl Messages {
-    fn fail(&mut self, problem: impl std::fmt::Display) -> CliError {
-        self.done = true;
+    fn fail(&self, problem: impl std::fmt::Display) -> CliError {
         let reached = self.consumed.load(Ordering::Relaxed);
         corrupt(&self.path, format!("in the first {reached} bytes: {problem}"))
     }
@@ -188,7 +187,6 @@ impl Messages {
                 return Err(self.fail(e));
             }
         }
-        self.done = true;
         Ok(None)
     }
 }
@@ -200,7 +198,10 @@ impl Iterator for Messages {
         if self.done {
             return None;
         }
-        self.next_message().transpose()
+        let item = self.next_message().transpose();
+        // The first error ends the stream, as the end of the file does.
+        self.done = !matches!(item, Some(Ok(_)));
+        item
     }
 }
 

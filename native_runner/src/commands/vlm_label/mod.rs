@@ -12,6 +12,7 @@
 //! merging chunk labels into the episode's.
 
 mod batch;
+pub(crate) mod examples;
 mod live;
 
 pub(crate) use batch::{read_batch, write_batch};
@@ -169,26 +170,32 @@ impl RequestPlan {
             None => args.volt.prompt.embedded(),
         };
         let examples = match args.volt.examples {
-            ExamplesChoice::Text | ExamplesChoice::Video => {
-                crate::prompt_dir::load_examples(args.volt.prompts.as_deref())?
-            }
-            ExamplesChoice::None => Vec::new(),
+            Some(ExamplesChoice::None) => Vec::new(),
+            _ => crate::prompt_dir::load_examples(args.volt.prompts.as_deref())?,
         };
-        // --examples video: each example's mp4, from the examples folder of --prompts.
+        // Each example's mp4: from the examples folder of --prompts, or the bundled ones.
+        let folder = args.volt.prompts.as_ref().map(|d| d.join("examples"));
         let mut example_videos = BTreeMap::new();
-        if args.volt.examples == ExamplesChoice::Video {
-            let folder = args.volt.prompts.as_ref().map(|d| d.join("examples"));
+        if args.volt.examples != Some(ExamplesChoice::Text) {
             for (name, example) in &examples {
-                let (Some(file), Some(folder)) = (&example.video, &folder) else { continue };
-                let path = folder.join(file);
-                let bytes = std::fs::read(&path)
-                    .map_err(|e| CliError::file(&path, format!("cannot read the video of example {name}: {e}")))?;
+                let Some(file) = &example.video else { continue };
+                let bytes = match &folder {
+                    Some(folder) => {
+                        let path = folder.join(file);
+                        std::fs::read(&path).map_err(|e| {
+                            CliError::file(&path, format!("cannot read the video of example {name}: {e}"))
+                        })?
+                    }
+                    None => crate::prompt_dir::bundled_video(file)
+                        .ok_or_else(|| CliError::usage(format!("example {name}: no bundled video {file}")))?
+                        .to_vec(),
+                };
                 let base64 = base64::engine::general_purpose::STANDARD.encode(bytes);
                 example_videos.insert(name.clone(), Video::Mp4 { base64, sample_fps: args.volt.fps });
             }
-            if example_videos.is_empty() {
+            if example_videos.is_empty() && args.volt.examples == Some(ExamplesChoice::Video) {
                 return Err(CliError::usage(
-                    "--examples video: no example has a video; give --prompts DIR whose examples/*.json name an mp4 in \"video\"",
+                    "--examples video: no example has a video; give --prompts DIR whose examples/*.json name an mp4 in \"video\" (`volt examples` makes them)",
                 ));
             }
         }
