@@ -636,6 +636,6 @@ These labels keep the push at demonstrated speed.";
         );
         let echoed = PAPER_STYLE.replacen("\"speed-up\"\n", "\"speed-up/maintain-speed\"\n", 1);
         let err = parse_reply(&echoed, &context(), &NormalizeOptions::default()).unwrap_err().to_string();
-        assert!(err.contains("segment 0") && err.contains("list of choices"), "{err}");
+        assert!(err.contains("segment 1:") && err.contains("list of choices"), "{err}");
     }
 }

@@ -117,7 +117,7 @@ fn prompt_renders_and_leaves_out_the_tasks_own_example() {
     assert!(stderr(&output).contains("stack_blocks.json is of the target task itself"), "{}", stderr(&output));
     let report: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
     assert_eq!(report["left_out"], serde_json::json!(["stack_blocks.json"]));
-    assert_eq!(report["rendered"]["examples"].as_array().unwrap().len(), 2);
+    assert_eq!(report["rendered"]["examples"].as_array().unwrap().len(), 6);
     assert!(report["rendered"]["user"].as_str().unwrap().contains("00:00.00 - 00:18.00"));
     let simple = volt(&[
         "prompt",

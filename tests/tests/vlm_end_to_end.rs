@@ -62,6 +62,32 @@ fn labels_every_episode_and_a_rerun_sends_nothing() {
     assert_eq!(server.requests().len(), 2, "nothing is sent again");
 }
 
+/// Labels made with another prompt are not taken for this prompt's: the request key hashes the
+/// whole body, so a rerun with the paper's prompt over labels of our earlier wording asks again,
+/// and each label file's provenance names the prompt and its hash.
+#[test]
+fn labels_of_another_prompt_are_asked_for_again() {
+    let server = StandIn::start(MODEL);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("labels");
+    let ours = label(&server.url, &out, &["--prompt", "volt-rs"]);
+    assert_eq!(ours.status.code(), Some(0), "{}", stderr(&ours));
+    let before = read_labels(&out, "episode_000000").provenance;
+    assert_eq!(server.requests().len(), 2);
+    assert!(server.requests()[0]["messages"][0]["content"].as_str().unwrap().starts_with("You segment videos"));
+
+    let paper = label(&server.url, &out, &[]);
+    assert_eq!(paper.status.code(), Some(0), "{}", stderr(&paper));
+    assert!(stdout(&paper).contains("labelled        2"), "{}", stdout(&paper));
+    assert_eq!(server.requests().len(), 4, "both episodes asked again");
+    let system = server.requests()[2]["messages"][0]["content"].as_str().unwrap().to_string();
+    assert!(system.starts_with("You are a helpful assistant that generates labels"), "{system}");
+    let after = read_labels(&out, "episode_000000").provenance;
+    assert!(after.prompt_hash.is_some() && after.prompt_hash != before.prompt_hash);
+    assert_eq!(after.parameters["prompt"], "paper");
+    assert_eq!(before.parameters["prompt"], "volt-rs");
+}
+
 #[test]
 fn retries_errors_and_reasks_bad_replies() {
     let server = StandIn::start(MODEL);
@@ -350,10 +376,30 @@ fn examples_can_carry_their_own_videos() {
     assert!(messages[1]["content"][0]["video_url"]["url"].as_str().unwrap().starts_with("data:video/mp4;base64,"));
     assert!(messages[1]["content"][1]["text"].as_str().unwrap().contains("drawer"));
 
-    // Without any example video, --examples video says what to do.
-    let none = label(&server.url, &dir.path().join("x"), &["--examples", "video"]);
+    // Examples without videos: --examples video says what to do; by default they go as text.
+    std::fs::copy(repo().join("prompts/examples/drawer.json"), prompts.join("examples/drawer.json")).unwrap();
+    let prompts_arg = prompts.to_str().unwrap();
+    let none = label(&server.url, &dir.path().join("x"), &["--examples", "video", "--prompts", prompts_arg]);
     assert_eq!(none.status.code(), Some(2));
     assert!(stderr(&none).contains("--prompts DIR"), "{}", stderr(&none));
+    let asked = server.requests().len();
+    let text = label(&server.url, &dir.path().join("y"), &["--prompts", prompts_arg]);
+    assert_eq!(text.status.code(), Some(0), "{}", stderr(&text));
+    assert!(server.requests()[asked]["messages"][1]["content"].is_string(), "a text turn");
+
+    // The bundled examples: the simulated demos go with their videos by default.
+    let asked = server.requests().len();
+    let bundled = label(&server.url, &dir.path().join("z"), &[]);
+    assert_eq!(bundled.status.code(), Some(0), "{}", stderr(&bundled));
+    let messages = server.requests()[asked]["messages"].as_array().unwrap().clone();
+    let with_video = messages
+        .iter()
+        .filter(|m| {
+            m["role"] == "user"
+                && m["content"][0]["video_url"]["url"].as_str().is_some_and(|u| u.starts_with("data:video/mp4"))
+        })
+        .count();
+    assert_eq!(with_video, 4, "the four simulated demos' videos");
 }
 
 #[test]

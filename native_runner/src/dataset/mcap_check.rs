@@ -58,7 +58,7 @@ pub struct McapLayout {
 
 /// A refusal: where in the file and what.
 fn at(path: &Path, offset: u64, problem: impl std::fmt::Display) -> CliError {
-    CliError::file(path, format!("not a readable MCAP file: byte {offset}: {problem}"))
+    CliError::file(path, format!("not a readable MCAP file (truncated or corrupt?): byte {offset}: {problem}"))
 }
 
 /// Reads exactly `buf.len()` bytes at the current position, or says the file ends early.
