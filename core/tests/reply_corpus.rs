@@ -57,6 +57,8 @@ const REQUIRED_CATEGORIES: &[&str] = &[
     "empty-list",
     "empty-reply",
     "prose-only",
+    // The paper's own reply format (its prompt, word for word, asks for it).
+    "paper-format",
     // Realistic episodes.
     "clean",
     "plug-insertion",
