@@ -6,6 +6,7 @@
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 //! - [`offscreen`]: the simulated cameras rendered offscreen with wgpu.
 //! - [`output`]: atomic writes.
+//! - [`panics`]: third-party decoders' panics on corrupt input, contained.
 //! - [`prompt_dir`]: prompt templates and examples from a directory.
 //! - [`vlm_client`]: chat completions against vLLM servers, with retries.
 //! - [`desktop`]: the desktop window of the label editor.
@@ -24,6 +25,7 @@ pub mod labels_input;
 pub mod matrix_input;
 pub mod offscreen;
 pub mod output;
+pub mod panics;
 pub mod plot;
 pub mod policy;
 pub mod prompt_dir;

@@ -53,10 +53,17 @@ fn mutations_are_seeded_and_change_what_they_are_given() {
 #[test]
 fn inputs_that_crashed_a_reader_are_refused() {
     let regressions = volt_tests::repo().join("tests/fixtures/fuzz/regressions");
-    let cases: [(&str, &str, &[&str], &str); 4] = [
+    let cases: [(&str, &str, &[&str], &str); 5] = [
         // parquet 57 panicked on an out-of-range dictionary index (fixed upstream in 58).
         ("lerobot_v30", "data/chunk-000/file-000.parquet", &["info"], "dictionary index out of bounds"),
         ("lerobot_v21", "data/chunk-000/episode_000001.parquet", &["frames", "--episode", "1"], "dictionary index"),
+        // parquet 60.2 still panics in its byte-stream-split decoder: contained, reported.
+        (
+            "lerobot_v21",
+            "data/chunk-000/episode_000000.parquet",
+            &["info"],
+            "its decoder failed on it (index out of bounds",
+        ),
         // libhdf5 followed a chunk larger than its dataset into memory it did not own (SIGSEGV).
         ("robomimic_lift.hdf5", "", &["frames", "--episode", "demo_0", "--camera", "agentview"], "chunk shape"),
         // A shape claiming 3.3 GB in a 29 KB file was allocated before libhdf5 refused it.
@@ -65,6 +72,7 @@ fn inputs_that_crashed_a_reader_are_refused() {
     let files = [
         "lerobot_v30-dictionary-index.parquet",
         "lerobot_v21-index-out-of-range.parquet",
+        "lerobot_v21-byte-stream-split.parquet",
         "robomimic-chunk-larger-than-shape.hdf5",
         "aloha-shape-beyond-file.hdf5",
     ];
@@ -85,6 +93,7 @@ fn inputs_that_crashed_a_reader_are_refused() {
         let output = volt_tests::volt(&args);
         let stderr = volt_tests::stderr(&output);
         assert_eq!(output.status.code(), Some(2), "{file}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{file}: a contained panic is not printed: {stderr}");
         assert!(stderr.contains(damaged.to_str().unwrap()) && stderr.contains(expected), "{file}: {stderr}");
         assert!(!out.exists(), "{file}: nothing half-written");
     }

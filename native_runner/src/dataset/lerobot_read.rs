@@ -95,13 +95,23 @@ pub fn fill_template(template: &str, values: &[(&str, String)]) -> String {
     out
 }
 
-/// Reads every record batch of a parquet file.
+/// Reads every record batch of a parquet file. The parquet crate still panics on some corrupt
+/// pages (seen with parquet 60.2: an index past the end in its byte-stream-split decoder); such
+/// a panic is contained and reported as the file's error.
 pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, CliError> {
     let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .and_then(|b| b.build())
-        .map_err(|e| CliError::file(path, format!("not a readable parquet file: {e}")))?;
-    reader.collect::<Result<Vec<_>, _>>().map_err(|e| CliError::file(path, format!("not a readable parquet file: {e}")))
+    let decode = || -> Result<Vec<RecordBatch>, String> {
+        let reader =
+            ParquetRecordBatchReaderBuilder::try_new(file).and_then(|b| b.build()).map_err(|e| e.to_string())?;
+        reader.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())
+    };
+    match crate::panics::contained(decode) {
+        Ok(Ok(batches)) => Ok(batches),
+        Ok(Err(e)) => Err(CliError::file(path, format!("not a readable parquet file: {e}"))),
+        Err(panic) => {
+            Err(CliError::file(path, format!("not a readable parquet file: its decoder failed on it ({panic})")))
+        }
+    }
 }
 
 fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, String> {

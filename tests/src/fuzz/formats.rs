@@ -19,6 +19,8 @@ pub struct Format {
     pub fixtures: &'static [&'static str],
     /// Reads the case (the mutated copy of a fixture): Ok with a summary, Err with the message.
     pub read: fn(&Path) -> Result<String, String>,
+    /// Readers run per case, each allowed [`super::TIME_LIMIT`].
+    pub readers: u32,
 }
 
 /// Where the harness keeps the fixtures it makes itself (an lz4 MCAP, a trained run's
@@ -41,11 +43,17 @@ pub const FORMATS: &[Format] = &[
             "assets/demos/sim/push-cup-0000.mcap",
         ],
         read: read_dataset,
+        readers: 1,
     },
-    Format { name: "lerobot-v3.0", fixtures: &["tests/fixtures/datasets/lerobot_v30"], read: read_dataset },
-    Format { name: "lerobot-v2.1", fixtures: &["tests/fixtures/datasets/lerobot_v21"], read: read_dataset },
-    Format { name: "robomimic", fixtures: &["tests/fixtures/datasets/robomimic_lift.hdf5"], read: read_dataset },
-    Format { name: "aloha", fixtures: &["tests/fixtures/datasets/aloha_sim"], read: read_dataset },
+    Format { name: "lerobot-v3.0", fixtures: &["tests/fixtures/datasets/lerobot_v30"], read: read_dataset, readers: 1 },
+    Format { name: "lerobot-v2.1", fixtures: &["tests/fixtures/datasets/lerobot_v21"], read: read_dataset, readers: 1 },
+    Format {
+        name: "robomimic",
+        fixtures: &["tests/fixtures/datasets/robomimic_lift.hdf5"],
+        read: read_dataset,
+        readers: 1,
+    },
+    Format { name: "aloha", fixtures: &["tests/fixtures/datasets/aloha_sim"], read: read_dataset, readers: 1 },
     Format {
         name: "labels",
         fixtures: &[
@@ -53,6 +61,7 @@ pub const FORMATS: &[Format] = &[
             "assets/demos/sim/ground_truth/tower-transfer-0000.labels.json",
         ],
         read: read_labels,
+        readers: 1,
     },
     Format {
         name: "vlm-reply",
@@ -63,10 +72,11 @@ pub const FORMATS: &[Format] = &[
             "tests/fixtures/fuzz/replies/chat_completion.json",
         ],
         read: read_reply,
+        readers: 1,
     },
-    Format { name: "sim-json", fixtures: &["assets/demos/sim/sim.json"], read: read_sim_json },
-    Format { name: "run-json", fixtures: &["generated/run/run.json"], read: read_run_json },
-    Format { name: "onnx", fixtures: &["generated/run/policy.onnx"], read: read_onnx },
+    Format { name: "sim-json", fixtures: &["assets/demos/sim/sim.json"], read: read_sim_json, readers: 1 },
+    Format { name: "run-json", fixtures: &["generated/run/run.json"], read: read_run_json, readers: 1 },
+    Format { name: "onnx", fixtures: &["generated/run/policy.onnx"], read: read_onnx, readers: 1 },
     Format {
         name: "server",
         fixtures: &[
@@ -74,8 +84,14 @@ pub const FORMATS: &[Format] = &[
             "assets/demos/sim/ground_truth/pick-and-place-0000.labels.json",
         ],
         read: save_through_server,
+        readers: 1,
     },
-    Format { name: "cli-mcap", fixtures: &["assets/demos/sim/push-cup-0000.mcap"], read: through_the_commands },
+    Format {
+        name: "cli-mcap",
+        fixtures: &["assets/demos/sim/push-cup-0000.mcap"],
+        read: through_the_commands,
+        readers: 3,
+    },
 ];
 
 /// A fixture's path on disk: `generated/…` lies in [`GENERATED`], the rest in the repository.
@@ -177,7 +193,11 @@ fn through_the_commands(path: &Path) -> Result<String, String> {
     ];
     let mut refusals = Vec::new();
     for args in &runs {
+        let started = std::time::Instant::now();
         let output = std::process::Command::new(volt).args(args).output().map_err(text)?;
+        if started.elapsed() > super::TIME_LIMIT {
+            panic!("volt {} took {:.1} s", args[0], started.elapsed().as_secs_f64());
+        }
         let stderr = String::from_utf8_lossy(&output.stderr);
         let last = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").to_string();
         match output.status.code() {

@@ -5,7 +5,8 @@
 //! on it in-process under `catch_unwind`. The outcome is *read* (the reader accepted it),
 //! *refused* (it returned an error) or *crashed*: a panic, an abort or a signal (the worker
 //! process died; the driver notices and starts a new one after that case), a peak of live heap
-//! over [`MEMORY_LIMIT_BYTES`], or a run over [`TIME_LIMIT`].
+//! over [`MEMORY_LIMIT_BYTES`], or a reader running over [`TIME_LIMIT`] (wall time: run the long
+//! run on an otherwise idle machine).
 //!
 //! The driver ([`drive`]) runs workers (`volt-fuzz worker …`, the same binary) one after another
 //! and keeps each crashing case's files for a regression fixture.
@@ -147,7 +148,7 @@ pub fn run_reader(format: &Format, input: &Path) -> (Outcome, String) {
     if peak > MEMORY_LIMIT_BYTES {
         return (Outcome::Crashed(format!("peak heap {} MiB", peak >> 20)), message);
     }
-    if elapsed > TIME_LIMIT {
+    if elapsed > TIME_LIMIT * format.readers {
         return (Outcome::Crashed(format!("took {:.1} s", elapsed.as_secs_f64())), message);
     }
     (outcome, message)
@@ -264,7 +265,7 @@ pub fn drive(harness: &Path, format: &Format, seed: u64, cases: u64, work: &Path
         let mut started: Option<(u64, String)> = None;
         let died = loop {
             // A case over the time limit (with room for a loaded machine) is killed.
-            match lines.recv_timeout(TIME_LIMIT * 3) {
+            match lines.recv_timeout(TIME_LIMIT * 3 * format.readers) {
                 Ok(line) => {
                     if let Some(rest) = line.strip_prefix("start ") {
                         let (number, what) = rest.split_once(' ').unwrap_or((rest, ""));
