@@ -27,6 +27,21 @@ pub fn volt_binary() -> PathBuf {
     binary
 }
 
+/// Copies the directory `from` (and everything under it) to `to`.
+pub fn copy_dir(from: &Path, to: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for entry in std::fs::read_dir(from)? {
+        let entry = entry?;
+        let target = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_dir(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), target)?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs `volt` with `args` in the repository root.
 pub fn volt(args: &[&str]) -> Output {
     Command::new(volt_binary()).args(args).current_dir(repo()).output().unwrap()

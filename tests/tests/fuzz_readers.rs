@@ -80,8 +80,11 @@ fn inputs_that_crashed_a_reader_are_refused() {
         let dir = tempfile::tempdir().unwrap();
         let source = volt_tests::repo().join("tests/fixtures/datasets").join(fixture);
         let copy = dir.path().join(fixture);
-        let status = Command::new("cp").arg("-r").arg(&source).arg(&copy).status().unwrap();
-        assert!(status.success());
+        if source.is_dir() {
+            volt_tests::copy_dir(&source, &copy).unwrap();
+        } else {
+            std::fs::copy(&source, &copy).unwrap();
+        }
         let damaged = if inside.is_empty() { copy.clone() } else { copy.join(inside) };
         std::fs::copy(regressions.join(file), &damaged).unwrap();
         let out = dir.path().join("out");

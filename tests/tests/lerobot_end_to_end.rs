@@ -10,7 +10,7 @@ use volt::dataset::frames::jpeg_frames;
 use volt::dataset::lerobot_read::{self, LeRobotDataset};
 use volt::dataset::Dataset;
 use volt_core::timecode::nearest_frame;
-use volt_tests::{painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
+use volt_tests::{copy_dir, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
 
 fn fixture(name: &str) -> PathBuf {
     repo().join("tests/fixtures/datasets").join(name)
@@ -146,19 +146,6 @@ fn frames_and_labels_work_on_lerobot() {
     assert!(labels.join("episode_000000.labels.json").is_file() && labels.join("episode_000001.labels.json").is_file());
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.path().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 #[test]
 fn bad_datasets_are_named_and_old_outputs_kept() {
     let dir = tempfile::tempdir().unwrap();
@@ -166,7 +153,7 @@ fn bad_datasets_are_named_and_old_outputs_kept() {
     labels_for(&lerobot_read::read(&fixture("lerobot_v21")).unwrap(), &labels);
 
     let old = dir.path().join("old_version");
-    copy_dir(&fixture("lerobot_v21"), &old);
+    copy_dir(&fixture("lerobot_v21"), &old).unwrap();
     let info_path = old.join("meta/info.json");
     let info = std::fs::read_to_string(&info_path).unwrap().replace("\"v2.1\"", "\"v1.6\"");
     std::fs::write(&info_path, info).unwrap();
@@ -179,7 +166,7 @@ fn bad_datasets_are_named_and_old_outputs_kept() {
     );
 
     let no_video = dir.path().join("no_video");
-    copy_dir(&fixture("lerobot_v21"), &no_video);
+    copy_dir(&fixture("lerobot_v21"), &no_video).unwrap();
     std::fs::remove_file(no_video.join("videos/chunk-000/observation.images.wrist/episode_000001.mp4")).unwrap();
     let out = dir.path().join("out");
     let output = volt(&[

@@ -23,7 +23,7 @@ pub(crate) fn now() -> String {
 }
 
 /// What the command modules use.
-pub(crate) mod prelude {
+mod prelude {
     pub(crate) use std::io::Write;
     pub(crate) use std::path::Path;
 

@@ -101,7 +101,14 @@ fn run() -> Result<ExitCode, String> {
     let mut crashed = false;
     for format in chosen {
         let tally = fuzz::drive(&me, format, args.seed, args.cases, &args.work)?;
-        println!("{:<14} {:>6} {:>6} {:>8} {:>8}", format.name, tally.cases, tally.read, tally.refused, tally.crashed);
+        println!(
+            "{:<14} {:>6} {:>6} {:>8} {:>8}",
+            format.name,
+            tally.cases(),
+            tally.read,
+            tally.refused,
+            tally.crashed
+        );
         if let Some((files, what, why)) = &tally.first_crash {
             crashed = true;
             println!("  first crash: {why}\n    case: {what}\n    files kept in {}", files.display());

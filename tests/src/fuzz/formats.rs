@@ -199,7 +199,7 @@ fn through_the_commands(path: &Path) -> Result<String, String> {
             panic!("volt {} took {:.1} s", args[0], started.elapsed().as_secs_f64());
         }
         let stderr = String::from_utf8_lossy(&output.stderr);
-        let last = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").to_string();
+        let last = super::last_line(&stderr);
         match output.status.code() {
             Some(0) => {}
             Some(2) if !stderr.contains("panicked") => refusals.push(format!("volt {}: {last}", args[0])),

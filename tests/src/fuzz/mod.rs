@@ -62,7 +62,7 @@ fn copy_fixture(fixture: &str, dir: &Path) -> std::io::Result<PathBuf> {
     let _ = std::fs::remove_dir_all(dir);
     std::fs::create_dir_all(dir)?;
     if source.is_dir() {
-        copy_dir(&source, &input)?;
+        crate::copy_dir(&source, &input)?;
     } else {
         std::fs::copy(&source, &input)?;
     }
@@ -98,20 +98,6 @@ pub fn prepare(format: &Format, seed: u64, number: u64, dir: &Path) -> std::io::
 
 fn name_hash(name: &str) -> u64 {
     name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
-}
-
-fn copy_dir(from: &Path, to: &Path) -> std::io::Result<()> {
-    std::fs::create_dir_all(to)?;
-    for entry in std::fs::read_dir(from)? {
-        let entry = entry?;
-        let target = to.join(entry.file_name());
-        if entry.file_type()?.is_dir() {
-            copy_dir(&entry.path(), &target)?;
-        } else {
-            std::fs::copy(entry.path(), target)?;
-        }
-    }
-    Ok(())
 }
 
 fn list_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -229,12 +215,18 @@ pub fn worker(format: &Format, seed: u64, first: u64, cases: u64, work: &Path) -
 /// The counts of one format's run.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Tally {
-    pub cases: u64,
     pub read: u64,
     pub refused: u64,
     pub crashed: u64,
     /// The first crashing case: its files (kept), what was done and what happened.
     pub first_crash: Option<(PathBuf, String, String)>,
+}
+
+impl Tally {
+    /// The cases run.
+    pub fn cases(&self) -> u64 {
+        self.read + self.refused + self.crashed
+    }
 }
 
 /// Runs `cases` cases of `format` in worker processes of `harness` (this binary), a new worker
@@ -274,7 +266,6 @@ pub fn drive(harness: &Path, format: &Format, seed: u64, cases: u64, work: &Path
                         let (number, verdict) = rest.split_once(' ').unwrap_or((rest, ""));
                         let number: u64 = number.parse().map_err(|_| format!("worker said {line:?}"))?;
                         let what = started.take().map(|(_, w)| w).unwrap_or_default();
-                        tally.cases += 1;
                         next = number + 1;
                         if verdict.starts_with("read") {
                             tally.read += 1;
@@ -301,7 +292,6 @@ pub fn drive(harness: &Path, format: &Format, seed: u64, cases: u64, work: &Path
             // The worker died inside a case: an abort, a signal or the kill above.
             Some((number, what)) => {
                 let why = died.unwrap_or_else(|| format!("the worker died ({status}): {}", last_line(&stderr)));
-                tally.cases += 1;
                 record_crash(&mut tally, &case_dir, number, what, why);
                 next = number + 1;
             }
@@ -325,7 +315,8 @@ fn record_crash(tally: &mut Tally, work: &Path, number: u64, what: String, why: 
     }
 }
 
-fn last_line(text: &str) -> String {
+/// The last line of `text` that is not blank (a process's closing error).
+pub(crate) fn last_line(text: &str) -> String {
     text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").to_string()
 }
 
