@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what building and testing VOLT-rs needs, skipping whatever is already there:
-# the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, ffmpeg
+# the wasm32 target, wasm-bindgen-cli at the exact version Cargo.toml pins, trunk, wasm-opt
+# (npm's binaryen, for the release web build) and brotli (its precompressed files), ffmpeg
 # from Debian (LeRobot videos are decoded and encoded with it), libhdf5-dev (robomimic and
 # ALOHA datasets), Mesa's software Vulkan driver (the simulated cameras), ONNX Runtime's
 # shared library from the PyPI onnxruntime wheel (exported policies), and with
@@ -41,10 +42,13 @@ if [ "$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" != "$wbg_version
   cargo install wasm-bindgen-cli --version "$wbg_version" --force
 fi
 
+# trunk is built with the dev profile: its release profile (fat LTO, one codegen unit) took
+# 7m20s here on 2 idle cores against 2m48s, and trunk's own work (hashing, copying, calling
+# cargo, wasm-bindgen and wasm-opt) takes about a second of a build either way.
 trunk_version=0.21.14
 if [ "$(trunk --version 2>/dev/null | awk '{print $2}')" != "$trunk_version" ]; then
-  say "installing trunk $trunk_version (about 7-14 minutes on 2 cores)"
-  cargo install trunk --version "$trunk_version" --locked --force
+  say "installing trunk $trunk_version (about 3-5 minutes on 2 cores)"
+  CARGO_PROFILE_DEV_DEBUG=0 cargo install trunk --version "$trunk_version" --locked --debug --force
 fi
 
 apt_install() {
@@ -60,8 +64,20 @@ command -v ffmpeg >/dev/null && command -v ffprobe >/dev/null || base+=(ffmpeg)
 pkg-config --exists hdf5 2>/dev/null || base+=(libhdf5-dev pkg-config)
 # The simulated cameras render offscreen with wgpu: Mesa's lavapipe where there is no GPU.
 [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || base+=(mesa-vulkan-drivers)
+command -v brotli >/dev/null || base+=(brotli)
 if [ ${#base[@]} -gt 0 ]; then
   apt_install "${base[@]}"
+fi
+
+# wasm-opt for the release web build (scripts/build-web.sh): npm's binaryen, pinned; Debian's
+# binaryen is too old for the wasm that Rust emits and trunk's own download fails here.
+binaryen_version=132.0.0
+if [ "$(cat .tools/binaryen/version 2>/dev/null)" != "$binaryen_version" ]; then
+  say "installing wasm-opt (npm binaryen $binaryen_version)"
+  rm -rf .tools/binaryen
+  mkdir -p .tools/binaryen
+  npm install --prefix .tools/binaryen --no-audit --no-fund --loglevel=error "binaryen@$binaryen_version" >/dev/null
+  echo "$binaryen_version" > .tools/binaryen/version
 fi
 
 # ONNX Runtime for the exported policies (`volt deploy`, the export tests): the shared library

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly as CI runs it (.ci/run calls this and nothing else):
 # formatting, clippy (native and wasm32), the workspace tests, volt-core's and volt-app's unit
-# tests in headless Chromium (wasm-pack), the web build (trunk, dev profile), the label editor
-# end to end in headless Chromium against `volt serve` (WebDriver), and the desktop window
-# under Xvfb. Installs what it needs first.
+# tests in headless Chromium (wasm-pack), the web build as users get it (release, wasm-opt,
+# precompressed: scripts/build-web.sh --release), the label editor end to end in headless
+# Chromium against `volt serve` (WebDriver; with the compressed size of the served bundle),
+# and the desktop window under Xvfb. Installs what it needs first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
@@ -36,8 +37,8 @@ step "cargo test" counted cargo test --workspace --locked
 export CHROMEDRIVER; CHROMEDRIVER=$(command -v chromedriver)
 step "volt-core tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" core
 step "volt-app tests in headless Chromium" counted wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" app
-step "web build (trunk, dev profile)" trunk --config trunk.toml build --offline
-step "label editor in headless Chromium (WebDriver)" counted cargo test --workspace --locked --test editor_browser -- --ignored
+step "web build (release, as users get it)" bash scripts/build-web.sh --release
+step "label editor in headless Chromium (WebDriver), the bundle's size on the wire" counted cargo test --workspace --locked --test editor_browser -- --ignored
 step "desktop app opens under Xvfb" bash scripts/desktop-smoke.sh
 
 printf '\n==== timings\n'

@@ -26,7 +26,7 @@ mod view;
 
 use egui::Ui;
 use volt_core::resample::{plan, summarize, IndexMap, PlanSummary, Rates, ResampleError};
-use volt_core::schema::Labels;
+use volt_core::schema::{Labels, GROUND_TRUTH_LABELLER};
 
 use crate::api::{DataSource, EpisodeData, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request};
 use crate::edit::Editor;
@@ -54,6 +54,17 @@ struct ReadLane {
     labels: Option<Labels>,
     warnings: Vec<String>,
     error: Option<String>,
+}
+
+impl ReadLane {
+    /// Whether the lane holds ground-truth phases: by its labels' provenance, or a lane named
+    /// `ground_truth` (as `volt sim demos` names the directory) whose file cannot be read.
+    fn is_ground_truth(&self) -> bool {
+        match &self.labels {
+            Some(labels) => labels.provenance.labeller == GROUND_TRUTH_LABELLER,
+            None => self.labeller == "ground_truth",
+        }
+    }
 }
 
 /// The open episode.
@@ -179,6 +190,11 @@ impl<S: DataSource> VoltApp<S> {
     /// The labellers of the read-only lanes, in lane order.
     pub fn lane_names(&self) -> Vec<&str> {
         self.open.iter().flat_map(|o| o.lanes.iter().map(|l| l.labeller.as_str())).collect()
+    }
+
+    /// The read-only lane marked as ground truth, if the episode has one.
+    pub fn ground_truth_lane(&self) -> Option<&str> {
+        self.open.as_ref()?.lanes.iter().find(|l| l.is_ground_truth()).map(|l| l.labeller.as_str())
     }
 
     /// The connection banner, when the source cannot be reached.
@@ -648,15 +664,15 @@ impl<S: DataSource> VoltApp<S> {
 }
 
 /// Lane order: the VLM's proposal first, then the baselines, other labellers, the ground truth.
-fn lane_rank(labeller: &str) -> (u8, String) {
-    let rank = match labeller {
+fn lane_rank(lane: &ReadLane) -> (u8, String) {
+    let rank = match lane.labeller.as_str() {
+        _ if lane.is_ground_truth() => 4,
         l if l.starts_with("volt") || l.starts_with("vlm") => 0,
         "sail" => 1,
         "demospeedup" => 2,
-        "ground_truth" => 4,
         _ => 3,
     };
-    (rank, labeller.to_string())
+    (rank, lane.labeller.clone())
 }
 
 /// Turns the stored labellings into lanes and the human lane's editor.
@@ -700,7 +716,7 @@ fn take_labellings(open: &mut OpenEpisode, mut set: LabellingSet) {
             }
         })
         .collect();
-    lanes.sort_by_key(|l| lane_rank(&l.labeller));
+    lanes.sort_by_key(lane_rank);
     open.lanes = lanes;
 }
 

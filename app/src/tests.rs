@@ -235,6 +235,23 @@ fn broken_label_files_are_shown_with_their_reason() {
 }
 
 #[test]
+fn the_ground_truth_lane_is_marked_by_its_provenance_and_compared_against() {
+    let mut with_truth = source(false);
+    // Named otherwise than `ground_truth`: the provenance says what it is.
+    with_truth.store("demo", "phases", labels("ground-truth", &[(0, 29, S), (30, 99, M)]).to_json());
+    with_truth.store("demo", "zeta", labels("zeta", &[(0, 99, M)]).to_json());
+    let harness = harness(with_truth);
+    let app = harness.state();
+    assert_eq!(app.ground_truth_lane(), Some("phases"));
+    assert_eq!(app.lane_names(), vec!["sail", "zeta", "phases"], "the ground truth comes last");
+    harness.get_by_label("vs ground truth");
+
+    let harness = self::harness(source(false));
+    assert_eq!(harness.state().ground_truth_lane(), None);
+    assert!(harness.query_by_label("vs ground truth").is_none());
+}
+
+#[test]
 fn playback_and_preview_follow_the_keys() {
     let mut harness = harness(source(true));
     press(&mut harness, Key::ArrowRight);

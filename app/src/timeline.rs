@@ -74,6 +74,8 @@ pub struct Lane<'a> {
     /// Why there are no labels to show.
     pub message: Option<String>,
     pub editable: bool,
+    /// The ground-truth phases: the title is drawn in gold.
+    pub ground_truth: bool,
 }
 
 /// What the pointer did on the timeline.
@@ -225,7 +227,11 @@ fn lane_row(
     let title = Rect::from_min_size(row.min, Vec2::new(TITLE_WIDTH - 6.0, row.height()));
     let bars = Rect::from_min_max(Pos2::new(row.left() + TITLE_WIDTH, row.top()), row.max);
     let painter = ui.painter();
-    let strong = if lane.editable { Color32::from_rgb(120, 220, 120) } else { ui.visuals().strong_text_color() };
+    let strong = match (lane.editable, lane.ground_truth) {
+        (true, _) => Color32::from_rgb(120, 220, 120),
+        (false, true) => Color32::GOLD,
+        (false, false) => ui.visuals().strong_text_color(),
+    };
     painter.text(title.left_top(), Align2::LEFT_TOP, &lane.title, FontId::proportional(13.0), strong);
     painter.with_clip_rect(title).text(
         title.left_bottom(),

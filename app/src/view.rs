@@ -272,14 +272,18 @@ impl<S: DataSource> VoltApp<S> {
             .iter()
             .map(|read| Lane {
                 title: read.labeller.clone(),
-                subtitle: match (&read.labels, read.warnings.len()) {
-                    (Some(l), 0) => l.provenance.model.clone().unwrap_or_else(|| l.provenance.labeller_version.clone()),
-                    (Some(_), n) => format!("shown repaired ({n} repairs)"),
-                    (None, _) => String::new(),
+                subtitle: match (&read.labels, read.warnings.len(), read.is_ground_truth()) {
+                    (Some(_), 0, true) => "ground truth".to_string(),
+                    (Some(l), 0, false) => {
+                        l.provenance.model.clone().unwrap_or_else(|| l.provenance.labeller_version.clone())
+                    }
+                    (Some(_), n, _) => format!("shown repaired ({n} repairs)"),
+                    (None, _, _) => String::new(),
                 },
                 labels: read.labels.as_ref(),
                 message: read.error.clone(),
                 editable: false,
+                ground_truth: read.is_ground_truth(),
             })
             .collect();
         let human_subtitle = match (&open.editor, &open.human_error) {
@@ -294,6 +298,7 @@ impl<S: DataSource> VoltApp<S> {
             labels: open.editor.as_ref().map(|e| &e.labels),
             message: Some("loading…".into()),
             editable: true,
+            ground_truth: false,
         });
         let marks = Marks {
             frames: summary.frames as u64,
@@ -373,7 +378,7 @@ impl<S: DataSource> VoltApp<S> {
     fn agreement_panel(&self, ui: &mut Ui) {
         let Some(open) = &self.open else { return };
         let Some(human) = open.editor.as_ref().map(|e| &e.labels) else { return };
-        let truth = open.lanes.iter().find(|l| l.labeller == "ground_truth").and_then(|l| l.labels.as_ref());
+        let truth = open.lanes.iter().find(|l| l.is_ground_truth()).and_then(|l| l.labels.as_ref());
         ui.label(RichText::new("Agreement (frame accuracy · IoU speed-up · IoU maintain)").strong());
         egui::Grid::new("agreement").striped(true).show(ui, |ui| {
             ui.label("");
@@ -402,7 +407,7 @@ impl<S: DataSource> VoltApp<S> {
                 let Some(labels) = &lane.labels else { continue };
                 ui.label(&lane.labeller);
                 row(ui, labels, human);
-                if let Some(truth) = truth.filter(|_| lane.labeller != "ground_truth") {
+                if let Some(truth) = truth.filter(|_| !lane.is_ground_truth()) {
                     row(ui, labels, truth);
                 }
                 ui.end_row();

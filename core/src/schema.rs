@@ -21,6 +21,9 @@ pub const LABELS_FORMAT: &str = "volt-labels/1";
 /// The file name suffix of a canonical label file: `<episode_id>.labels.json`.
 pub const LABELS_FILE_SUFFIX: &str = ".labels.json";
 
+/// The labeller name of ground-truth phases (the simulated demonstrator's, in provenance).
+pub const GROUND_TRUTH_LABELLER: &str = "ground-truth";
+
 /// The file name of an episode's labels in a labels directory: `<episode_id>.labels.json`.
 /// Ids that could escape the directory or are not portable file names are refused.
 ///

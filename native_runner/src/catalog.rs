@@ -4,6 +4,9 @@
 //! labelling (checked with the core's rules, written atomically, the previous version kept
 //! under `history/`, refused when it was saved elsewhere meanwhile). `volt serve` answers HTTP
 //! with it; the desktop app calls it directly. Answers are `volt_app::api` types.
+//!
+//! The lanes are the labels directories inside the dataset's folder (as `volt sim demos`
+//! writes `ground_truth/`), found without flags, then those given with `--labels`.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -91,9 +94,43 @@ pub fn labellings_arg(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, CliErro
         .collect()
 }
 
+/// The labels directories inside a dataset's folder (`path` itself, or the folder of a single
+/// recording): its subdirectories, by name, holding the labels of at least one of
+/// `episode_ids`, except `human_dir` (the editable lane).
+fn labellings_inside(path: &Path, episode_ids: &[&str], human_dir: &Path) -> Vec<(String, PathBuf)> {
+    let folder = if path.is_dir() { path } else { path.parent().unwrap_or(Path::new(".")) };
+    let Ok(entries) = std::fs::read_dir(folder) else { return Vec::new() };
+    let human = human_dir.canonicalize().ok();
+    let mut found: Vec<(String, PathBuf)> = entries
+        .flatten()
+        .map(|entry| entry.path())
+        .filter(|dir| dir.is_dir() && dir.canonicalize().ok() != human)
+        .filter(|dir| episode_ids.iter().any(|id| labels_file_name(id).is_ok_and(|name| dir.join(name).is_file())))
+        .filter_map(|dir| Some((dir.file_name()?.to_str()?.to_string(), dir)))
+        .filter(|(name, _)| name != "human")
+        .collect();
+    found.sort();
+    found
+}
+
+/// The lanes of a dataset at `path`: the labels directories inside its folder, then `given`
+/// (`--labels`); a found directory also given, or named as a given one, is left to the given.
+fn lanes_of(path: &Path, dataset: &Dataset, given: Vec<(String, PathBuf)>, human_dir: &Path) -> Vec<(String, PathBuf)> {
+    let ids: Vec<&str> = dataset.episodes().iter().map(|e| e.id.as_str()).collect();
+    let same_dir =
+        |a: &Path, b: &Path| a == b || a.canonicalize().ok().is_some_and(|a| b.canonicalize().ok() == Some(a));
+    let mut lanes: Vec<(String, PathBuf)> = labellings_inside(path, &ids, human_dir)
+        .into_iter()
+        .filter(|(name, dir)| !given.iter().any(|(n, d)| n == name || same_dir(d, dir)))
+        .collect();
+    lanes.extend(given);
+    lanes
+}
+
 impl Catalog {
     /// A catalog over `dataset`, read from `path` (its `sim.json`, if any, gives the simulated
-    /// scenes); creates `human_dir` if needed.
+    /// scenes), with the labels directories inside its folder and `labellings` as lanes;
+    /// creates `human_dir` if needed.
     pub fn new(
         dataset: Dataset,
         path: &Path,
@@ -102,6 +139,7 @@ impl Catalog {
     ) -> Result<Self, CliError> {
         std::fs::create_dir_all(&human_dir)
             .map_err(|e| CliError::file(&human_dir, format!("cannot create the human labels directory: {e}")))?;
+        let labellings = lanes_of(path, &dataset, labellings, &human_dir);
         let layouts = if path.join(SIM_FILE).is_file() { read_layouts(path)? } else { BTreeMap::new() };
         Ok(Catalog {
             dataset,

@@ -1,5 +1,6 @@
 //! Benchmark of the label editor in headless Chromium (run by `scripts/bench-editor.sh`, which
-//! builds the release web app and a 1000-frame recording with three cameras): the time from
+//! builds the release web app and a 1000-frame recording with three cameras): the wasm's size
+//! as `volt serve` sends it (bytes on the wire, uncompressed, gzip and brotli), the time from
 //! navigation to the first drawn episode (its lanes on screen) over loopback, and the frame
 //! rate while playing the three cameras (requestAnimationFrame callbacks the page gets in
 //! 5 s: eframe paints in them, so a slow paint lowers the count; "idle", before playing, is
@@ -48,6 +49,14 @@ fn main() {
         first["frames"],
         first["cameras"].as_array().unwrap().len()
     );
+    let (_, _, page) = http("GET", server.port, "/", &[], b"");
+    let page = String::from_utf8_lossy(&page).to_string();
+    let wasm = page.split(['"', '\'']).find(|s| s.ends_with("_bg.wasm")).expect("index.html names the wasm");
+    for accept in ["identity", "gzip", "br"] {
+        let (status, headers, body) = http("GET", server.port, wasm, &[("Accept-Encoding", accept)], b"");
+        let sent = headers.iter().find(|(n, _)| n == "content-encoding").map_or("none", |(_, v)| v.as_str());
+        println!("wasm on the wire, Accept-Encoding {accept}: {} bytes (status {status}, encoding {sent})", body.len());
+    }
 
     let browser = Browser::start(1400, 1000, &tmp.path().join("profile"));
     let started = Instant::now();

@@ -1,13 +1,15 @@
 //! The label editor end to end in a browser: `volt serve` on the bundled simulated demos with
 //! the built web app (dist/), headless Chromium driven over WebDriver. The test waits until the
-//! app has loaded the episode list from the API and drawn the first episode's lanes, then
+//! app has loaded the episode list from the API and drawn the first episode's lanes (the
+//! ground truth inside the dataset folder, found without flags, and the human lane), then
 //! edits the human lane with synthesised pointer and key events on the canvas (click, split,
 //! kind key, drag of the new boundary, Ctrl+S) and checks the labelling saved on disk; then R
 //! replays the plan in physics and the test waits for the physics view's pixels. The last
-//! screenshot is kept as target/editor-e2e.png.
+//! screenshot is kept as target/editor-e2e.png. A second test checks the release bundle's size
+//! as `volt serve` sends it, compressed.
 //!
-//! Needs the web build and chromedriver, so `scripts/test.sh` runs it after `trunk build`:
-//! `cargo test -p volt-tests --test editor_browser -- --ignored`.
+//! Needs the release web build and chromedriver, so `scripts/test.sh` runs it after
+//! `scripts/build-web.sh --release`: `cargo test -p volt-tests --test editor_browser -- --ignored`.
 
 use std::time::{Duration, Instant};
 
@@ -83,25 +85,50 @@ fn wait_for<T>(what: &str, timeout: Duration, mut probe: impl FnMut() -> Option<
     }
 }
 
+fn dist_is_built() {
+    assert!(repo().join("dist/index.html").is_file(), "dist/ is missing: run `bash scripts/build-web.sh --release`");
+}
+
+/// The compressed size on the wire that the release bundle must stay under.
+const MAX_WASM_ON_THE_WIRE_BYTES: usize = 6_000_000;
+
 #[test]
-#[ignore = "needs dist/ (trunk build) and chromedriver; scripts/test.sh runs it after the web build"]
+#[ignore = "needs the release build in dist/; scripts/test.sh runs it after scripts/build-web.sh --release"]
+fn the_release_bundle_is_served_compressed_under_6_mb() {
+    dist_is_built();
+    let tmp = tempfile::tempdir().unwrap();
+    let server = serve(&["assets/demos/sim", "--human", tmp.path().join("human").to_str().unwrap(), "--web", "dist"]);
+    let (_, _, page) = http("GET", server.port, "/", &[], b"");
+    let page = String::from_utf8_lossy(&page);
+    let wasm = page
+        .split(['"', '\''])
+        .find(|s| s.ends_with("_bg.wasm"))
+        .unwrap_or_else(|| panic!("index.html names no wasm: {page}"))
+        .trim_start_matches('/')
+        .to_string();
+    let raw = std::fs::metadata(repo().join("dist").join(&wasm)).unwrap().len();
+    for encoding in ["gzip", "br"] {
+        let (status, headers, body) =
+            http("GET", server.port, &format!("/{wasm}"), &[("Accept-Encoding", encoding)], b"");
+        assert_eq!(status, 200);
+        assert!(headers.contains(&("content-encoding".into(), encoding.into())), "{encoding}: {headers:?}");
+        eprintln!("{wasm}: {raw} bytes, {} bytes on the wire with {encoding}", body.len());
+        assert!(
+            body.len() < MAX_WASM_ON_THE_WIRE_BYTES,
+            "{wasm} is {} bytes on the wire with {encoding}: over {MAX_WASM_ON_THE_WIRE_BYTES} (a dev build?)",
+            body.len()
+        );
+    }
+}
+
+#[test]
+#[ignore = "needs dist/ (scripts/build-web.sh) and chromedriver; scripts/test.sh runs it after the web build"]
 fn edit_and_save_in_the_browser() {
-    assert!(
-        repo().join("dist/index.html").is_file(),
-        "dist/ is missing: run `trunk --config trunk.toml build --offline`"
-    );
+    dist_is_built();
     let tmp = tempfile::tempdir().unwrap();
     let human = tmp.path().join("human");
-    let truth = repo().join("assets/demos/sim/ground_truth");
-    let server = serve(&[
-        "assets/demos/sim",
-        "--labels",
-        &format!("ground_truth={}", truth.display()),
-        "--human",
-        human.to_str().unwrap(),
-        "--web",
-        "dist",
-    ]);
+    // The ground truth is a lane without flags: it lives inside the dataset folder.
+    let server = serve(&["assets/demos/sim", "--human", human.to_str().unwrap(), "--web", "dist"]);
     let (_, _, list) = http("GET", server.port, "/api/episodes", &[], b"");
     let list: Value = serde_json::from_slice(&list).unwrap();
     let first = &list["episodes"][0];

@@ -1,10 +1,13 @@
 //! `volt serve` over the bundled simulated demos: the episode list, arrays, camera frames,
-//! labellings by labeller, saving a human labelling (checked, atomic, history kept, stale
-//! saves refused), and what it refuses.
+//! labellings by labeller (those inside the dataset folder without flags), saving a human
+//! labelling (checked, atomic, history kept, stale saves refused), what it refuses, and the web
+//! bundle sent compressed with cache headers.
+
+use std::io::Read;
 
 use serde_json::Value;
 use volt_core::schema::Labels;
-use volt_tests::{http, painted_index, repo, serve, Server};
+use volt_tests::{copy_dir, http, painted_index, repo, serve, Server};
 
 fn get_json(server: &Server, path: &str) -> (u16, Value) {
     let (status, _, body) = http("GET", server.port, path, &[], b"");
@@ -135,4 +138,96 @@ fn the_built_app_is_served_beside_the_api() {
     let (status, _, jpeg) = http("GET", server.port, "/api/episodes/episode_000000/frames/front/7", &[], b"");
     assert_eq!(status, 200);
     assert_eq!(painted_index(&jpeg), 7);
+}
+
+#[test]
+fn the_labels_inside_the_dataset_folder_are_lanes_without_flags() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("sim");
+    copy_dir(&repo().join("assets/demos/sim"), &data).unwrap();
+    // A human labels directory inside the folder is the editable lane, not a read-only one.
+    std::fs::create_dir_all(data.join("mine")).unwrap();
+    std::fs::copy(data.join("ground_truth/push-cup-0000.labels.json"), data.join("mine/push-cup-0000.labels.json"))
+        .unwrap();
+    let sail = tmp.path().join("sail");
+    std::fs::create_dir_all(&sail).unwrap();
+    std::fs::copy(data.join("ground_truth/push-cup-0000.labels.json"), sail.join("push-cup-0000.labels.json")).unwrap();
+    let mine = data.join("mine");
+    let labellers = |extra: &[&str]| {
+        let mut args = vec![data.to_str().unwrap(), "--human", mine.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let server = serve(&args);
+        let (_, list) = get_json(&server, "/api/episodes");
+        list["episodes"].as_array().unwrap().iter().find(|e| e["id"] == "push-cup-0000").unwrap()["labellers"].clone()
+    };
+    assert_eq!(labellers(&[]), serde_json::json!(["ground_truth", "human"]));
+    assert_eq!(labellers(&["--labels", sail.to_str().unwrap()]), serde_json::json!(["ground_truth", "sail", "human"]));
+    // Given again by flag, under another name, the directory is one lane.
+    let truth = format!("truth={}", data.join("ground_truth").display());
+    assert_eq!(labellers(&["--labels", &truth]), serde_json::json!(["truth", "human"]));
+}
+
+/// Reads a gzip body.
+fn gunzip(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    flate2::read::GzDecoder::new(bytes).read_to_end(&mut out).unwrap();
+    out
+}
+
+#[test]
+fn the_web_bundle_is_sent_compressed_with_cache_headers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let web = tmp.path().join("dist");
+    std::fs::create_dir_all(&web).unwrap();
+    let index = "<!doctype html><title>volt</title>".repeat(20);
+    std::fs::write(web.join("index.html"), &index).unwrap();
+    let wasm_name = "volt-web-0123456789abcdef_bg.wasm";
+    let wasm: Vec<u8> = (0..100_000u32).map(|i| (i % 251) as u8).collect();
+    std::fs::write(web.join(wasm_name), &wasm).unwrap();
+    // The build's precompressed twins (their content marks which one was sent).
+    std::fs::write(web.join(format!("{wasm_name}.gz")), b"the gzip twin").unwrap();
+    std::fs::write(web.join(format!("{wasm_name}.br")), b"the brotli twin").unwrap();
+    let server = serve(&[
+        "assets/demos/sim",
+        "--human",
+        tmp.path().join("human").to_str().unwrap(),
+        "--web",
+        web.to_str().unwrap(),
+    ]);
+    let header = |headers: &[(String, String)], name: &str| {
+        headers.iter().find(|(n, _)| n == name).map(|(_, v)| v.clone()).unwrap_or_default()
+    };
+    let get = |path: &str, accept: &str| {
+        let headers: Vec<(&str, &str)> = if accept.is_empty() { vec![] } else { vec![("Accept-Encoding", accept)] };
+        http("GET", server.port, path, &headers, b"")
+    };
+    let path = format!("/{wasm_name}");
+
+    let (status, headers, body) = get(&path, "gzip, deflate, br");
+    assert_eq!(status, 200);
+    assert_eq!((header(&headers, "content-encoding"), body.as_slice()), ("br".to_string(), &b"the brotli twin"[..]));
+    assert_eq!(header(&headers, "content-type"), "application/wasm");
+    assert_eq!(header(&headers, "cache-control"), "public, max-age=31536000, immutable");
+    assert_eq!(header(&headers, "vary"), "accept-encoding");
+    let (_, headers, body) = get(&path, "gzip");
+    assert_eq!((header(&headers, "content-encoding"), body.as_slice()), ("gzip".to_string(), &b"the gzip twin"[..]));
+    let (_, headers, body) = get(&path, "");
+    assert_eq!((header(&headers, "content-encoding"), body), (String::new(), wasm));
+
+    // Without a twin, compressed on the fly; the page itself is revalidated.
+    for page in ["/", "/index.html"] {
+        let (status, headers, body) = get(page, "gzip");
+        assert_eq!(status, 200);
+        assert_eq!(header(&headers, "content-encoding"), "gzip", "{page}");
+        assert_eq!(gunzip(&body), index.as_bytes());
+        assert_eq!(header(&headers, "cache-control"), "no-cache", "{page}");
+    }
+    // The API's JSON is compressed, its JPEG frames are not.
+    let (_, headers, body) = get("/api/episodes", "gzip");
+    assert_eq!(header(&headers, "content-encoding"), "gzip");
+    let list: Value = serde_json::from_slice(&gunzip(&body)).unwrap();
+    assert_eq!(list["episodes"].as_array().unwrap().len(), 4);
+    let (status, headers, _) = get("/api/episodes/push-cup-0000/frames/front/0", "gzip");
+    assert_eq!((status, header(&headers, "content-encoding")), (200, String::new()));
+    assert_eq!(get("/volt-web-0123456789abcdef.js", "gzip").0, 404);
 }

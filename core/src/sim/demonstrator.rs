@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::episode::{Episode, Series};
 use crate::robot::{solve_ik, JOINTS, PANDA_READY_RAD};
-use crate::schema::{Labels, Provenance, Segment, SegmentKind};
+use crate::schema::{Labels, Provenance, Segment, SegmentKind, GROUND_TRUTH_LABELLER};
 use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
 use crate::sim::scene::{Scene, SimConfig};
 use crate::sim::tasks::{layout, plan, Layout, Leg, Outcome, TaskKind, TaskMonitor};
@@ -299,7 +299,7 @@ fn ground_truth(
             }
         }
     }
-    let mut provenance = Provenance::new("ground-truth", env!("CARGO_PKG_VERSION"), created_at);
+    let mut provenance = Provenance::new(GROUND_TRUTH_LABELLER, env!("CARGO_PKG_VERSION"), created_at);
     provenance.parameters.insert("task".into(), task.name().into());
     provenance.parameters.insert("seed".into(), seed.into());
     provenance.parameters.insert("precision_lead_s".into(), PRECISION_LEAD_S.into());

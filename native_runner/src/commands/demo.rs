@@ -266,9 +266,9 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
         return Ok(0);
     }
 
-    // The editor over the demos, every labelling a lane, human labels saved under OUT/human.
-    let mut lanes: Vec<(String, PathBuf)> = labellers.iter().map(|(n, d)| (n.to_string(), d.clone())).collect();
-    lanes.push(("ground_truth".into(), truth));
+    // The editor over the demos, every labelling a lane (the ground truth inside the data
+    // folder is found by the catalog), human labels saved under OUT/human.
+    let lanes: Vec<(String, PathBuf)> = labellers.iter().map(|(n, d)| (n.to_string(), d.clone())).collect();
     let human = o.join("human");
     let recording = RecordingArgs { rate: None, time: TimeBase::Log, topics: None, camera_role: None };
     if args.desktop {

@@ -16,6 +16,11 @@
 //!
 //! The answers are `volt_app::api` types; [`crate::catalog`] computes them.
 //!
+//! The web bundle is sent compressed by `Accept-Encoding`: a file's `.br` or `.gz` twin where
+//! the build wrote one (`scripts/build-web.sh --release` does), else gzip on the fly (as the
+//! API's JSON; JPEG frames are sent as they are). Files with a content hash in their name
+//! (trunk's `volt-web-<hash>_bg.wasm`) may be cached for a year; the rest are revalidated.
+//!
 //! Binds 127.0.0.1 unless `--host` says otherwise. Unknown episodes, cameras and frames are
 //! 404s; label bodies over 1 MB are refused (413); invalid labels are 400 with the validator's
 //! message.
@@ -25,10 +30,12 @@ use std::sync::Arc;
 
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, Path as UrlPath, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
+use tower_http::compression::{CompressionLayer, CompressionLevel};
+use tower_http::services::ServeDir;
 use volt_app::api::{Failure, FailureKind, Precondition, Reply, Request};
 
 use super::prelude::*;
@@ -132,10 +139,38 @@ fn router(catalog: Arc<Catalog>, web_dir: Option<PathBuf>) -> Router {
         .route("/api/episodes/{id}/labels/human", axum::routing::put(save_human))
         .layer(DefaultBodyLimit::max(MAX_LABELS_BYTES))
         .with_state(catalog);
-    match web_dir {
-        Some(dir) => api.fallback_service(tower_http::services::ServeDir::new(dir)),
+    let app = match web_dir {
+        Some(dir) => {
+            let files = ServeDir::new(dir).precompressed_br().precompressed_gzip();
+            api.fallback_service(Router::new().fallback_service(files).layer(axum::middleware::from_fn(cache_control)))
+        }
         None => api,
+    };
+    // On the fly: fast over loopback; the bundle's large files come precompressed.
+    app.layer(CompressionLayer::new().quality(CompressionLevel::Fastest))
+}
+
+/// Whether a file name carries a content hash, as trunk writes them: `<name>-<hex>.js`,
+/// `<name>-<hex>_bg.wasm` (at least 8 hex digits).
+fn is_content_hashed(path: &str) -> bool {
+    let name = path.rsplit('/').next().unwrap_or_default();
+    let stem = name.split('.').next().unwrap_or_default();
+    let stem = stem.strip_suffix("_bg").unwrap_or(stem);
+    stem.rsplit_once('-').is_some_and(|(_, hash)| hash.len() >= 8 && hash.chars().all(|c| c.is_ascii_hexdigit()))
+}
+
+/// Cache headers of the web bundle: a year for content-hashed files, revalidation for the rest
+/// (index.html names the current hashes); each varies by `Accept-Encoding` (its twins).
+async fn cache_control(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let immutable = is_content_hashed(request.uri().path());
+    let mut response = next.run(request).await;
+    if response.status().is_success() || response.status() == StatusCode::NOT_MODIFIED {
+        let policy = if immutable { "public, max-age=31536000, immutable" } else { "no-cache" };
+        let headers = response.headers_mut();
+        headers.insert(header::CACHE_CONTROL, HeaderValue::from_static(policy));
+        headers.insert(header::VARY, HeaderValue::from_static("accept-encoding"));
     }
+    response
 }
 
 /// `volt serve`.
@@ -185,4 +220,21 @@ pub(crate) fn serve(
             .map_err(|e| CliError::usage(format!("the server stopped: {e}")))
     })?;
     Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_content_hashed;
+
+    #[test]
+    fn trunk_s_hashed_names_are_recognised() {
+        assert!(is_content_hashed("/volt-web-3f2a9c0d1e4b5a67_bg.wasm"));
+        assert!(is_content_hashed("/volt-web-3f2a9c0d1e4b5a67.js"));
+        assert!(is_content_hashed("/snippets/x/volt-web-deadbeef.js"));
+        assert!(!is_content_hashed("/"));
+        assert!(!is_content_hashed("/index.html"));
+        assert!(!is_content_hashed("/volt-web.js"));
+        assert!(!is_content_hashed("/label-editor.js"));
+        assert!(!is_content_hashed("/volt-web-3f2a9c0g1e4b5a67.js"));
+    }
 }
