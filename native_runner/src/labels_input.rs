@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
+use volt_core::episode::Episode;
 use volt_core::normalize::{NormalizeOptions, Normalized, Warning, WarningCode};
 use volt_core::schema::{labels_file_name, Labels, Provenance, LABELS_FILE_SUFFIX};
 use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
@@ -99,6 +100,25 @@ pub fn label_paths(path: &Path) -> Result<Vec<PathBuf>, CliError> {
 pub fn read_label_file(path: &Path) -> Result<Normalized<Labels>, CliError> {
     let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
     Labels::from_json(&text).map_err(|e| CliError::file(path, e.to_string()))
+}
+
+/// Reads the label file of `episode` and checks that it covers the episode's frames at its rate.
+pub fn read_episode_labels(path: &Path, episode: &Episode) -> Result<Labels, CliError> {
+    let labels = read_label_file(path)?.labels;
+    if labels.frame_count != episode.frame_count() as u64 || (labels.fps - episode.fps).abs() > 1e-9 {
+        return Err(CliError::file(
+            path,
+            format!(
+                "the labels cover {} frames at {} fps but episode {} has {} frames at {} Hz; relabel it, or read the dataset with the --rate the labels were made at",
+                labels.frame_count,
+                labels.fps,
+                episode.id,
+                episode.frame_count(),
+                episode.fps
+            ),
+        ));
+    }
+    Ok(labels)
 }
 
 /// A warning when a label file's name does not match its episode id.

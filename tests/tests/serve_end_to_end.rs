@@ -9,6 +9,11 @@ use serde_json::Value;
 use volt_core::schema::Labels;
 use volt_tests::{copy_dir, http, painted_index, repo, serve, Server};
 
+/// `volt serve DATASET` with the web app in `web` and human labels under `tmp`.
+fn serve_app(dataset: &str, tmp: &std::path::Path, web: &std::path::Path) -> Server {
+    serve(&[dataset, "--human", tmp.join("human").to_str().unwrap(), "--web", web.to_str().unwrap()])
+}
+
 fn get_json(server: &Server, path: &str) -> (u16, Value) {
     let (status, _, body) = http("GET", server.port, path, &[], b"");
     (status, serde_json::from_slice(&body).unwrap_or(Value::Null))
@@ -124,13 +129,7 @@ fn the_built_app_is_served_beside_the_api() {
     let web = tmp.path().join("dist");
     std::fs::create_dir_all(&web).unwrap();
     std::fs::write(web.join("index.html"), "<!doctype html><title>volt</title>").unwrap();
-    let server = serve(&[
-        "tests/fixtures/datasets/lerobot_v30",
-        "--human",
-        tmp.path().join("human").to_str().unwrap(),
-        "--web",
-        web.to_str().unwrap(),
-    ]);
+    let server = serve_app("tests/fixtures/datasets/lerobot_v30", tmp.path(), &web);
     let (status, _, page) = http("GET", server.port, "/", &[], b"");
     assert_eq!(status, 200);
     assert!(String::from_utf8_lossy(&page).contains("<title>volt</title>"));
@@ -187,13 +186,7 @@ fn the_web_bundle_is_sent_compressed_with_cache_headers() {
     // The build's precompressed twins (their content marks which one was sent).
     std::fs::write(web.join(format!("{wasm_name}.gz")), b"the gzip twin").unwrap();
     std::fs::write(web.join(format!("{wasm_name}.br")), b"the brotli twin").unwrap();
-    let server = serve(&[
-        "assets/demos/sim",
-        "--human",
-        tmp.path().join("human").to_str().unwrap(),
-        "--web",
-        web.to_str().unwrap(),
-    ]);
+    let server = serve_app("assets/demos/sim", tmp.path(), &web);
     let header = |headers: &[(String, String)], name: &str| {
         headers.iter().find(|(n, _)| n == name).map(|(_, v)| v.clone()).unwrap_or_default()
     };

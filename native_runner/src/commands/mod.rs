@@ -37,7 +37,7 @@ mod prelude {
     pub(crate) use crate::cli::*;
     pub(crate) use crate::error::CliError;
     pub(crate) use crate::labels_input::{
-        file_name_warning, label_files, label_paths, load, read_label_file, InputKind,
+        file_name_warning, label_files, label_paths, load, read_episode_labels, read_label_file, InputKind,
     };
     pub(crate) use crate::output::{write_atomic, write_json_atomic};
 }

@@ -46,20 +46,7 @@ pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Resul
         }
         path.to_path_buf()
     };
-    let labels = read_label_file(&file)?.labels;
-    if labels.frame_count != ep.frame_count() as u64 || (labels.fps - ep.fps).abs() > 1e-9 {
-        return Err(CliError::file(
-            &file,
-            format!(
-                "the labels cover {} frames at {} fps but episode {} has {} frames at {} Hz; relabel it, or read the dataset with the --rate the labels were made at",
-                labels.frame_count,
-                labels.fps,
-                ep.id,
-                ep.frame_count(),
-                ep.fps
-            ),
-        ));
-    }
+    let labels = read_episode_labels(&file, ep)?;
     Ok(labels)
 }
 

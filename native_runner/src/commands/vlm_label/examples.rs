@@ -24,14 +24,8 @@ pub(crate) fn run(args: &ExamplesArgs, out: &mut dyn Write) -> Result<i32, CliEr
         if !labels_path.is_file() {
             continue;
         }
-        let labels = read_label_file(&labels_path)?.labels;
+        let labels = read_episode_labels(&labels_path, episode)?;
         let fail = |e: String| CliError::file(&dataset.path_of(number), format!("episode {}: {e}", episode.id));
-        if labels.frame_count != episode.frame_count() as u64 {
-            return Err(CliError::file(
-                &labels_path,
-                format!("covers {} frames; episode {} has {}", labels.frame_count, episode.id, episode.frame_count()),
-            ));
-        }
         if episode.task.trim().is_empty() {
             return Err(fail("has no task description; an example needs the task it shows".into()));
         }
