@@ -3,7 +3,7 @@
 //! rendered offscreen for a policy that sees images) and a fake arm with
 //! configurable latency, jitter, dropped commands and faults (what the tests drive the
 //! watchdog and the tracking-error stop with). The real Franka is reached through
-//! `franka://IP`, which needs a build with a Franka driver (see README "Deploying on the
+//! `franka://IP`, which needs a build with a Franka driver (see docs/policy.md, "Deploying on the
 //! real Franka").
 
 use std::cell::{Cell, RefCell};

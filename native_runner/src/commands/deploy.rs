@@ -385,7 +385,7 @@ fn franka(
     _out: &mut dyn Write,
 ) -> Result<i32, CliError> {
     Err(CliError::usage(format!(
-        "--robot franka://{address}: this volt was built without the Franka driver; rebuild with `cargo build --release -p volt --features franka` (see README \"Deploying on the real Franka\")"
+        "--robot franka://{address}: this volt was built without the Franka driver; rebuild with `cargo build --release -p volt --features franka` (see docs/policy.md, \"Deploying on the real Franka\")"
     )))
 }
 
