@@ -339,6 +339,9 @@ pub struct TrainArgs {
     /// The burn device: cpu (flex), wgpu or cuda (built with `--features wgpu|cuda`).
     #[arg(long, default_value = "cpu")]
     pub device: String,
+    /// The engine of the training steps (docs/policy.md, "Training backends").
+    #[arg(long, value_enum, default_value_t = TrainBackend::Auto)]
+    pub backend: TrainBackend,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -525,6 +528,17 @@ pub struct SimCalibrateArgs {
     pub json: Option<PathBuf>,
     #[command(flatten)]
     pub sim: SimSettings,
+}
+
+/// Which engine trains the policy.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainBackend {
+    /// fused where it applies (the CPU, a model without cameras), else burn.
+    Auto,
+    /// The state network's step written out over sgemm (volt-fused): CPU only, no cameras.
+    Fused,
+    /// burn's autodiff: every model, every --device.
+    Burn,
 }
 
 /// The labellers.

@@ -62,7 +62,8 @@ fn a_state_policy_trains_exports_and_matches_onnx_runtime() {
         .filter(|name| name != "state.json")
         .collect();
     assert_eq!(checkpoints, ["step-40"]);
-    for file in ["model.bpk", "ema.bpk", "optimizer.bpk"] {
+    // A state policy on the CPU trains on the fused engine by default.
+    for file in ["model.bpk", "ema.bpk", "optimizer.fused"] {
         assert!(run.join("checkpoints/step-40").join(file).is_file(), "{file} missing");
     }
     let png = std::fs::read(run.join("loss.png")).unwrap();
@@ -163,18 +164,27 @@ fn training_in_slices_resumes_where_it_stopped() {
     let whole = tmp.path().join("whole");
     let sliced = tmp.path().join("sliced");
     let common = ["--steps", "16", "--task", "pick-and-place", "--seed", "3"];
-    train(&whole, &common);
-    let first = train(&sliced, &[&common[..], &["--stop-after", "7"]].concat());
-    assert!(first.contains("stopped at step 7 of 16"), "{first}");
-    assert!(!sliced.join("model.bpk").exists(), "an unfinished run has no final model");
-    let second = train(&sliced, &[&common[..], &["--resume"]].concat());
-    assert!(second.contains("resumed at 7"), "{second}");
-    let (a, b) = (losses(&whole), losses(&sliced));
-    assert_eq!(a.len(), 16);
-    assert_eq!(b.len(), 16);
-    for ((step, x), (_, y)) in a.iter().zip(&b) {
-        assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "step {step}: {x} uninterrupted, {y} resumed");
+    // Both engines: the burn one first, so the default (fused) run is the one checked below.
+    for backend in ["burn", "fused"] {
+        let common = [&common[..], &["--backend", backend]].concat();
+        train(&whole, &common);
+        let first = train(&sliced, &[&common[..], &["--stop-after", "7"]].concat());
+        assert!(first.contains("stopped at step 7 of 16"), "{first}");
+        assert!(!sliced.join("model.bpk").exists(), "an unfinished run has no final model");
+        let second = train(&sliced, &[&common[..], &["--resume"]].concat());
+        assert!(second.contains("resumed at 7"), "{second}");
+        let (a, b) = (losses(&whole), losses(&sliced));
+        assert_eq!(a.len(), 16);
+        assert_eq!(b.len(), 16);
+        for ((step, x), (_, y)) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{backend}, step {step}: {x} uninterrupted, {y} resumed");
+        }
     }
+    // A run of one engine does not resume on the other (their optimiser states differ).
+    train(&sliced, &[&common[..], &["--stop-after", "3"]].concat());
+    let other = train_output(&sliced, &[&common[..], &["--resume", "--backend", "burn"]].concat());
+    assert_eq!(other.status.code(), Some(2));
+    assert!(stderr(&other).contains("resume it with --backend fused"), "{}", stderr(&other));
     // Another preset cannot resume this run.
     let other = volt(&[
         "train",

@@ -75,7 +75,8 @@ pub const LAYER_NORM_EPSILON: f32 = 1e-5;
 /// `out = (x − mean) / sqrt(var + ε) · γ + β` per row, keeping each row's mean and 1/σ.
 pub fn layer_norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], gamma: &[f32], beta: &[f32]) {
     let d = gamma.len();
-    for (((row, out), mu), rs) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)).zip(mean.iter_mut()).zip(rstd.iter_mut())
+    for (((row, out), mu), rs) in
+        x.chunks_exact(d).zip(out.chunks_exact_mut(d)).zip(mean.iter_mut()).zip(rstd.iter_mut())
     {
         let m = row.iter().sum::<f32>() / d as f32;
         let var = row.iter().map(|v| (v - m) * (v - m)).sum::<f32>() / d as f32;
@@ -199,7 +200,8 @@ pub struct MaskRng(u64);
 
 impl MaskRng {
     pub fn new(step_seed: u64, site: u64, sample: u64) -> Self {
-        let mut state = step_seed ^ site.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ sample.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        let mut state =
+            step_seed ^ site.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ sample.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
         // One splitmix64 round spreads the nearby seeds.
         state = (state ^ (state >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         state = (state ^ (state >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);

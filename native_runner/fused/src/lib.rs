@@ -66,7 +66,8 @@ impl Shape {
 
     pub fn check(&self) -> Result<(), FusedError> {
         let fail = |m: String| Err(FusedError::Shape(m));
-        if self.width == 0 || self.heads == 0 || !self.width.is_multiple_of(self.heads) || !self.width.is_multiple_of(2) {
+        if self.width == 0 || self.heads == 0 || !self.width.is_multiple_of(self.heads) || !self.width.is_multiple_of(2)
+        {
             return fail(format!("width {} must be even and a multiple of heads {}", self.width, self.heads));
         }
         if self.obs_horizon == 0 || self.pred_horizon == 0 || self.future_horizon > self.pred_horizon {
@@ -92,4 +93,9 @@ impl Shape {
         }
         Ok(())
     }
+}
+
+/// One shard per thread of the pool the steps run on.
+pub fn default_shards() -> usize {
+    rayon::current_num_threads()
 }

@@ -26,7 +26,8 @@ pub struct Batch<'a> {
 
 impl<'a> Batch<'a> {
     fn samples(&self, shape: &Shape, range: std::ops::Range<usize>) -> Batch<'a> {
-        let (h, a, to, s, f) = (shape.pred_horizon, shape.action_dim, shape.obs_horizon, shape.obs_dim, shape.future_horizon);
+        let (h, a, to, s, f) =
+            (shape.pred_horizon, shape.action_dim, shape.obs_horizon, shape.obs_dim, shape.future_horizon);
         let cut = |x: &'a [f32], per: usize| &x[range.start * per..range.end * per];
         Batch {
             sample: cut(self.sample, h * a),
@@ -102,7 +103,11 @@ impl Trainer {
 
     fn check_parameters(&self, params: &[f32]) -> Result<(), FusedError> {
         if params.len() != self.layout.len {
-            return Err(FusedError::ParameterCount { what: "parameters", expected: self.layout.len, got: params.len() });
+            return Err(FusedError::ParameterCount {
+                what: "parameters",
+                expected: self.layout.len,
+                got: params.len(),
+            });
         }
         Ok(())
     }
@@ -125,9 +130,11 @@ impl Trainer {
             .par_iter_mut()
             .map(|(range, shard)| {
                 let part = batch.samples(shape, range.clone());
-                let dropout = dropout_seed
-                    .filter(|_| shape.dropout > 0.0)
-                    .map(|step_seed| Dropout { step_seed, first_sample: range.start, keep_probability });
+                let dropout = dropout_seed.filter(|_| shape.dropout > 0.0).map(|step_seed| Dropout {
+                    step_seed,
+                    first_sample: range.start,
+                    keep_probability,
+                });
                 shard.forward(shape, layout, params, &part, dropout);
                 shard.backward(shape, layout, params, &part, dropout, total_values)
             })
@@ -177,7 +184,7 @@ mod tests {
     fn tiny_shape(dropout: f32) -> Shape {
         let (h, to, f) = (4, 2, 2);
         let c = 1 + to + f;
-        let cross_visible = (0..h * c).map(|i| (i % c >= 1 + to) || i / c + 1 >= i % c).collect();
+        let cross_visible = (0..h * c).map(|i| (i % c > to) || i / c + 1 >= i % c).collect();
         Shape {
             obs_horizon: to,
             pred_horizon: h,

@@ -17,7 +17,7 @@ use crate::dataset::frames::rgb_frames;
 use crate::dataset::Dataset;
 use crate::policy::data::{SetOptions, SourceEpisode, TrainingSet};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
-use crate::policy::train::{load_model, read_spec, TrainOptions, FINAL_MODEL};
+use crate::policy::train::{load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
 use crate::policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
 
 /// The burn device named on the command line.
@@ -314,10 +314,23 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
         )
         .ok();
     }
+    let backend = match args.backend {
+        TrainBackend::Burn => Backend::Burn,
+        TrainBackend::Fused => Backend::Fused,
+        TrainBackend::Auto if args.device == "cpu" && spec.model.image.is_none() => Backend::Fused,
+        TrainBackend::Auto => Backend::Burn,
+    };
+    if backend == Backend::Fused && args.device != "cpu" {
+        return Err(CliError::usage(format!(
+            "--backend fused runs on the CPU; drop --device {} or use --backend burn",
+            args.device
+        )));
+    }
     let options = TrainOptions {
         out: args.out.clone(),
         resume: args.resume,
         device,
+        backend,
         progress: !args.quiet && !args.json,
         stop_after: args.stop_after,
     };

@@ -71,6 +71,15 @@ pub struct TrainingSet {
     pub image: Option<ImageConfig>,
 }
 
+/// One batch's windows, row-major: obs [B, To, S], images [B, To, cameras, 3, h, w] (empty
+/// without cameras), actions [B, H, A], future [B, min(F, H), A].
+pub struct Windows {
+    pub obs: Vec<f32>,
+    pub images: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub future: Vec<f32>,
+}
+
 /// One batch as tensors.
 pub struct Batch {
     pub obs: Tensor<3>,
@@ -209,8 +218,8 @@ impl TrainingSet {
         self.demos.iter().enumerate().flat_map(|(d, demo)| (0..demo.steps).map(move |t| (d, t))).collect()
     }
 
-    /// The normalised windows of `picks` as tensors on `device`.
-    pub fn batch(&self, picks: &[(usize, usize)], model: &ModelConfig, device: &Device) -> Batch {
+    /// The normalised windows of `picks` as flat row-major vectors.
+    pub fn windows(&self, picks: &[(usize, usize)], model: &ModelConfig) -> Windows {
         let (to, h, f) = (model.obs_horizon, model.pred_horizon, model.future_horizon);
         let (s, a) = (self.obs.width(), self.action_columns.len());
         let mut obs = Vec::with_capacity(picks.len() * to * s);
@@ -228,8 +237,16 @@ impl TrainingSet {
             }
             actions.extend(self.action_normalizer.normalize(&self.window_actions(d, t, to, h)));
         }
-        let b = picks.len();
         let future: Vec<f32> = actions.chunks(h * a).flat_map(|chunk| chunk[..f.min(h) * a].iter().copied()).collect();
+        Windows { obs, images, actions, future }
+    }
+
+    /// The normalised windows of `picks` as tensors on `device`.
+    pub fn batch(&self, picks: &[(usize, usize)], model: &ModelConfig, device: &Device) -> Batch {
+        let (to, h, f) = (model.obs_horizon, model.pred_horizon, model.future_horizon);
+        let (s, a) = (self.obs.width(), self.action_columns.len());
+        let Windows { obs, images, actions, future } = self.windows(picks, model);
+        let b = picks.len();
         Batch {
             obs: Tensor::from_data(TensorData::new(obs, [b, to, s]), device),
             images: self.image.as_ref().map(|image| {

@@ -8,6 +8,7 @@
 
 pub mod data;
 pub mod deploy;
+pub mod fused;
 pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
