@@ -533,7 +533,8 @@ pub struct SimCalibrateArgs {
 /// Which engine trains the policy.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrainBackend {
-    /// fused where it applies (the CPU, a model without cameras), else burn.
+    /// A resumed run's own engine; else fused where it applies (the CPU, a model without
+    /// cameras), else burn.
     Auto,
     /// The state network's step written out over sgemm (volt-fused): CPU only, no cameras.
     Fused,

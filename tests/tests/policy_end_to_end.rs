@@ -180,11 +180,14 @@ fn training_in_slices_resumes_where_it_stopped() {
             assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{backend}, step {step}: {x} uninterrupted, {y} resumed");
         }
     }
-    // A run of one engine does not resume on the other (their optimiser states differ).
-    train(&sliced, &[&common[..], &["--stop-after", "3"]].concat());
-    let other = train_output(&sliced, &[&common[..], &["--resume", "--backend", "burn"]].concat());
+    // A run of one engine does not resume on the other (their optimiser states differ); by
+    // default a run resumes on its own.
+    train(&sliced, &[&common[..], &["--stop-after", "3", "--backend", "burn"]].concat());
+    let other = train_output(&sliced, &[&common[..], &["--resume", "--backend", "fused"]].concat());
     assert_eq!(other.status.code(), Some(2));
-    assert!(stderr(&other).contains("resume it with --backend fused"), "{}", stderr(&other));
+    assert!(stderr(&other).contains("resume it with --backend burn"), "{}", stderr(&other));
+    let own = train(&sliced, &[&common[..], &["--resume", "--stop-after", "1"]].concat());
+    assert!(own.contains("resumed at 3"), "{own}");
     // Another preset cannot resume this run.
     let other = volt(&[
         "train",

@@ -54,6 +54,7 @@ pub fn matmul(
 }
 
 /// Every row of `out` (rows of `bias.len()`) set to `bias`.
+#[inline(always)]
 pub fn fill_rows(out: &mut [f32], bias: &[f32]) {
     for row in out.chunks_exact_mut(bias.len()) {
         row.copy_from_slice(bias);
@@ -61,6 +62,7 @@ pub fn fill_rows(out: &mut [f32], bias: &[f32]) {
 }
 
 /// `sum[j] += Σ_i x[i][j]` over rows of `sum.len()`.
+#[inline(always)]
 pub fn add_column_sums(sum: &mut [f32], x: &[f32]) {
     for row in x.chunks_exact(sum.len()) {
         for (s, v) in sum.iter_mut().zip(row) {
@@ -73,6 +75,7 @@ pub fn add_column_sums(sum: &mut [f32], x: &[f32]) {
 pub const LAYER_NORM_EPSILON: f32 = 1e-5;
 
 /// `out = (x − mean) / sqrt(var + ε) · γ + β` per row, keeping each row's mean and 1/σ.
+#[inline(always)]
 pub fn layer_norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], gamma: &[f32], beta: &[f32]) {
     let d = gamma.len();
     for (((row, out), mu), rs) in
@@ -91,6 +94,7 @@ pub fn layer_norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32]
 
 /// The backward of [`layer_norm`]: `dx += ∂L/∂x`, `dgamma += Σ dy·x̂`, `dbeta += Σ dy`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn layer_norm_backward(
     dx: &mut [f32],
     dgamma: &mut [f32],
@@ -216,6 +220,7 @@ impl MaskRng {
     }
 
     /// `keep[i]` = 1 with probability `keep_probability` (in steps of 2⁻¹⁶), else 0.
+    #[inline(always)]
     pub fn fill(&mut self, keep: &mut [u8], keep_probability: f32) {
         if keep_probability >= 1.0 {
             keep.fill(1);

@@ -28,6 +28,7 @@ const FEEDFORWARD_HIDDEN: u64 = 4;
 const FEEDFORWARD_RESIDUAL: u64 = 5;
 
 /// Fills `keep` (samples × `per_sample`) with the masks of `site`, or all 1 without dropout.
+#[inline(always)]
 fn draw_masks(keep: &mut [u8], per_sample: usize, dropout: Option<Dropout>, site: u64) {
     match dropout {
         Some(d) => {
@@ -192,6 +193,7 @@ pub struct Shard {
     scratch: Scratch,
 }
 
+#[inline(always)]
 fn linear(out: &mut [f32], x: &[f32], rows: usize, lin: LinearSpan, p: &[f32]) {
     let out = &mut out[..rows * lin.d_out];
     fill_rows(out, &p[lin.bias.range()]);
@@ -199,6 +201,7 @@ fn linear(out: &mut [f32], x: &[f32], rows: usize, lin: LinearSpan, p: &[f32]) {
 }
 
 /// dW += xᵀ dy, db += Σ dy, and, when asked, dx (+)= dy Wᵀ.
+#[inline(always)]
 fn linear_backward(
     grads: &mut [f32],
     dx: Option<(&mut [f32], bool)>,
@@ -216,11 +219,13 @@ fn linear_backward(
     }
 }
 
+#[inline(always)]
 fn norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], n: NormSpan, p: &[f32]) {
     layer_norm(out, mean, rstd, x, &p[n.gamma.range()], &p[n.beta.range()]);
 }
 
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn norm_backward(
     grads: &mut [f32],
     dx: &mut [f32],
@@ -274,6 +279,7 @@ struct AttentionDims {
 /// Softmax of the scaled scores over the visible keys, dropout on the weights, the weighted
 /// values: `weights` keeps the softmax before dropout.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn attention_forward(
     weights: &mut [f32],
     keep: &[u8],
@@ -325,6 +331,7 @@ fn attention_forward(
 
 /// The backward of [`attention_forward`]: dq, dk, dv accumulate (zero them first).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn attention_backward(
     dq: &mut [f32],
     dk: &mut [f32],
@@ -374,6 +381,7 @@ fn attention_backward(
 }
 
 /// out = x + mask · branch.
+#[inline(always)]
 fn residual(out: &mut [f32], x: &[f32], branch: &[f32], keep: &[u8], inv_keep: f32) {
     for (((o, x), b), k) in out.iter_mut().zip(x).zip(branch).zip(keep) {
         *o = x + b * (*k as f32 * inv_keep);
@@ -381,10 +389,18 @@ fn residual(out: &mut [f32], x: &[f32], branch: &[f32], keep: &[u8], inv_keep: f
 }
 
 /// out = dy · mask.
+#[inline(always)]
 fn masked(out: &mut [f32], dy: &[f32], keep: &[u8], inv_keep: f32) {
     for ((o, d), k) in out.iter_mut().zip(dy).zip(keep) {
         *o = d * (*k as f32 * inv_keep);
     }
+}
+
+/// Whether this CPU runs the AVX2 build of the element-wise loops (the same arithmetic, eight
+/// lanes wide instead of four).
+#[cfg(target_arch = "x86_64")]
+fn avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
 }
 
 /// The stream states before and after one block.
@@ -433,6 +449,29 @@ impl Shard {
 
     /// The forward pass over the shard's samples; `self.pred` holds the predicted noise.
     pub fn forward(&mut self, shape: &Shape, layout: &Layout, p: &[f32], batch: &Batch, dropout: Option<Dropout>) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has AVX2 (checked at run time).
+            return unsafe { self.forward_avx2(shape, layout, p, batch, dropout) };
+        }
+        self.forward_any(shape, layout, p, batch, dropout)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_avx2(
+        &mut self,
+        shape: &Shape,
+        layout: &Layout,
+        p: &[f32],
+        batch: &Batch,
+        dropout: Option<Dropout>,
+    ) {
+        self.forward_any(shape, layout, p, batch, dropout)
+    }
+
+    #[inline(always)]
+    fn forward_any(&mut self, shape: &Shape, layout: &Layout, p: &[f32], batch: &Batch, dropout: Option<Dropout>) {
         let m = self.dims;
         let (r, rc, d, c) = (m.r(), m.rc(), m.d, m.c);
         let inv_keep = inverse_keep(dropout);
@@ -550,6 +589,38 @@ impl Shard {
     /// The sum of squared errors against `batch.target`, and the backward pass of
     /// `loss = SSE / total_values` into `self.gradients` (overwritten).
     pub fn backward(
+        &mut self,
+        shape: &Shape,
+        layout: &Layout,
+        p: &[f32],
+        batch: &Batch,
+        dropout: Option<Dropout>,
+        total_values: usize,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has AVX2 (checked at run time).
+            return unsafe { self.backward_avx2(shape, layout, p, batch, dropout, total_values) };
+        }
+        self.backward_any(shape, layout, p, batch, dropout, total_values)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backward_avx2(
+        &mut self,
+        shape: &Shape,
+        layout: &Layout,
+        p: &[f32],
+        batch: &Batch,
+        dropout: Option<Dropout>,
+        total_values: usize,
+    ) -> f64 {
+        self.backward_any(shape, layout, p, batch, dropout, total_values)
+    }
+
+    #[inline(always)]
+    fn backward_any(
         &mut self,
         shape: &Shape,
         layout: &Layout,

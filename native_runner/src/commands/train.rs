@@ -17,7 +17,7 @@ use crate::dataset::frames::rgb_frames;
 use crate::dataset::Dataset;
 use crate::policy::data::{SetOptions, SourceEpisode, TrainingSet};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
-use crate::policy::train::{load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
+use crate::policy::train::{checkpoint_backend, load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
 use crate::policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
 
 /// The burn device named on the command line.
@@ -314,9 +314,12 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
         )
         .ok();
     }
+    let resumed_backend = args.resume.then(|| checkpoint_backend(&args.out)).flatten();
     let backend = match args.backend {
         TrainBackend::Burn => Backend::Burn,
         TrainBackend::Fused => Backend::Fused,
+        // A resumed run keeps its engine (the optimiser states differ).
+        TrainBackend::Auto if resumed_backend.is_some() => resumed_backend.unwrap_or_default(),
         TrainBackend::Auto if args.device == "cpu" && spec.model.image.is_none() => Backend::Fused,
         TrainBackend::Auto => Backend::Burn,
     };

@@ -210,6 +210,12 @@ fn save_checkpoint(out: &Path, engine: &dyn Engine, step: u64, losses: &[LossRow
     Ok(())
 }
 
+/// The engine of a run's last checkpoint, if it has one.
+pub fn checkpoint_backend(out: &Path) -> Option<Backend> {
+    let state = crate::output::read_json(&checkpoint_dir(out).join(STATE_FILE)).ok()?;
+    serde_json::from_value::<CheckpointState>(state).ok().map(|s| s.backend)
+}
+
 /// The folder of step `step`'s checkpoint: model, EMA model and optimiser state.
 fn step_dir(out: &Path, step: u64) -> PathBuf {
     checkpoint_dir(out).join(format!("{STEP_PREFIX}{step}"))
