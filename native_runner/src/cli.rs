@@ -156,9 +156,9 @@ pub struct BenchInferenceArgs {
     /// Chunks timed per model (burn runs a quarter as many).
     #[arg(long, default_value_t = 40)]
     pub chunks: usize,
-    /// ONNX Runtime intra-op threads.
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
+    /// ONNX Runtime intra-op threads (default: every core, as `volt deploy`).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Training steps timed per preset.
     #[arg(long, default_value_t = 5)]
     pub train_steps: usize,
@@ -197,8 +197,11 @@ pub struct DeployArgs {
     #[arg(long, default_value_t = 4)]
     pub request_lead: usize,
     /// With the simulated arm: the periods a chunk takes to arrive (the world waits for it).
-    #[arg(long, default_value_t = 2)]
-    pub inference_delay_steps: usize,
+    /// Default: this policy's measured chunk latency on this machine at the 20 Hz clock,
+    /// rounded up (at least 1; a few chunks timed before the first rollout, with EAG's two
+    /// passes where the run guides).
+    #[arg(long)]
+    pub inference_delay_steps: Option<usize>,
     /// EAG's guidance weight towards the previous chunk's next actions.
     #[arg(long, default_value_t = 0.5)]
     pub guidance: f32,

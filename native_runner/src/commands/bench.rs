@@ -14,18 +14,21 @@ use volt_core::sim::demonstrator::start_configuration;
 use super::prelude::*;
 use super::train::random_query;
 use crate::policy::model::Denoiser;
-use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
+use crate::policy::deploy::delay_steps;
+use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
 use crate::policy::{onnx, percentiles, PolicySpec, Preset};
 
-/// Milliseconds per chunk of `chunks` chunks.
-fn chunk_latencies(
+/// Milliseconds per chunk of `chunks` chunks (random queries; with `eag`, guided: two passes a
+/// step), after two that warm the session up.
+pub(crate) fn chunk_latencies(
     predictor: &mut dyn NoisePredictor,
     spec: &PolicySpec,
     chunks: usize,
     eag: bool,
 ) -> Result<Vec<f64>, String> {
-    let ddim = Ddim::squaredcos_cap_v2(100, 10).map_err(|e| e.to_string())?;
+    let train = &spec.preset.train;
+    let ddim = Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps).map_err(|e| e.to_string())?;
     let mut out = Vec::with_capacity(chunks);
     for k in 0..chunks + 2 {
         let query = random_query(spec, k as u64, eag);
@@ -41,13 +44,14 @@ fn chunk_latencies(
 
 pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     let library = find_library(args.onnxruntime.as_deref())?;
+    let threads = args.threads.unwrap_or_else(default_threads);
     let device = Device::default();
     let dir = tempfile::tempdir().map_err(|e| CliError::usage(format!("a temporary directory: {e}")))?;
     let mut results = Vec::new();
     writeln!(
         out,
-        "chunk latency: 32 actions (paper: H 32) × 10 DDIM steps, {} chunks each, {} ONNX Runtime thread(s)",
-        args.chunks, args.threads
+        "chunk latency: 32 actions (paper: H 32) × 10 DDIM steps, {} chunks each, {threads} ONNX Runtime thread(s); periods: the p50 in 20 Hz periods, rounded up (volt deploy's default inference delay)",
+        args.chunks
     )
     .ok();
     let cameras = ["front".to_string(), "wrist".to_string()];
@@ -57,7 +61,7 @@ pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Resul
         let model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
         let path = dir.path().join("bench.onnx");
         write_atomic(&path, &onnx::export(&model, &spec))?;
-        let mut ort = OnnxPolicy::open(&path, &library, args.threads)?;
+        let mut ort = OnnxPolicy::open(&path, &library, threads)?;
         for eag in [false, true] {
             let label = format!("{name}{}", if eag { ", EAG (2 passes a step)" } else { "" });
             let mut ort_ms = chunk_latencies(&mut ort, &spec, args.chunks, eag).map_err(CliError::usage)?;
@@ -66,14 +70,17 @@ pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Resul
                 chunk_latencies(&mut burn, &spec, args.chunks.div_ceil(4).max(3), eag).map_err(CliError::usage)?;
             let (o50, o99) = percentiles(&mut ort_ms);
             let (b50, b99) = percentiles(&mut burn_ms);
+            let periods = delay_steps(o50);
             writeln!(
                 out,
-                "  {label:<44} ort p50 {o50:7.1} ms  p99 {o99:7.1} ms   burn p50 {b50:7.1} ms  p99 {b99:7.1} ms"
+                "  {label:<44} ort p50 {o50:7.1} ms  p99 {o99:7.1} ms ({periods} period{})   burn p50 {b50:7.1} ms  p99 {b99:7.1} ms",
+                if periods == 1 { "" } else { "s" }
             )
             .ok();
-            results.push(
-                json!({"model": label, "ort_ms_p50": o50, "ort_ms_p99": o99, "burn_ms_p50": b50, "burn_ms_p99": b99}),
-            );
+            results.push(json!({
+                "model": label, "ort_threads": threads, "ort_ms_p50": o50, "ort_ms_p99": o99, "ort_periods": periods,
+                "burn_ms_p50": b50, "burn_ms_p99": b99
+            }));
         }
     }
 

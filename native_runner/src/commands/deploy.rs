@@ -6,15 +6,16 @@ use volt_core::sim::demonstrator::start_configuration;
 use volt_core::sim::scene::SimConfig;
 use volt_core::sim::tasks::{layout, TaskKind};
 
+use super::bench::chunk_latencies;
 use super::prelude::*;
 use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
 use crate::policy::deploy::{
-    run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
+    delay_steps, run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
     TRACKING_ERROR_STOP,
 };
-use crate::policy::onnx_runtime::{find_library, OnnxPolicy};
-use crate::policy::ActionSpace;
+use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
+use crate::policy::{percentiles, ActionSpace};
 use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
 
 /// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
@@ -134,6 +135,8 @@ fn write_trace(path: &std::path::Path, runs: &[(u64, &DeployReport)]) -> Result<
 #[derive(serde::Serialize)]
 struct Rollout {
     seed: u64,
+    /// The periods each chunk took to arrive (the simulated clock's delay).
+    inference_delay_steps: usize,
     success: bool,
     detail: String,
     /// Why it failed, in a few words that repeat across rollouts: the safety stop, or what
@@ -143,10 +146,27 @@ struct Rollout {
     report: DeployReport,
 }
 
+/// Chunks timed for the default inference delay.
+const DELAY_CHUNKS: usize = 5;
+
+/// The simulated clock's default delay: the p50 of `DELAY_CHUNKS` chunks of `policy` on this
+/// machine (guided ones, two passes a step, where the run's EAG can guide: the slower kind), in
+/// 20 Hz periods rounded up; with that p50 (ms).
+fn measured_delay(path: &Path, policy: &mut OnnxPolicy, options: &DeployOptions) -> Result<(usize, f64), CliError> {
+    let spec = policy.spec.clone();
+    let guided = options.guidance_weight.is_some_and(|w| w != 0.0)
+        && options.action_d == 1
+        && spec.model.future_horizon > 0;
+    let mut latencies_ms = chunk_latencies(policy, &spec, DELAY_CHUNKS, guided)
+        .map_err(|e| CliError::file(path, format!("failed while its chunks were timed: {e}")))?;
+    let (p50_ms, _) = percentiles(&mut latencies_ms);
+    Ok((delay_steps(p50_ms), p50_ms))
+}
+
 pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     check_flags(args)?;
     let library = find_library(args.onnxruntime.as_deref())?;
-    let threads = args.inference_threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args.inference_threads.unwrap_or_else(default_threads);
     let mut policy = OnnxPolicy::open(&args.policy, &library, threads)?;
     let spec = policy.spec.clone();
     let robot = args.robot.as_str();
@@ -211,7 +231,21 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 },
             };
             let seeds = parse_seeds(&args.seeds).map_err(|e| CliError::usage(format!("--seeds {e}")))?;
-            options.clock = Clock::Simulated { inference_delay_steps: args.inference_delay_steps };
+            let inference_delay_steps = match args.inference_delay_steps {
+                Some(steps) => steps,
+                None => {
+                    let (steps, p50_ms) = measured_delay(&args.policy, &mut policy, &options)?;
+                    if !args.json {
+                        writeln!(
+                            out,
+                            "inference delay: {steps} period(s) at 20 Hz (a chunk here: p50 {p50_ms:.1} ms of {DELAY_CHUNKS}; --inference-delay-steps N sets it)"
+                        )
+                        .ok();
+                    }
+                    steps
+                }
+            };
+            options.clock = Clock::Simulated { inference_delay_steps };
             let mut rollouts = Vec::new();
             let mut cameras = match &spec.model.image {
                 Some(image) => {
@@ -257,6 +291,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
                 cameras = robot.into_cameras();
                 rollouts.push(Rollout {
                     seed,
+                    inference_delay_steps,
                     success: outcome.success,
                     detail: outcome.detail,
                     failure,
@@ -410,6 +445,24 @@ mod tests {
         match <crate::cli::Cli as clap::Parser>::try_parse_from(argv).unwrap().command {
             crate::cli::Command::Deploy(args) => *args,
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_default_inference_delay_is_the_measured_chunk_in_whole_periods() {
+        let spec = crate::policy::test_support::spec();
+        let model = crate::policy::model::Denoiser::new(&spec.model, &burn::prelude::Device::default()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.onnx");
+        std::fs::write(&path, crate::policy::onnx::export(&model, &spec)).unwrap();
+        let library = find_library(None).expect("install-prereqs.sh fetched libonnxruntime");
+        let mut policy = OnnxPolicy::open(&path, &library, 1).unwrap();
+        let mut options = DeployOptions::for_spec(&spec);
+        for guidance in [Some(0.5), None] {
+            options.guidance_weight = guidance;
+            let (steps, p50_ms) = measured_delay(&path, &mut policy, &options).unwrap();
+            assert!(p50_ms > 0.0 && p50_ms.is_finite(), "{p50_ms}");
+            assert_eq!(steps, delay_steps(p50_ms));
         }
     }
 

@@ -90,7 +90,7 @@ pub(crate) struct Proxy {
 impl Proxy {
     fn open(args: &LabelArgs, path: &Path) -> Result<Self, CliError> {
         let library = crate::policy::onnx_runtime::find_library(args.demospeedup.onnxruntime.as_deref())?;
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = crate::policy::onnx_runtime::default_threads();
         let policy = crate::policy::onnx_runtime::OnnxPolicy::open(path, &library, threads)?;
         let sim = args.path.join(super::sim::SIM_FILE);
         let layouts = if sim.is_file() { super::sim::read_layouts(&args.path)? } else { Default::default() };

@@ -34,6 +34,13 @@ pub enum Clock {
     },
 }
 
+/// The periods of the 20 Hz clock a chunk that takes `latency_ms` needs to arrive: rounded up,
+/// at least one (a chunk is not there in the period whose observation it answers).
+pub fn delay_steps(latency_ms: f64) -> usize {
+    let period_ms = 1e3 / volt_core::control::ControlConfig::default().target_hz;
+    (latency_ms / period_ms).ceil().max(1.0) as usize
+}
+
 /// Deploy settings.
 #[derive(Clone, Debug)]
 pub struct DeployOptions {
@@ -684,5 +691,15 @@ mod tests {
         let predictor = Scripted { delay: Duration::ZERO, fail_at: None, calls: 0 };
         let (report, _) = run(&mut fake_arm(), predictor, &spec, &options, Observe::state(&[]), &mut |_| false);
         assert!(report.guided_plans > 0, "{report:?}");
+    }
+
+    #[test]
+    fn a_chunk_arrives_after_its_latency_in_whole_periods_and_never_in_its_own() {
+        assert_eq!(delay_steps(0.0), 1);
+        assert_eq!(delay_steps(3.5), 1);
+        assert_eq!(delay_steps(50.0), 1);
+        assert_eq!(delay_steps(50.1), 2);
+        assert_eq!(delay_steps(146.0), 3);
+        assert_eq!(delay_steps(f64::NAN), 1);
     }
 }

@@ -1,7 +1,12 @@
 //! The ONNX exporter of the denoising network (burn imports ONNX but cannot write it): the
 //! protobuf messages of onnx.proto that a model needs, declared with prost (field numbers from
-//! the ONNX spec), and a graph written node for node after `model.rs` at opset 17, with the
-//! weights as initializers and the policy's spec (shapes, normalisers) in the metadata.
+//! the ONNX spec), and a graph written after `model.rs` at opset 23, with the weights as
+//! initializers and the policy's spec (shapes, normalisers) in the metadata.
+//!
+//! The graph is shaped for ONNX Runtime's CPU kernels: the action tokens and the condition
+//! encoder's tokens run as [B·tokens, d] matrices, so every linear layer is one Gemm with its
+//! bias, and each attention block is opset 23's fused `Attention` (heads split inside, the
+//! mask as an additive bias) instead of Reshape/Transpose/MatMul/Softmax chains.
 //!
 //! Inputs: `sample` [B, H, A], `timestep` [B], `obs` [B, To, S], `images`
 //! [B, To, cameras, 3, h, w] (image path only), `future` [B, F, A], `future_on` [B];
@@ -13,9 +18,10 @@ use prost::Message;
 use super::model::{causal_bias, memory_bias, Attention, DecoderLayer, Denoiser, CONV_KERNELS, LAYER_NORM_EPSILON};
 use super::PolicySpec;
 
-pub const OPSET: i64 = 17;
-/// ONNX IR version 8 goes with opset 17.
-pub const IR_VERSION: i64 = 8;
+/// Opset 23 is the first with the fused `Attention` operator.
+pub const OPSET: i64 = 23;
+/// ONNX IR version 11 goes with opset 23.
+pub const IR_VERSION: i64 = 11;
 /// The network's one output: the predicted noise, [batch, prediction horizon, actions].
 pub const OUTPUT: &str = "epsilon";
 const FLOAT: i32 = 1;
@@ -235,6 +241,7 @@ impl Graph {
         self.node("Reshape", &[x, &shape], vec![])
     }
 
+    /// A linear layer on a tensor of any rank (MatMul, then the bias added).
     fn linear(&mut self, x: &str, layer: &burn::nn::Linear) -> String {
         let weight = self.tensor("weight", layer.weight.val());
         let y = self.node("MatMul", &[x, &weight], vec![]);
@@ -245,6 +252,18 @@ impl Graph {
             }
             None => y,
         }
+    }
+
+    /// A linear layer on a matrix [rows, d_in]: one Gemm with the bias (burn's weight is
+    /// [d_in, d_out], Gemm's B as it is).
+    fn gemm(&mut self, x: &str, layer: &burn::nn::Linear) -> String {
+        let weight = self.tensor("weight", layer.weight.val());
+        let mut inputs = vec![x.to_string(), weight];
+        if let Some(bias) = &layer.bias {
+            inputs.push(self.tensor("bias", bias.val()));
+        }
+        let refs: Vec<&str> = inputs.iter().map(|s| s.as_str()).collect();
+        self.node("Gemm", &refs, vec![])
     }
 
     fn layer_norm(&mut self, x: &str, norm: &burn::nn::LayerNorm) -> String {
@@ -282,49 +301,56 @@ impl Graph {
         self.node("Mul", &[x, &tanh], vec![])
     }
 
-    fn attention(&mut self, x: &str, memory: &str, bias: &str, attention: &Attention, width: usize) -> String {
+    /// Multi-head attention of `x` [B·L, d] (L tokens a sample) to `memory` [B·S, d] (S a
+    /// sample) with the additive `bias` [L, S]: the projections as Gemms on the token matrices,
+    /// then opset 23's `Attention` on [B, tokens, d] (it splits the heads and scales by
+    /// 1/√(d / heads), as the burn model does); the result [B·L, d].
+    fn attention(
+        &mut self,
+        x: &str,
+        memory: &str,
+        bias: &str,
+        attention: &Attention,
+        tokens: (usize, usize),
+    ) -> String {
+        let width = attention.query.weight.val().dims()[1] as i64;
         let heads = attention.heads as i64;
-        let head_width = (width / attention.heads) as i64;
-        let split = |g: &mut Graph, t: &str| {
-            let t = g.reshape(t, &[0, 0, heads, head_width]);
-            g.node("Transpose", &[&t], vec![Attr::Ints("perm", vec![0, 2, 1, 3])])
-        };
-        let q = self.linear(x, &attention.query);
-        let q = split(self, &q);
-        let k = self.linear(memory, &attention.key);
-        let k = split(self, &k);
-        let v = self.linear(memory, &attention.value);
-        let v = split(self, &v);
-        let kt = self.node("Transpose", &[&k], vec![Attr::Ints("perm", vec![0, 1, 3, 2])]);
-        let scores = self.node("MatMul", &[&q, &kt], vec![]);
-        let scale = self.scalar(1.0 / (head_width as f32).sqrt());
-        let scores = self.node("Mul", &[&scores, &scale], vec![]);
-        let scores = self.node("Add", &[&scores, bias], vec![]);
-        let weights = self.node("Softmax", &[&scores], vec![Attr::Int("axis", -1)]);
-        let out = self.node("MatMul", &[&weights, &v], vec![]);
-        let out = self.node("Transpose", &[&out], vec![Attr::Ints("perm", vec![0, 2, 1, 3])]);
-        let out = self.reshape(&out, &[0, 0, width as i64]);
-        self.linear(&out, &attention.output)
+        let (len, mem_len) = (tokens.0 as i64, tokens.1 as i64);
+        let q = self.gemm(x, &attention.query);
+        let q = self.reshape(&q, &[-1, len, width]);
+        let k = self.gemm(memory, &attention.key);
+        let k = self.reshape(&k, &[-1, mem_len, width]);
+        let v = self.gemm(memory, &attention.value);
+        let v = self.reshape(&v, &[-1, mem_len, width]);
+        let out = self.node(
+            "Attention",
+            &[&q, &k, &v, bias],
+            vec![Attr::Int("q_num_heads", heads), Attr::Int("kv_num_heads", heads)],
+        );
+        let out = self.reshape(&out, &[-1, width]);
+        self.gemm(&out, &attention.output)
     }
 
+    /// One decoder layer on the action tokens `x` [B·H, d] with the condition `memory` [B·T, d].
     fn decoder_layer(
         &mut self,
         x: &str,
         memory: &str,
         biases: (&str, &str),
         layer: &DecoderLayer,
-        width: usize,
+        tokens: (usize, usize),
     ) -> String {
+        let (horizon, condition) = tokens;
         let h = self.layer_norm(x, &layer.norm_self);
-        let a = self.attention(&h, &h, biases.0, &layer.self_attention, width);
+        let a = self.attention(&h, &h, biases.0, &layer.self_attention, (horizon, horizon));
         let x = self.node("Add", &[x, &a], vec![]);
         let h = self.layer_norm(&x, &layer.norm_cross);
-        let a = self.attention(&h, memory, biases.1, &layer.cross_attention, width);
+        let a = self.attention(&h, memory, biases.1, &layer.cross_attention, (horizon, condition));
         let x = self.node("Add", &[&x, &a], vec![]);
         let h = self.layer_norm(&x, &layer.norm_feedforward);
-        let h = self.linear(&h, &layer.feedforward_in);
+        let h = self.gemm(&h, &layer.feedforward_in);
         let h = self.gelu(&h);
-        let h = self.linear(&h, &layer.feedforward_out);
+        let h = self.gemm(&h, &layer.feedforward_out);
         self.node("Add", &[&x, &h], vec![])
     }
 }
@@ -424,23 +450,27 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
     let condition = g.node("Concat", &refs, vec![Attr::Int("axis", 1)]);
     let position = g.tensor("condition_position", model.condition_position.val());
     let condition = g.node("Add", &[&condition, &position], vec![]);
-    let memory = g.linear(&condition, &model.encoder_in);
+    // The encoder as matrices: [B·T, d].
+    let condition = g.reshape(&condition, &[-1, d as i64]);
+    let memory = g.gemm(&condition, &model.encoder_in);
     let memory = g.mish(&memory);
-    let memory = g.linear(&memory, &model.encoder_out);
+    let memory = g.gemm(&memory, &model.encoder_out);
 
-    // Action tokens and the decoder.
+    // Action tokens [B·H, d] and the decoder.
     let x = g.linear("sample", &model.action_embedding);
     let position = g.tensor("action_position", model.action_position.val());
-    let mut x = g.node("Add", &[&x, &position], vec![]);
+    let x = g.node("Add", &[&x, &position], vec![]);
+    let mut x = g.reshape(&x, &[-1, d as i64]);
     let h = m.pred_horizon;
     let self_bias = g.floats("causal_bias", &[h, h], &causal_bias(h));
     let cross_bias =
         g.floats("memory_bias", &[h, m.condition_tokens()], &memory_bias(h, m.obs_horizon, m.future_horizon));
     for layer in &model.layers {
-        x = g.decoder_layer(&x, &memory, (&self_bias, &cross_bias), layer, d);
+        x = g.decoder_layer(&x, &memory, (&self_bias, &cross_bias), layer, (h, m.condition_tokens()));
     }
     let x = g.layer_norm(&x, &model.final_norm);
-    let y = g.linear(&x, &model.head);
+    let y = g.gemm(&x, &model.head);
+    let y = g.reshape(&y, &[-1, h as i64, m.action_dim as i64]);
     g.rename(&y, OUTPUT);
 
     let mut inputs = vec![
@@ -483,4 +513,27 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
         }],
     };
     model_proto.encode_to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::test_support::spec;
+
+    #[test]
+    fn every_linear_layer_of_the_decoder_is_a_gemm_and_every_attention_one_node() {
+        let spec = spec();
+        let model = Denoiser::new(&spec.model, &Device::default()).unwrap();
+        let proto = ModelProto::decode(export(&model, &spec).as_slice()).unwrap();
+        assert_eq!((proto.ir_version, proto.opset_import[0].version), (IR_VERSION, OPSET));
+        let graph = proto.graph.unwrap();
+        let count = |op: &str| graph.node.iter().filter(|n| n.op_type == op).count();
+        let layers = spec.model.layers;
+        // Per layer: q, k, v, output of both attentions and the feed-forward's two; the
+        // encoder's two and the head.
+        assert_eq!(count("Gemm"), layers * 10 + 3);
+        assert_eq!(count("Attention"), layers * 2);
+        assert_eq!((count("Transpose"), count("Softmax")), (0, 0));
+        assert_eq!(graph.output[0].name, OUTPUT);
+    }
 }

@@ -56,6 +56,11 @@ pub fn environment(library: &Path) -> Result<&'static ort::environment::Environm
     result.as_ref().map_err(|e| CliError::file(library, e))
 }
 
+/// ONNX Runtime's intra-op threads where none are asked for: every core.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// An exported policy in an ONNX Runtime session.
 pub struct OnnxPolicy {
     pub spec: PolicySpec,
