@@ -334,6 +334,11 @@ fn rollouts_file(run: &Path, args: &BenchPoliciesArgs, batch: Rollouts) -> PathB
     run.join(format!("{prefix}-{count}x{}{filters}{action_d}.json", args.max_steps))
 }
 
+/// The simulated inference delay of every rollout, in 20 Hz periods. Fixed, so that a
+/// comparison does not depend on how loaded the machine was while it ran (`volt deploy`'s own
+/// default times the policy's chunks), and the value every reported rollout so far ran at.
+const INFERENCE_DELAY_STEPS: usize = 2;
+
 /// The `volt deploy` job that writes `rollouts_file`: seeded rollouts of the run's policy in
 /// the task's scenes. None when that file is newer than the policy (its rollouts are reused).
 fn rollouts_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, batch: Rollouts, library: &Path) -> Option<Job> {
@@ -359,6 +364,8 @@ fn rollouts_job(run: &Path, task: TaskKind, args: &BenchPoliciesArgs, batch: Rol
         batch.smooth_sigma.to_string(),
         s("--blend-steps"),
         args.blend_steps.to_string(),
+        s("--inference-delay-steps"),
+        INFERENCE_DELAY_STEPS.to_string(),
         s("--onnxruntime"),
         p(library),
         s("--json"),
