@@ -5,7 +5,7 @@ use crate::kernels::{
     add_column_sums, fill_rows, gelu, gelu_derivative, layer_norm, layer_norm_backward, matmul, mish, mish_derivative,
     MaskRng,
 };
-use crate::layout::{AttentionSpan, LinearSpan, NormSpan};
+use crate::layout::{AttentionSpan, LayerSpan, LinearSpan, NormSpan};
 use crate::trainer::Batch;
 use crate::{Layout, Shape};
 
@@ -84,28 +84,45 @@ impl Dims {
     }
 }
 
+/// What one attention block's backward needs from its forward: its LayerNorm, projections,
+/// softmax weights (before dropout), the attended values and the dropout masks.
+struct AttentionTape {
+    h: Vec<f32>,
+    mean: Vec<f32>,
+    rstd: Vec<f32>,
+    q: Vec<f32>,
+    /// Keys and values: of the action tokens (self-attention) or the memory (cross).
+    k: Vec<f32>,
+    v: Vec<f32>,
+    weights: Vec<f32>,
+    keep_weights: Vec<u8>,
+    attended: Vec<f32>,
+    keep: Vec<u8>,
+}
+
+impl AttentionTape {
+    fn new(m: Dims, key_rows: usize, keys_per_sample: usize) -> Self {
+        let (r, d) = (m.r(), m.d);
+        let weights = m.b * m.heads * m.h * keys_per_sample;
+        AttentionTape {
+            h: vec![0.0; r * d],
+            mean: vec![0.0; r],
+            rstd: vec![0.0; r],
+            q: vec![0.0; r * d],
+            k: vec![0.0; key_rows * d],
+            v: vec![0.0; key_rows * d],
+            weights: vec![0.0; weights],
+            keep_weights: vec![0; weights],
+            attended: vec![0.0; r * d],
+            keep: vec![0; r * d],
+        }
+    }
+}
+
 /// What one layer's backward needs from its forward.
 struct LayerTape {
-    h_self: Vec<f32>,
-    mean_self: Vec<f32>,
-    rstd_self: Vec<f32>,
-    q_self: Vec<f32>,
-    k_self: Vec<f32>,
-    v_self: Vec<f32>,
-    weights_self: Vec<f32>,
-    keep_weights_self: Vec<u8>,
-    attended_self: Vec<f32>,
-    keep_self: Vec<u8>,
-    h_cross: Vec<f32>,
-    mean_cross: Vec<f32>,
-    rstd_cross: Vec<f32>,
-    q_cross: Vec<f32>,
-    k_cross: Vec<f32>,
-    v_cross: Vec<f32>,
-    weights_cross: Vec<f32>,
-    keep_weights_cross: Vec<u8>,
-    attended_cross: Vec<f32>,
-    keep_cross: Vec<u8>,
+    self_block: AttentionTape,
+    cross_block: AttentionTape,
     h_ff: Vec<f32>,
     mean_ff: Vec<f32>,
     rstd_ff: Vec<f32>,
@@ -119,41 +136,140 @@ struct LayerTape {
 
 impl LayerTape {
     fn new(m: Dims) -> Self {
-        let (r, rc, d) = (m.r(), m.rc(), m.d);
-        let f = |n: usize| vec![0.0f32; n];
-        let u = |n: usize| vec![0u8; n];
-        let self_weights = m.b * m.heads * m.h * m.h;
-        let cross_weights = m.b * m.heads * m.h * m.c;
+        let (r, d) = (m.r(), m.d);
         LayerTape {
-            h_self: f(r * d),
-            mean_self: f(r),
-            rstd_self: f(r),
-            q_self: f(r * d),
-            k_self: f(r * d),
-            v_self: f(r * d),
-            weights_self: f(self_weights),
-            keep_weights_self: u(self_weights),
-            attended_self: f(r * d),
-            keep_self: u(r * d),
-            h_cross: f(r * d),
-            mean_cross: f(r),
-            rstd_cross: f(r),
-            q_cross: f(r * d),
-            k_cross: f(rc * d),
-            v_cross: f(rc * d),
-            weights_cross: f(cross_weights),
-            keep_weights_cross: u(cross_weights),
-            attended_cross: f(r * d),
-            keep_cross: u(r * d),
-            h_ff: f(r * d),
-            mean_ff: f(r),
-            rstd_ff: f(r),
-            z: f(r * m.ff),
-            keep_hidden: u(r * m.ff),
-            hidden: f(r * m.ff),
-            keep_ff: u(r * d),
+            self_block: AttentionTape::new(m, r, m.h),
+            cross_block: AttentionTape::new(m, m.rc(), m.c),
+            h_ff: vec![0.0; r * d],
+            mean_ff: vec![0.0; r],
+            rstd_ff: vec![0.0; r],
+            z: vec![0.0; r * m.ff],
+            keep_hidden: vec![0; r * m.ff],
+            hidden: vec![0.0; r * m.ff],
+            keep_ff: vec![0; r * d],
         }
     }
+}
+
+/// One pre-norm attention block's place in the network: its parameters, sizes, mask, the
+/// dropout sites of its weights and residual, and the memory it attends to (None: itself).
+#[derive(Clone, Copy)]
+struct Block<'a> {
+    norm: NormSpan,
+    attention: AttentionSpan,
+    dims: AttentionDims,
+    visible: &'a [bool],
+    sites: (u64, u64),
+    memory: Option<&'a [f32]>,
+}
+
+/// A layer's self- and cross-attention blocks.
+fn layer_blocks<'a>(
+    shape: &'a Shape,
+    spans: &LayerSpan,
+    self_dims: AttentionDims,
+    cross_dims: AttentionDims,
+    site: u64,
+    memory: &'a [f32],
+) -> (Block<'a>, Block<'a>) {
+    let self_block = Block {
+        norm: spans.norm_self,
+        attention: spans.self_attention,
+        dims: self_dims,
+        visible: &shape.self_visible,
+        sites: (site + SELF_WEIGHTS, site + SELF_RESIDUAL),
+        memory: None,
+    };
+    let cross_block = Block {
+        norm: spans.norm_cross,
+        attention: spans.cross_attention,
+        dims: cross_dims,
+        visible: &shape.cross_visible,
+        sites: (site + CROSS_WEIGHTS, site + CROSS_RESIDUAL),
+        memory: Some(memory),
+    };
+    (self_block, cross_block)
+}
+
+/// x_out = x + dropout(attention(LN(x), keys)).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block_forward(
+    tape: &mut AttentionTape,
+    tmp: &mut [f32],
+    x: &[f32],
+    x_out: &mut [f32],
+    block: Block,
+    p: &[f32],
+    dropout: Option<Dropout>,
+    inv_keep: f32,
+) {
+    let m = block.dims;
+    let (r, d) = (m.b * m.lq, m.d);
+    norm(&mut tape.h, &mut tape.mean, &mut tape.rstd, x, block.norm, p);
+    let AttentionSpan { query, key, value, output } = block.attention;
+    linear(&mut tape.q, &tape.h, r, query, p);
+    let keys = block.memory.unwrap_or(&tape.h);
+    linear(&mut tape.k, keys, m.b * m.lk, key, p);
+    linear(&mut tape.v, keys, m.b * m.lk, value, p);
+    draw_masks(&mut tape.keep_weights, m.heads * m.lq * m.lk, dropout, block.sites.0);
+    attention_forward(
+        &mut tape.weights,
+        &tape.keep_weights,
+        &mut tape.attended,
+        (&tape.q, &tape.k, &tape.v),
+        m,
+        block.visible,
+        inv_keep,
+    );
+    linear(tmp, &tape.attended, r, output, p);
+    draw_masks(&mut tape.keep, m.lq * d, dropout, block.sites.1);
+    residual(x_out, x, tmp, &tape.keep, inv_keep);
+}
+
+/// The backward of [`block_forward`]: `sc.dx` holds ∂L/∂x_out and becomes ∂L/∂x; the memory's
+/// gradient, for a cross block, accumulates in `sc.dmemory`.
+#[inline(always)]
+fn block_backward(
+    tape: &AttentionTape,
+    sc: &mut Scratch,
+    g: &mut [f32],
+    x: &[f32],
+    block: Block,
+    p: &[f32],
+    inv_keep: f32,
+) {
+    let m = block.dims;
+    let (r, key_rows, d) = (m.b * m.lq, m.b * m.lk, m.d);
+    let AttentionSpan { query, key, value, output } = block.attention;
+    masked(&mut sc.tmp, &sc.dx, &tape.keep, inv_keep);
+    linear_backward(g, Some((&mut sc.dattended, false)), &sc.tmp, &tape.attended, r, output, p);
+    sc.dq.fill(0.0);
+    sc.dk[..key_rows * d].fill(0.0);
+    sc.dv[..key_rows * d].fill(0.0);
+    attention_backward(
+        (&mut sc.dq, &mut sc.dk, &mut sc.dv),
+        &mut sc.drow,
+        &sc.dattended,
+        &tape.weights,
+        &tape.keep_weights,
+        (&tape.q, &tape.k, &tape.v),
+        m,
+        block.visible,
+        inv_keep,
+    );
+    linear_backward(g, Some((&mut sc.dh, false)), &sc.dq, &tape.h, r, query, p);
+    match block.memory {
+        Some(memory) => {
+            linear_backward(g, Some((&mut sc.dmemory, true)), &sc.dk, memory, key_rows, key, p);
+            linear_backward(g, Some((&mut sc.dmemory, true)), &sc.dv, memory, key_rows, value, p);
+        }
+        None => {
+            linear_backward(g, Some((&mut sc.dh, true)), &sc.dk, &tape.h, r, key, p);
+            linear_backward(g, Some((&mut sc.dh, true)), &sc.dv, &tape.h, r, value, p);
+        }
+    }
+    norm_backward(g, &mut sc.dx, &sc.dh, x, &tape.mean, &tape.rstd, block.norm, p);
 }
 
 /// Buffers of the backward (and a few of the forward) reused every step.
@@ -284,9 +400,7 @@ fn attention_forward(
     weights: &mut [f32],
     keep: &[u8],
     out: &mut [f32],
-    q: &[f32],
-    k: &[f32],
-    v: &[f32],
+    (q, k, v): (&[f32], &[f32], &[f32]),
     m: AttentionDims,
     visible: &[bool],
     inv_keep: f32,
@@ -333,9 +447,7 @@ fn attention_forward(
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn attention_backward(
-    dq: &mut [f32],
-    dk: &mut [f32],
-    dv: &mut [f32],
+    (dq, dk, dv): (&mut [f32], &mut [f32], &mut [f32]),
     drow: &mut [f32],
     dout: &[f32],
     weights: &[f32],
@@ -525,50 +637,11 @@ impl Shard {
         for (l, (spans, tape)) in layout.layers.iter().zip(self.layers.iter_mut()).enumerate() {
             let site = l as u64 * SITES;
             let tmp = &mut self.scratch.tmp;
-            // Self-attention.
+            let (self_block, cross_block) = layer_blocks(shape, spans, self_dims, cross_dims, site, &self.memory);
             let (x, x1) = stream_pair(&mut self.stream, 3 * l);
-            norm(&mut tape.h_self, &mut tape.mean_self, &mut tape.rstd_self, x, spans.norm_self, p);
-            let AttentionSpan { query, key, value, output } = spans.self_attention;
-            linear(&mut tape.q_self, &tape.h_self, r, query, p);
-            linear(&mut tape.k_self, &tape.h_self, r, key, p);
-            linear(&mut tape.v_self, &tape.h_self, r, value, p);
-            draw_masks(&mut tape.keep_weights_self, m.heads * m.h * m.h, dropout, site + SELF_WEIGHTS);
-            attention_forward(
-                &mut tape.weights_self,
-                &tape.keep_weights_self,
-                &mut tape.attended_self,
-                &tape.q_self,
-                &tape.k_self,
-                &tape.v_self,
-                self_dims,
-                &shape.self_visible,
-                inv_keep,
-            );
-            linear(tmp, &tape.attended_self, r, output, p);
-            draw_masks(&mut tape.keep_self, m.h * d, dropout, site + SELF_RESIDUAL);
-            residual(x1, x, tmp, &tape.keep_self, inv_keep);
-            // Cross-attention to the condition.
+            block_forward(&mut tape.self_block, tmp, x, x1, self_block, p, dropout, inv_keep);
             let (x1, x2) = stream_pair(&mut self.stream, 3 * l + 1);
-            norm(&mut tape.h_cross, &mut tape.mean_cross, &mut tape.rstd_cross, x1, spans.norm_cross, p);
-            let AttentionSpan { query, key, value, output } = spans.cross_attention;
-            linear(&mut tape.q_cross, &tape.h_cross, r, query, p);
-            linear(&mut tape.k_cross, &self.memory, rc, key, p);
-            linear(&mut tape.v_cross, &self.memory, rc, value, p);
-            draw_masks(&mut tape.keep_weights_cross, m.heads * m.h * c, dropout, site + CROSS_WEIGHTS);
-            attention_forward(
-                &mut tape.weights_cross,
-                &tape.keep_weights_cross,
-                &mut tape.attended_cross,
-                &tape.q_cross,
-                &tape.k_cross,
-                &tape.v_cross,
-                cross_dims,
-                &shape.cross_visible,
-                inv_keep,
-            );
-            linear(tmp, &tape.attended_cross, r, output, p);
-            draw_masks(&mut tape.keep_cross, m.h * d, dropout, site + CROSS_RESIDUAL);
-            residual(x2, x1, tmp, &tape.keep_cross, inv_keep);
+            block_forward(&mut tape.cross_block, tmp, x1, x2, cross_block, p, dropout, inv_keep);
             // Feed-forward.
             let (x2, x3) = stream_pair(&mut self.stream, 3 * l + 2);
             norm(&mut tape.h_ff, &mut tape.mean_ff, &mut tape.rstd_ff, x2, spans.norm_feedforward, p);
@@ -652,6 +725,7 @@ impl Shard {
         let self_dims = AttentionDims { b: m.b, lq: m.h, lk: m.h, heads: m.heads, d };
         let cross_dims = AttentionDims { lk: c, ..self_dims };
         for (l, (spans, tape)) in layout.layers.iter().zip(self.layers.iter()).enumerate().rev() {
+            let site = l as u64 * SITES;
             let (x, x1, x2) = (&self.stream[3 * l], &self.stream[3 * l + 1], &self.stream[3 * l + 2]);
             // Feed-forward: dx holds ∂L/∂x3 and becomes ∂L/∂x2.
             masked(&mut sc.tmp, &sc.dx, &tape.keep_ff, inv_keep);
@@ -661,54 +735,11 @@ impl Shard {
             }
             linear_backward(g, Some((&mut sc.dh, false)), &sc.dhidden, &tape.h_ff, r, spans.feedforward_in, p);
             norm_backward(g, &mut sc.dx, &sc.dh, x2, &tape.mean_ff, &tape.rstd_ff, spans.norm_feedforward, p);
+            let (self_block, cross_block) = layer_blocks(shape, spans, self_dims, cross_dims, site, &self.memory);
             // Cross-attention: ∂L/∂x2 → ∂L/∂x1, and the memory's gradient.
-            let AttentionSpan { query, key, value, output } = spans.cross_attention;
-            masked(&mut sc.tmp, &sc.dx, &tape.keep_cross, inv_keep);
-            linear_backward(g, Some((&mut sc.dattended, false)), &sc.tmp, &tape.attended_cross, r, output, p);
-            sc.dq.fill(0.0);
-            sc.dk[..rc * d].fill(0.0);
-            sc.dv[..rc * d].fill(0.0);
-            attention_backward(
-                &mut sc.dq,
-                &mut sc.dk,
-                &mut sc.dv,
-                &mut sc.drow,
-                &sc.dattended,
-                &tape.weights_cross,
-                &tape.keep_weights_cross,
-                (&tape.q_cross, &tape.k_cross, &tape.v_cross),
-                cross_dims,
-                &shape.cross_visible,
-                inv_keep,
-            );
-            linear_backward(g, Some((&mut sc.dh, false)), &sc.dq, &tape.h_cross, r, query, p);
-            linear_backward(g, Some((&mut sc.dmemory, true)), &sc.dk, &self.memory, rc, key, p);
-            linear_backward(g, Some((&mut sc.dmemory, true)), &sc.dv, &self.memory, rc, value, p);
-            norm_backward(g, &mut sc.dx, &sc.dh, x1, &tape.mean_cross, &tape.rstd_cross, spans.norm_cross, p);
+            block_backward(&tape.cross_block, sc, g, x1, cross_block, p, inv_keep);
             // Self-attention: ∂L/∂x1 → ∂L/∂x.
-            let AttentionSpan { query, key, value, output } = spans.self_attention;
-            masked(&mut sc.tmp, &sc.dx, &tape.keep_self, inv_keep);
-            linear_backward(g, Some((&mut sc.dattended, false)), &sc.tmp, &tape.attended_self, r, output, p);
-            sc.dq.fill(0.0);
-            sc.dk[..r * d].fill(0.0);
-            sc.dv[..r * d].fill(0.0);
-            attention_backward(
-                &mut sc.dq,
-                &mut sc.dk,
-                &mut sc.dv,
-                &mut sc.drow,
-                &sc.dattended,
-                &tape.weights_self,
-                &tape.keep_weights_self,
-                (&tape.q_self, &tape.k_self, &tape.v_self),
-                self_dims,
-                &shape.self_visible,
-                inv_keep,
-            );
-            linear_backward(g, Some((&mut sc.dh, false)), &sc.dq, &tape.h_self, r, query, p);
-            linear_backward(g, Some((&mut sc.dh, true)), &sc.dk, &tape.h_self, r, key, p);
-            linear_backward(g, Some((&mut sc.dh, true)), &sc.dv, &tape.h_self, r, value, p);
-            norm_backward(g, &mut sc.dx, &sc.dh, x, &tape.mean_self, &tape.rstd_self, spans.norm_self, p);
+            block_backward(&tape.self_block, sc, g, x, self_block, p, inv_keep);
         }
 
         // The action tokens' embedding and positions.
