@@ -13,8 +13,8 @@ use volt_core::sim::demonstrator::start_configuration;
 
 use super::prelude::*;
 use super::train::random_query;
-use crate::policy::model::Denoiser;
 use crate::policy::deploy::delay_steps;
+use crate::policy::model::Denoiser;
 use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
 use crate::policy::{onnx, percentiles, PolicySpec, Preset};
@@ -28,7 +28,8 @@ pub(crate) fn chunk_latencies(
     eag: bool,
 ) -> Result<Vec<f64>, String> {
     let train = &spec.preset.train;
-    let ddim = Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps).map_err(|e| e.to_string())?;
+    let ddim =
+        Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps).map_err(|e| e.to_string())?;
     let mut out = Vec::with_capacity(chunks);
     for k in 0..chunks + 2 {
         let query = random_query(spec, k as u64, eag);

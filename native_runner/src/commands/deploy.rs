@@ -154,9 +154,8 @@ const DELAY_CHUNKS: usize = 5;
 /// 20 Hz periods rounded up; with that p50 (ms).
 fn measured_delay(path: &Path, policy: &mut OnnxPolicy, options: &DeployOptions) -> Result<(usize, f64), CliError> {
     let spec = policy.spec.clone();
-    let guided = options.guidance_weight.is_some_and(|w| w != 0.0)
-        && options.action_d == 1
-        && spec.model.future_horizon > 0;
+    let guided =
+        options.guidance_weight.is_some_and(|w| w != 0.0) && options.action_d == 1 && spec.model.future_horizon > 0;
     let mut latencies_ms = chunk_latencies(policy, &spec, DELAY_CHUNKS, guided)
         .map_err(|e| CliError::file(path, format!("failed while its chunks were timed: {e}")))?;
     let (p50_ms, _) = percentiles(&mut latencies_ms);
