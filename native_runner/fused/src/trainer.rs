@@ -93,10 +93,6 @@ impl Trainer {
         &self.layout
     }
 
-    pub fn shape(&self) -> &Shape {
-        &self.shape
-    }
-
     pub fn shard_count(&self) -> usize {
         self.shards.len()
     }
