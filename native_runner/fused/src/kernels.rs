@@ -71,19 +71,23 @@ pub fn add_column_sums(sum: &mut [f32], x: &[f32]) {
     }
 }
 
-/// LayerNorm's epsilon (torch's and burn's default).
-pub const LAYER_NORM_EPSILON: f32 = 1e-5;
-
 /// `out = (x − mean) / sqrt(var + ε) · γ + β` per row, keeping each row's mean and 1/σ.
 #[inline(always)]
-pub fn layer_norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], gamma: &[f32], beta: &[f32]) {
+pub fn layer_norm(
+    out: &mut [f32],
+    mean: &mut [f32],
+    rstd: &mut [f32],
+    x: &[f32],
+    (gamma, beta): (&[f32], &[f32]),
+    epsilon: f32,
+) {
     let d = gamma.len();
     for (((row, out), mu), rs) in
         x.chunks_exact(d).zip(out.chunks_exact_mut(d)).zip(mean.iter_mut()).zip(rstd.iter_mut())
     {
         let m = row.iter().sum::<f32>() / d as f32;
         let var = row.iter().map(|v| (v - m) * (v - m)).sum::<f32>() / d as f32;
-        let r = 1.0 / (var + LAYER_NORM_EPSILON).sqrt();
+        let r = 1.0 / (var + epsilon).sqrt();
         for (((o, v), g), b) in out.iter_mut().zip(row).zip(gamma).zip(beta) {
             *o = (v - m) * r * g + b;
         }
@@ -276,11 +280,11 @@ mod tests {
         let weights: Vec<f32> = (0..2 * d).map(|i| (i as f32 * 0.37).sin()).collect();
         let loss = |x: &[f32]| {
             let (mut out, mut m, mut r) = (vec![0.0; 2 * d], vec![0.0; 2], vec![0.0; 2]);
-            layer_norm(&mut out, &mut m, &mut r, x, &gamma, &beta);
+            layer_norm(&mut out, &mut m, &mut r, x, (&gamma, &beta), 1e-5);
             out.iter().zip(&weights).map(|(o, w)| (o * w) as f64).sum::<f64>()
         };
         let (mut out, mut m, mut r) = (vec![0.0; 2 * d], vec![0.0; 2], vec![0.0; 2]);
-        layer_norm(&mut out, &mut m, &mut r, &x, &gamma, &beta);
+        layer_norm(&mut out, &mut m, &mut r, &x, (&gamma, &beta), 1e-5);
         let (mut dx, mut dg, mut db) = (vec![0.0; 2 * d], vec![0.0; d], vec![0.0; d]);
         layer_norm_backward(&mut dx, &mut dg, &mut db, &weights, &x, &m, &r, &gamma);
         for i in 0..2 * d {

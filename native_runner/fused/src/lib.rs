@@ -50,6 +50,8 @@ pub struct Shape {
     /// Dropout probability of attention weights, residual branches and the feed-forward's
     /// hidden layer.
     pub dropout: f32,
+    /// LayerNorm's ε.
+    pub layer_norm_epsilon: f32,
     /// The sinusoidal time embedding's frequencies (width / 2 of them).
     pub time_frequencies: Vec<f32>,
     /// `[H × H]`: whether action token i attends to action token j.

@@ -161,6 +161,7 @@ struct Block<'a> {
     visible: &'a [bool],
     sites: (u64, u64),
     memory: Option<&'a [f32]>,
+    epsilon: f32,
 }
 
 /// A layer's self- and cross-attention blocks.
@@ -179,6 +180,7 @@ fn layer_blocks<'a>(
         visible: &shape.self_visible,
         sites: (site + SELF_WEIGHTS, site + SELF_RESIDUAL),
         memory: None,
+        epsilon: shape.layer_norm_epsilon,
     };
     let cross_block = Block {
         norm: spans.norm_cross,
@@ -187,6 +189,7 @@ fn layer_blocks<'a>(
         visible: &shape.cross_visible,
         sites: (site + CROSS_WEIGHTS, site + CROSS_RESIDUAL),
         memory: Some(memory),
+        epsilon: shape.layer_norm_epsilon,
     };
     (self_block, cross_block)
 }
@@ -206,7 +209,7 @@ fn block_forward(
 ) {
     let m = block.dims;
     let (r, d) = (m.b * m.lq, m.d);
-    norm(&mut tape.h, &mut tape.mean, &mut tape.rstd, x, block.norm, p);
+    norm(&mut tape.h, &mut tape.mean, &mut tape.rstd, x, block.norm, p, block.epsilon);
     let AttentionSpan { query, key, value, output } = block.attention;
     linear(&mut tape.q, &tape.h, r, query, p);
     let keys = block.memory.unwrap_or(&tape.h);
@@ -336,8 +339,8 @@ fn linear_backward(
 }
 
 #[inline(always)]
-fn norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], n: NormSpan, p: &[f32]) {
-    layer_norm(out, mean, rstd, x, &p[n.gamma.range()], &p[n.beta.range()]);
+fn norm(out: &mut [f32], mean: &mut [f32], rstd: &mut [f32], x: &[f32], n: NormSpan, p: &[f32], epsilon: f32) {
+    layer_norm(out, mean, rstd, x, (&p[n.gamma.range()], &p[n.beta.range()]), epsilon);
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -644,7 +647,15 @@ impl Shard {
             block_forward(&mut tape.cross_block, tmp, x1, x2, cross_block, p, dropout, inv_keep);
             // Feed-forward.
             let (x2, x3) = stream_pair(&mut self.stream, 3 * l + 2);
-            norm(&mut tape.h_ff, &mut tape.mean_ff, &mut tape.rstd_ff, x2, spans.norm_feedforward, p);
+            norm(
+                &mut tape.h_ff,
+                &mut tape.mean_ff,
+                &mut tape.rstd_ff,
+                x2,
+                spans.norm_feedforward,
+                p,
+                shape.layer_norm_epsilon,
+            );
             linear(&mut tape.z, &tape.h_ff, r, spans.feedforward_in, p);
             draw_masks(&mut tape.keep_hidden, m.h * m.ff, dropout, site + FEEDFORWARD_HIDDEN);
             for ((hidden, z), k) in tape.hidden.iter_mut().zip(&tape.z).zip(&tape.keep_hidden) {
@@ -655,7 +666,15 @@ impl Shard {
             residual(x3, x2, tmp, &tape.keep_ff, inv_keep);
         }
         let last = &self.stream[3 * shape.layers];
-        norm(&mut self.h_final, &mut self.mean_final, &mut self.rstd_final, last, layout.final_norm, p);
+        norm(
+            &mut self.h_final,
+            &mut self.mean_final,
+            &mut self.rstd_final,
+            last,
+            layout.final_norm,
+            p,
+            shape.layer_norm_epsilon,
+        );
         linear(&mut self.pred, &self.h_final, r, layout.head, p);
     }
 

@@ -192,6 +192,7 @@ mod tests {
             feedforward: 16,
             future_horizon: f,
             dropout,
+            layer_norm_epsilon: 1e-5,
             time_frequencies: vec![1.0, 0.1, 0.01, 0.001],
             self_visible: (0..h * h).map(|i| i % h <= i / h).collect(),
             cross_visible,

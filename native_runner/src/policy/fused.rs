@@ -6,7 +6,7 @@ use burn::module::{ModuleMapper, ModuleVisitor, Param};
 use burn::prelude::*;
 use volt_fused::{Layout, Shape};
 
-use super::model::{causal_bias, memory_bias, Denoiser, ModelConfig};
+use super::model::{causal_bias, memory_bias, Denoiser, ModelConfig, LAYER_NORM_EPSILON};
 
 /// The fused network's shape, or why this model trains through burn instead.
 pub fn shape(config: &ModelConfig) -> Result<Shape, String> {
@@ -25,6 +25,7 @@ pub fn shape(config: &ModelConfig) -> Result<Shape, String> {
         feedforward: config.feedforward,
         future_horizon: f,
         dropout: config.attention_dropout as f32,
+        layer_norm_epsilon: LAYER_NORM_EPSILON as f32,
         time_frequencies: volt_core::diffusion::timestep_frequencies(config.width),
         self_visible: causal_bias(h).iter().map(|&b| b == 0.0).collect(),
         cross_visible: memory_bias(h, to, f).iter().map(|&b| b == 0.0).collect(),

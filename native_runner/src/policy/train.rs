@@ -468,25 +468,12 @@ impl FusedEngine {
     }
 }
 
-/// Standard normal draws by the Box–Muller transform.
-fn normals(rng: &mut fastrand::Rng, n: usize) -> Vec<f32> {
-    let mut out = Vec::with_capacity(n + 1);
-    while out.len() < n {
-        let radius = (-2.0 * (1.0 - rng.f64()).ln()).sqrt();
-        let angle = std::f64::consts::TAU * rng.f64();
-        out.push((radius * angle.cos()) as f32);
-        out.push((radius * angle.sin()) as f32);
-    }
-    out.truncate(n);
-    out
-}
-
 impl Engine for FusedEngine {
     fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, CliError> {
         let spec = ctx.spec;
         let mut draws = draws(ctx, step);
         let Windows { obs, actions, future, .. } = ctx.set.windows(&draws.picks, &spec.model);
-        let noise = normals(&mut draws.rng, actions.len());
+        let noise = super::proxy::normal_noise(&mut draws.rng, actions.len());
         let window = actions.len() / draws.picks.len();
         let mut sample = vec![0.0; actions.len()];
         for (b, &t) in draws.timesteps.iter().enumerate() {
