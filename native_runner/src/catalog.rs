@@ -26,7 +26,7 @@ use crate::commands::sim::{read_layouts, SIM_FILE};
 use crate::dataset::frames::jpeg_frames;
 use crate::dataset::Dataset;
 use crate::error::CliError;
-use crate::output::write_atomic;
+use volt_files::output::write_atomic;
 
 /// JPEG quality of served frames.
 const FRAME_QUALITY: u8 = 85;
@@ -304,9 +304,9 @@ impl Catalog {
                 .map_err(|err| internal(CliError::file(&history, format!("cannot create: {err}"))))?;
             let stamp = now().replace(':', "-");
             let kept = history.join(format!("{id}.{stamp}.{}.labels.json", revision(previous)));
-            write_atomic(&kept, previous).map_err(internal)?;
+            write_atomic(&kept, previous).map_err(|e| internal(e.into()))?;
         }
-        write_atomic(&target, text.as_bytes()).map_err(internal)?;
+        write_atomic(&target, text.as_bytes()).map_err(|e| internal(e.into()))?;
         Ok(Saved { saved: target.display().to_string(), revision: revision(text.as_bytes()) })
     }
 }

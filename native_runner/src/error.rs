@@ -28,3 +28,9 @@ impl fmt::Display for CliError {
 }
 
 impl std::error::Error for CliError {}
+
+impl From<volt_files::FileError> for CliError {
+    fn from(error: volt_files::FileError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}

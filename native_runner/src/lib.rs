@@ -5,13 +5,10 @@
 //! - [`labels_input`]: reading label files, raw VLM replies and saved responses.
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 //! - [`offscreen`]: the simulated cameras rendered offscreen with wgpu.
-//! - [`output`]: atomic writes.
-//! - [`panics`]: third-party decoders' panics on corrupt input, contained.
 //! - [`prompt_dir`]: prompt templates and examples from a directory.
 //! - [`vlm_client`]: chat completions against vLLM servers, with retries.
 //! - [`desktop`]: the desktop window of the label editor.
 //! - [`policy`]: the diffusion policy: network, training, ONNX export and inference.
-//! - [`plot`]: PNG line charts.
 
 pub mod catalog;
 pub mod cli;
@@ -24,9 +21,6 @@ pub mod franka_arm;
 pub mod labels_input;
 pub mod matrix_input;
 pub mod offscreen;
-pub mod output;
-pub mod panics;
-pub mod plot;
 pub mod policy;
 pub mod prompt_dir;
 pub mod robots;

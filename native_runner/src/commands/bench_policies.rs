@@ -266,7 +266,7 @@ fn fresh(output: &Path, inputs: &[&Path]) -> bool {
 /// episodes frame for frame, which the two files' episode lists (ids, frame counts, object
 /// layouts) show; labels of other episodes would train the policies on misplaced phases.
 fn same_episodes(recorded: &Path, filmed: &Path) -> Result<(), CliError> {
-    let episodes = |file: &Path| crate::output::read_json(file).map(|sim| sim["episodes"].clone());
+    let episodes = |file: &Path| volt_files::output::read_json(file).map(|sim| sim["episodes"].clone());
     if episodes(recorded)? != episodes(filmed)? {
         return Err(CliError::file(
             filmed,
@@ -408,7 +408,7 @@ fn choose_smoothing(validated: &[(f64, Evaluated)]) -> f64 {
 
 /// The successes and completion times of a `rollouts_file`.
 fn read_evaluation(file: &Path) -> Result<Evaluated, CliError> {
-    let rollouts = crate::output::read_json(file)?;
+    let rollouts = volt_files::output::read_json(file)?;
     let rollouts = rollouts
         .as_array()
         .ok_or_else(|| CliError::file(file, "is not a list of rollouts (volt deploy --json's report)"))?;
@@ -943,9 +943,9 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             ));
         }
         md.push('\n');
-        let bars: Vec<crate::plot::Bar> = table
+        let bars: Vec<volt_files::plot::Bar> = table
             .iter()
-            .map(|r| crate::plot::Bar {
+            .map(|r| volt_files::plot::Bar {
                 label: r["row"].as_str().unwrap_or_default().to_string(),
                 value: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
                 error: r["completion_time_se"].as_f64().unwrap_or(0.0),
@@ -953,7 +953,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             })
             .collect();
         let figure = root.join(format!("{}.png", task.name()));
-        crate::plot::bar_chart(
+        volt_files::plot::bar_chart(
             &figure,
             &format!("{}: completion time (bars) and success (above)", task.name()),
             "seconds",
@@ -978,7 +978,7 @@ mod tests {
         let sim = |name: &str, frames: u64| {
             let path = dir.path().join(name);
             let episodes = serde_json::json!({"cameras": [], "episodes": [{"id": "push-cup-1000", "frames": frames}]});
-            crate::output::write_json_atomic(&path, &episodes).unwrap();
+            volt_files::output::write_json_atomic(&path, &episodes).unwrap();
             path
         };
         let (recorded, filmed) = (sim("demos.json", 412), sim("videos.json", 412));
@@ -995,7 +995,7 @@ mod tests {
         let mut spec = crate::policy::test_support::spec();
         spec.total_steps = 6000;
         let json = serde_json::to_value(&spec).unwrap();
-        crate::output::write_json_atomic(&run.path().join(crate::policy::train::SPEC_FILE), &json).unwrap();
+        volt_files::output::write_json_atomic(&run.path().join(crate::policy::train::SPEC_FILE), &json).unwrap();
         assert_eq!(planned_training(run.path()), Some(("cpu".to_string(), 6000)));
     }
 

@@ -65,7 +65,7 @@ pub(crate) fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result
 
 /// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
 pub(crate) fn replay_summary(report: &Path) -> Result<(usize, usize, f64, f64), CliError> {
-    let value = crate::output::read_json(report)?;
+    let value = volt_files::output::read_json(report)?;
     let replays = value["replays"].as_array().cloned().ok_or_else(|| {
         CliError::file(
             report,

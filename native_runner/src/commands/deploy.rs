@@ -66,7 +66,7 @@ fn check_flags(args: &DeployArgs) -> Result<(), CliError> {
         return Err(CliError::usage(format!("--drop {}: give a probability from 0 to 1", args.drop)));
     }
     if let Some(path) = &args.trace {
-        crate::output::output_folder(path).map_err(|e| CliError::usage(format!("--trace {e}")))?;
+        volt_files::output::output_folder(path).map_err(|e| CliError::usage(format!("--trace {e}")))?;
     }
     Ok(())
 }
@@ -128,7 +128,7 @@ fn write_trace(path: &std::path::Path, runs: &[(u64, &DeployReport)]) -> Result<
             ));
         }
     }
-    crate::output::write_atomic(path, csv.as_bytes())
+    Ok(volt_files::output::write_atomic(path, csv.as_bytes())?)
 }
 
 /// One simulated rollout's result.

@@ -39,5 +39,5 @@ mod prelude {
     pub(crate) use crate::labels_input::{
         file_name_warning, label_files, label_paths, load, read_episode_labels, read_label_file, InputKind,
     };
-    pub(crate) use crate::output::{write_atomic, write_json_atomic};
+    pub(crate) use volt_files::output::{write_atomic, write_json_atomic};
 }

@@ -344,7 +344,7 @@ fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), CliError> {
     if !sim_file.is_file() {
         return Err(CliError::file(path, format!("has no {SIM_FILE}: give a directory written by `volt sim demos`")));
     }
-    let sim = crate::output::read_json(&sim_file)?;
+    let sim = volt_files::output::read_json(&sim_file)?;
     Ok((sim_file, sim))
 }
 
@@ -379,7 +379,7 @@ fn layouts_in(sim_file: &Path, sim: &Value) -> Result<BTreeMap<String, Layout>, 
 /// The cameras a demo directory's `sim.json` says its demos were recorded with.
 pub(crate) fn read_cameras(path: &Path) -> Result<Vec<CameraSpec>, CliError> {
     let sim_file = path.join(SIM_FILE);
-    let sim = crate::output::read_json(&sim_file)?;
+    let sim = volt_files::output::read_json(&sim_file)?;
     serde_json::from_value(sim["cameras"].clone())
         .map_err(|e| CliError::file(&sim_file, format!("field \"cameras\": {e}")))
 }

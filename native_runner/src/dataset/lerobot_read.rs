@@ -22,7 +22,7 @@ use volt_core::episode::{Camera, Episode, Series};
 
 use super::topics::guess_role;
 use crate::error::CliError;
-use crate::output::read_json;
+use volt_files::output::read_json;
 
 /// Where one camera's frames of one episode are.
 #[derive(Clone, Debug, PartialEq)]
@@ -105,7 +105,7 @@ pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, CliError> {
             ParquetRecordBatchReaderBuilder::try_new(file).and_then(|b| b.build()).map_err(|e| e.to_string())?;
         reader.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())
     };
-    match crate::panics::contained(decode) {
+    match volt_files::panics::contained(decode) {
         Ok(Ok(batches)) => Ok(batches),
         Ok(Err(e)) => Err(CliError::file(path, format!("not a readable parquet file: {e}"))),
         Err(panic) => {

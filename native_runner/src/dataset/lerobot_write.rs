@@ -452,7 +452,7 @@ pub fn write(
     }
     if let (Source::LeRobot(d), true) = (source, copy) {
         // The videos are the source's: so are their statistics.
-        if let Ok(Value::Object(source_stats)) = crate::output::read_json(&d.root.join("meta/stats.json")) {
+        if let Ok(Value::Object(source_stats)) = volt_files::output::read_json(&d.root.join("meta/stats.json")) {
             for key in &d.video_keys {
                 if let Some(s) = source_stats.get(key) {
                     all_stats.insert(key.clone(), s.clone());

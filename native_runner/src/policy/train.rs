@@ -184,7 +184,7 @@ pub fn read_spec(run: &Path) -> Result<PolicySpec, CliError> {
     if !path.is_file() {
         return Err(CliError::file(run, format!("has no {SPEC_FILE}: give a directory written by `volt train`")));
     }
-    let spec: PolicySpec = serde_json::from_value(crate::output::read_json(&path)?)
+    let spec: PolicySpec = serde_json::from_value(volt_files::output::read_json(&path)?)
         .map_err(|e| CliError::file(&path, format!("{e}; it was not written by this version of `volt train`")))?;
     spec.check().map_err(|e| CliError::file(&path, format!("{e}; train the run again")))?;
     Ok(spec)
@@ -199,7 +199,7 @@ fn save_checkpoint(out: &Path, engine: &dyn Engine, step: u64, losses: &[LossRow
     // The step goes last: a checkpoint is complete once state.json names it, and until then
     // the previous one (its own folder) is still whole. Then the older folders go.
     let state = CheckpointState { step, backend: engine.backend(), shards: engine.shards() };
-    crate::output::write_json_atomic(&root.join(STATE_FILE), &serde_json::to_value(state).unwrap())?;
+    volt_files::output::write_json_atomic(&root.join(STATE_FILE), &serde_json::to_value(state).unwrap())?;
     for entry in std::fs::read_dir(&root).map_err(|e| record_error(&root, e))?.flatten() {
         let path = entry.path();
         let older = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with(STEP_PREFIX));
@@ -212,7 +212,7 @@ fn save_checkpoint(out: &Path, engine: &dyn Engine, step: u64, losses: &[LossRow
 
 /// The engine of a run's last checkpoint, if it has one.
 pub fn checkpoint_backend(out: &Path) -> Option<Backend> {
-    let state = crate::output::read_json(&checkpoint_dir(out).join(STATE_FILE)).ok()?;
+    let state = volt_files::output::read_json(&checkpoint_dir(out).join(STATE_FILE)).ok()?;
     serde_json::from_value::<CheckpointState>(state).ok().map(|s| s.backend)
 }
 
@@ -228,7 +228,7 @@ fn write_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
     for row in losses {
         csv.push_str(&format!("{},{},{}\n", row.step, row.loss, row.learning_rate));
     }
-    crate::output::write_atomic(&out.join(LOSS_CSV), csv.as_bytes())
+    Ok(volt_files::output::write_atomic(&out.join(LOSS_CSV), csv.as_bytes())?)
 }
 
 /// Reads `loss.csv`.
@@ -244,17 +244,18 @@ fn plot_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
     let window = (losses.len() / 100).max(1);
     let smooth: Vec<(f64, f64)> =
         raw.windows(window).map(|w| (w[w.len() - 1].0, w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64)).collect();
-    crate::plot::line_chart(
+    volt_files::plot::line_chart(
         &out.join(LOSS_PNG),
         "diffusion policy: training loss (noise-prediction MSE)",
         "optimiser step",
         "loss",
         true,
         &[
-            crate::plot::Line { label: "per batch", points: &raw },
-            crate::plot::Line { label: "running mean", points: &smooth },
+            volt_files::plot::Line { label: "per batch", points: &raw },
+            volt_files::plot::Line { label: "running mean", points: &smooth },
         ],
-    )
+    )?;
+    Ok(())
 }
 
 /// What every step reads.
@@ -518,7 +519,7 @@ impl Engine for FusedEngine {
         for m in [&self.adamw.moment_1, &self.adamw.moment_2] {
             bytes.extend(m.iter().flat_map(|v| v.to_le_bytes()));
         }
-        crate::output::write_atomic(&dir.join(FUSED_OPTIMIZER_FILE), &bytes)
+        Ok(volt_files::output::write_atomic(&dir.join(FUSED_OPTIMIZER_FILE), &bytes)?)
     }
 
     fn ema_model(&self) -> Result<Denoiser, CliError> {
@@ -613,8 +614,8 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
                 ),
             ));
         }
-        let state: CheckpointState =
-            serde_json::from_value(crate::output::read_json(&state_path)?).map_err(|e| record_error(&state_path, e))?;
+        let state: CheckpointState = serde_json::from_value(volt_files::output::read_json(&state_path)?)
+            .map_err(|e| record_error(&state_path, e))?;
         if state.backend != options.backend {
             return Err(CliError::file(
                 &state_path,
@@ -655,7 +656,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             Backend::Fused => Box::new(FusedEngine::new(spec, volt_fused::default_shards())?),
         }
     };
-    crate::output::write_json_atomic(&out.join(SPEC_FILE), &serde_json::to_value(spec).unwrap())?;
+    volt_files::output::write_json_atomic(&out.join(SPEC_FILE), &serde_json::to_value(spec).unwrap())?;
 
     let samples = set.samples();
     let ctx = StepContext { set, spec, ddim: &ddim, samples: &samples };

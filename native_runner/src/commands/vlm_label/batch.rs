@@ -79,8 +79,8 @@ pub(crate) fn read_batch(
     let beside = manifest_path(results);
     let manifest =
         match (&args.volt.manifest, beside.is_file()) {
-            (Some(path), _) => crate::output::read_json(path)?,
-            (None, true) => crate::output::read_json(&beside)?,
+            (Some(path), _) => volt_files::output::read_json(path)?,
+            (None, true) => volt_files::output::read_json(&beside)?,
             (None, false) => return Err(CliError::file(
                 results,
                 "has no manifest beside it; give the one --write-batch wrote with --manifest FILE.jsonl.manifest.json",

@@ -6,7 +6,7 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
-use crate::error::CliError;
+use crate::FileError;
 
 /// One line of a chart.
 pub struct Line<'a> {
@@ -30,7 +30,7 @@ pub fn line_chart(
     y_label: &str,
     log_y: bool,
     lines: &[Line],
-) -> Result<(), CliError> {
+) -> Result<(), FileError> {
     register_font();
     let points = || lines.iter().flat_map(|l| l.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
     let (x_min, x_max) = points().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
@@ -38,7 +38,7 @@ pub fn line_chart(
         .filter(|(_, y)| !log_y || *y > 0.0)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, y)| (a.min(*y), b.max(*y)));
     if !x_min.is_finite() || !y_min.is_finite() {
-        return Err(CliError::file(path, "no finite points to plot"));
+        return Err(FileError::new(path, "no finite points to plot"));
     }
     let x_range = x_min..if x_max > x_min { x_max } else { x_min + 1.0 };
     let (width, height) = (900u32, 540u32);
@@ -91,7 +91,7 @@ pub fn line_chart(
         }
         root.present().map_err(|e| e.to_string())
     };
-    draw(&mut pixels).map_err(|e| CliError::file(path, format!("drawing the chart: {e}")))?;
+    draw(&mut pixels).map_err(|e| FileError::new(path, format!("drawing the chart: {e}")))?;
     write_png(path, width, height, pixels)
 }
 
@@ -104,7 +104,7 @@ pub struct Bar {
 }
 
 /// Writes a bar chart with error bars to `path` (atomically).
-pub fn bar_chart(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Result<(), CliError> {
+pub fn bar_chart(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Result<(), FileError> {
     register_font();
     let top = bars.iter().map(|b| b.value + b.error).filter(|v| v.is_finite()).fold(1.0, f64::max) * 1.25;
     let (width, height) = (150 * bars.len().max(4) as u32 + 140, 540u32);
@@ -167,16 +167,16 @@ pub fn bar_chart(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Resul
         }
         root.present().map_err(|e| e.to_string())
     };
-    draw(&mut pixels).map_err(|e| CliError::file(path, format!("drawing the chart: {e}")))?;
+    draw(&mut pixels).map_err(|e| FileError::new(path, format!("drawing the chart: {e}")))?;
     write_png(path, width, height, pixels)
 }
 
 /// Encodes RGB pixels as PNG and writes them to `path` atomically.
-fn write_png(path: &Path, width: u32, height: u32, pixels: Vec<u8>) -> Result<(), CliError> {
+fn write_png(path: &Path, width: u32, height: u32, pixels: Vec<u8>) -> Result<(), FileError> {
     let image = image::RgbImage::from_raw(width, height, pixels).expect("the buffer has the image's size");
     let mut png = Vec::new();
     image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| CliError::file(path, format!("encoding PNG: {e}")))?;
+        .map_err(|e| FileError::new(path, format!("encoding PNG: {e}")))?;
     crate::output::write_atomic(path, &png)
 }
