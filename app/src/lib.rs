@@ -20,7 +20,6 @@ pub mod memory_source;
 pub mod physics_view;
 pub mod playback;
 pub mod plots;
-pub mod scene_renderer;
 pub mod timeline;
 mod view;
 

@@ -11,7 +11,7 @@ use volt_core::sim::scene::SimConfig;
 use volt_core::sim::tasks::Layout;
 use volt_core::sim::view::{default_cameras, scene_primitives, view_projection, Primitive};
 
-use crate::scene_renderer::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
+use volt_render::scene::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
 
 /// Wall time the replay may take per UI frame (at least one 20 Hz period, 50 physics steps,
 /// runs each frame).

@@ -150,7 +150,7 @@ impl Provenance {
 /// The labels of one episode: a gap-free, ordered cover of its frames.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Labels {
-    /// See docs/volt-command.md, "Episode ids" (file stem, `<stem>#<k>`, `episode_000003`, `demo_3`).
+    /// See docs/guide/labels.md, "Episode ids" (file stem, `<stem>#<k>`, `episode_000003`, `demo_3`).
     pub episode_id: String,
     pub fps: f64,
     pub frame_count: u64,

@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 
-use volt::dataset::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_STATE_MSG};
+use volt_datasets::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_STATE_MSG};
 
 /// A noisy 320×240 JPEG of roughly 40 KB, different for every seed.
 fn jpeg(seed: u64) -> Vec<u8> {

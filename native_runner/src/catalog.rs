@@ -22,10 +22,10 @@ use volt_core::schema::{labels_file_name, Labels};
 use volt_core::sim::tasks::Layout;
 
 use crate::commands::now;
-use crate::commands::sim::{read_layouts, SIM_FILE};
-use crate::dataset::frames::jpeg_frames;
-use crate::dataset::Dataset;
 use crate::error::CliError;
+use volt_datasets::frames::jpeg_frames;
+use volt_datasets::sim_dir::{read_layouts, SIM_FILE};
+use volt_datasets::Dataset;
 use volt_files::output::write_atomic;
 
 /// JPEG quality of served frames.
@@ -226,8 +226,9 @@ impl Catalog {
             Some(frames) => frames,
             None => {
                 let all: Vec<usize> = (0..e.frame_count()).collect();
-                let encoded =
-                    Arc::new(jpeg_frames(&self.dataset, number, camera, &all, FRAME_QUALITY).map_err(internal)?);
+                let encoded = Arc::new(
+                    jpeg_frames(&self.dataset, number, camera, &all, FRAME_QUALITY).map_err(|e| internal(e.into()))?,
+                );
                 self.frames.lock().expect("frame cache").insert(key, encoded.clone());
                 encoded
             }

@@ -12,9 +12,9 @@ use clap::{Args, Parser, Subcommand};
 use volt_core::normalize::NormalizeOptions;
 
 use crate::commands::{dataset, label, labels, plan, prompt, resample, serve, sim, waypoints};
-pub use crate::dataset::mcap_read::TimeBase;
 use crate::error::CliError;
-use crate::labels_input::ReplyOptions;
+use volt_datasets::labels_input::ReplyOptions;
+pub use volt_datasets::mcap_read::TimeBase;
 
 #[derive(Parser, Debug)]
 #[command(name = "volt", version, about = "VOLT: faster-than-demonstration robot policies from speed-labelled demos")]
@@ -342,7 +342,7 @@ pub struct TrainArgs {
     /// The burn device: cpu (flex), wgpu or cuda (built with `--features wgpu|cuda`).
     #[arg(long, default_value = "cpu")]
     pub device: String,
-    /// The engine of the training steps (docs/policy.md, "Training backends").
+    /// The engine of the training steps (docs/guide/policy.md, "Training backends").
     #[arg(long, value_enum, default_value_t = TrainBackend::Auto)]
     pub backend: TrainBackend,
     /// Print the report as JSON.

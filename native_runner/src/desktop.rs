@@ -12,9 +12,9 @@ use volt_app::VoltApp;
 
 use crate::catalog::{labellings_arg, Catalog};
 use crate::cli::AppArgs;
-use crate::dataset::Dataset;
 use crate::error::CliError;
-use crate::labels_input::{label_paths, read_label_file};
+use volt_datasets::labels_input::{label_paths, read_label_file};
+use volt_datasets::Dataset;
 
 /// Worker threads answering the editor's requests.
 const WORKERS: usize = 2;

@@ -34,3 +34,15 @@ impl From<volt_files::FileError> for CliError {
         CliError { message: error.to_string() }
     }
 }
+
+impl From<volt_datasets::DatasetError> for CliError {
+    fn from(error: volt_datasets::DatasetError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}
+
+impl From<volt_render::RenderError> for CliError {
+    fn from(error: volt_render::RenderError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}

@@ -3,7 +3,7 @@
 //! with the core's interpolator and limit shaper (libfranka's own rate limiter on top); the
 //! gripper moves on a thread of its own (its commands block for the whole motion).
 //!
-//! Compiled in CI; never run here (no arm). docs/policy.md, "Deploying on the real Franka", gives the
+//! Compiled in CI; never run here (no arm). docs/guide/real-robot.md gives the
 //! procedure for a first test on hardware.
 
 use std::sync::mpsc;

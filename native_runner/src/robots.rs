@@ -3,8 +3,8 @@
 //! rendered offscreen for a policy that sees images) and a fake arm with
 //! configurable latency, jitter, dropped commands and faults (what the tests drive the
 //! watchdog and the tracking-error stop with). The real Franka is reached through
-//! `franka://IP`, which needs a build with a Franka driver (see docs/policy.md, "Deploying on the
-//! real Franka").
+//! `franka://IP`, which needs a build with a Franka driver (see
+//! docs/guide/real-robot.md).
 
 use std::cell::{Cell, RefCell};
 use std::rc::Rc;
@@ -18,8 +18,8 @@ use volt_core::sim::scene::{Scene, SimConfig};
 use volt_core::sim::tasks::{Layout, Outcome, TaskMonitor};
 use volt_core::sim::view::{scene_primitives, view_projection, CameraSpec};
 
-use crate::offscreen::Offscreen;
 use crate::policy::data::chw_bytes;
+use volt_render::offscreen::Offscreen;
 
 /// One observation's camera images [cameras × 3 × h × w] in [0, 1], or why rendering failed.
 pub type CameraView = Result<Vec<f32>, String>;
@@ -42,11 +42,9 @@ impl SimCameras {
         let tcp = volt_core::robot::hand_pose(&q);
         let mut out = Vec::new();
         for camera in &self.specs {
-            let frame =
-                self.offscreen.render(&primitives, &view_projection(camera, &tcp)).map_err(|e| e.to_string())?;
-            let mut jpeg = Vec::new();
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, crate::commands::sim::CAMERA_JPEG_QUALITY)
-                .encode_image(&frame)
+            let jpeg = self
+                .offscreen
+                .render_jpeg(&primitives, &view_projection(camera, &tcp))
                 .map_err(|e| format!("camera {}: {e}", camera.name))?;
             let stored = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
                 .map_err(|e| format!("camera {}: {e}", camera.name))?

@@ -2,10 +2,10 @@
 //! where there is no GPU): what the front and wrist cameras see of a tabletop scene.
 
 use nalgebra::{Isometry3, Matrix4, Point3, Vector4};
-use volt::offscreen::Offscreen;
 use volt_core::robot::{hand_pose, PANDA_READY_RAD};
 use volt_core::sim::tasks::{layout, TaskKind};
 use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, view_projection};
+use volt_render::offscreen::Offscreen;
 
 /// The pixel a world point lands on.
 fn pixel(m: &Matrix4<f64>, p: Point3<f64>, width: u32, height: u32) -> (u32, u32) {

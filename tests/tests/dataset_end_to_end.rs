@@ -6,11 +6,11 @@ use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use volt::dataset::mcap_read::{self, parse_frame_ref, McapRecording, ReadOptions, TimeBase};
-use volt::dataset::messages::Picture;
-use volt::dataset::topics::TopicOverrides;
 use volt_core::schema::{Labels, SegmentKind};
 use volt_core::timecode::nearest_frame;
+use volt_datasets::mcap_read::{self, parse_frame_ref, McapRecording, ReadOptions, TimeBase};
+use volt_datasets::messages::Picture;
+use volt_datasets::topics::TopicOverrides;
 use volt_tests::{npy, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
 
 fn fixture(name: &str) -> PathBuf {

@@ -6,14 +6,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use volt::dataset::frames::jpeg_frames;
-use volt::dataset::h5::Table;
-use volt::dataset::{aloha, robomimic, Dataset};
 use volt_core::baselines::sail::{sail_labels, tcp_rows_from_joints, SailParams};
 use volt_core::resample::{plan, Rates};
 use volt_core::schema::Labels;
 use volt_core::step_actions::{covered, step_actions, ActionLayout};
 use volt_core::timecode::nearest_frame;
+use volt_datasets::frames::jpeg_frames;
+use volt_datasets::h5::Table;
+use volt_datasets::{aloha, robomimic, Dataset};
 use volt_tests::{
     npy, painted_index, repo, resample_ok, resample_ok_with, stderr, stdout, volt, write_thirds_labels_at,
 };
@@ -31,9 +31,9 @@ fn aloha_fixture() -> PathBuf {
 }
 
 fn open(path: &Path) -> Dataset {
-    let options = volt::dataset::mcap_read::ReadOptions {
+    let options = volt_datasets::mcap_read::ReadOptions {
         rate_hz: None,
-        time_base: volt::dataset::mcap_read::TimeBase::Log,
+        time_base: volt_datasets::mcap_read::TimeBase::Log,
         overrides: Default::default(),
     };
     Dataset::open(path, &options).unwrap()
@@ -303,9 +303,9 @@ fn every_format_converts_to_every_other() {
         assert_eq!(
             written.kind(),
             if *format == "robomimic" {
-                volt::dataset::DatasetKind::Robomimic
+                volt_datasets::DatasetKind::Robomimic
             } else {
-                volt::dataset::DatasetKind::Aloha
+                volt_datasets::DatasetKind::Aloha
             }
         );
         let first = written.episodes()[0];
@@ -321,7 +321,7 @@ fn every_format_converts_to_every_other() {
         assert_eq!(first.state.row(1), &source_episode.state.interpolated(step.position)[..]);
         if let Some(commanded) = &source_episode.commanded {
             let expected = step_actions(commanded, &map.versions[0], &ActionLayout::Absolute);
-            if source.kind() != volt::dataset::DatasetKind::Robomimic {
+            if source.kind() != volt_datasets::DatasetKind::Robomimic {
                 assert_eq!(first.commanded.as_ref().unwrap().data, expected.data, "{input:?} → {format}");
             }
         }

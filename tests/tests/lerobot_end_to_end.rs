@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use volt::dataset::frames::jpeg_frames;
-use volt::dataset::lerobot_read::{self, LeRobotDataset};
-use volt::dataset::Dataset;
 use volt_core::timecode::nearest_frame;
+use volt_datasets::frames::jpeg_frames;
+use volt_datasets::lerobot_read::{self, LeRobotDataset};
+use volt_datasets::Dataset;
 use volt_tests::{copy_dir, painted_index, repo, resample_ok, stderr, stdout, volt, write_thirds_labels};
 
 fn fixture(name: &str) -> PathBuf {
@@ -276,12 +276,12 @@ fn lerobot_converts_to_ros2_mcap() {
     ];
     let output = volt(&args);
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
-    let options = volt::dataset::mcap_read::ReadOptions {
+    let options = volt_datasets::mcap_read::ReadOptions {
         rate_hz: Some(20.0),
-        time_base: volt::dataset::mcap_read::TimeBase::Log,
+        time_base: volt_datasets::mcap_read::TimeBase::Log,
         overrides: Default::default(),
     };
-    let recording = volt::dataset::mcap_read::read(&out.join("lerobot_v30.mcap"), &options).unwrap();
+    let recording = volt_datasets::mcap_read::read(&out.join("lerobot_v30.mcap"), &options).unwrap();
     assert_eq!(recording.map.state, "/joint_states");
     assert_eq!(recording.map.commanded.as_deref(), Some("/joint_command"));
     let source = painted_frames(input.clone(), "front");

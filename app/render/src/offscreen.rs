@@ -1,13 +1,15 @@
-//! Offscreen rendering of the simulated cameras with volt-app's scene renderer: a wgpu device
+//! Offscreen rendering of the simulated cameras with the scene renderer: a wgpu device
 //! on whatever adapter the machine has (without a GPU, Mesa's lavapipe software Vulkan driver,
 //! which `scripts/install-prereqs.sh` installs), one colour and depth target of the camera's
 //! size, and the frame read back as RGB.
 
-use eframe::egui_wgpu::wgpu;
-use volt_app::scene_renderer::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
 use volt_core::sim::view::Primitive;
 
-use crate::error::CliError;
+use crate::scene::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
+use crate::RenderError;
+
+/// JPEG quality of the rendered camera frames (the demos' recordings, the policy's cameras).
+pub const CAMERA_JPEG_QUALITY: u8 = 85;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 /// The background: a pale grey-blue wall (linear RGB).
@@ -28,16 +30,18 @@ pub struct Offscreen {
     pub adapter: String,
 }
 
-fn no_adapter(reason: impl std::fmt::Display) -> CliError {
-    CliError::usage(format!(
-        "no graphics adapter for the cameras ({reason}); on a machine without a GPU install Mesa's software Vulkan driver (apt-get install mesa-vulkan-drivers), or record without cameras (--no-cameras)"
-    ))
+fn no_adapter(reason: impl std::fmt::Display) -> RenderError {
+    RenderError::NoAdapter(reason.to_string())
+}
+
+fn failed(reason: impl std::fmt::Display) -> RenderError {
+    RenderError::Failed(reason.to_string())
 }
 
 impl Offscreen {
-    pub fn new(width: u32, height: u32) -> Result<Self, CliError> {
+    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
         if width == 0 || height == 0 || width > 4096 || height > 4096 {
-            return Err(CliError::usage(format!("camera size {width}×{height}: give 1–4096 pixels each way")));
+            return Err(RenderError::Size { width, height });
         }
         // Mesa's device-select layer looks for a display server to pick a GPU and prints an
         // error when there is none; offscreen rendering needs no display, so skip the layer.
@@ -105,7 +109,7 @@ impl Offscreen {
         &mut self,
         primitives: &[Primitive],
         view_proj: &nalgebra::Matrix4<f64>,
-    ) -> Result<image::RgbImage, CliError> {
+    ) -> Result<image::RgbImage, RenderError> {
         let color_view = self.color.create_view(&Default::default());
         let depth_view = self.depth.create_view(&Default::default());
         let mut encoder = self.device.create_command_encoder(&Default::default());
@@ -137,17 +141,11 @@ impl Offscreen {
         slice.map_async(wgpu::MapMode::Read, move |result| {
             let _ = sender.send(result);
         });
-        self.device
-            .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
-            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
-        receiver
-            .recv()
-            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?
-            .map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
+        self.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(failed)?;
+        receiver.recv().map_err(failed)?.map_err(failed)?;
         let mut rgb = Vec::with_capacity((self.width * self.height * 3) as usize);
         {
-            let data =
-                slice.get_mapped_range().map_err(|e| CliError::usage(format!("rendering the cameras failed: {e}")))?;
+            let data = slice.get_mapped_range().map_err(failed)?;
             for row in data.chunks(self.padded_row_bytes as usize) {
                 for pixel in row[..(self.width * 4) as usize].chunks_exact(4) {
                     rgb.extend_from_slice(&pixel[..3]);
@@ -156,5 +154,19 @@ impl Offscreen {
         }
         self.readback.unmap();
         Ok(image::RgbImage::from_raw(self.width, self.height, rgb).expect("frame size"))
+    }
+
+    /// [`Offscreen::render`] encoded as JPEG at [`CAMERA_JPEG_QUALITY`].
+    pub fn render_jpeg(
+        &mut self,
+        primitives: &[Primitive],
+        view_proj: &nalgebra::Matrix4<f64>,
+    ) -> Result<Vec<u8>, RenderError> {
+        let image = self.render(primitives, view_proj)?;
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, CAMERA_JPEG_QUALITY)
+            .encode_image(&image)
+            .map_err(|e| RenderError::Encode(e.to_string()))?;
+        Ok(jpeg)
     }
 }

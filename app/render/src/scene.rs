@@ -3,7 +3,6 @@
 //! target with a depth buffer. The editor's physics view draws with it through an egui paint
 //! callback; the native runner draws the demos' cameras with it offscreen.
 
-use eframe::egui_wgpu::wgpu;
 use volt_core::sim::view::{Primitive, Solid};
 use wgpu::util::DeviceExt;
 

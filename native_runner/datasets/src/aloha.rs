@@ -17,7 +17,7 @@ use volt_core::step_actions::{step_actions, ActionLayout};
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};
 use super::{Dataset, ResampledOutput};
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// ACT's control rate (DT = 0.02 s).
 pub const DEFAULT_FPS: f64 = 50.0;
@@ -46,9 +46,9 @@ pub fn looks_like(file: &H5) -> bool {
 }
 
 /// The ALOHA episode files of a folder, in episode order (`episode_2` before `episode_10`).
-pub fn episode_files(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+pub fn episode_files(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| CliError::file(dir, format!("cannot list: {e}")))?
+        .map_err(|e| DatasetError::file(dir, format!("cannot list: {e}")))?
         .filter_map(|entry| entry.ok().map(|e| e.path()))
         .filter(|p| {
             p.is_file()
@@ -65,16 +65,16 @@ pub fn episode_files(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
 }
 
 /// Reads an ALOHA folder (or one episode file); `fps` overrides the 50 Hz default.
-pub fn read(path: &Path, fps: Option<f64>) -> Result<AlohaDataset, CliError> {
+pub fn read(path: &Path, fps: Option<f64>) -> Result<AlohaDataset, DatasetError> {
     let files = if path.is_file() { vec![path.to_path_buf()] } else { episode_files(path)? };
     if files.is_empty() {
-        return Err(CliError::file(path, "holds no episode_N.hdf5 files"));
+        return Err(DatasetError::file(path, "holds no episode_N.hdf5 files"));
     }
     let fps = fps.unwrap_or(DEFAULT_FPS);
     let episodes = super::read_each(&files, path, |f| read_episode(f, fps))?;
     let width = episodes[0].episode.state.width();
     if let Some(e) = episodes.iter().find(|e| e.episode.state.width() != width) {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             &e.path,
             format!(
                 "/observations/qpos has {} joints but {} has {width}; one dataset has one robot",
@@ -86,7 +86,7 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<AlohaDataset, CliError> {
     Ok(AlohaDataset { root: path.to_path_buf(), episodes })
 }
 
-fn read_episode(path: &Path, fps: f64) -> Result<AlohaEpisode, CliError> {
+fn read_episode(path: &Path, fps: f64) -> Result<AlohaEpisode, DatasetError> {
     let file = H5::open(path)?;
     if file.number_attr(&file.file, "/", "compress")?.unwrap_or(0.0) != 0.0 {
         return Err(file.error(
@@ -97,7 +97,7 @@ fn read_episode(path: &Path, fps: f64) -> Result<AlohaEpisode, CliError> {
     let qpos = file.table("observations/qpos", "an ALOHA episode records its joint positions there")?;
     let action = file.table("action", "an ALOHA episode records its joint targets there")?;
     let steps = qpos.rows;
-    let same_length = |what: &str, rows: usize| -> Result<(), CliError> {
+    let same_length = |what: &str, rows: usize| -> Result<(), DatasetError> {
         if rows != steps {
             return Err(file.error(
                 what,
@@ -169,7 +169,7 @@ pub fn write_episode(
     o: &ResampledOutput,
     target: &Path,
     volt_meta: &Value,
-) -> Result<String, CliError> {
+) -> Result<String, DatasetError> {
     let source = match dataset {
         Dataset::Aloha(d) => Some(&d.episodes[o.number]),
         _ => None,
@@ -216,7 +216,7 @@ pub fn write_episode(
     out.table("volt/source_position", &Table::one_column(at_steps.iter().map(|s| s.0)))?;
     let volt = out.group("volt")?;
     out.string_attr(&volt, "volt", "labels", &o.labels.to_json())?;
-    let root = out.file.group("/").map_err(|e| CliError::file(target, e))?;
+    let root = out.file.group("/").map_err(|e| DatasetError::file(target, e))?;
     out.bool_attr(&root, "/", "sim", source.and_then(|s| s.sim).unwrap_or(false))?;
     let mut meta = volt_meta.clone();
     meta["source_episode"] = Value::from(o.source.id.clone());

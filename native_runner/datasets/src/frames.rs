@@ -14,7 +14,7 @@ use super::mcap_read::{for_each_image, parse_frame_ref, McapRecording};
 use super::messages::{Picture, PictureFormat};
 use super::video::{probe, FrameReader};
 use super::Dataset;
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// JPEG bytes of frames `picks` (episode frame numbers, increasing) of one camera of episode
 /// number `episode` (its place in [`Dataset::episodes`]). MCAP images that are JPEG already
@@ -25,11 +25,11 @@ pub fn jpeg_frames(
     camera: &str,
     picks: &[usize],
     quality: u8,
-) -> Result<Vec<Vec<u8>>, CliError> {
+) -> Result<Vec<Vec<u8>>, DatasetError> {
     let Dataset::Mcap(recordings) = dataset else {
         let images = rgb_frames(dataset, episode, camera, picks)?;
         let path = dataset.path_of(episode);
-        return images.iter().map(|i| encode_jpeg(i, quality).map_err(|e| CliError::file(&path, e))).collect();
+        return images.iter().map(|i| encode_jpeg(i, quality).map_err(|e| DatasetError::file(&path, e))).collect();
     };
     mcap_pictures(recordings, episode, camera, picks, |picture| to_jpeg(picture, quality))
 }
@@ -41,13 +41,13 @@ pub fn rgb_frames(
     episode: usize,
     camera: &str,
     picks: &[usize],
-) -> Result<Vec<image::RgbImage>, CliError> {
-    let camera_of = |e: &Episode| -> Result<Camera, CliError> {
+) -> Result<Vec<image::RgbImage>, DatasetError> {
+    let camera_of = |e: &Episode| -> Result<Camera, DatasetError> {
         e.cameras
             .iter()
             .find(|c| c.name == camera)
             .cloned()
-            .ok_or_else(|| CliError::file(&dataset.path_of(episode), no_such_camera(e, camera)))
+            .ok_or_else(|| DatasetError::file(&dataset.path_of(episode), no_such_camera(e, camera)))
     };
     match dataset {
         Dataset::Mcap(recordings) => mcap_pictures(recordings, episode, camera, picks, to_rgb),
@@ -97,13 +97,13 @@ fn no_such_camera(episode: &Episode, camera: &str) -> String {
 /// rendered.
 pub trait FrameSource {
     /// Frames `picks` (increasing) of camera `camera` of episode number `episode`.
-    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError>;
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, DatasetError>;
     /// The file (or directory) holding the episode, for error messages.
     fn path_of(&self, episode: usize) -> std::path::PathBuf;
 }
 
 impl FrameSource for Dataset {
-    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, DatasetError> {
         rgb_frames(self, episode, camera, picks)
     }
 
@@ -120,20 +120,20 @@ fn mcap_pictures<T: Clone>(
     camera: &str,
     picks: &[usize],
     convert: impl Fn(Picture) -> Result<T, String>,
-) -> Result<Vec<T>, CliError> {
+) -> Result<Vec<T>, DatasetError> {
     let (recording, refs) = mcap_refs(recordings, episode, camera, picks)?;
     let wanted: HashSet<MessageRef> = refs.iter().cloned().collect();
     let mut converted: HashMap<MessageRef, T> = HashMap::new();
     for_each_image(recording, &wanted, |topic, ordinal, picture| {
         let value = convert(picture)
-            .map_err(|e| CliError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
+            .map_err(|e| DatasetError::file(&recording.path, format!("topic {topic}, message {ordinal}: {e}")))?;
         converted.insert((topic.to_string(), ordinal), value);
         Ok(())
     })?;
     refs.iter()
         .map(|r| {
             converted.get(r).cloned().ok_or_else(|| {
-                CliError::file(&recording.path, format!("topic {}: message {} is missing or unreadable", r.0, r.1))
+                DatasetError::file(&recording.path, format!("topic {}: message {} is missing or unreadable", r.0, r.1))
             })
         })
         .collect()
@@ -148,7 +148,7 @@ fn mcap_refs<'a>(
     episode: usize,
     camera: &str,
     picks: &[usize],
-) -> Result<(&'a McapRecording, Vec<MessageRef>), CliError> {
+) -> Result<(&'a McapRecording, Vec<MessageRef>), DatasetError> {
     let (recording, e) = recordings
         .iter()
         .flat_map(|r| r.episodes.iter().map(move |e| (r, e)))
@@ -159,7 +159,7 @@ fn mcap_refs<'a>(
         .cameras
         .iter()
         .find(|c| c.name == camera)
-        .ok_or_else(|| CliError::file(&recording.path, no_such_camera(&e.episode, camera)))?;
+        .ok_or_else(|| DatasetError::file(&recording.path, no_such_camera(&e.episode, camera)))?;
     let refs = picks
         .iter()
         .map(|&f| {
@@ -171,7 +171,7 @@ fn mcap_refs<'a>(
 }
 
 /// Frames of a uint8 image stack in an HDF5 file (references `<dataset path>#<index>`).
-fn hdf5_frames(path: &Path, camera: &Camera, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+fn hdf5_frames(path: &Path, camera: &Camera, picks: &[usize]) -> Result<Vec<image::RgbImage>, DatasetError> {
     let file = H5::open(path)?;
     picks
         .iter()
@@ -259,13 +259,14 @@ pub fn picks_at(frame_count: usize, episode_fps: f64, fps: f64) -> Vec<usize> {
 }
 
 /// Writes `frames` as `frame_000000.jpg`, … into `dir`.
-pub fn write_jpegs(dir: &Path, frames: &[Vec<u8>]) -> Result<Vec<String>, CliError> {
+pub fn write_jpegs(dir: &Path, frames: &[Vec<u8>]) -> Result<Vec<String>, DatasetError> {
     frames
         .iter()
         .enumerate()
         .map(|(k, bytes)| {
             let name = format!("frame_{k:06}.jpg");
-            std::fs::write(dir.join(&name), bytes).map_err(|e| CliError::file(dir, format!("cannot write: {e}")))?;
+            std::fs::write(dir.join(&name), bytes)
+                .map_err(|e| DatasetError::file(dir, format!("cannot write: {e}")))?;
             Ok(name)
         })
         .collect()

@@ -16,7 +16,7 @@ use hdf5::{Dataset, File, Group, Location};
 
 use volt_core::episode::{interpolated_row, renormalize_quaternion};
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// A numeric dataset read as `f64`: `rows × cols` (a 1-D dataset is one column).
 #[derive(Clone, Debug, PartialEq)]
@@ -91,16 +91,17 @@ pub struct H5 {
 const DEFLATE_MAX_RATIO: u64 = 1032;
 
 impl H5 {
-    pub fn open(path: &Path) -> Result<Self, CliError> {
+    pub fn open(path: &Path) -> Result<Self, DatasetError> {
         hdf5::silence_errors(true);
-        let file_bytes = std::fs::metadata(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?.len();
-        let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open as HDF5: {e}")))?;
+        let file_bytes =
+            std::fs::metadata(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?.len();
+        let file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open as HDF5: {e}")))?;
         Ok(H5 { path: path.to_path_buf(), file, file_bytes, checked: Default::default() })
     }
 
     /// Checks that the dataset at `path` stores what its shape and type claim, inside the file,
     /// before libhdf5 reads any of it.
-    pub fn check_storage(&self, dataset: &Dataset, path: &str) -> Result<(), CliError> {
+    pub fn check_storage(&self, dataset: &Dataset, path: &str) -> Result<(), DatasetError> {
         if self.checked.lock().expect("check set").contains(path) {
             return Ok(());
         }
@@ -109,7 +110,7 @@ impl H5 {
         Ok(())
     }
 
-    fn check_unseen_storage(&self, dataset: &Dataset, path: &str) -> Result<(), CliError> {
+    fn check_unseen_storage(&self, dataset: &Dataset, path: &str) -> Result<(), DatasetError> {
         let bad = |problem: String| self.error(path, format!("{problem}; the file is corrupt"));
         let shape = dataset.shape();
         let element_bytes = dataset.dtype().map_err(|e| bad(format!("unreadable type ({e})")))?.size() as u64;
@@ -168,12 +169,12 @@ impl H5 {
     }
 
     /// An error about `what` (a group or dataset path inside the file).
-    pub fn error(&self, what: &str, message: impl std::fmt::Display) -> CliError {
-        CliError::file(&self.path, format!("{what}: {message}"))
+    pub fn error(&self, what: &str, message: impl std::fmt::Display) -> DatasetError {
+        DatasetError::file(&self.path, format!("{what}: {message}"))
     }
 
     /// The group at `path` (e.g. `data/demo_0/obs`), or an error saying what the format needs.
-    pub fn group(&self, path: &str, needed_for: &str) -> Result<Group, CliError> {
+    pub fn group(&self, path: &str, needed_for: &str) -> Result<Group, DatasetError> {
         if !self.file.link_exists(path) {
             return Err(self.error(path, format!("no such group; {needed_for}")));
         }
@@ -185,7 +186,7 @@ impl H5 {
     }
 
     /// The dataset at `path`, or an error saying what the format needs.
-    pub fn dataset(&self, path: &str, needed_for: &str) -> Result<Dataset, CliError> {
+    pub fn dataset(&self, path: &str, needed_for: &str) -> Result<Dataset, DatasetError> {
         if !self.file.link_exists(path) {
             return Err(self.error(path, format!("no such dataset; {needed_for}")));
         }
@@ -193,7 +194,7 @@ impl H5 {
     }
 
     /// The names of a group's members that are groups (`groups == true`) or datasets, sorted.
-    pub fn members(&self, group: &Group, group_path: &str, groups: bool) -> Result<Vec<String>, CliError> {
+    pub fn members(&self, group: &Group, group_path: &str, groups: bool) -> Result<Vec<String>, DatasetError> {
         let mut names = Vec::new();
         for name in group.member_names().map_err(|e| self.error(group_path, format!("cannot list: {e}")))? {
             let is_group = group.group(&name).is_ok();
@@ -205,12 +206,12 @@ impl H5 {
     }
 
     /// A numeric dataset of rank 1 or 2 as a table of `f64`.
-    pub fn table(&self, path: &str, needed_for: &str) -> Result<Table, CliError> {
+    pub fn table(&self, path: &str, needed_for: &str) -> Result<Table, DatasetError> {
         let dataset = self.dataset(path, needed_for)?;
         self.read_table(&dataset, path)
     }
 
-    pub fn read_table(&self, dataset: &Dataset, path: &str) -> Result<Table, CliError> {
+    pub fn read_table(&self, dataset: &Dataset, path: &str) -> Result<Table, DatasetError> {
         let shape = dataset.shape();
         let (rows, cols, one_d) = match shape[..] {
             [rows] => (rows, 1, true),
@@ -236,7 +237,7 @@ impl H5 {
     }
 
     /// The shape of a uint8 image stack, or an error naming what is wrong with it.
-    pub fn image_stack(&self, path: &str) -> Result<ImageStack, CliError> {
+    pub fn image_stack(&self, path: &str) -> Result<ImageStack, DatasetError> {
         let dataset = self.dataset(path, "a camera needs its images")?;
         let shape = dataset.shape();
         let [frames, height, width, 3] = shape[..] else {
@@ -258,7 +259,7 @@ impl H5 {
     }
 
     /// The RGB pixels of frame `index` of a uint8 image stack.
-    pub fn image(&self, path: &str, index: usize) -> Result<Vec<u8>, CliError> {
+    pub fn image(&self, path: &str, index: usize) -> Result<Vec<u8>, DatasetError> {
         let dataset = self.dataset(path, "a camera needs its images")?;
         let frame = dataset
             .read_slice::<u8, _, ndarray::Ix3>((index, .., .., ..))
@@ -267,7 +268,7 @@ impl H5 {
     }
 
     /// A string attribute of `at` (h5py writes Python strings as variable-length UTF-8).
-    pub fn string_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<String>, CliError> {
+    pub fn string_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<String>, DatasetError> {
         if !at.attr_names().map(|n| n.iter().any(|a| a == name)).unwrap_or(false) {
             return Ok(None);
         }
@@ -285,7 +286,7 @@ impl H5 {
     }
 
     /// A numeric attribute of `at` (integers, floats and booleans) as `f64`.
-    pub fn number_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<f64>, CliError> {
+    pub fn number_attr(&self, at: &Location, what: &str, name: &str) -> Result<Option<f64>, DatasetError> {
         if !at.attr_names().map(|n| n.iter().any(|a| a == name)).unwrap_or(false) {
             return Ok(None);
         }
@@ -299,7 +300,7 @@ impl H5 {
     }
 
     /// A dataset of strings (robomimic's filter keys: fixed-length byte strings).
-    pub fn strings(&self, path: &str) -> Result<Vec<String>, CliError> {
+    pub fn strings(&self, path: &str) -> Result<Vec<String>, DatasetError> {
         let dataset = self.dataset(path, "a filter key lists demo names")?;
         self.check_storage(&dataset, path)?;
         if let Ok(v) = dataset.read_raw::<FixedAscii<256>>() {
@@ -326,17 +327,17 @@ pub struct H5Writer {
 }
 
 impl H5Writer {
-    pub fn create(path: &Path) -> Result<Self, CliError> {
+    pub fn create(path: &Path) -> Result<Self, DatasetError> {
         hdf5::silence_errors(true);
-        let file = File::create(path).map_err(|e| CliError::file(path, format!("cannot create HDF5 file: {e}")))?;
+        let file = File::create(path).map_err(|e| DatasetError::file(path, format!("cannot create HDF5 file: {e}")))?;
         Ok(H5Writer { path: path.to_path_buf(), file })
     }
 
-    fn error(&self, what: &str, e: impl std::fmt::Display) -> CliError {
-        CliError::file(&self.path, format!("cannot write {what}: {e}"))
+    fn error(&self, what: &str, e: impl std::fmt::Display) -> DatasetError {
+        DatasetError::file(&self.path, format!("cannot write {what}: {e}"))
     }
 
-    pub fn group(&self, path: &str) -> Result<Group, CliError> {
+    pub fn group(&self, path: &str) -> Result<Group, DatasetError> {
         if self.file.link_exists(path) {
             return self.file.group(path).map_err(|e| self.error(path, e));
         }
@@ -344,21 +345,21 @@ impl H5Writer {
     }
 
     /// A table as a float64 dataset (`[rows]` when it is 1-D, else `[rows, cols]`).
-    pub fn table(&self, path: &str, table: &Table) -> Result<(), CliError> {
+    pub fn table(&self, path: &str, table: &Table) -> Result<(), DatasetError> {
         let shape: Vec<usize> = if table.one_d { vec![table.rows] } else { vec![table.rows, table.cols] };
         let dataset = self.file.new_dataset::<f64>().shape(shape).create(path).map_err(|e| self.error(path, e))?;
         dataset.write_raw(&table.data[..]).map_err(|e| self.error(path, e))
     }
 
     /// A 1-D dataset of integers.
-    pub fn ints(&self, path: &str, values: &[i64]) -> Result<(), CliError> {
+    pub fn ints(&self, path: &str, values: &[i64]) -> Result<(), DatasetError> {
         let dataset =
             self.file.new_dataset::<i64>().shape([values.len()]).create(path).map_err(|e| self.error(path, e))?;
         dataset.write_raw(values).map_err(|e| self.error(path, e))
     }
 
     /// A uint8 image stack `[frames, height, width, 3]`, chunked per frame and gzip-compressed.
-    pub fn images(&self, path: &str, stack: ImageStack, pixels: &[u8]) -> Result<(), CliError> {
+    pub fn images(&self, path: &str, stack: ImageStack, pixels: &[u8]) -> Result<(), DatasetError> {
         let shape = [stack.frames, stack.height, stack.width, 3];
         let mut builder = self.file.new_dataset::<u8>();
         if stack.frames > 0 {
@@ -372,7 +373,7 @@ impl H5Writer {
     }
 
     /// A dataset of fixed-length strings (robomimic's filter keys).
-    pub fn strings(&self, path: &str, values: &[String]) -> Result<(), CliError> {
+    pub fn strings(&self, path: &str, values: &[String]) -> Result<(), DatasetError> {
         let values: Vec<FixedAscii<64>> = values
             .iter()
             .map(|v| FixedAscii::from_ascii(v.as_bytes()).map_err(|e| self.error(path, e)))
@@ -386,7 +387,7 @@ impl H5Writer {
         dataset.write_raw(&values[..]).map_err(|e| self.error(path, e))
     }
 
-    pub fn string_attr(&self, at: &Location, what: &str, name: &str, value: &str) -> Result<(), CliError> {
+    pub fn string_attr(&self, at: &Location, what: &str, name: &str, value: &str) -> Result<(), DatasetError> {
         let value: VarLenUnicode = value.parse().map_err(|e| self.error(what, e))?;
         at.new_attr::<VarLenUnicode>()
             .create(name)
@@ -394,14 +395,14 @@ impl H5Writer {
             .map_err(|e| self.error(&format!("{what} attribute {name}"), e))
     }
 
-    pub fn int_attr(&self, at: &Location, what: &str, name: &str, value: i64) -> Result<(), CliError> {
+    pub fn int_attr(&self, at: &Location, what: &str, name: &str, value: i64) -> Result<(), DatasetError> {
         at.new_attr::<i64>()
             .create(name)
             .and_then(|a| a.write_scalar(&value))
             .map_err(|e| self.error(&format!("{what} attribute {name}"), e))
     }
 
-    pub fn bool_attr(&self, at: &Location, what: &str, name: &str, value: bool) -> Result<(), CliError> {
+    pub fn bool_attr(&self, at: &Location, what: &str, name: &str, value: bool) -> Result<(), DatasetError> {
         at.new_attr::<bool>()
             .create(name)
             .and_then(|a| a.write_scalar(&value))
@@ -409,10 +410,10 @@ impl H5Writer {
     }
 
     /// One camera's images as a uint8 stack `[frames, height, width, 3]`.
-    pub fn rgb_images(&self, path: &str, images: &[image::RgbImage]) -> Result<(), CliError> {
+    pub fn rgb_images(&self, path: &str, images: &[image::RgbImage]) -> Result<(), DatasetError> {
         let (width, height) = images.first().map(|i| (i.width(), i.height())).unwrap_or((0, 0));
         if let Some(i) = images.iter().position(|i| (i.width(), i.height()) != (width, height)) {
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 &self.path,
                 format!(
                     "{path}: image {i} is {}×{}, earlier ones {width}×{height}; one array needs one size",
@@ -426,8 +427,8 @@ impl H5Writer {
     }
 
     /// Flushes and closes the file.
-    pub fn finish(self) -> Result<(), CliError> {
+    pub fn finish(self) -> Result<(), DatasetError> {
         let path = self.path.clone();
-        self.file.close().map_err(|e| CliError::file(&path, format!("cannot close: {e}")))
+        self.file.close().map_err(|e| DatasetError::file(&path, format!("cannot close: {e}")))
     }
 }

@@ -9,7 +9,7 @@ use volt_core::normalize::{NormalizeOptions, Normalized, Warning, WarningCode};
 use volt_core::schema::{labels_file_name, Labels, Provenance, LABELS_FILE_SUFFIX};
 use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// How to read a raw reply: the episode's time base and the normaliser's knobs.
 #[derive(Clone, Debug, Default)]
@@ -38,28 +38,30 @@ impl InputKind {
 }
 
 /// Reads a label file or a reply into labels, with every repair listed.
-pub fn load(path: &Path, options: &ReplyOptions, now: &str) -> Result<(Normalized<Labels>, InputKind), CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+pub fn load(path: &Path, options: &ReplyOptions, now: &str) -> Result<(Normalized<Labels>, InputKind), DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::file(path, format!("cannot read: {e}")))?;
     let json: Option<Value> = serde_json::from_str(&text).ok();
     if let Some(value) = json.as_ref().filter(|v| v.get("format").is_some()) {
-        let labels = Labels::from_value(value).map_err(|e| CliError::file(path, e.to_string()))?;
+        let labels = Labels::from_value(value).map_err(|e| DatasetError::file(path, e.to_string()))?;
         return Ok((labels, InputKind::LabelFile));
     }
     let (reply, finish_reason, model) = match json.as_ref().filter(|v| v.get("choices").is_some()) {
         Some(response) => {
-            let (content, finish) = completion_content(response).map_err(|e| CliError::file(path, e.to_string()))?;
+            let (content, finish) =
+                completion_content(response).map_err(|e| DatasetError::file(path, e.to_string()))?;
             (content, finish, response.get("model").and_then(Value::as_str).map(str::to_string))
         }
         None => (text.clone(), None, None),
     };
     let (Some(fps), Some(frames)) = (options.fps, options.frames) else {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             path,
             "is not a volt label file (no \"format\": \"volt-labels/1\"); to read it as a raw VLM reply, give the episode's --fps and --frames",
         ));
     };
     let context = ReplyContext { fps, frame_count: frames, video_fps: options.video_fps, finish_reason };
-    let parsed = parse_reply(&reply, &context, &options.normalize).map_err(|e| CliError::file(path, e.to_string()))?;
+    let parsed =
+        parse_reply(&reply, &context, &options.normalize).map_err(|e| DatasetError::file(path, e.to_string()))?;
     let mut provenance = Provenance::new("vlm", env!("CARGO_PKG_VERSION"), now);
     provenance.model = model;
     provenance.parameters.insert("imported_from".into(), Value::String(path.display().to_string()));
@@ -74,21 +76,21 @@ pub fn load(path: &Path, options: &ReplyOptions, now: &str) -> Result<(Normalize
 }
 
 /// The label files of a labels directory (`*.labels.json`), sorted by name.
-pub fn label_files(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| CliError::file(dir, format!("cannot list: {e}")))?;
+pub fn label_files(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| DatasetError::file(dir, format!("cannot list: {e}")))?;
     let mut files: Vec<PathBuf> = entries
         .filter_map(|entry| entry.ok().map(|e| e.path()))
         .filter(|p| p.is_file() && p.to_string_lossy().ends_with(LABELS_FILE_SUFFIX))
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(CliError::file(dir, format!("holds no label files (*{LABELS_FILE_SUFFIX})")));
+        return Err(DatasetError::file(dir, format!("holds no label files (*{LABELS_FILE_SUFFIX})")));
     }
     Ok(files)
 }
 
 /// The label files at `path`: the file itself, or every label file of a labels directory.
-pub fn label_paths(path: &Path) -> Result<Vec<PathBuf>, CliError> {
+pub fn label_paths(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     if path.is_dir() {
         label_files(path)
     } else {
@@ -97,16 +99,16 @@ pub fn label_paths(path: &Path) -> Result<Vec<PathBuf>, CliError> {
 }
 
 /// Reads a canonical label file strictly; the repairs it needs come back as warnings.
-pub fn read_label_file(path: &Path) -> Result<Normalized<Labels>, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
-    Labels::from_json(&text).map_err(|e| CliError::file(path, e.to_string()))
+pub fn read_label_file(path: &Path) -> Result<Normalized<Labels>, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::file(path, format!("cannot read: {e}")))?;
+    Labels::from_json(&text).map_err(|e| DatasetError::file(path, e.to_string()))
 }
 
 /// Reads the label file of `episode` and checks that it covers the episode's frames at its rate.
-pub fn read_episode_labels(path: &Path, episode: &Episode) -> Result<Labels, CliError> {
+pub fn read_episode_labels(path: &Path, episode: &Episode) -> Result<Labels, DatasetError> {
     let labels = read_label_file(path)?.labels;
     if labels.frame_count != episode.frame_count() as u64 || (labels.fps - episode.fps).abs() > 1e-9 {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             path,
             format!(
                 "the labels cover {} frames at {} fps but episode {} has {} frames at {} Hz; relabel it, or read the dataset with the --rate the labels were made at",

@@ -21,7 +21,7 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use volt_core::episode::{Camera, Episode, Series};
 
 use super::topics::guess_role;
-use crate::error::CliError;
+use crate::DatasetError;
 use volt_files::output::read_json;
 
 /// Where one camera's frames of one episode are.
@@ -98,8 +98,8 @@ pub fn fill_template(template: &str, values: &[(&str, String)]) -> String {
 /// Reads every record batch of a parquet file. The parquet crate still panics on some corrupt
 /// pages (seen with parquet 60.2: an index past the end in its byte-stream-split decoder); such
 /// a panic is contained and reported as the file's error.
-pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, CliError> {
-    let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
+pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, DatasetError> {
+    let file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?;
     let decode = || -> Result<Vec<RecordBatch>, String> {
         let reader =
             ParquetRecordBatchReaderBuilder::try_new(file).and_then(|b| b.build()).map_err(|e| e.to_string())?;
@@ -107,9 +107,9 @@ pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, CliError> {
     };
     match volt_files::panics::contained(decode) {
         Ok(Ok(batches)) => Ok(batches),
-        Ok(Err(e)) => Err(CliError::file(path, format!("not a readable parquet file: {e}"))),
+        Ok(Err(e)) => Err(DatasetError::file(path, format!("not a readable parquet file: {e}"))),
         Err(panic) => {
-            Err(CliError::file(path, format!("not a readable parquet file: its decoder failed on it ({panic})")))
+            Err(DatasetError::file(path, format!("not a readable parquet file: its decoder failed on it ({panic})")))
         }
     }
 }
@@ -235,9 +235,9 @@ fn read_data_file(
     extra_keys: &[String],
     widths: &mut Widths,
     into: &mut BTreeMap<i64, EpisodeRows>,
-) -> Result<(), CliError> {
+) -> Result<(), DatasetError> {
     for batch in read_parquet(path)? {
-        let fail = |e: String| CliError::file(path, e);
+        let fail = |e: String| DatasetError::file(path, e);
         let episodes = ints(&batch, "episode_index").map_err(fail)?;
         let timestamps = floats(&batch, "timestamp").map_err(fail)?;
         let frames = ints(&batch, "frame_index").map_err(fail)?;
@@ -284,13 +284,13 @@ struct EpisodeMeta {
     videos: BTreeMap<String, VideoSpan>,
 }
 
-fn read_jsonl(path: &Path) -> Result<Vec<serde_json::Value>, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::file(path, format!("cannot read: {e}")))?;
+fn read_jsonl(path: &Path) -> Result<Vec<serde_json::Value>, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::file(path, format!("cannot read: {e}")))?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| CliError::file(path, format!("line {}: not JSON: {e}", i + 1)))
+            serde_json::from_str(l).map_err(|e| DatasetError::file(path, format!("line {}: not JSON: {e}", i + 1)))
         })
         .collect()
 }
@@ -307,15 +307,15 @@ fn episodes_v30(
     root: &Path,
     info: &serde_json::Value,
     video_keys: &[String],
-) -> Result<(Vec<String>, Vec<EpisodeMeta>), CliError> {
+) -> Result<(Vec<String>, Vec<EpisodeMeta>), DatasetError> {
     let tasks_path = root.join("meta/tasks.parquet");
     let mut tasks: BTreeMap<i64, String> = BTreeMap::new();
     for batch in read_parquet(&tasks_path)? {
-        let indices = ints(&batch, "task_index").map_err(|e| CliError::file(&tasks_path, e))?;
+        let indices = ints(&batch, "task_index").map_err(|e| DatasetError::file(&tasks_path, e))?;
         let names = ["task", "__index_level_0__"]
             .iter()
             .find_map(|n| batch.column_by_name(n).and_then(strings_of))
-            .ok_or_else(|| CliError::file(&tasks_path, "has no task strings (a \"task\" or index column)"))?;
+            .ok_or_else(|| DatasetError::file(&tasks_path, "has no task strings (a \"task\" or index column)"))?;
         tasks.extend(indices.into_iter().zip(names));
     }
     let data_template =
@@ -330,12 +330,12 @@ fn episodes_v30(
         );
     }
     if files.is_empty() {
-        return Err(CliError::file(&meta_dir, "holds no episode metadata (meta/episodes/chunk-*/file-*.parquet)"));
+        return Err(DatasetError::file(&meta_dir, "holds no episode metadata (meta/episodes/chunk-*/file-*.parquet)"));
     }
     let mut episodes = Vec::new();
     for file in files {
         for batch in read_parquet(&file)? {
-            let fail = |e: String| CliError::file(&file, e);
+            let fail = |e: String| DatasetError::file(&file, e);
             let index = ints(&batch, "episode_index").map_err(fail)?;
             let length = ints(&batch, "length").map_err(fail)?;
             let task_lists = string_lists(&batch, "tasks").map_err(fail)?;
@@ -386,13 +386,13 @@ fn episodes_v21(
     root: &Path,
     info: &serde_json::Value,
     video_keys: &[String],
-) -> Result<(Vec<String>, Vec<EpisodeMeta>), CliError> {
+) -> Result<(Vec<String>, Vec<EpisodeMeta>), DatasetError> {
     let tasks_path = root.join("meta/tasks.jsonl");
     let mut tasks: BTreeMap<i64, String> = BTreeMap::new();
     for line in read_jsonl(&tasks_path)? {
         match (line["task_index"].as_i64(), line["task"].as_str()) {
             (Some(i), Some(t)) => tasks.insert(i, t.to_string()),
-            _ => return Err(CliError::file(&tasks_path, "every line needs task_index and task")),
+            _ => return Err(DatasetError::file(&tasks_path, "every line needs task_index and task")),
         };
     }
     let chunks_size = info["chunks_size"].as_i64().unwrap_or(1000).max(1);
@@ -405,7 +405,7 @@ fn episodes_v21(
     let mut episodes = Vec::new();
     for line in read_jsonl(&episodes_path)? {
         let (Some(index), Some(length)) = (line["episode_index"].as_i64(), line["length"].as_i64()) else {
-            return Err(CliError::file(&episodes_path, "every line needs episode_index and length"));
+            return Err(DatasetError::file(&episodes_path, "every line needs episode_index and length"));
         };
         let values = |key: &str| {
             vec![
@@ -434,9 +434,9 @@ fn episodes_v21(
     Ok((tasks.into_values().collect(), episodes))
 }
 
-fn sorted_dir(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+fn sorted_dir(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| CliError::file(dir, format!("cannot list: {e}")))?
+        .map_err(|e| DatasetError::file(dir, format!("cannot list: {e}")))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .collect();
     entries.sort();
@@ -444,17 +444,18 @@ fn sorted_dir(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
 }
 
 /// Reads a LeRobot dataset directory.
-pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
+pub fn read(root: &Path) -> Result<LeRobotDataset, DatasetError> {
     let info_path = root.join("meta/info.json");
     let info = read_json(&info_path)?;
     let version = info["codebase_version"].as_str().unwrap_or("").to_string();
     let fps = info["fps"]
         .as_f64()
         .filter(|f| *f > 0.0)
-        .ok_or_else(|| CliError::file(&info_path, "field fps: must be a positive number"))?;
-    let features = info["features"].as_object().ok_or_else(|| CliError::file(&info_path, "field features: missing"))?;
+        .ok_or_else(|| DatasetError::file(&info_path, "field fps: must be a positive number"))?;
+    let features =
+        info["features"].as_object().ok_or_else(|| DatasetError::file(&info_path, "field features: missing"))?;
     if !features.contains_key(STATE_KEY) {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             &info_path,
             format!("field features: no {STATE_KEY:?}; VOLT needs the robot state"),
         ));
@@ -462,7 +463,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
     let video_keys: Vec<String> =
         features.iter().filter(|(_, f)| f["dtype"] == "video").map(|(k, _)| k.clone()).collect();
     if let Some((key, _)) = features.iter().find(|(_, f)| f["dtype"] == "image") {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             &info_path,
             format!("feature {key:?} is stored as images, not video; only video datasets are read"),
         ));
@@ -488,7 +489,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
         "v3.0" => episodes_v30(root, &info, &video_keys)?,
         "v2.1" | "v2.0" => episodes_v21(root, &info, &video_keys)?,
         other => {
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 &info_path,
                 format!("field codebase_version: {other:?} is not supported (v2.1 and v3.0 are); convert the dataset with lerobot first"),
             ))
@@ -503,7 +504,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
     for file in data_files {
         let path = root.join(file);
         if !path.is_file() {
-            return Err(CliError::file(&path, "is missing (named by the episode metadata)"));
+            return Err(DatasetError::file(&path, "is missing (named by the episode metadata)"));
         }
         read_data_file(&path, &extra_keys, &mut widths, &mut rows)?;
     }
@@ -516,22 +517,22 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
         let id = format!("episode_{:06}", meta.index);
         let data_path = root.join(&meta.data_file);
         let Some(r) = rows.remove(&meta.index) else {
-            return Err(CliError::file(&data_path, format!("holds no rows of {id}")));
+            return Err(DatasetError::file(&data_path, format!("holds no rows of {id}")));
         };
         if r.timestamps.len() != meta.length {
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 &data_path,
                 format!("{id} has {} rows but its metadata says length {}", r.timestamps.len(), meta.length),
             ));
         }
         if r.frame_index.iter().enumerate().any(|(i, f)| *f != i as i64) {
-            return Err(CliError::file(&data_path, format!("{id}: frame_index is not 0, 1, 2, … in row order")));
+            return Err(DatasetError::file(&data_path, format!("{id}: frame_index is not 0, 1, 2, … in row order")));
         }
         let mut cameras = Vec::new();
         for (key, span) in &meta.videos {
             let path = root.join(&span.path);
             if !path.is_file() {
-                return Err(CliError::file(&path, format!("is missing: the video of {key} for {id}")));
+                return Err(DatasetError::file(&path, format!("is missing: the video of {key} for {id}")));
             }
             let first = (span.from_s * fps).round() as u64;
             let name = camera_of_key(key);
@@ -562,7 +563,7 @@ pub fn read(root: &Path) -> Result<LeRobotDataset, CliError> {
             cameras,
             source_position: None,
         };
-        episode.check().map_err(|e| CliError::file(&data_path, e))?;
+        episode.check().map_err(|e| DatasetError::file(&data_path, e))?;
         let extras = r
             .extras
             .into_iter()

@@ -33,7 +33,7 @@ use super::lerobot_read::{
     camera_of_key, parse_video_ref, LeRobotDataset, VideoSpan, ACTION_KEY, COMMANDED_COLUMN, STATE_KEY,
 };
 use super::video::{concat_copy, probe, FrameReader, FrameWriter};
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// The column of per-frame segment kinds.
 pub const SEGMENT_KIND_COLUMN: &str = "volt.segment_kind";
@@ -139,15 +139,16 @@ fn list_type(width: usize) -> DataType {
     DataType::FixedSizeList(Arc::new(Field::new("element", DataType::Float32, true)), width as i32)
 }
 
-fn write_parquet(path: &Path, batch: RecordBatch, metadata: Option<(String, String)>) -> Result<(), CliError> {
-    std::fs::create_dir_all(path.parent().unwrap()).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
-    let fail = |e: parquet::errors::ParquetError| CliError::file(path, format!("cannot write: {e}"));
+fn write_parquet(path: &Path, batch: RecordBatch, metadata: Option<(String, String)>) -> Result<(), DatasetError> {
+    std::fs::create_dir_all(path.parent().unwrap())
+        .map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
+    let fail = |e: parquet::errors::ParquetError| DatasetError::file(path, format!("cannot write: {e}"));
     let mut schema = batch.schema().as_ref().clone();
     if let Some((key, value)) = metadata {
         schema = schema.with_metadata(std::collections::BTreeMap::from([(key, value)]));
     }
-    let batch = batch.with_schema(Arc::new(schema)).map_err(|e| CliError::file(path, e))?;
-    let file = File::create(path).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    let batch = batch.with_schema(Arc::new(schema)).map_err(|e| DatasetError::file(path, e))?;
+    let file = File::create(path).map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
     let properties = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
     let mut writer = ArrowWriter::try_new(file, batch.schema(), Some(properties)).map_err(fail)?;
     writer.write(&batch).map_err(fail)?;
@@ -226,7 +227,7 @@ pub fn write(
     outputs: &[LeRobotOutput],
     root: &Path,
     volt_meta: Value,
-) -> Result<LeRobotReport, CliError> {
+) -> Result<LeRobotReport, DatasetError> {
     let fps = outputs[0].resampled.fps;
     let state_names = &outputs[0].source.state.names;
     let width = state_names.len();
@@ -333,7 +334,7 @@ pub fn write(
     let mut image_stats: BTreeMap<String, Value> = BTreeMap::new();
     for (camera, key) in &video_keys {
         let target = root.join(format!("videos/{key}/chunk-000/file-000.mp4"));
-        std::fs::create_dir_all(target.parent().unwrap()).map_err(|e| CliError::file(&target, e))?;
+        std::fs::create_dir_all(target.parent().unwrap()).map_err(|e| DatasetError::file(&target, e))?;
         let written = match (source, copy) {
             (Source::LeRobot(d), true) => copy_videos(d, outputs, key, &target)?,
             (Source::LeRobot(d), false) => {
@@ -515,13 +516,13 @@ pub fn write(
     // Labels in each output episode's own timeline.
     let labels_dir = root.join("meta/volt/labels");
     if labelled {
-        std::fs::create_dir_all(&labels_dir).map_err(|e| CliError::file(&labels_dir, e))?;
+        std::fs::create_dir_all(&labels_dir).map_err(|e| DatasetError::file(&labels_dir, e))?;
     }
     for (k, o) in outputs.iter().enumerate() {
         let Some(mut labels) = o.labels.clone() else { continue };
         labels.episode_id = format!("episode_{k:06}");
         let name = volt_core::schema::labels_file_name(&labels.episode_id).expect("portable ids");
-        std::fs::write(labels_dir.join(name), labels.to_json()).map_err(|e| CliError::file(&labels_dir, e))?;
+        std::fs::write(labels_dir.join(name), labels.to_json()).map_err(|e| DatasetError::file(&labels_dir, e))?;
     }
     Ok(LeRobotReport { episodes: count, frames, videos_copied: copy })
 }
@@ -532,7 +533,7 @@ fn copy_videos(
     outputs: &[LeRobotOutput],
     key: &str,
     target: &Path,
-) -> Result<Vec<(f64, f64)>, CliError> {
+) -> Result<Vec<(f64, f64)>, DatasetError> {
     fn span<'a>(o: &LeRobotOutput<'a>, key: &str) -> &'a VideoSpan {
         &o.videos.expect("LeRobot outputs have videos")[key]
     }
@@ -559,7 +560,7 @@ fn reencode_videos(
     camera: &str,
     key: &str,
     target: &Path,
-) -> Result<(Vec<(f64, f64)>, PixelStats), CliError> {
+) -> Result<(Vec<(f64, f64)>, PixelStats), DatasetError> {
     let first_source = d.root.join(&outputs[0].videos.expect("LeRobot outputs have videos")[key].path);
     let info = probe(&first_source)?;
     let codec = d.info["features"][key]["info"]["video.codec"].as_str().unwrap_or(&info.codec).to_string();
@@ -595,13 +596,13 @@ fn encode_images(
     camera: &str,
     codec: &str,
     target: &Path,
-) -> Result<(Vec<(f64, f64)>, PixelStats), CliError> {
+) -> Result<(Vec<(f64, f64)>, PixelStats), DatasetError> {
     let mut writer: Option<(FrameWriter, u32, u32)> = None;
     let (mut stats, mut written) = (PixelStats::default(), Vec::new());
     for o in outputs {
         let path = dataset.path_of(o.number);
         if !o.source.cameras.iter().any(|c| c.name == camera) {
-            return Err(CliError::file(&path, format!("episode {} has no camera {camera}", o.source.id)));
+            return Err(DatasetError::file(&path, format!("episode {} has no camera {camera}", o.source.id)));
         }
         let images = dataset.rgb_frames(o.number, camera, &o.resampled.source_frames())?;
         let fps = o.resampled.fps;
@@ -615,7 +616,7 @@ fn encode_images(
                 }
             };
             if (rgb.width(), rgb.height()) != (*width, *height) {
-                return Err(CliError::file(
+                return Err(DatasetError::file(
                     &path,
                     format!(
                         "camera {camera}: image {k} of episode {} is {}×{}, earlier ones {width}×{height}; a video needs one size",
@@ -634,15 +635,15 @@ fn encode_images(
         Some((w, _, _)) => {
             w.finish()?;
         }
-        None => return Err(CliError::file(target, format!("camera {camera} has no images"))),
+        None => return Err(DatasetError::file(target, format!("camera {camera} has no images"))),
     }
     Ok((written, stats))
 }
 
-fn write_json(path: &Path, value: &Value) -> Result<(), CliError> {
-    std::fs::create_dir_all(path.parent().unwrap()).map_err(|e| CliError::file(path, e))?;
+fn write_json(path: &Path, value: &Value) -> Result<(), DatasetError> {
+    std::fs::create_dir_all(path.parent().unwrap()).map_err(|e| DatasetError::file(path, e))?;
     std::fs::write(path, serde_json::to_string_pretty(value).unwrap() + "\n")
-        .map_err(|e| CliError::file(path, format!("cannot write: {e}")))
+        .map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))
 }
 
 #[cfg(test)]

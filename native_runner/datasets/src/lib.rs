@@ -13,13 +13,19 @@
 //! - [`video`]: ffmpeg and ffprobe for LeRobot's videos.
 //! - [`frames`]: one camera's frames as JPEG, from either kind of dataset.
 //! - [`output_dir`]: a temporary directory renamed into place when complete.
+//! - [`sim_dir`]: the demo directories of `volt sim demos` (`sim.json`, layouts, cameras).
+//! - [`labels_input`]: label files, raw VLM replies and saved responses, read.
+//! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 
 pub mod aloha;
 pub mod cdr;
+mod error;
 pub mod frames;
 pub mod h5;
+pub mod labels_input;
 pub mod lerobot_read;
 pub mod lerobot_write;
+pub mod matrix_input;
 pub mod mcap_check;
 pub mod mcap_export;
 pub mod mcap_read;
@@ -28,12 +34,13 @@ pub mod messages;
 pub mod output_dir;
 pub mod protobuf;
 pub mod robomimic;
+pub mod sim_dir;
 pub mod topics;
 pub mod video;
 
 use std::path::{Path, PathBuf};
 
-use crate::error::CliError;
+pub use error::DatasetError;
 
 /// One output episode of the HDF5 writers: a version of a source episode, resampled.
 pub struct ResampledOutput<'a> {
@@ -73,7 +80,7 @@ impl Dataset {
     /// Every recording is read before any command writes anything, so one bad file in a
     /// directory stops the run with nothing written, its error naming the file (a command that
     /// skipped it would write a dataset silently missing episodes).
-    pub fn open(path: &Path, options: &mcap_read::ReadOptions) -> Result<Self, CliError> {
+    pub fn open(path: &Path, options: &mcap_read::ReadOptions) -> Result<Self, DatasetError> {
         match kind_of(path)? {
             DatasetKind::Mcap => {
                 let files = mcap_files(path)?;
@@ -126,8 +133,8 @@ impl Dataset {
 pub(crate) fn read_each<T>(
     files: &[PathBuf],
     dir: &Path,
-    read: impl Fn(&Path) -> Result<T, CliError>,
-) -> Result<Vec<T>, CliError> {
+    read: impl Fn(&Path) -> Result<T, DatasetError>,
+) -> Result<Vec<T>, DatasetError> {
     let count = files.len();
     files
         .iter()
@@ -135,14 +142,11 @@ pub(crate) fn read_each<T>(
         .map(|(k, file)| {
             read(file).map_err(|e| match count {
                 1 => e,
-                _ => CliError {
-                    message: format!(
-                        "{} (file {} of {count} in {}; stopped before writing anything: fix the file or move it out)",
-                        e.message,
-                        k + 1,
-                        dir.display()
-                    ),
-                },
+                _ => DatasetError::Invalid(format!(
+                    "{e} (file {} of {count} in {}; stopped before writing anything: fix the file or move it out)",
+                    k + 1,
+                    dir.display()
+                )),
             })
         })
         .collect()
@@ -151,7 +155,7 @@ pub(crate) fn read_each<T>(
 const WHAT_IS_A_DATASET: &str = "give an .mcap file or a directory of them, a LeRobot dataset directory, a robomimic .hdf5 file, or an ALOHA directory of episode_N.hdf5 (or one of them)";
 
 /// What a dataset path is.
-pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
+pub fn kind_of(path: &Path) -> Result<DatasetKind, DatasetError> {
     if path.is_file() {
         return match path.extension().and_then(|e| e.to_str()) {
             Some("mcap") => Ok(DatasetKind::Mcap),
@@ -162,17 +166,17 @@ pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
                 } else if aloha::looks_like(&file) {
                     Ok(DatasetKind::Aloha)
                 } else {
-                    Err(CliError::file(
+                    Err(DatasetError::file(
                         path,
                         "is HDF5 but has neither a data group (robomimic keeps its demos under data/demo_N) nor /observations and /action (an ALOHA episode)",
                     ))
                 }
             }
-            _ => Err(CliError::file(path, format!("is not a dataset: {WHAT_IS_A_DATASET}"))),
+            _ => Err(DatasetError::file(path, format!("is not a dataset: {WHAT_IS_A_DATASET}"))),
         };
     }
     if !path.is_dir() {
-        return Err(CliError::file(path, "does not exist"));
+        return Err(DatasetError::file(path, "does not exist"));
     }
     if path.join("meta/info.json").is_file() {
         return Ok(DatasetKind::LeRobot);
@@ -185,24 +189,24 @@ pub fn kind_of(path: &Path) -> Result<DatasetKind, CliError> {
     }
     // A directory with robomimic files in it (e.g. a `volt resample` output): name the file.
     let hdf5: Vec<String> = std::fs::read_dir(path)
-        .map_err(|e| CliError::file(path, format!("cannot list: {e}")))?
+        .map_err(|e| DatasetError::file(path, format!("cannot list: {e}")))?
         .filter_map(|entry| entry.ok().map(|e| e.path()))
         .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("hdf5" | "h5")))
         .map(|p| p.display().to_string())
         .collect();
     if !hdf5.is_empty() {
-        return Err(CliError::file(path, format!("holds {}: give a robomimic file itself", hdf5.join(", "))));
+        return Err(DatasetError::file(path, format!("holds {}: give a robomimic file itself", hdf5.join(", "))));
     }
-    Err(CliError::file(path, format!("holds no dataset VOLT reads: {WHAT_IS_A_DATASET}")))
+    Err(DatasetError::file(path, format!("holds no dataset VOLT reads: {WHAT_IS_A_DATASET}")))
 }
 
 /// The MCAP files of a dataset path: the file itself, or a directory's `.mcap` files by name.
-pub fn mcap_files(path: &Path) -> Result<Vec<PathBuf>, CliError> {
+pub fn mcap_files(path: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     if path.is_file() {
         return Ok(vec![path.to_path_buf()]);
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| CliError::file(path, format!("cannot list: {e}")))?
+        .map_err(|e| DatasetError::file(path, format!("cannot list: {e}")))?
         .filter_map(|entry| entry.ok().map(|e| e.path()))
         .filter(|p| p.is_file() && p.extension().and_then(|e| e.to_str()) == Some("mcap"))
         .collect();

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// A row-major table of numbers.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,7 +30,7 @@ impl Matrix {
 }
 
 /// Reads a table, choosing the format by the file's extension.
-pub fn read_matrix(path: &Path) -> Result<Matrix, CliError> {
+pub fn read_matrix(path: &Path) -> Result<Matrix, DatasetError> {
     let extension = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let matrix = match extension.as_str() {
         "csv" => read_csv(path),
@@ -38,9 +38,9 @@ pub fn read_matrix(path: &Path) -> Result<Matrix, CliError> {
         "json" => read_json(path),
         _ => Err(format!("unknown extension \"{extension}\"; give a .csv, .npy or .json file")),
     }
-    .map_err(|problem| CliError::file(path, problem))?;
+    .map_err(|problem| DatasetError::file(path, problem))?;
     if matrix.width == 0 || matrix.rows() == 0 {
-        return Err(CliError::file(path, "holds no numbers"));
+        return Err(DatasetError::file(path, "holds no numbers"));
     }
     Ok(matrix)
 }
@@ -91,8 +91,8 @@ fn read_npy(path: &Path) -> Result<Matrix, String> {
 }
 
 /// An n-dimensional `.npy` array of float64 or float32 (C order): its shape and values.
-pub fn read_npy_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>), CliError> {
-    npy_array(path).map_err(|e| CliError::file(path, e))
+pub fn read_npy_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>), DatasetError> {
+    npy_array(path).map_err(|e| DatasetError::file(path, e))
 }
 
 fn npy_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>), String> {
@@ -161,7 +161,7 @@ mod tests {
         for (name, content, expected) in cases {
             let path = dir.path().join(name);
             std::fs::write(&path, content).unwrap();
-            let message = read_matrix(&path).unwrap_err().message;
+            let message = read_matrix(&path).unwrap_err().to_string();
             assert!(message.contains(name) && message.contains(expected), "{message}");
         }
     }

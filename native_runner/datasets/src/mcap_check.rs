@@ -21,7 +21,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// The eight bytes that open and close every MCAP file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -57,15 +57,21 @@ pub struct McapLayout {
 }
 
 /// A refusal: where in the file and what.
-fn at(path: &Path, offset: u64, problem: impl std::fmt::Display) -> CliError {
-    CliError::file(path, format!("not a readable MCAP file (truncated or corrupt?): byte {offset}: {problem}"))
+fn at(path: &Path, offset: u64, problem: impl std::fmt::Display) -> DatasetError {
+    DatasetError::file(path, format!("not a readable MCAP file (truncated or corrupt?): byte {offset}: {problem}"))
 }
 
 /// Reads exactly `buf.len()` bytes at the current position, or says the file ends early.
-fn read_at(path: &Path, file: &mut BufReader<File>, offset: u64, buf: &mut [u8], what: &str) -> Result<(), CliError> {
+fn read_at(
+    path: &Path,
+    file: &mut BufReader<File>,
+    offset: u64,
+    buf: &mut [u8],
+    what: &str,
+) -> Result<(), DatasetError> {
     file.read_exact(buf).map_err(|e| match e.kind() {
         std::io::ErrorKind::UnexpectedEof => at(path, offset, format!("the file ends inside {what} (truncated?)")),
-        _ => CliError::file(path, format!("cannot read: {e}")),
+        _ => DatasetError::file(path, format!("cannot read: {e}")),
     })
 }
 
@@ -74,9 +80,9 @@ fn u64_at(bytes: &[u8], at: usize) -> u64 {
 }
 
 /// Checks the layout of the MCAP file at `path`.
-pub fn check(path: &Path) -> Result<McapLayout, CliError> {
-    let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
-    let file_bytes = file.metadata().map_err(|e| CliError::file(path, e))?.len();
+pub fn check(path: &Path) -> Result<McapLayout, DatasetError> {
+    let file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?;
+    let file_bytes = file.metadata().map_err(|e| DatasetError::file(path, e))?.len();
     let mut file = BufReader::with_capacity(1 << 16, file);
     let mut magic = [0u8; 8];
     read_at(path, &mut file, 0, &mut magic, "the start magic")?;
@@ -109,7 +115,7 @@ pub fn check(path: &Path) -> Result<McapLayout, CliError> {
                 record_limit_bytes = record_limit_bytes.max(uncompressed);
             }
             OPCODE_FOOTER => {
-                file.seek_relative(len as i64).map_err(|e| CliError::file(path, e))?;
+                file.seek_relative(len as i64).map_err(|e| DatasetError::file(path, e))?;
                 let end = body_at + len;
                 let mut tail = [0u8; 8];
                 read_at(path, &mut file, end, &mut tail, "the end magic")?;
@@ -121,7 +127,7 @@ pub fn check(path: &Path) -> Result<McapLayout, CliError> {
             // Messages hold fixed fields and their data; message indexes are read without
             // sizing anything by a field. Everything else is read and its fields checked.
             OPCODE_MESSAGE | OPCODE_MESSAGE_INDEX => {
-                file.seek_relative(len as i64).map_err(|e| CliError::file(path, e))?
+                file.seek_relative(len as i64).map_err(|e| DatasetError::file(path, e))?
             }
             _ => {
                 let mut body = vec![0u8; len as usize];
@@ -135,7 +141,7 @@ pub fn check(path: &Path) -> Result<McapLayout, CliError> {
 
 /// Checks the chunk record at `offset` (its body, `len` bytes, starts at the reader's position)
 /// and leaves the reader after it. Returns the chunk's uncompressed size.
-fn check_chunk(path: &Path, file: &mut BufReader<File>, offset: u64, len: u64) -> Result<u64, CliError> {
+fn check_chunk(path: &Path, file: &mut BufReader<File>, offset: u64, len: u64) -> Result<u64, DatasetError> {
     let body_at = offset + RECORD_PREFIX_BYTES;
     if len < CHUNK_FIXED_HEADER_BYTES + 8 {
         return Err(at(path, offset, format!("chunk record of {len} bytes is shorter than a chunk header")));
@@ -187,7 +193,7 @@ fn check_chunk(path: &Path, file: &mut BufReader<File>, offset: u64, len: u64) -
         }
     }
     if compression.is_empty() || uncompressed <= compressed.saturating_mul(SANE_RATIO) {
-        file.seek_relative((len - header_bytes) as i64).map_err(|e| CliError::file(path, e))?;
+        file.seek_relative((len - header_bytes) as i64).map_err(|e| DatasetError::file(path, e))?;
         return Ok(uncompressed);
     }
     // An unusual ratio: decompress, counting, and compare.
@@ -202,7 +208,7 @@ fn check_chunk(path: &Path, file: &mut BufReader<File>, offset: u64, len: u64) -
     }
     // Past what the decoders took of the chunk and any padding after the compressed data.
     let consumed = compressed - data.limit();
-    file.seek_relative((room - consumed) as i64).map_err(|e| CliError::file(path, e))?;
+    file.seek_relative((room - consumed) as i64).map_err(|e| DatasetError::file(path, e))?;
     Ok(uncompressed)
 }
 
@@ -380,7 +386,7 @@ impl<R: Read> Read for Tracked<R> {
 mod tests {
     use super::*;
 
-    const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/datasets/ros2_fr3.mcap");
+    const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/datasets/ros2_fr3.mcap");
 
     fn write(bytes: &[u8]) -> tempfile::NamedTempFile {
         let file = tempfile::NamedTempFile::new().unwrap();

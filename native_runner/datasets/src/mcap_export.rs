@@ -15,7 +15,7 @@ use super::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_
 use super::mcap_write::{volt_channels, Sequenced};
 use super::messages::segment_event;
 use super::topics::ACTION_TOPIC;
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// One episode to write, with its cameras' frames as JPEG (one per step, in camera order),
 /// and its labels as `/volt/segments` events when it has them.
@@ -44,14 +44,14 @@ fn joint_message(series: &Series, row: usize, stamp_ns: u64) -> Vec<u8> {
 /// Writes the episodes (in order, each after the previous) to `path`.
 pub fn write(
     path: &Path,
-    episodes: impl Iterator<Item = Result<ExportEpisode, CliError>>,
+    episodes: impl Iterator<Item = Result<ExportEpisode, DatasetError>>,
     cameras: &[String],
     compression: Option<mcap::Compression>,
     several: bool,
     metadata: BTreeMap<String, String>,
-) -> Result<u64, CliError> {
-    let fail = |e: mcap::McapError| CliError::file(path, format!("cannot write: {e}"));
-    let file = std::fs::File::create(path).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+) -> Result<u64, DatasetError> {
+    let fail = |e: mcap::McapError| DatasetError::file(path, format!("cannot write: {e}"));
+    let file = std::fs::File::create(path).map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
     let mut writer = mcap::WriteOptions::new()
         .compression(compression)
         .profile("ros2")
@@ -74,7 +74,7 @@ pub fn write(
     let (segments_ch, marker_ch) = volt_channels(&mut writer, true, several).map_err(fail)?;
     let segments_ch = segments_ch.expect("asked for");
     let mut sequenced = Sequenced::default();
-    let mut put = |writer: &mut mcap::Writer<_>, channel: u16, at: u64, data: &[u8]| -> Result<(), CliError> {
+    let mut put = |writer: &mut mcap::Writer<_>, channel: u16, at: u64, data: &[u8]| -> Result<(), DatasetError> {
         sequenced.write(writer, channel, at, data).map_err(fail)
     };
     let mut start = START_NS;
@@ -123,6 +123,6 @@ pub fn write(
     }
     writer.write_metadata(&Metadata { name: "volt".into(), metadata }).map_err(fail)?;
     writer.finish().map_err(fail)?;
-    writer.into_inner().flush().map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    writer.into_inner().flush().map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
     Ok(std::fs::metadata(path).map(|m| m.len()).unwrap_or(0))
 }

@@ -26,7 +26,7 @@ use volt_core::episode::{Camera, Episode, Series};
 use super::mcap_check::{self, McapLayout, Tracked, OPCODE_CHANNEL, OPCODE_DATA_END, OPCODE_MESSAGE, OPCODE_SCHEMA};
 use super::messages::{Carries, Codec, JointSample};
 use super::topics::{self, ChannelInfo, TopicMap, TopicOverrides};
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// Which clock places a message on the timeline.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -123,12 +123,12 @@ pub struct Messages {
 }
 
 impl Messages {
-    fn fail(&self, problem: impl std::fmt::Display) -> CliError {
+    fn fail(&self, problem: impl std::fmt::Display) -> DatasetError {
         let reached = self.consumed.load(Ordering::Relaxed);
         corrupt(&self.path, format!("in the first {reached} bytes: {problem}"))
     }
 
-    fn next_message(&mut self) -> Result<Option<mcap::Message<'static>>, CliError> {
+    fn next_message(&mut self) -> Result<Option<mcap::Message<'static>>, DatasetError> {
         while let Some(event) = self.reader.next_event() {
             let (opcode, data) = match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -138,7 +138,7 @@ impl Messages {
                             other => break other,
                         }
                     };
-                    let read = read.map_err(|e| CliError::file(&self.path, format!("cannot read: {e}")))?;
+                    let read = read.map_err(|e| DatasetError::file(&self.path, format!("cannot read: {e}")))?;
                     self.reader.notify_read(read);
                     continue;
                 }
@@ -192,7 +192,7 @@ impl Messages {
 }
 
 impl Iterator for Messages {
-    type Item = Result<mcap::Message<'static>, CliError>;
+    type Item = Result<mcap::Message<'static>, DatasetError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         if self.done {
@@ -206,13 +206,13 @@ impl Iterator for Messages {
 }
 
 /// Checks the layout of the file at `path` and opens it for the streaming message reader.
-pub fn messages(path: &Path) -> Result<Messages, CliError> {
+pub fn messages(path: &Path) -> Result<Messages, DatasetError> {
     checked_messages(path, &mcap_check::check(path)?)
 }
 
 /// The messages of a file whose layout was checked.
-fn checked_messages(path: &Path, layout: &McapLayout) -> Result<Messages, CliError> {
-    let file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
+fn checked_messages(path: &Path, layout: &McapLayout) -> Result<Messages, DatasetError> {
+    let file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?;
     let (source, consumed) = Tracked::new(BufReader::with_capacity(1 << 20, file));
     let options = LinearReaderOptions::default().with_record_length_limit(record_limit(layout));
     Ok(Messages {
@@ -232,14 +232,14 @@ fn record_limit(layout: &McapLayout) -> usize {
 }
 
 /// Names the problem with a file the MCAP reader refused.
-pub fn corrupt(path: &Path, error: impl std::fmt::Display) -> CliError {
-    CliError::file(path, format!("not a readable MCAP file (truncated or corrupt?): {error}"))
+pub fn corrupt(path: &Path, error: impl std::fmt::Display) -> DatasetError {
+    DatasetError::file(path, format!("not a readable MCAP file (truncated or corrupt?): {error}"))
 }
 
 /// The summary section (channels, statistics, chunk indexes), if the file has one; the file's
 /// layout must have been checked.
-fn read_summary(path: &Path, layout: &McapLayout) -> Result<Option<mcap::Summary>, CliError> {
-    let mut file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
+fn read_summary(path: &Path, layout: &McapLayout) -> Result<Option<mcap::Summary>, DatasetError> {
+    let mut file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?;
     let options = SummaryReaderOptions::default()
         .with_file_size(layout.file_bytes)
         .with_record_length_limit(record_limit(layout));
@@ -247,11 +247,11 @@ fn read_summary(path: &Path, layout: &McapLayout) -> Result<Option<mcap::Summary
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| corrupt(path, format!("summary section: {e}")))? {
             SummaryReadEvent::ReadRequest(need) => {
-                let read = file.read(reader.insert(need)).map_err(|e| CliError::file(path, e))?;
+                let read = file.read(reader.insert(need)).map_err(|e| DatasetError::file(path, e))?;
                 reader.notify_read(read);
             }
             SummaryReadEvent::SeekRequest(to) => {
-                let at = file.seek(to).map_err(|e| CliError::file(path, e))?;
+                let at = file.seek(to).map_err(|e| DatasetError::file(path, e))?;
                 reader.notify_seeked(at);
             }
         }
@@ -266,7 +266,7 @@ struct Scan {
     joints: HashMap<String, JointStream>,
 }
 
-fn scan(path: &Path, layout: &McapLayout, time_base: TimeBase) -> Result<Scan, CliError> {
+fn scan(path: &Path, layout: &McapLayout, time_base: TimeBase) -> Result<Scan, DatasetError> {
     let mut channels: Vec<ChannelInfo> = Vec::new();
     let mut index_of: HashMap<u16, usize> = HashMap::new();
     let mut times_ns: HashMap<String, Vec<u64>> = HashMap::new();
@@ -293,7 +293,7 @@ fn scan(path: &Path, layout: &McapLayout, time_base: TimeBase) -> Result<Scan, C
         let ordinal = channel.messages;
         channel.messages += 1;
         let topic = &channel.topic;
-        let problem = |e: String| CliError::file(path, format!("topic {topic}, message {ordinal}: {e}"));
+        let problem = |e: String| DatasetError::file(path, format!("topic {topic}, message {ordinal}: {e}"));
         let mut time = message.log_time;
         match &channel.codec {
             Some(codec) if codec.carries() == Carries::Joints => {
@@ -324,13 +324,13 @@ fn read_metadata(
     path: &Path,
     layout: &McapLayout,
     summary: Option<&mcap::Summary>,
-) -> Result<BTreeMap<String, BTreeMap<String, String>>, CliError> {
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, DatasetError> {
     // Metadata records sit in the data section; the summary indexes them.
     let Some(summary) = summary else { return Ok(BTreeMap::new()) };
     if summary.metadata_indexes.is_empty() {
         return Ok(BTreeMap::new());
     }
-    let mut file = File::open(path).map_err(|e| CliError::file(path, format!("cannot open: {e}")))?;
+    let mut file = File::open(path).map_err(|e| DatasetError::file(path, format!("cannot open: {e}")))?;
     let mut out = BTreeMap::new();
     for index in &summary.metadata_indexes {
         // The index gives the whole record: opcode, length, body, all inside the file.
@@ -367,7 +367,7 @@ fn read_metadata(
 }
 
 /// Reads a recording: scans it, maps its topics, splits and aligns its episodes.
-pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliError> {
+pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, DatasetError> {
     let layout = mcap_check::check(path)?;
     let file_bytes = layout.file_bytes;
     let summary = read_summary(path, &layout)?;
@@ -375,15 +375,15 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
     let scan = scan(path, &layout, options.time_base)?;
     let metadata = read_metadata(path, &layout, summary.as_ref())?;
     if scan.channels.is_empty() {
-        return Err(CliError::file(path, "the file holds no messages"));
+        return Err(DatasetError::file(path, "the file holds no messages"));
     }
-    let map = topics::detect(&scan.channels, &options.overrides).map_err(|e| CliError::file(path, e))?;
+    let map = topics::detect(&scan.channels, &options.overrides).map_err(|e| DatasetError::file(path, e))?;
     for topic in map.topics() {
         let times = scan.times_ns.get(topic).map(Vec::as_slice).unwrap_or(&[]);
-        align::check_monotonic(times).map_err(|e| CliError::file(path, format!("topic {topic}: {e}")))?;
+        align::check_monotonic(times).map_err(|e| DatasetError::file(path, format!("topic {topic}: {e}")))?;
     }
     for stream in scan.joints.values().filter(|s| map.topics().contains(&s.topic.as_str())) {
-        check_joint_layout(stream).map_err(|e| CliError::file(path, e))?;
+        check_joint_layout(stream).map_err(|e| DatasetError::file(path, e))?;
     }
 
     let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "episode".into());
@@ -415,7 +415,7 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<McapRecording, CliErro
     for (k, &(from, to)) in windows.iter().enumerate() {
         let id = if windows.len() == 1 { stem.clone() } else { format!("{stem}#{k}") };
         let episode = build_episode(&scan, &map, &id, &task, from, to, options.rate_hz.unwrap_or(DEFAULT_RATE_HZ))
-            .map_err(|e| CliError::file(path, format!("episode {id}: {e}")))?;
+            .map_err(|e| DatasetError::file(path, format!("episode {id}: {e}")))?;
         episodes.push(episode);
     }
     Ok(McapRecording {
@@ -585,8 +585,8 @@ fn concat_columns(a: &Series, b: &Series) -> Series {
 pub fn for_each_image(
     recording: &McapRecording,
     wanted: &std::collections::HashSet<(String, u64)>,
-    mut each: impl FnMut(&str, u64, super::messages::Picture) -> Result<(), CliError>,
-) -> Result<(), CliError> {
+    mut each: impl FnMut(&str, u64, super::messages::Picture) -> Result<(), DatasetError>,
+) -> Result<(), DatasetError> {
     let path = &recording.path;
     // Counted per topic, as the scan's frame references are (a topic may span channels).
     let mut ordinals: HashMap<String, u64> = HashMap::new();
@@ -600,11 +600,11 @@ pub fn for_each_image(
             continue;
         }
         let codec = recording.channel(topic).and_then(|c| c.codec.as_ref()).ok_or_else(|| {
-            CliError::file(path, format!("topic {topic} has no image codec (the file changed since it was read?)"))
+            DatasetError::file(path, format!("topic {topic} has no image codec (the file changed since it was read?)"))
         })?;
         let picture = codec
             .decode_image(&message.data)
-            .map_err(|e| CliError::file(path, format!("topic {topic}, message {this}: {e}")))?;
+            .map_err(|e| DatasetError::file(path, format!("topic {topic}, message {this}: {e}")))?;
         each(topic, this, picture)?;
     }
     Ok(())

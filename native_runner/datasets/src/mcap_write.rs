@@ -22,7 +22,7 @@ use volt_core::timecode::nearest_frame;
 use super::mcap_read::{messages, parse_frame_ref, JointPart, McapEpisode, McapRecording};
 use super::messages::{segment_event, Codec, JointSample, EVENT_SCHEMA};
 use super::topics::{ACTION_TOPIC, MARKER_TOPIC, SEGMENTS_TOPIC};
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// Output chunk size: 16 MiB lets zstd split each chunk over two or more workers, which made
 /// ×1 resampling 25 % faster on 2 cores than the 1 MiB default (scripts/bench-resample.sh).
@@ -110,9 +110,9 @@ pub fn write(
     path: &Path,
     compression: Option<mcap::Compression>,
     metadata: BTreeMap<String, String>,
-) -> Result<WriteReport, CliError> {
-    let file = std::fs::File::create(path).map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
-    let fail = |e: mcap::McapError| CliError::file(path, format!("cannot write: {e}"));
+) -> Result<WriteReport, DatasetError> {
+    let file = std::fs::File::create(path).map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
+    let fail = |e: mcap::McapError| DatasetError::file(path, format!("cannot write: {e}"));
     let mut writer = mcap::WriteOptions::new()
         .compression(compression)
         .profile(if recording.channels.iter().any(|c| c.message_encoding == "cdr") { "ros2" } else { "" })
@@ -171,7 +171,7 @@ pub fn write(
             if let Some(id) = marker_id {
                 synthetic.push((start, id, b"{}".to_vec()));
             }
-            let fail_encode = |e: String| CliError::file(path, format!("cannot encode: {e}"));
+            let fail_encode = |e: String| DatasetError::file(path, format!("cannot encode: {e}"));
             let episode = &output.resampled;
             let positions = episode.source_position.as_ref().expect("resampled episodes know their positions");
             let mut column = 0;
@@ -218,7 +218,7 @@ pub fn write(
             for camera in &episode.cameras {
                 for (i, reference) in camera.frames.iter().enumerate() {
                     let (topic, ordinal) = parse_frame_ref(reference)
-                        .ok_or_else(|| CliError::file(path, format!("bad frame reference {reference:?}")))?;
+                        .ok_or_else(|| DatasetError::file(path, format!("bad frame reference {reference:?}")))?;
                     wanted.entry(topic.to_string()).or_default().entry(ordinal).or_default().push(stamp(i));
                 }
             }
@@ -255,7 +255,7 @@ pub fn write(
                 // The last use takes the message's own buffer; earlier ones a copy.
                 let bytes = if k + 1 == stamps.len() { data.take().unwrap() } else { data.clone().unwrap() };
                 let data = codec.restamp_image(bytes, t).map_err(|e| {
-                    CliError::file(&recording.path, format!("topic {}, message {this}: {e}", message.channel.topic))
+                    DatasetError::file(&recording.path, format!("topic {}, message {this}: {e}", message.channel.topic))
                 })?;
                 sequenced.write(&mut writer, id, t, &data).map_err(fail)?;
                 report.messages += 1;
@@ -270,7 +270,7 @@ pub fn write(
     writer.write_metadata(&Metadata { name: "volt".into(), metadata }).map_err(fail)?;
     writer.finish().map_err(fail)?;
     let mut inner = writer.into_inner();
-    inner.flush().map_err(|e| CliError::file(path, format!("cannot write: {e}")))?;
+    inner.flush().map_err(|e| DatasetError::file(path, format!("cannot write: {e}")))?;
     report.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     Ok(report)
 }

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// A directory being written.
 #[derive(Debug)]
@@ -15,16 +15,19 @@ pub struct OutputDir {
 
 impl OutputDir {
     /// Starts writing `target`. Fails if it exists and `force` is not set.
-    pub fn create(target: &Path, force: bool) -> Result<Self, CliError> {
+    pub fn create(target: &Path, force: bool) -> Result<Self, DatasetError> {
         if target.exists() && !force {
-            return Err(CliError::file(target, "already exists; choose another --out or pass --force to replace it"));
+            return Err(DatasetError::file(
+                target,
+                "already exists; choose another --out or pass --force to replace it",
+            ));
         }
         let parent = match target.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
         if !parent.is_dir() {
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 target,
                 format!("cannot write: the folder {} does not exist", parent.display()),
             ));
@@ -32,7 +35,7 @@ impl OutputDir {
         let temporary = tempfile::Builder::new()
             .prefix(".volt-out-")
             .tempdir_in(parent)
-            .map_err(|e| CliError::file(target, format!("cannot write: {e}")))?;
+            .map_err(|e| DatasetError::file(target, format!("cannot write: {e}")))?;
         Ok(OutputDir { target: target.to_path_buf(), temporary })
     }
 
@@ -47,8 +50,8 @@ impl OutputDir {
     }
 
     /// Moves the finished directory into place (replacing an old output, if allowed).
-    pub fn commit(self) -> Result<PathBuf, CliError> {
-        let fail = |e: std::io::Error| CliError::file(&self.target, format!("cannot write: {e}"));
+    pub fn commit(self) -> Result<PathBuf, DatasetError> {
+        let fail = |e: std::io::Error| DatasetError::file(&self.target, format!("cannot write: {e}"));
         let written = self.temporary.keep();
         // Temporary directories are private; the output is an ordinary directory.
         #[cfg(unix)]
@@ -81,7 +84,7 @@ mod tests {
         assert!(!target.exists());
         out.commit().unwrap();
         assert_eq!(std::fs::read_to_string(target.join("a")).unwrap(), "1");
-        assert!(OutputDir::create(&target, false).unwrap_err().message.contains("--force"));
+        assert!(OutputDir::create(&target, false).unwrap_err().to_string().contains("--force"));
         let out = OutputDir::create(&target, true).unwrap();
         std::fs::write(out.path().join("b"), "2").unwrap();
         drop(out); // abandoned: the old output stays

@@ -22,7 +22,7 @@ use volt_core::timecode::nearest_frame;
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};
 use super::{Dataset, ResampledOutput};
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// The control rate robosuite records at when `env_args` does not say.
 pub const DEFAULT_FPS: f64 = 20.0;
@@ -74,7 +74,7 @@ pub fn looks_like(file: &H5) -> bool {
 }
 
 /// Reads a robomimic file; `fps` overrides the control rate of `env_args`.
-pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, CliError> {
+pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, DatasetError> {
     let file = H5::open(path)?;
     let data = file.group("data", "a robomimic file keeps its demos under data/demo_N")?;
     let env_args_text = file.string_attr(&data, "data", "env_args")?;
@@ -136,7 +136,7 @@ pub fn read(path: &Path, fps: Option<f64>) -> Result<RobomimicFile, CliError> {
     })
 }
 
-fn read_demo(file: &H5, name: &str, fps: f64) -> Result<RobomimicDemo, CliError> {
+fn read_demo(file: &H5, name: &str, fps: f64) -> Result<RobomimicDemo, DatasetError> {
     let group_path = format!("data/{name}");
     let group = file.group(&group_path, "")?;
     let actions = file.table(&format!("{group_path}/actions"), "every robomimic demo has its actions")?;
@@ -151,7 +151,7 @@ fn read_demo(file: &H5, name: &str, fps: f64) -> Result<RobomimicDemo, CliError>
             ));
         }
     }
-    let same_length = |what: &str, table: &Table| -> Result<(), CliError> {
+    let same_length = |what: &str, table: &Table| -> Result<(), DatasetError> {
         if table.rows != steps {
             return Err(file.error(
                 &format!("{group_path}/{what}"),
@@ -163,7 +163,7 @@ fn read_demo(file: &H5, name: &str, fps: f64) -> Result<RobomimicDemo, CliError>
         }
         Ok(())
     };
-    let optional = |what: &str| -> Result<Option<Table>, CliError> {
+    let optional = |what: &str| -> Result<Option<Table>, DatasetError> {
         let path = format!("{group_path}/{what}");
         if !file.exists(&path) {
             return Ok(None);
@@ -245,7 +245,7 @@ fn read_obs(
     group_path: &str,
     which: &str,
     steps: usize,
-) -> Result<(BTreeMap<String, Table>, Vec<String>), CliError> {
+) -> Result<(BTreeMap<String, Table>, Vec<String>), DatasetError> {
     let path = format!("{group_path}/{which}");
     let group = file.group(&path, "robomimic keeps observations under obs/")?;
     let (mut low_dim, mut cameras) = (BTreeMap::new(), Vec::new());
@@ -277,7 +277,7 @@ fn read_obs(
 }
 
 /// The robot state of a demo: joints and fingers, or VOLT's `state`, or the end-effector pose.
-fn state_of(file: &H5, group_path: &str, obs: &BTreeMap<String, Table>) -> Result<Series, CliError> {
+fn state_of(file: &H5, group_path: &str, obs: &BTreeMap<String, Table>) -> Result<Series, DatasetError> {
     let columns = |key: &str| -> Vec<String> {
         let cols = obs[key].cols;
         (0..cols).map(|c| format!("{key}_{c}")).collect()
@@ -395,7 +395,7 @@ pub fn write(
     outputs: &[ResampledOutput],
     target: &Path,
     mut volt_meta: Value,
-) -> Result<RobomimicReport, CliError> {
+) -> Result<RobomimicReport, DatasetError> {
     let source = match dataset {
         Dataset::Robomimic(f) => Some(f),
         _ => None,

@@ -6,7 +6,7 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
-use crate::error::CliError;
+use crate::DatasetError;
 
 /// What `ffprobe` says about a video's first stream.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,14 +17,14 @@ pub struct VideoInfo {
     pub pix_fmt: String,
 }
 
-fn missing_tool(tool: &str, e: std::io::Error) -> CliError {
-    CliError::usage(format!(
+fn missing_tool(tool: &str, e: std::io::Error) -> DatasetError {
+    DatasetError::invalid(format!(
         "cannot run {tool} ({e}); LeRobot videos need ffmpeg: install it (apt-get install ffmpeg, or bash scripts/install-prereqs.sh)"
     ))
 }
 
 /// Probes a video file.
-pub fn probe(path: &Path) -> Result<VideoInfo, CliError> {
+pub fn probe(path: &Path) -> Result<VideoInfo, DatasetError> {
     let output = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries", "stream=codec_name,width,height,pix_fmt"])
         .args(["-of", "json"])
@@ -32,18 +32,18 @@ pub fn probe(path: &Path) -> Result<VideoInfo, CliError> {
         .output()
         .map_err(|e| missing_tool("ffprobe", e))?;
     if !output.status.success() {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             path,
             format!("not a readable video: {}", String::from_utf8_lossy(&output.stderr).trim()),
         ));
     }
     let value: serde_json::Value =
-        serde_json::from_slice(&output.stdout).map_err(|e| CliError::file(path, format!("ffprobe: {e}")))?;
+        serde_json::from_slice(&output.stdout).map_err(|e| DatasetError::file(path, format!("ffprobe: {e}")))?;
     let stream = &value["streams"][0];
     let (Some(codec), Some(width), Some(height)) =
         (stream["codec_name"].as_str(), stream["width"].as_u64(), stream["height"].as_u64())
     else {
-        return Err(CliError::file(path, "holds no video stream"));
+        return Err(DatasetError::file(path, "holds no video stream"));
     };
     Ok(VideoInfo {
         codec: codec.to_string(),
@@ -63,7 +63,7 @@ pub struct FrameReader {
 }
 
 impl FrameReader {
-    pub fn open(path: &Path, info: &VideoInfo, start_s: f64, count: usize) -> Result<Self, CliError> {
+    pub fn open(path: &Path, info: &VideoInfo, start_s: f64, count: usize) -> Result<Self, DatasetError> {
         let mut child = Command::new("ffmpeg")
             .args(["-v", "error", "-nostdin"])
             .args(["-ss", &format!("{start_s:.6}")])
@@ -85,9 +85,9 @@ impl FrameReader {
     }
 
     /// The next frame, or an error naming the file if the video ends early.
-    pub fn next_frame(&mut self, frame: &mut Vec<u8>) -> Result<(), CliError> {
+    pub fn next_frame(&mut self, frame: &mut Vec<u8>) -> Result<(), DatasetError> {
         if self.left == 0 {
-            return Err(CliError::file(&self.path, "read past the requested frames"));
+            return Err(DatasetError::file(&self.path, "read past the requested frames"));
         }
         frame.resize(self.frame_bytes, 0);
         if let Err(e) = self.stdout.read_exact(frame) {
@@ -97,7 +97,7 @@ impl FrameReader {
             }
             let _ = self.child.kill();
             let _ = self.child.wait();
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 &self.path,
                 format!("the video ends early or cannot be decoded ({e}) {}", stderr.trim()),
             ));
@@ -107,7 +107,7 @@ impl FrameReader {
     }
 
     /// Waits for ffmpeg (stopping it if frames were left unread).
-    pub fn finish(mut self) -> Result<(), CliError> {
+    pub fn finish(mut self) -> Result<(), DatasetError> {
         if self.left > 0 {
             let _ = self.child.kill();
         }
@@ -144,8 +144,8 @@ impl FrameWriter {
         fps: f64,
         codec: &str,
         pix_fmt: &str,
-    ) -> Result<Self, CliError> {
-        let (encoder, options) = encoder_for(codec).map_err(|e| CliError::file(path, e))?;
+    ) -> Result<Self, DatasetError> {
+        let (encoder, options) = encoder_for(codec).map_err(|e| DatasetError::file(path, e))?;
         let mut child = Command::new("ffmpeg")
             .args(["-v", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"])
             .args(["-s", &format!("{width}x{height}"), "-r", &format!("{fps}"), "-i", "pipe:0"])
@@ -162,7 +162,7 @@ impl FrameWriter {
         Ok(FrameWriter { child, stdin: Some(stdin), path: path.to_path_buf(), frames: 0 })
     }
 
-    pub fn write_frame(&mut self, frame: &[u8]) -> Result<(), CliError> {
+    pub fn write_frame(&mut self, frame: &[u8]) -> Result<(), DatasetError> {
         let stdin = self.stdin.as_mut().expect("open until finish");
         if let Err(e) = stdin.write_all(frame) {
             // The encoder quit: say why.
@@ -172,17 +172,17 @@ impl FrameWriter {
                 let _ = s.read_to_string(&mut stderr);
             }
             let _ = self.child.wait();
-            return Err(CliError::file(&self.path, format!("the video encoder stopped ({e}): {}", stderr.trim())));
+            return Err(DatasetError::file(&self.path, format!("the video encoder stopped ({e}): {}", stderr.trim())));
         }
         self.frames += 1;
         Ok(())
     }
 
-    pub fn finish(mut self) -> Result<usize, CliError> {
+    pub fn finish(mut self) -> Result<usize, DatasetError> {
         drop(self.stdin.take());
-        let output = self.child.wait_with_output().map_err(|e| CliError::file(&self.path, e))?;
+        let output = self.child.wait_with_output().map_err(|e| DatasetError::file(&self.path, e))?;
         if !output.status.success() {
-            return Err(CliError::file(
+            return Err(DatasetError::file(
                 &self.path,
                 format!("ffmpeg could not encode: {}", String::from_utf8_lossy(&output.stderr).trim()),
             ));
@@ -192,18 +192,18 @@ impl FrameWriter {
 }
 
 /// Joins videos of identical parameters into one, copying the streams (no re-encoding).
-pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<(), CliError> {
+pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<(), DatasetError> {
     if inputs.len() == 1 {
-        std::fs::copy(&inputs[0], output).map_err(|e| CliError::file(output, format!("cannot write: {e}")))?;
+        std::fs::copy(&inputs[0], output).map_err(|e| DatasetError::file(output, format!("cannot write: {e}")))?;
         return Ok(());
     }
-    let list = tempfile::NamedTempFile::new().map_err(|e| CliError::file(output, e))?;
+    let list = tempfile::NamedTempFile::new().map_err(|e| DatasetError::file(output, e))?;
     let mut text = String::new();
     for input in inputs {
-        let absolute = std::fs::canonicalize(input).map_err(|e| CliError::file(input, e))?;
+        let absolute = std::fs::canonicalize(input).map_err(|e| DatasetError::file(input, e))?;
         text.push_str(&format!("file '{}'\n", absolute.display().to_string().replace('\'', "'\\''")));
     }
-    std::fs::write(list.path(), text).map_err(|e| CliError::file(output, e))?;
+    std::fs::write(list.path(), text).map_err(|e| DatasetError::file(output, e))?;
     let result = Command::new("ffmpeg")
         .args(["-v", "error", "-y", "-nostdin", "-f", "concat", "-safe", "0", "-i"])
         .arg(list.path())
@@ -212,7 +212,7 @@ pub fn concat_copy(inputs: &[PathBuf], output: &Path) -> Result<(), CliError> {
         .output()
         .map_err(|e| missing_tool("ffmpeg", e))?;
     if !result.status.success() {
-        return Err(CliError::file(
+        return Err(DatasetError::file(
             output,
             format!("ffmpeg could not join: {}", String::from_utf8_lossy(&result.stderr).trim()),
         ));

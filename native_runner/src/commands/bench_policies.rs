@@ -511,14 +511,14 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
             }
             step(&call, out, err)
         };
-        if !demos.join(super::sim::SIM_FILE).is_file() {
+        if !demos.join(volt_datasets::sim_dir::SIM_FILE).is_file() {
             record(&demos, false, out, err)?;
         }
-        let demo_count = super::sim::read_layouts(&demos)?.len();
+        let demo_count = volt_datasets::sim_dir::read_layouts(&demos)?.len();
         let rates = task.paper_rates();
         let rates_arg = format!("speed-up={},maintain-speed={}", rates.speed_up, rates.maintain_speed);
-        let truth = demos.join(super::sim::GROUND_TRUTH_DIR);
-        let recorded = demos.join(super::sim::SIM_FILE);
+        let truth = demos.join(volt_datasets::sim_dir::GROUND_TRUTH_DIR);
+        let recorded = demos.join(volt_datasets::sim_dir::SIM_FILE);
         let labels_dir = dir.join("labels");
         // A labelling is reused while it is newer than the demos (and, for DemoSpeedup, its proxy).
         let labelled = |labels: &Path, inputs: &[&Path]| fresh(&labels.join(LABEL_REPORT), inputs);
@@ -553,7 +553,7 @@ pub(crate) fn policies(args: &BenchPoliciesArgs, out: &mut dyn Write, err: &mut 
         if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
             // The VLM watches videos: the same demos recorded again with the cameras, for it alone.
             let videos = dir.join("videos");
-            let filmed = videos.join(super::sim::SIM_FILE);
+            let filmed = videos.join(volt_datasets::sim_dir::SIM_FILE);
             if !fresh(&filmed, &[&recorded]) {
                 record(&videos, true, out, err)?;
             }

@@ -4,15 +4,15 @@
 use volt_core::episode::{CameraRole, Episode};
 
 use super::prelude::*;
-use crate::dataset::aloha::AlohaDataset;
-use crate::dataset::frames::{jpeg_frames, picks_at, write_jpegs};
-use crate::dataset::h5::H5;
-use crate::dataset::lerobot_read::LeRobotDataset;
-use crate::dataset::mcap_read::{McapEpisode, ReadOptions};
-use crate::dataset::output_dir::OutputDir;
-use crate::dataset::robomimic::RobomimicFile;
-use crate::dataset::topics::{TopicOverrides, ACTION_TOPIC};
-use crate::dataset::Dataset;
+use volt_datasets::aloha::AlohaDataset;
+use volt_datasets::frames::{jpeg_frames, picks_at, write_jpegs};
+use volt_datasets::h5::H5;
+use volt_datasets::lerobot_read::LeRobotDataset;
+use volt_datasets::mcap_read::{McapEpisode, ReadOptions};
+use volt_datasets::output_dir::OutputDir;
+use volt_datasets::robomimic::RobomimicFile;
+use volt_datasets::topics::{TopicOverrides, ACTION_TOPIC};
+use volt_datasets::Dataset;
 
 /// What the action of a resampled step is, as `volt info` and the output metadata say it.
 pub(crate) const ACTION_MEANING: &str =

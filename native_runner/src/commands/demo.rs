@@ -15,7 +15,7 @@ use volt_core::agreement::compare;
 use super::labels::read_labellings;
 use super::prelude::*;
 use crate::catalog::Catalog;
-use crate::dataset::Dataset;
+use volt_datasets::Dataset;
 
 /// One replay plan of the comparison.
 struct Row {

@@ -8,7 +8,6 @@ use volt_core::sim::tasks::{layout, TaskKind};
 
 use super::bench::chunk_latencies;
 use super::prelude::*;
-use crate::offscreen::Offscreen;
 use crate::policy::data::object_features;
 use crate::policy::deploy::{
     delay_steps, run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
@@ -17,6 +16,7 @@ use crate::policy::deploy::{
 use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
 use crate::policy::{percentiles, ActionSpace};
 use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
+use volt_render::offscreen::Offscreen;
 
 /// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
 pub(crate) fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
@@ -419,7 +419,7 @@ fn franka(
     _out: &mut dyn Write,
 ) -> Result<i32, CliError> {
     Err(CliError::usage(format!(
-        "--robot franka://{address}: this volt was built without the Franka driver; rebuild with `cargo build --release -p volt --features franka` (see docs/policy.md, \"Deploying on the real Franka\")"
+        "--robot franka://{address}: this volt was built without the Franka driver; rebuild with `cargo build --release -p volt --features franka` (see docs/guide/real-robot.md)"
     )))
 }
 

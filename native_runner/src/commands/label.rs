@@ -11,7 +11,7 @@ use volt_core::robot::JOINTS;
 
 use super::dataset::read_episodes;
 use super::prelude::*;
-use crate::dataset::output_dir::OutputDir;
+use volt_datasets::output_dir::OutputDir;
 
 /// The report a labelling writes beside its labels (method, settings, per-episode summary).
 pub const LABEL_REPORT: &str = "volt-label.json";
@@ -92,8 +92,9 @@ impl Proxy {
         let library = crate::policy::onnx_runtime::find_library(args.demospeedup.onnxruntime.as_deref())?;
         let threads = crate::policy::onnx_runtime::default_threads();
         let policy = crate::policy::onnx_runtime::OnnxPolicy::open(path, &library, threads)?;
-        let sim = args.path.join(super::sim::SIM_FILE);
-        let layouts = if sim.is_file() { super::sim::read_layouts(&args.path)? } else { Default::default() };
+        let sim = args.path.join(volt_datasets::sim_dir::SIM_FILE);
+        let layouts =
+            if sim.is_file() { volt_datasets::sim_dir::read_layouts(&args.path)? } else { Default::default() };
         if !policy.spec.obs.objects.is_empty() && layouts.is_empty() {
             return Err(CliError::file(path, "observes simulated object poses but the dataset has no sim.json"));
         }
@@ -142,7 +143,7 @@ fn label_demospeedup(
             } else {
                 samples_path.clone()
             };
-            let read = crate::matrix_input::read_npy_array(&file)?;
+            let read = volt_datasets::matrix_input::read_npy_array(&file)?;
             (file, read)
         }
         (None, None) => {

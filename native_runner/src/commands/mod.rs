@@ -36,7 +36,7 @@ mod prelude {
     pub(crate) use super::now;
     pub(crate) use crate::cli::*;
     pub(crate) use crate::error::CliError;
-    pub(crate) use crate::labels_input::{
+    pub(crate) use volt_datasets::labels_input::{
         file_name_warning, label_files, label_paths, load, read_episode_labels, read_label_file, InputKind,
     };
     pub(crate) use volt_files::output::{write_atomic, write_json_atomic};

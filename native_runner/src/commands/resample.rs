@@ -10,14 +10,14 @@ use volt_core::resample::{version_labels, IndexMap, Version};
 
 use super::dataset::ACTION_MEANING;
 use super::prelude::*;
-use crate::dataset::lerobot_read::VideoSpan;
-use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
-use crate::dataset::mcap_export::{self, ExportEpisode};
-use crate::dataset::mcap_read::McapRecording;
-use crate::dataset::mcap_write::{self, OutputEpisode};
-use crate::dataset::output_dir::OutputDir;
-use crate::dataset::topics::ACTION_TOPIC;
-use crate::dataset::{aloha, robomimic, Dataset, DatasetKind, ResampledOutput};
+use volt_datasets::lerobot_read::VideoSpan;
+use volt_datasets::lerobot_write::{self, LeRobotOutput, Source};
+use volt_datasets::mcap_export::{self, ExportEpisode};
+use volt_datasets::mcap_read::McapRecording;
+use volt_datasets::mcap_write::{self, OutputEpisode};
+use volt_datasets::output_dir::OutputDir;
+use volt_datasets::topics::ACTION_TOPIC;
+use volt_datasets::{aloha, robomimic, Dataset, DatasetKind, ResampledOutput};
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
 pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
@@ -209,7 +209,7 @@ fn to_mcap(
         let picks = resampled.source_frames();
         let jpegs = cameras
             .iter()
-            .map(|c| crate::dataset::frames::jpeg_frames(dataset, number, c, &picks, 90))
+            .map(|c| volt_datasets::frames::jpeg_frames(dataset, number, c, &picks, 90))
             .collect::<Result<Vec<_>, _>>()?;
         let _ = writeln!(
             err,
@@ -379,8 +379,7 @@ fn lerobot(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<i32, CliError> {
-    crate::dataset::video::encoder_for(&args.video_codec)
-        .map_err(|e| CliError::usage(format!("--video-codec: {e}")))?;
+    volt_datasets::video::encoder_for(&args.video_codec).map_err(|e| CliError::usage(format!("--video-codec: {e}")))?;
     let episodes: Vec<&Episode> = inputs.iter().map(|(e, ..)| *e).collect();
     if let Some(e) = episodes.iter().find(|e| e.task.is_empty()) {
         if args.task.is_none() {

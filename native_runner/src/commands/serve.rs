@@ -40,7 +40,7 @@ use volt_app::api::{Failure, FailureKind, Precondition, Reply, Request};
 
 use super::prelude::*;
 use crate::catalog::{labellings_arg, Catalog};
-use crate::dataset::Dataset;
+use volt_datasets::Dataset;
 
 /// The largest labelling a PUT may carry.
 const MAX_LABELS_BYTES: usize = 1 << 20;

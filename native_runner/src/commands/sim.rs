@@ -22,22 +22,17 @@ use volt_core::sim::tune::{tune_rates as tune, TuneOptions};
 
 use super::prelude::*;
 use super::resample::labels_for;
-use crate::dataset::frames::FrameSource;
-use crate::dataset::lerobot_write::{self, LeRobotOutput, Source};
-use crate::dataset::mcap_export::{self, ExportEpisode};
-use crate::dataset::mcap_read::{ReadOptions, TimeBase};
-use crate::dataset::output_dir::OutputDir;
-use crate::dataset::Dataset;
-use crate::offscreen::Offscreen;
 use volt_core::episode::Camera;
 use volt_core::resample::demo_d;
 use volt_core::robot::{hand_pose, JOINTS};
 use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, view_projection, CameraSpec};
-
-/// The file naming the tasks, seeds and layouts of a demo directory.
-pub const SIM_FILE: &str = "sim.json";
-/// Where a demo directory keeps its ground-truth labels.
-pub const GROUND_TRUTH_DIR: &str = "ground_truth";
+use volt_datasets::frames::FrameSource;
+use volt_datasets::lerobot_write::{self, LeRobotOutput, Source};
+use volt_datasets::mcap_export::{self, ExportEpisode};
+use volt_datasets::output_dir::OutputDir;
+use volt_datasets::sim_dir::{read_demo_dir, DemoDir, GROUND_TRUTH_DIR, SIM_FILE};
+use volt_datasets::DatasetError;
+use volt_render::offscreen::Offscreen;
 
 impl SimSettings {
     fn config(&self) -> Result<SimConfig, CliError> {
@@ -213,9 +208,6 @@ pub(crate) fn demos(args: &SimDemosArgs, out: &mut dyn Write, err: &mut dyn Writ
     Ok(0)
 }
 
-/// JPEG quality of the rendered camera frames.
-pub(crate) const CAMERA_JPEG_QUALITY: u8 = 85;
-
 /// Every camera's view of every frame of a demo, as JPEG.
 fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -> Result<Vec<Vec<Vec<u8>>>, CliError> {
     let state = &demo.episode.state;
@@ -227,11 +219,9 @@ fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -
         primitives.extend(arm_primitives(&q, row[JOINTS]));
         let tcp = hand_pose(&q);
         for (camera, out) in cameras.iter().zip(&mut jpegs) {
-            let image = offscreen.render(&primitives, &view_projection(camera, &tcp))?;
-            let mut jpeg = Vec::new();
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, CAMERA_JPEG_QUALITY)
-                .encode_image(&image)
-                .map_err(|e| CliError::usage(format!("{}: cannot encode a camera frame: {e}", demo.episode.id)))?;
+            let jpeg = offscreen
+                .render_jpeg(&primitives, &view_projection(camera, &tcp))
+                .map_err(|e| CliError::usage(format!("{}: {e}", demo.episode.id)))?;
             out.push(jpeg);
         }
     }
@@ -267,7 +257,7 @@ struct RenderedFrames<'a> {
 }
 
 impl FrameSource for RenderedFrames<'_> {
-    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, CliError> {
+    fn rgb_frames(&self, episode: usize, camera: &str, picks: &[usize]) -> Result<Vec<image::RgbImage>, DatasetError> {
         let k = self.cameras.iter().position(|c| c.name == camera).expect("camera names come from the episode");
         let frames = &self.demos[episode].1[k];
         picks
@@ -275,7 +265,7 @@ impl FrameSource for RenderedFrames<'_> {
             .map(|&f| {
                 image::load_from_memory_with_format(&frames[f], image::ImageFormat::Jpeg)
                     .map(|i| i.to_rgb8())
-                    .map_err(|e| CliError::file(self.dir, format!("camera {camera} frame {f}: {e}")))
+                    .map_err(|e| DatasetError::file(self.dir, format!("camera {camera} frame {f}: {e}")))
             })
             .collect()
     }
@@ -322,84 +312,6 @@ fn write_lerobot_demos(
     let meta = json!({"action": super::dataset::ACTION_MEANING, "source": "volt sim demos"});
     lerobot_write::write(&source, &outputs, dir, meta)?;
     Ok(())
-}
-
-/// A demo directory read back: its episodes with their layouts.
-struct DemoDir {
-    episodes: Vec<(Episode, Layout)>,
-    /// The simulation settings `sim.json` says the demos were recorded with.
-    recorded_settings: Value,
-}
-
-/// The object layout of each episode of a demo directory, from its `sim.json`, checked
-/// against what the episode's task needs.
-pub fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, CliError> {
-    let (sim_file, sim) = read_sim_file(path)?;
-    layouts_in(&sim_file, &sim)
-}
-
-/// A demo directory's `sim.json`: its path and contents.
-fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), CliError> {
-    let sim_file = path.join(SIM_FILE);
-    if !sim_file.is_file() {
-        return Err(CliError::file(path, format!("has no {SIM_FILE}: give a directory written by `volt sim demos`")));
-    }
-    let sim = volt_files::output::read_json(&sim_file)?;
-    Ok((sim_file, sim))
-}
-
-/// The layouts of the `sim.json` read from `sim_file` (named in errors).
-fn layouts_in(sim_file: &Path, sim: &Value) -> Result<BTreeMap<String, Layout>, CliError> {
-    let mut layouts: BTreeMap<String, Layout> = BTreeMap::new();
-    let entries = sim["episodes"].as_array().ok_or_else(|| {
-        CliError::file(sim_file, "has no \"episodes\" list; record the demos again with `volt sim demos`")
-    })?;
-    for entry in entries {
-        let id = entry["id"].as_str().ok_or_else(|| CliError::file(sim_file, "an episode has no \"id\""))?;
-        let layout: Layout = serde_json::from_value(entry["layout"].clone())
-            .map_err(|e| CliError::file(sim_file, format!("episode {id}: field \"layout\": {e}")))?;
-        // The success predicates look objects up by name: a layout must have its task's.
-        let wanted: Vec<String> =
-            volt_core::sim::tasks::layout(layout.task, layout.seed).objects.into_iter().map(|o| o.name).collect();
-        let named: Vec<&str> = layout.objects.iter().map(|o| o.name.as_str()).collect();
-        if let Some(missing) = wanted.iter().find(|w| !named.contains(&w.as_str())) {
-            return Err(CliError::file(
-                sim_file,
-                format!(
-                    "episode {id}: field \"layout\" has no object \"{missing}\", which a {} layout needs",
-                    layout.task.name()
-                ),
-            ));
-        }
-        layouts.insert(id.to_string(), layout);
-    }
-    Ok(layouts)
-}
-
-/// The cameras a demo directory's `sim.json` says its demos were recorded with.
-pub(crate) fn read_cameras(path: &Path) -> Result<Vec<CameraSpec>, CliError> {
-    let sim_file = path.join(SIM_FILE);
-    let sim = volt_files::output::read_json(&sim_file)?;
-    serde_json::from_value(sim["cameras"].clone())
-        .map_err(|e| CliError::file(&sim_file, format!("field \"cameras\": {e}")))
-}
-
-fn read_demo_dir(path: &Path) -> Result<DemoDir, CliError> {
-    let (sim_file, sim) = read_sim_file(path)?;
-    let layouts = layouts_in(&sim_file, &sim)?;
-    let options = ReadOptions { rate_hz: Some(20.0), time_base: TimeBase::Log, overrides: Default::default() };
-    let dataset = Dataset::open(path, &options)?;
-    let mut episodes = Vec::new();
-    for episode in dataset.episodes() {
-        let layout = layouts.get(&episode.id).ok_or_else(|| {
-            CliError::file(
-                &sim_file,
-                format!("says nothing of episode {} (was the directory changed by hand?)", episode.id),
-            )
-        })?;
-        episodes.push((episode.clone(), layout.clone()));
-    }
-    Ok(DemoDir { episodes, recorded_settings: sim["sim"].clone() })
 }
 
 /// Warns on `err` when a demo directory's `sim.json` recorded other simulation settings than

@@ -12,13 +12,13 @@ use volt_core::sim::tasks::Layout;
 
 use super::prelude::*;
 use super::resample::labels_for;
-use super::sim::{read_layouts, SIM_FILE};
-use crate::dataset::frames::rgb_frames;
-use crate::dataset::Dataset;
 use crate::policy::data::{SetOptions, SourceEpisode, TrainingSet};
 use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
 use crate::policy::train::{checkpoint_backend, load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
 use crate::policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
+use volt_datasets::frames::rgb_frames;
+use volt_datasets::sim_dir::{read_layouts, SIM_FILE};
+use volt_datasets::Dataset;
 
 /// The burn device named on the command line.
 pub(crate) fn device(name: &str) -> Result<Device, CliError> {
@@ -269,7 +269,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
     let sim_cameras = if cameras.is_empty() || layouts.is_empty() {
         Vec::new()
     } else {
-        let recorded = super::sim::read_cameras(&args.path)?;
+        let recorded = volt_datasets::sim_dir::read_cameras(&args.path)?;
         cameras.iter().filter_map(|name| recorded.iter().find(|c| &c.name == name).cloned()).collect()
     };
     let spec = PolicySpec {

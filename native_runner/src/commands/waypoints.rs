@@ -5,7 +5,7 @@ use super::prelude::*;
 /// `volt waypoints`.
 pub(crate) fn run(args: &WaypointsArgs, out: &mut dyn Write) -> Result<i32, CliError> {
     use volt_core::baselines::awe::{extract, AweOptions, Metric, Mode, Trajectory};
-    let table = crate::matrix_input::read_matrix(&args.input)?;
+    let table = volt_datasets::matrix_input::read_matrix(&args.input)?;
     let (rows, gripper) = match args.gripper_column {
         Some(k) if k >= table.width => {
             return Err(CliError::file(

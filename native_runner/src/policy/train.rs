@@ -4,7 +4,7 @@
 //! tokens dropped to the null token at random, checkpoints that resume exactly, and the loss
 //! curve as CSV and PNG. Two engines take the steps: burn's autodiff and optimiser (every
 //! model and device; burn-train does not build from this registry) and `volt-fused`, the
-//! state network's step written out for the CPU (see docs/policy.md, "Training backends").
+//! state network's step written out for the CPU (see docs/guide/policy.md, "Training backends").
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use volt::catalog::Catalog;
-use volt::dataset::frames::rgb_frames;
-use volt::dataset::mcap_read::{ReadOptions, TimeBase};
-use volt::dataset::Dataset;
-use volt::labels_input::{self, ReplyOptions};
 use volt_app::api::Precondition;
+use volt_datasets::frames::rgb_frames;
+use volt_datasets::labels_input::{self, ReplyOptions};
+use volt_datasets::mcap_read::{ReadOptions, TimeBase};
+use volt_datasets::Dataset;
 
 /// One format: its fixtures (relative to the repository root; a directory is copied whole and
 /// one file in it mutated) and its reader.
@@ -134,7 +134,8 @@ fn read_reply(path: &Path) -> Result<String, String> {
 
 /// A `volt sim demos` directory's sim.json (the case's folder holds the copy).
 fn read_sim_json(path: &Path) -> Result<String, String> {
-    let layouts = volt::read_layouts(path.parent().expect("sim.json lies in a folder")).map_err(text)?;
+    let layouts =
+        volt_datasets::sim_dir::read_layouts(path.parent().expect("sim.json lies in a folder")).map_err(text)?;
     Ok(format!("{} layouts", layouts.len()))
 }
 

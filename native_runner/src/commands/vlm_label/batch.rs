@@ -11,8 +11,8 @@ use volt_core::vlm_request::batch_line;
 
 use super::{assemble, chunk_index, labels_from_response, manifest_path, span_of, Pending, RequestPlan};
 use crate::commands::prelude::*;
-use crate::dataset::output_dir::OutputDir;
-use crate::dataset::Dataset;
+use volt_datasets::output_dir::OutputDir;
+use volt_datasets::Dataset;
 
 /// `--write-batch`: one request line per episode (or chunk), and the manifest.
 pub(crate) fn write_batch(

@@ -7,9 +7,9 @@ use volt_core::prompts::Example;
 
 use super::{cameras_of, fit, mp4_of};
 use crate::commands::prelude::*;
-use crate::dataset::frames::{jpeg_frames, picks_at};
-use crate::dataset::output_dir::OutputDir;
-use crate::dataset::Dataset;
+use volt_datasets::frames::{jpeg_frames, picks_at};
+use volt_datasets::output_dir::OutputDir;
+use volt_datasets::Dataset;
 
 /// `volt examples`.
 pub(crate) fn run(args: &ExamplesArgs, out: &mut dyn Write) -> Result<i32, CliError> {

@@ -14,8 +14,8 @@ use volt_core::vlm_chunks::ChunkSpan;
 
 use super::{assemble, chunk_index, episode_key, labels_from_response, Pending, Request, RequestPlan};
 use crate::commands::prelude::*;
-use crate::dataset::Dataset;
 use crate::vlm_client::{ClientOptions, VlmClient};
+use volt_datasets::Dataset;
 
 /// What came back for one request.
 struct Outcome {
@@ -341,7 +341,7 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
     let mut summary = Vec::new();
     for episode in &episodes {
         let name = labels_file_name(&episode.id).map_err(|e| CliError::file(&args.path, e))?;
-        let labels = crate::labels_input::read_label_file(&out_dir.join(&name))?.labels;
+        let labels = volt_datasets::labels_input::read_label_file(&out_dir.join(&name))?.labels;
         summary.push(crate::commands::label::episode_summary(&labels, &name, Value::Null));
     }
     let report =

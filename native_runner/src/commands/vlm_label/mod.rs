@@ -32,8 +32,8 @@ use volt_core::vlm_chunks::{chunk_spans, merge_chunks, ChunkSpan};
 use volt_core::vlm_request::{chat_request, request_key, RequestOptions, Sampling, Video};
 
 use super::prelude::*;
-use crate::dataset::frames::{jpeg_frames, picks_at};
-use crate::dataset::Dataset;
+use volt_datasets::frames::{jpeg_frames, picks_at};
+use volt_datasets::Dataset;
 
 fn manifest_path(batch: &Path) -> PathBuf {
     PathBuf::from(format!("{}.manifest.json", batch.display()))
@@ -70,7 +70,7 @@ fn fit(jpeg: Vec<u8>, max_side: u32) -> Result<Vec<u8>, String> {
 /// The frames as an H.264 mp4 at `fps` (sides rounded down to even, as yuv420p needs).
 fn mp4_of(jpegs: &[Vec<u8>], fps: f64) -> Result<Vec<u8>, String> {
     let file = tempfile::Builder::new().suffix(".mp4").tempfile().map_err(|e| e.to_string())?;
-    let mut writer: Option<(crate::dataset::video::FrameWriter, u32, u32)> = None;
+    let mut writer: Option<(volt_datasets::video::FrameWriter, u32, u32)> = None;
     for jpeg in jpegs {
         let image =
             image::load_from_memory_with_format(jpeg, image::ImageFormat::Jpeg).map_err(|e| e.to_string())?.to_rgb8();
@@ -79,18 +79,18 @@ fn mp4_of(jpegs: &[Vec<u8>], fps: f64) -> Result<Vec<u8>, String> {
         let (writer, width, height) = match &mut writer {
             Some(open) => open,
             None => {
-                let open = crate::dataset::video::FrameWriter::create(file.path(), w, h, fps, "h264", "yuv420p")
-                    .map_err(|e| e.message)?;
+                let open = volt_datasets::video::FrameWriter::create(file.path(), w, h, fps, "h264", "yuv420p")
+                    .map_err(|e| e.to_string())?;
                 writer.insert((open, w, h))
             }
         };
         if (w, h) != (*width, *height) {
             return Err("the camera's frames change size".into());
         }
-        writer.write_frame(image.as_raw()).map_err(|e| e.message)?;
+        writer.write_frame(image.as_raw()).map_err(|e| e.to_string())?;
     }
     let (writer, _, _) = writer.ok_or("no frames to encode")?;
-    writer.finish().map_err(|e| e.message)?;
+    writer.finish().map_err(|e| e.to_string())?;
     std::fs::read(file.path()).map_err(|e| e.to_string())
 }
 
@@ -254,7 +254,7 @@ impl RequestPlan {
                 .collect();
             let per_camera = cameras
                 .iter()
-                .map(|c| jpeg_frames(dataset, number, c, &picks, 90).map_err(|e| e.message))
+                .map(|c| jpeg_frames(dataset, number, c, &picks, 90).map_err(|e| e.to_string()))
                 .collect::<Result<Vec<_>, _>>()?;
             let jpegs = match per_camera.len() {
                 1 => per_camera.into_iter().next().unwrap(),
