@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly as CI runs it (.ci/run calls this and nothing else):
-# formatting, clippy (native and wasm32), the workspace tests, volt-core's and volt-app's unit
-# tests in headless Chromium (wasm-pack), the web build as users get it (release, wasm-opt,
+# formatting, clippy (native and wasm32), the wasm rules (scripts/check-wasm-rules.sh), the
+# workspace tests, volt-core's and volt-app's unit tests in headless Chromium (wasm-pack), the
+# web build as users get it (release, wasm-opt,
 # precompressed: scripts/build-web.sh --release), the label editor end to end in headless
 # Chromium against `volt serve` (WebDriver; with the compressed size of the served bundle),
 # and the desktop window under Xvfb. Installs what it needs first.
@@ -27,7 +28,8 @@ step "cargo fmt --check" cargo fmt --all --check
 step "clippy (native)" cargo clippy --workspace --all-targets --locked -- -D warnings
 # The real Franka's backend (libfranka-rs) is a feature: compiled and linted here, never run.
 step "clippy (volt --features franka)" cargo clippy -p volt --features franka --locked -- -D warnings
-step "clippy (wasm32)" cargo clippy --locked --target wasm32-unknown-unknown -p volt-core -p volt-app -p volt-web -- -D warnings
+step "clippy (wasm32)" cargo clippy --locked --target wasm32-unknown-unknown -p volt-core -p volt-app -p volt-render -p volt-web -- -D warnings
+step "wasm rules (no I/O, threads, clock or native crates in core and app)" bash scripts/check-wasm-rules.sh
 mkdir -p target
 results=target/test-results.log
 : > "$results"

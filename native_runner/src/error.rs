@@ -46,3 +46,27 @@ impl From<volt_render::RenderError> for CliError {
         CliError { message: error.to_string() }
     }
 }
+
+impl From<volt_policy::PolicyError> for CliError {
+    fn from(error: volt_policy::PolicyError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}
+
+impl From<volt_vlm::VlmError> for CliError {
+    fn from(error: volt_vlm::VlmError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}
+
+impl From<volt_serve::ServeError> for CliError {
+    fn from(error: volt_serve::ServeError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}
+
+impl From<volt_bench::BenchError> for CliError {
+    fn from(error: volt_bench::BenchError) -> Self {
+        CliError { message: error.to_string() }
+    }
+}

@@ -96,7 +96,9 @@ fn plan_prints_the_expected_speedup() {
     assert!((plan["lower_bound_duration_s"].as_f64().unwrap() - 6.5).abs() < 1e-9);
     let bad = volt(&["plan", "--labels", LABELS, "--rates", "speed-up=fast"]);
     assert_eq!(bad.status.code(), Some(2));
-    assert!(stderr(&bad).contains("--rates speed-up=fast"), "{}", stderr(&bad));
+    // clap parses --rates into `Rates` before the command runs, and names the value and the flag.
+    assert!(stderr(&bad).contains("invalid value 'speed-up=fast' for '--rates"), "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("\"fast\" is not a number"), "{}", stderr(&bad));
 }
 
 #[test]

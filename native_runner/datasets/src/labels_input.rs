@@ -1,6 +1,7 @@
 //! Reading what users hand to `volt labels …` and `volt plan`: a canonical label file, a raw
 //! VLM reply (text), or a saved chat-completion response (JSON with `choices`).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
@@ -10,6 +11,9 @@ use volt_core::schema::{labels_file_name, Labels, Provenance, LABELS_FILE_SUFFIX
 use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
 
 use crate::DatasetError;
+
+/// The report a labelling writes beside its labels (method, settings, per-episode summary).
+pub const LABEL_REPORT: &str = "volt-label.json";
 
 /// How to read a raw reply: the episode's time base and the normaliser's knobs.
 #[derive(Clone, Debug, Default)]
@@ -146,6 +150,29 @@ pub fn episode_id_from_path(path: &Path) -> String {
     }
     let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or(name);
     stem.strip_suffix(".reply").map(str::to_string).unwrap_or(stem)
+}
+
+/// One `warning: FILE: message` line per repair.
+pub fn print_warnings(err: &mut dyn Write, path: &Path, warnings: &[Warning]) {
+    for warning in warnings {
+        let _ = writeln!(err, "warning: {}: {}", path.display(), warning.message);
+    }
+}
+
+/// The labellings at `path` (a file or a labels directory), read strictly, by episode id.
+pub fn read_labellings(
+    path: &Path,
+    err: &mut dyn Write,
+) -> Result<std::collections::BTreeMap<String, Labels>, DatasetError> {
+    let mut by_episode = std::collections::BTreeMap::new();
+    for file in label_paths(path)? {
+        let read = read_label_file(&file)?;
+        print_warnings(err, &file, &read.warnings);
+        if let Some(earlier) = by_episode.insert(read.labels.episode_id.clone(), read.labels) {
+            return Err(DatasetError::file(&file, format!("holds episode {} a second time", earlier.episode_id)));
+        }
+    }
+    Ok(by_episode)
 }
 
 #[cfg(test)]

@@ -22,3 +22,8 @@ impl FileError {
         FileError { path: path.to_path_buf(), problem: problem.to_string() }
     }
 }
+
+/// Now, as written into provenance and history names: RFC 3339 in whole seconds (UTC).
+pub fn now_rfc3339() -> String {
+    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
+}

@@ -3,6 +3,7 @@
 //! (state only, and with two 224×224 cameras), training throughput of both presets, and the
 //! 1 kHz control tick of the core (interpolation + limit shaping).
 
+use clap::Args;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -12,12 +13,33 @@ use volt_core::robot::{JOINTS, PANDA_LIMITS};
 use volt_core::sim::demonstrator::start_configuration;
 
 use super::prelude::*;
-use super::train::random_query;
-use crate::policy::deploy::delay_steps;
-use crate::policy::model::Denoiser;
-use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
-use crate::policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
-use crate::policy::{onnx, percentiles, PolicySpec, Preset};
+use volt_policy::check::random_query;
+use volt_policy::deploy::delay_steps;
+use volt_policy::model::Denoiser;
+use volt_policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
+use volt_policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
+use volt_policy::{onnx, percentiles, PolicySpec, Preset};
+
+#[derive(Args, Debug)]
+pub struct BenchInferenceArgs {
+    /// Chunks timed per model (burn runs a quarter as many).
+    #[arg(long, default_value_t = 40)]
+    pub chunks: usize,
+    /// ONNX Runtime intra-op threads (default: every core, as `volt deploy`).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Training steps timed per preset.
+    #[arg(long, default_value_t = 5)]
+    pub train_steps: usize,
+    /// Control ticks timed.
+    #[arg(long, default_value_t = 200_000)]
+    pub ticks: usize,
+    /// Also write the figures as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+}
 
 /// Milliseconds per chunk of `chunks` chunks (random queries; with `eag`, guided: two passes a
 /// step), after two that warm the session up.
@@ -124,7 +146,7 @@ fn training_throughput(spec: &PolicySpec, steps: usize) -> Result<f64, CliError>
     let mut elapsed = 0.0;
     for step in 0..steps + 1 {
         let started = Instant::now();
-        let input = crate::policy::model::DenoiserInput {
+        let input = volt_policy::model::DenoiserInput {
             sample: Tensor::random([b, m.pred_horizon, m.action_dim], Distribution::Normal(0.0, 1.0), &device),
             timestep: Tensor::random([b], Distribution::Uniform(0.0, 99.0), &device),
             obs: Tensor::random([b, m.obs_horizon, m.obs_dim], Distribution::Uniform(-1.0, 1.0), &device),

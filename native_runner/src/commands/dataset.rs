@@ -1,6 +1,7 @@
 //! `volt info` and `volt frames`: looking into a dataset of any format, and exporting one
 //! camera's frames as JPEG files.
 
+use clap::Args;
 use volt_core::episode::{CameraRole, Episode};
 
 use super::prelude::*;
@@ -8,11 +9,71 @@ use volt_datasets::aloha::AlohaDataset;
 use volt_datasets::frames::{jpeg_frames, picks_at, write_jpegs};
 use volt_datasets::h5::H5;
 use volt_datasets::lerobot_read::LeRobotDataset;
+use volt_datasets::mcap_read::TimeBase;
 use volt_datasets::mcap_read::{McapEpisode, ReadOptions};
 use volt_datasets::output_dir::OutputDir;
 use volt_datasets::robomimic::RobomimicFile;
 use volt_datasets::topics::{TopicOverrides, ACTION_TOPIC};
 use volt_datasets::Dataset;
+
+/// How to read a recording: the control rate, the clock, and which topic is what.
+#[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Reading MCAP recordings")]
+pub struct RecordingArgs {
+    /// The control rate in Hz: MCAP streams are aligned onto it (default 20); for HDF5 it
+    /// overrides the file's (robomimic: env_args control_freq, else 20; ALOHA: 50, as ACT
+    /// records). LeRobot datasets keep their own fps.
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// The clock that places messages: the MCAP log time or the header stamps.
+    #[arg(long, value_enum, default_value = "log")]
+    pub time: TimeBase,
+    /// Topic roles instead of the detected ones, e.g.
+    /// state=/joint_states,action=/joint_command,gripper=/gripper,camera.top=/cam_high/image_raw/compressed,marker=/episode_start
+    /// ("none" turns a role off).
+    #[arg(long, value_name = "KEY=TOPIC,...")]
+    pub topics: Option<String>,
+    /// Camera roles instead of the guessed ones, e.g. top=fixed,hand=wrist.
+    #[arg(long, value_name = "NAME=fixed|wrist,...")]
+    pub camera_role: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// An .mcap file or a directory of them.
+    pub path: PathBuf,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct FramesArgs {
+    /// The dataset: an .mcap file or a directory of them.
+    pub path: PathBuf,
+    /// Episode id or index (needed when the dataset has several).
+    #[arg(long)]
+    pub episode: Option<String>,
+    /// Camera name (default: the first fixed camera).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second to export (default: the episode's rate).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// JPEG quality for images that are not JPEG already.
+    #[arg(long, default_value_t = 90)]
+    pub quality: u8,
+    /// The directory to write frame_000000.jpg … and frames.json into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
 
 /// What the action of a resampled step is, as `volt info` and the output metadata say it.
 pub(crate) const ACTION_MEANING: &str =

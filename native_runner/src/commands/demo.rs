@@ -6,16 +6,70 @@
 //! `report.md` and `report.json`, and the label editor served over the demos with every
 //! labelling as a lane.
 
+use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use serde_json::Value;
-use volt_core::agreement::compare;
 
-use super::labels::read_labellings;
+use super::app::AppArgs;
+use super::dataset::RecordingArgs;
 use super::prelude::*;
-use crate::catalog::Catalog;
+use super::serve::{LaneArgs, ListenArgs};
+use volt_bench::steps::{agreement, path, replay_summary, s, step as run_step, Runner};
+use volt_datasets::mcap_read::TimeBase;
 use volt_datasets::Dataset;
+use volt_serve::catalog::Catalog;
+
+/// The bundled simulated demos (four tasks with front and wrist cameras).
+pub const BUNDLED_DEMOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/demos/sim");
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// A `volt sim demos` directory to run on (default: the bundled demos).
+    #[arg(long, conflicts_with = "generate")]
+    pub data: Option<PathBuf>,
+    /// Record fresh simulated demos instead (see --tasks, --n, --seed).
+    #[arg(long)]
+    pub generate: bool,
+    /// With --generate: the tasks, comma-separated.
+    #[arg(long, default_value = "pick-and-place,push-cup,tower-transfer,plug-insertion")]
+    pub tasks: String,
+    /// With --generate: demos per task.
+    #[arg(long, default_value_t = 2)]
+    pub n: usize,
+    /// With --generate: the first seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// A vLLM server (OpenAI-compatible) for the VOLT labeller; repeat for more. Without one
+    /// the VLM lane is left out.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Vec<String>,
+    /// The model the server serves.
+    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
+    pub model: String,
+    /// Add DemoSpeedup's lane: train its proxy, a Normal Speed policy (`cpu` preset, the joints
+    /// and the hand pose), for this many steps, export it and label with it (queried every 4th
+    /// step). 0: left out. The proxy's entropy means something after a few thousand steps
+    /// (training runs at 120–160 samples/s per core here: 3000 steps of 64 take 20–27 min);
+    /// fewer only show the steps.
+    #[arg(long, default_value_t = 0)]
+    pub demospeedup_steps: u64,
+    /// Rates of the resampling and the replays.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: Rates,
+    /// Where labels, resampled data, replay reports and report.md go (replaced).
+    #[arg(long, default_value = "volt-demo")]
+    pub out: PathBuf,
+    /// Stop after the report.
+    #[arg(long)]
+    pub no_serve: bool,
+    /// Open the desktop window instead of serving the browser app.
+    #[arg(long, conflicts_with = "no_serve")]
+    pub desktop: bool,
+    #[command(flatten)]
+    pub listen: ListenArgs,
+}
 
 /// One replay plan of the comparison.
 struct Row {
@@ -26,72 +80,10 @@ struct Row {
     labels: Option<PathBuf>,
 }
 
-/// Runs `volt ARGS` here, printing the command first; a failing step stops the demo.
-pub(crate) fn step(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
-    let _ = writeln!(out, "\n$ volt {}", args.join(" "));
-    let _ = out.flush();
-    let argv: Vec<String> = std::iter::once("volt".to_string()).chain(args.iter().cloned()).collect();
-    match crate::cli::run(argv, out, err) {
-        0 => Ok(()),
-        code => Err(CliError::usage(format!("stopped: `volt {}` exited with {code}", args.join(" ")))),
-    }
-}
-
-pub(crate) fn s(text: impl AsRef<str>) -> String {
-    text.as_ref().to_string()
-}
-
-pub(crate) fn path(p: &Path) -> String {
-    p.display().to_string()
-}
-
-/// Agreement of every episode's labels in `dir` with the ground truth in `truth`: (frame
-/// accuracy over all frames, as `volt labels compare` counts it; mean IoU of maintain-speed over
-/// the episodes where either labelling has some, 1 when none has).
-pub(crate) fn agreement(dir: &Path, truth: &Path, err: &mut dyn Write) -> Result<(f64, f64), CliError> {
-    let (theirs, truths) = (read_labellings(dir, err)?, read_labellings(truth, err)?);
-    let (mut same_frames, mut frames, mut ious) = (0.0, 0, Vec::new());
-    for (id, truth_labels) in &truths {
-        let labels = theirs.get(id).ok_or_else(|| CliError::file(dir, format!("has no labels of episode {id}")))?;
-        let a = compare(labels, truth_labels).map_err(|e| CliError::file(dir, format!("episode {id}: {e}")))?;
-        same_frames += a.frame_accuracy * a.frames as f64;
-        frames += a.frames;
-        ious.extend(a.iou.get(&SegmentKind::MaintainSpeed).copied().flatten());
-    }
-    let accuracy = if frames > 0 { same_frames / frames as f64 } else { 1.0 };
-    let iou = if ious.is_empty() { 1.0 } else { ious.iter().sum::<f64>() / ious.len() as f64 };
-    Ok((accuracy, iou))
-}
-
-/// (successes, episodes, mean speed-up, mean tracking error mm) of a replay report.
-pub(crate) fn replay_summary(report: &Path) -> Result<(usize, usize, f64, f64), CliError> {
-    let value = volt_files::output::read_json(report)?;
-    let replays = value["replays"].as_array().cloned().ok_or_else(|| {
-        CliError::file(
-            report,
-            "has no \"replays\" list (not a `volt sim replay --report` file); delete it to replay again",
-        )
-    })?;
-    if let Some(k) = replays.iter().position(|r| r["report"]["success"].as_bool().is_none()) {
-        return Err(CliError::file(
-            report,
-            format!("replay {k} has no \"report\".\"success\"; delete the file to replay again"),
-        ));
-    }
-    let n = replays.len().max(1) as f64;
-    let successes = replays.iter().filter(|r| r["report"]["success"] == true).count();
-    let speedup = replays
-        .iter()
-        .map(|r| r["source_duration_s"].as_f64().unwrap_or(0.0) / r["report"]["duration_s"].as_f64().unwrap_or(1.0))
-        .sum::<f64>()
-        / n;
-    let tracking = replays.iter().map(|r| r["report"]["tcp_error_mean_mm"].as_f64().unwrap_or(0.0)).sum::<f64>() / n;
-    Ok((successes, replays.len(), speedup, tracking))
-}
-
 /// `volt demo`.
-pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+pub(crate) fn run(args: &DemoArgs, run: Runner, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
+    let step = |args: &[String], out: &mut dyn Write, err: &mut dyn Write| run_step(run, args, out, err);
+    let rates = args.rates;
     let o = &args.out;
     if o.exists() {
         std::fs::remove_dir_all(o).map_err(|e| CliError::file(o, format!("cannot replace: {e}")))?;
@@ -277,12 +269,13 @@ pub(crate) fn run(args: &DemoArgs, out: &mut dyn Write, err: &mut dyn Write) -> 
             lanes: LaneArgs { labels: lanes.iter().map(|(n, d)| format!("{n}={}", d.display())).collect(), human },
             recording,
         };
-        crate::desktop::run(&app)?;
+        super::app::run(&app)?;
         return Ok(0);
     }
     let dataset = Dataset::open(&data, &recording.read_options()?)?;
     let catalog = Arc::new(Catalog::new(dataset, &data, lanes, human)?);
-    super::serve::serve(catalog, &data, &args.listen, out)
+    volt_serve::server::serve(catalog, &data, &args.listen.listen(), out)?;
+    Ok(0)
 }
 
 #[cfg(test)]

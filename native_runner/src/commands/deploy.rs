@@ -1,6 +1,7 @@
 //! `volt deploy`: an exported policy in ONNX Runtime driving the simulated Franka (one rollout
 //! per seeded scene, judged by the task's success predicate), the fake arm, or the real one.
 
+use clap::Args;
 use volt_core::robot::JOINTS;
 use volt_core::sim::demonstrator::start_configuration;
 use volt_core::sim::scene::SimConfig;
@@ -8,15 +9,106 @@ use volt_core::sim::tasks::{layout, TaskKind};
 
 use super::bench::chunk_latencies;
 use super::prelude::*;
-use crate::policy::data::object_features;
-use crate::policy::deploy::{
+use volt_policy::data::object_features;
+use volt_policy::deploy::{
     delay_steps, run as deploy_run, Clock, DeployOptions, DeployReport, GripperCommand, Observe, IK_MISS_REPORTED_M,
-    TRACKING_ERROR_STOP,
+    TRACKING_ERROR_STOP, TRACKING_STOP_FAILURE,
 };
-use crate::policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
-use crate::policy::{percentiles, ActionSpace};
-use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
+use volt_policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
+use volt_policy::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
+use volt_policy::{percentiles, ActionSpace};
 use volt_render::offscreen::Offscreen;
+
+#[derive(Args, Debug)]
+pub struct DeployArgs {
+    /// The exported policy (volt export RUN --onnx FILE).
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// sim (the rapier Franka in --task's scene), fake (a fake arm) or franka://IP.
+    #[arg(long, default_value = "sim")]
+    pub robot: String,
+    /// The simulated task (default: the policy's, from its training demos).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Seeds of the simulated scenes: one rollout each, e.g. 0..20 or 3,5,8.
+    #[arg(long, default_value = "0")]
+    pub seeds: String,
+    /// Periods (20 Hz) before a rollout is stopped.
+    #[arg(long, default_value_t = 1200)]
+    pub max_steps: usize,
+    /// Actions of each chunk executed (default: the policy's action horizon).
+    #[arg(long)]
+    pub executed_steps: Option<usize>,
+    /// Request the next chunk this many periods before the running one ends (the inference
+    /// time it hides; SAIL's 4 + 8 is --executed-steps 12 --request-lead 4).
+    #[arg(long, default_value_t = 4)]
+    pub request_lead: usize,
+    /// With the simulated arm: the periods a chunk takes to arrive (the world waits for it).
+    /// Default: this policy's measured chunk latency on this machine at the 20 Hz clock,
+    /// rounded up (at least 1; a few chunks timed before the first rollout, with EAG's two
+    /// passes where the run guides).
+    #[arg(long)]
+    pub inference_delay_steps: Option<usize>,
+    /// EAG's guidance weight towards the previous chunk's next actions.
+    #[arg(long, default_value_t = 0.5)]
+    pub guidance: f32,
+    /// No conditioning on the previous chunk.
+    #[arg(long)]
+    pub no_eag: bool,
+    /// Action-D: execute every N-th action of each chunk (unguided: EAG needs the previous chunk's
+    /// actions at the policy's own rate).
+    #[arg(long, default_value_t = 1)]
+    pub action_d: usize,
+    /// Cross-fade over this many periods from the replaced chunk's actions to the new one's
+    /// (0: switch at once).
+    #[arg(long, default_value_t = 0)]
+    pub blend_steps: usize,
+    /// Smooth each chunk's joint targets along time: a local linear fit with Gaussian weights
+    /// of this width in periods (0: as sampled).
+    #[arg(long, default_value_t = 0.0)]
+    pub smooth_sigma: f64,
+    /// A Cartesian policy's inverse kinematics: the damping (m) of its damped least-squares
+    /// steps from the previous target (at most 20 per period). Near a singularity a larger
+    /// value moves the joints less and leaves the hand a little short of its target.
+    #[arg(long, default_value_t = volt_policy::deploy::DEFAULT_IK_DAMPING_M)]
+    pub ik_damping: f64,
+    /// The hand's command: binary (grasp below 35 % of the way from the training actions'
+    /// narrowest to widest width, open above 65 %, else keep the last command) or continuous
+    /// (the predicted width as the target).
+    #[arg(long, default_value = "binary", value_parser = ["binary", "continuous"])]
+    pub gripper: String,
+    /// Stop when a joint lags its target by more than this (rad).
+    #[arg(long, default_value_t = 0.5)]
+    pub tracking_stop_rad: f64,
+    /// Stop after this many periods without a fresh chunk (0: hold and wait).
+    #[arg(long, default_value_t = 0)]
+    pub watchdog_stop: usize,
+    /// The fake arm: latency per period (ms), jitter (ms), probability a command is lost.
+    #[arg(long, default_value_t = 0.0)]
+    pub latency_ms: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter_ms: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// The fake arm: joint 1 blocks after N periods / the link fails after N periods.
+    #[arg(long)]
+    pub stuck_after: Option<usize>,
+    #[arg(long)]
+    pub unreachable_after: Option<usize>,
+    /// libonnxruntime.so (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/ of the checkout).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+    /// ONNX Runtime's intra-op threads (default: every core).
+    #[arg(long)]
+    pub inference_threads: Option<usize>,
+    /// Write every period's measured state and sent target as CSV (one row per period, all
+    /// rollouts, with their seed).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// Seeds written as `N`, `A..B` (B excluded) or `A,B,C`.
 pub(crate) fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
@@ -33,10 +125,6 @@ pub(crate) fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
     }
     text.split(',').map(|s| s.trim().parse().map_err(|_| bad())).collect()
 }
-
-/// A rollout's `failure` when the tracking-error stop ended it (the other failures are the
-/// task's checks: "tipped", "spilled", "short of the bowl"…).
-pub(crate) const TRACKING_STOP_FAILURE: &str = "tracking-error stop";
 
 /// The most rollouts one `--seeds` may ask for.
 const MAX_SEEDS: u64 = 100_000;
@@ -384,7 +472,7 @@ pub(crate) fn run(args: &DeployArgs, out: &mut dyn Write) -> Result<i32, CliErro
 fn franka(
     address: &str,
     policy: OnnxPolicy,
-    spec: &crate::policy::PolicySpec,
+    spec: &volt_policy::PolicySpec,
     options: &DeployOptions,
     trace: Option<&std::path::Path>,
     out: &mut dyn Write,
@@ -395,7 +483,7 @@ fn franka(
         ));
     }
     let config = volt_core::control::ControlConfig::default();
-    let mut robot = crate::franka_arm::FrankaRobot::connect(address, config)
+    let mut robot = volt_policy::franka_arm::FrankaRobot::connect(address, config)
         .map_err(|e| {
             CliError::usage(format!(
                 "--robot franka://{address}: {e} (check the address, the network link to the control box and that FCI is enabled in Desk)"
@@ -413,7 +501,7 @@ fn franka(
 fn franka(
     address: &str,
     _policy: OnnxPolicy,
-    _spec: &crate::policy::PolicySpec,
+    _spec: &volt_policy::PolicySpec,
     _options: &DeployOptions,
     _trace: Option<&std::path::Path>,
     _out: &mut dyn Write,
@@ -439,21 +527,23 @@ mod tests {
 
     /// `volt deploy` with `extra` flags, as parsed.
     fn deploy_args(extra: &[&str]) -> DeployArgs {
-        let mut argv = vec!["volt", "deploy", "--policy", "p.onnx"];
-        argv.extend(extra);
-        match <crate::cli::Cli as clap::Parser>::try_parse_from(argv).unwrap().command {
-            crate::cli::Command::Deploy(args) => *args,
-            other => panic!("{other:?}"),
+        #[derive(clap::Parser)]
+        struct Deploy {
+            #[command(flatten)]
+            args: DeployArgs,
         }
+        let mut argv = vec!["deploy", "--policy", "p.onnx"];
+        argv.extend(extra);
+        <Deploy as clap::Parser>::try_parse_from(argv).unwrap().args
     }
 
     #[test]
     fn the_default_inference_delay_is_the_measured_chunk_in_whole_periods() {
-        let spec = crate::policy::test_support::spec();
-        let model = crate::policy::model::Denoiser::new(&spec.model, &burn::prelude::Device::default()).unwrap();
+        let spec = volt_policy::test_support::spec();
+        let model = volt_policy::model::Denoiser::new(&spec.model, &burn::prelude::Device::default()).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("p.onnx");
-        std::fs::write(&path, crate::policy::onnx::export(&model, &spec)).unwrap();
+        std::fs::write(&path, volt_policy::onnx::export(&model, &spec)).unwrap();
         let library = find_library(None).expect("install-prereqs.sh fetched libonnxruntime");
         let mut policy = OnnxPolicy::open(&path, &library, 1).unwrap();
         let mut options = DeployOptions::for_spec(&spec);

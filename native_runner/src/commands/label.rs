@@ -2,6 +2,7 @@
 //! every episode of a dataset, one `<episode id>.labels.json` per episode (`--method volt`
 //! is in `vlm_label`).
 
+use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use volt_core::baselines::constant::constant_labels;
 use volt_core::baselines::demospeedup::{demospeedup_labels, DemoSpeedupParams, Samples};
@@ -10,11 +11,221 @@ use volt_core::episode::Episode;
 use volt_core::robot::JOINTS;
 
 use super::dataset::read_episodes;
+use super::dataset::RecordingArgs;
 use super::prelude::*;
+use super::prompt::{ExamplesChoice, PromptChoice};
+use volt_datasets::labels_input::LABEL_REPORT;
 use volt_datasets::output_dir::OutputDir;
 
-/// The report a labelling writes beside its labels (method, settings, per-episode summary).
-pub const LABEL_REPORT: &str = "volt-label.json";
+/// The labellers.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelMethod {
+    /// The paper's method: a VLM labels each demo video (through offline batches for now:
+    /// --write-batch, then vllm run-batch, then --read-batch).
+    Volt,
+    /// AWE waypoints of the end-effector poses, DBSCAN on their positions (Arachchige et al. 2025).
+    Sail,
+    /// Entropy of a proxy policy's action samples, HDBSCAN (Guo et al. 2025); needs --samples.
+    Demospeedup,
+    /// Every frame speed-up (with one rate: plain Demo-D).
+    Uniform,
+    /// Every frame maintain-speed (no acceleration).
+    AllMaintain,
+}
+
+/// How the VLM labeller sends a video.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VideoChoice {
+    /// JPEG frames in one data URL, with their rate in media_io_kwargs.
+    Jpeg,
+    /// One H.264 mp4 (encoded with ffmpeg).
+    Mp4,
+}
+
+/// SAIL's rule for the stretch between two waypoints.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpanRuleChoice {
+    /// Precise between consecutive waypoints that are both in clusters (SAIL's rule).
+    AnyCluster,
+    /// Precise only between consecutive waypoints of the same cluster.
+    SameCluster,
+}
+
+#[derive(Args, Debug)]
+pub struct LabelArgs {
+    /// The dataset: an .mcap file, a directory of them, or a LeRobot dataset.
+    pub path: PathBuf,
+    #[arg(long, value_enum)]
+    pub method: LabelMethod,
+    /// The labels directory to write (whole, or not at all); not needed with --write-batch.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub sail: SailArgs,
+    #[command(flatten)]
+    pub demospeedup: DemoSpeedupArgs,
+    #[command(flatten)]
+    pub volt: VoltArgs,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
+
+/// SAIL's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "SAIL (--method sail)")]
+pub struct SailArgs {
+    /// AWE reconstruction threshold on end-effector poses.
+    #[arg(long, default_value_t = 0.005)]
+    pub awe_threshold: f64,
+    /// DBSCAN radius in metres (0.025 in simulation, 0.04 on the real robot).
+    #[arg(long, default_value_t = 0.025)]
+    pub eps: f64,
+    /// DBSCAN core-point neighbourhood size.
+    #[arg(long, default_value_t = 3)]
+    pub min_samples: usize,
+    /// Which stretches between waypoints are precise.
+    #[arg(long, value_enum, default_value = "any-cluster")]
+    pub span_rule: SpanRuleChoice,
+    /// The gripper column whose open/close changes force waypoints (default: the first
+    /// column named like gripper or finger, commands first), or "none".
+    #[arg(long, value_name = "NAME")]
+    pub gripper_column: Option<String>,
+}
+
+/// DemoSpeedup's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "DemoSpeedup (--method demospeedup)")]
+pub struct DemoSpeedupArgs {
+    /// Proxy-policy action samples, a .npy of shape [T, S, A], or a directory of
+    /// <episode id>.npy files.
+    #[arg(long, conflicts_with = "policy")]
+    pub samples: Option<PathBuf>,
+    /// Or the proxy policy itself (a Normal Speed policy from `volt export`), sampled here
+    /// along each demo.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Samples drawn per query of the proxy policy.
+    #[arg(long, default_value_t = 10)]
+    pub samples_per_step: usize,
+    /// Query the proxy policy every K-th step (the steps between take the chunk's later actions).
+    #[arg(long, default_value_t = 1)]
+    pub query_every: usize,
+    /// libonnxruntime.so for --policy (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+    /// Kernel bandwidth in normalised action space.
+    #[arg(long, default_value_t = 1.0)]
+    pub bandwidth: f64,
+    /// HDBSCAN minimum cluster size.
+    #[arg(long, default_value_t = 5)]
+    pub min_cluster_size: usize,
+    /// The first steps that are always casual.
+    #[arg(long, default_value_t = 50)]
+    pub casual_prefix: usize,
+}
+
+/// The VOLT labeller's settings.
+#[derive(Args, Debug)]
+#[command(next_help_heading = "VOLT labeller (--method volt)")]
+pub struct VoltArgs {
+    /// A vLLM server's OpenAI-compatible URL, e.g. http://127.0.0.1:8000/v1; repeat
+    /// it for several servers (requests go to the one with the fewest in flight). The API key,
+    /// if the server wants one, comes from VOLT_API_KEY or OPENAI_API_KEY.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Vec<String>,
+    /// Requests in flight at once, over all endpoints.
+    #[arg(long, default_value_t = 8)]
+    pub concurrency: usize,
+    /// Seconds one request may take.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout: f64,
+    /// Retries of a request after connection errors, timeouts, 429 and 5xx.
+    #[arg(long, default_value_t = 5)]
+    pub retries: u32,
+    /// How often a reply that cannot be used is asked for again.
+    #[arg(long, default_value_t = 1)]
+    pub reasks: u32,
+    /// Write one request per episode as an OpenAI batch file for `vllm run-batch`
+    /// (and FILE.manifest.json beside it) instead of labelling.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub write_batch: Option<PathBuf>,
+    /// Read the results file of `vllm run-batch` into label files (--out).
+    #[arg(long, value_name = "RESULTS.jsonl")]
+    pub read_batch: Option<PathBuf>,
+    /// The manifest --write-batch wrote, when it is not beside the results file.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// The model the server serves.
+    #[arg(long, default_value = "Qwen/Qwen3-VL-32B-Instruct-FP8")]
+    pub model: String,
+    /// The camera the VLM sees (default: the first fixed camera); several, comma-separated,
+    /// are tiled side by side.
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second sent to the VLM.
+    #[arg(long, default_value_t = 2.0)]
+    pub fps: f64,
+    /// Send the video as JPEG frames or as an H.264 mp4.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub video: VideoChoice,
+    /// Frames are scaled down to at most this many pixels on their longer side.
+    #[arg(long, default_value_t = 640)]
+    pub max_side: u32,
+    /// The prompt wording.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub prompt: PromptChoice,
+    /// A directory laid out like prompts/ to use instead.
+    #[arg(long, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
+    /// How in-context examples are sent: with their videos, as text, or not at all (default:
+    /// video where the examples have videos, as the bundled ones do; else text).
+    #[arg(long, value_enum)]
+    pub examples: Option<ExamplesChoice>,
+    /// The task description of episodes that have none.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Task texts per episode, a JSON object {"<episode id>": "<task>"} (before the
+    /// dataset's own tasks and --task).
+    #[arg(long, value_name = "FILE.json")]
+    pub tasks: Option<PathBuf>,
+    /// Episodes longer than this many frames are labelled in overlapping chunks (sent in
+    /// parallel) whose labels are merged.
+    #[arg(long, default_value_t = 3000)]
+    pub chunk_frames: u64,
+    /// Frames shared by consecutive chunks.
+    #[arg(long, default_value_t = 200)]
+    pub chunk_overlap: u64,
+    /// Ask for structured output (response_format json_schema).
+    #[arg(long)]
+    pub structured: bool,
+    /// Sampling (default: the paper's 3047).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Sampling (default 0.8).
+    #[arg(long)]
+    pub top_p: Option<f64>,
+    /// Sampling (default 20).
+    #[arg(long)]
+    pub top_k: Option<i64>,
+    /// Sampling (default 0.4).
+    #[arg(long)]
+    pub temperature: Option<f64>,
+    /// Sampling (default 1.0).
+    #[arg(long)]
+    pub repetition_penalty: Option<f64>,
+    /// Sampling (default 0.5).
+    #[arg(long)]
+    pub presence_penalty: Option<f64>,
+    /// The longest reply, in tokens (default 4096).
+    #[arg(long)]
+    pub max_tokens: Option<u32>,
+    /// Gaps in a reply up to this many seconds are closed silently.
+    #[arg(long, default_value_t = 0.5)]
+    pub gap_tolerance: f64,
+}
 
 /// The gripper signal SAIL forces waypoints at: the named (or first gripper-like) column of
 /// the commands, else of the state, made binary at the middle of its range (open / closed),
@@ -82,16 +293,16 @@ fn label_sail(episode: &Episode, args: &LabelArgs, created_at: &str) -> Result<(
 
 /// The proxy policy of a DemoSpeedup run and the scenes of a simulated dataset.
 pub(crate) struct Proxy {
-    pub policy: crate::policy::onnx_runtime::OnnxPolicy,
+    pub policy: volt_policy::onnx_runtime::OnnxPolicy,
     pub path: std::path::PathBuf,
     pub layouts: std::collections::BTreeMap<String, volt_core::sim::tasks::Layout>,
 }
 
 impl Proxy {
     fn open(args: &LabelArgs, path: &Path) -> Result<Self, CliError> {
-        let library = crate::policy::onnx_runtime::find_library(args.demospeedup.onnxruntime.as_deref())?;
-        let threads = crate::policy::onnx_runtime::default_threads();
-        let policy = crate::policy::onnx_runtime::OnnxPolicy::open(path, &library, threads)?;
+        let library = volt_policy::onnx_runtime::find_library(args.demospeedup.onnxruntime.as_deref())?;
+        let threads = volt_policy::onnx_runtime::default_threads();
+        let policy = volt_policy::onnx_runtime::OnnxPolicy::open(path, &library, threads)?;
         let sim = args.path.join(volt_datasets::sim_dir::SIM_FILE);
         let layouts =
             if sim.is_file() { volt_datasets::sim_dir::read_layouts(&args.path)? } else { Default::default() };
@@ -106,7 +317,7 @@ impl Proxy {
         let spec = self.policy.spec.clone();
         let extra = match self.layouts.get(&episode.id) {
             Some(layout) if !spec.obs.objects.is_empty() => {
-                crate::policy::data::object_features(layout, &spec.obs.objects)
+                volt_policy::data::object_features(layout, &spec.obs.objects)
                     .map_err(|e| CliError::file(&self.path, e))?
             }
             None if !spec.obs.objects.is_empty() => {
@@ -115,7 +326,7 @@ impl Proxy {
             _ => Vec::new(),
         };
         let samples = args.demospeedup.samples_per_step.max(2);
-        let data = crate::policy::proxy::proxy_samples(
+        let data = volt_policy::proxy::proxy_samples(
             &mut self.policy,
             &spec,
             episode,

@@ -1,6 +1,101 @@
 //! `volt labels check|show|compare`: reading, repairing, showing and comparing labellings.
 
 use super::prelude::*;
+use clap::Args;
+use volt_datasets::labels_input::ReplyOptions;
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The first labelling (file or labels directory), e.g. a human's.
+    pub a: PathBuf,
+    /// The second labelling (file or labels directory), e.g. the VLM's.
+    pub b: PathBuf,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How to read an input that is a raw VLM reply rather than a label file.
+#[derive(Args, Debug, Clone)]
+pub struct InputArgs {
+    /// Frame rate of the episode (needed for a raw reply).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Frame count of the episode (needed for a raw reply).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Frame rate of the video the VLM saw, if its reply gives frame numbers (e.g. 2).
+    #[arg(long)]
+    pub video_fps: Option<f64>,
+    /// Episode id for a raw reply (default: the file name without its extensions).
+    #[arg(long)]
+    pub episode: Option<String>,
+    /// Gaps up to this many seconds are closed silently (raw replies; label files use 0).
+    #[arg(long, default_value_t = 0.5)]
+    pub gap_tolerance: f64,
+    /// Grow maintain-speed segments shorter than this many frames.
+    #[arg(long, default_value_t = 0)]
+    pub min_maintain: u64,
+    /// Start each maintain-speed segment this many frames earlier (slow-down margin).
+    #[arg(long, default_value_t = 0)]
+    pub slowdown_margin: u64,
+}
+
+impl InputArgs {
+    pub(crate) fn reply_options(&self) -> Result<ReplyOptions, CliError> {
+        if let Some(fps) = self.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+            return Err(CliError::usage(format!("--fps {fps}: give a positive frame rate, e.g. --fps 20")));
+        }
+        if self.frames == Some(0) {
+            return Err(CliError::usage("--frames 0: an episode has at least one frame"));
+        }
+        if !(self.gap_tolerance.is_finite() && self.gap_tolerance >= 0.0) {
+            return Err(CliError::usage("--gap-tolerance must be a number of seconds ≥ 0"));
+        }
+        Ok(ReplyOptions {
+            fps: self.fps,
+            frames: self.frames,
+            video_fps: self.video_fps,
+            episode: self.episode.clone(),
+            normalize: NormalizeOptions {
+                gap_tolerance_s: self.gap_tolerance,
+                min_maintain_frames: self.min_maintain,
+                slowdown_margin_frames: self.slowdown_margin,
+            },
+        })
+    }
+
+    /// Label files are checked strictly, but the repair options still apply to them.
+    pub(crate) fn applies_repairs(&self) -> bool {
+        self.min_maintain > 0 || self.slowdown_margin > 0
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// A label file (`*.labels.json`), a labels directory, a raw VLM reply, or a saved
+    /// chat-completion response.
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Write the normalised label file here (atomically); for a labels directory, a
+    /// directory to write `<episode_id>.labels.json` files into.
+    #[arg(long, value_name = "OUT")]
+    pub fix: Option<PathBuf>,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ShowArgs {
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Also print each segment's reasoning.
+    #[arg(long)]
+    pub reasoning: bool,
+}
 
 /// Reads a label file or a reply as the input options say; label files get the requested
 /// slow-down margin and minimum maintain-speed length too.
@@ -15,13 +110,6 @@ pub(crate) fn load_input(path: &Path, input: &InputArgs) -> Result<(Normalized<L
         loaded.warnings.extend(repaired.warnings);
     }
     Ok((loaded, kind))
-}
-
-/// One `warning: FILE: message` line per repair.
-pub(crate) fn print_warnings(err: &mut dyn Write, path: &Path, warnings: &[Warning]) {
-    for warning in warnings {
-        let _ = writeln!(err, "warning: {}: {}", path.display(), warning.message);
-    }
 }
 
 /// `volt labels check`.
@@ -146,22 +234,6 @@ fn timeline_text(labels: &Labels, with_reasoning: bool) -> String {
         }
     }
     text
-}
-
-/// The labellings at `path` (a file or a labels directory), read strictly, by episode id.
-pub(crate) fn read_labellings(
-    path: &Path,
-    err: &mut dyn Write,
-) -> Result<std::collections::BTreeMap<String, Labels>, CliError> {
-    let mut by_episode = std::collections::BTreeMap::new();
-    for file in label_paths(path)? {
-        let read = read_label_file(&file)?;
-        print_warnings(err, &file, &read.warnings);
-        if let Some(earlier) = by_episode.insert(read.labels.episode_id.clone(), read.labels) {
-            return Err(CliError::file(&file, format!("holds episode {} a second time", earlier.episode_id)));
-        }
-    }
-    Ok(by_episode)
 }
 
 /// `volt labels compare`.

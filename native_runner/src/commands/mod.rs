@@ -1,6 +1,7 @@
 //! The commands behind `volt`'s subcommands, one module per group; [`crate::cli`] parses
 //! the arguments and dispatches here.
 
+pub(crate) mod app;
 pub(crate) mod bench;
 pub(crate) mod bench_policies;
 pub(crate) mod dataset;
@@ -18,26 +19,23 @@ pub(crate) mod vlm_label;
 pub(crate) mod waypoints;
 
 /// The creation time written into provenance (RFC 3339, seconds).
-pub(crate) fn now() -> String {
-    humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string()
-}
+pub(crate) use volt_files::now_rfc3339 as now;
 
 /// What the command modules use.
 mod prelude {
     pub(crate) use std::io::Write;
-    pub(crate) use std::path::Path;
+    pub(crate) use std::path::{Path, PathBuf};
 
     pub(crate) use serde_json::json;
-    pub(crate) use volt_core::normalize::{NormalizeOptions, Normalized, Warning};
+    pub(crate) use volt_core::normalize::{NormalizeOptions, Normalized};
     pub(crate) use volt_core::resample::{plan, summarize, Rates};
     pub(crate) use volt_core::schema::{labels_file_name, Labels, SegmentKind};
     pub(crate) use volt_core::timecode::{format_frame, format_timecode};
 
     pub(crate) use super::now;
-    pub(crate) use crate::cli::*;
     pub(crate) use crate::error::CliError;
     pub(crate) use volt_datasets::labels_input::{
-        file_name_warning, label_files, label_paths, load, read_episode_labels, read_label_file, InputKind,
+        file_name_warning, label_files, load, print_warnings, read_episode_labels, read_labellings, InputKind,
     };
     pub(crate) use volt_files::output::{write_atomic, write_json_atomic};
 }

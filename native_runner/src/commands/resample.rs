@@ -3,11 +3,13 @@
 //! `--format` between any two of them; into an output directory that appears whole or not at
 //! all.
 
+use clap::Args;
 use std::collections::BTreeMap;
 
 use volt_core::episode::{Episode, Series};
 use volt_core::resample::{version_labels, IndexMap, Version};
 
+use super::dataset::RecordingArgs;
 use super::dataset::ACTION_MEANING;
 use super::prelude::*;
 use volt_datasets::lerobot_read::VideoSpan;
@@ -18,6 +20,66 @@ use volt_datasets::mcap_write::{self, OutputEpisode};
 use volt_datasets::output_dir::OutputDir;
 use volt_datasets::topics::ACTION_TOPIC;
 use volt_datasets::{aloha, robomimic, Dataset, DatasetKind, ResampledOutput};
+
+/// Which offset versions of a resampled demo to write.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VersionChoice {
+    /// Every offset version (Demo-D: n versions at rate n).
+    All,
+    /// Only version 0.
+    First,
+}
+
+/// A dataset format.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormat {
+    /// ROS 2 MCAP (one file per input file; converted inputs: one file).
+    Mcap,
+    /// LeRobot v3.0.
+    Lerobot,
+    /// One robomimic HDF5 file (`<name>.hdf5`).
+    Robomimic,
+    /// ALOHA HDF5: one `episode_N.hdf5` per output episode.
+    Aloha,
+}
+
+#[derive(Args, Debug)]
+pub struct ResampleArgs {
+    /// The dataset: MCAP (a file or a directory of them), LeRobot, robomimic or ALOHA.
+    pub path: PathBuf,
+    /// A labels directory (`<episode id>.labels.json` per episode) or, for a one-episode
+    /// dataset, one label file.
+    #[arg(long)]
+    pub labels: PathBuf,
+    /// Downsampling rate per kind, e.g. speed-up=4,maintain-speed=2 (×1 keeps every frame).
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: Rates,
+    #[arg(long, value_enum, default_value = "all")]
+    pub versions: VersionChoice,
+    /// Steps over which the rate changes at a boundary (e.g. 1 gives 4→3→2).
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// The output dataset directory (written whole, or not at all).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output.
+    #[arg(long)]
+    pub force: bool,
+    /// Output format (default: the input's).
+    #[arg(long, value_enum)]
+    pub format: Option<OutputFormat>,
+    /// MCAP chunk compression: zstd, lz4 or none (default: the input's).
+    #[arg(long)]
+    pub compression: Option<String>,
+    /// The task description of episodes that have none (MCAP → LeRobot needs one).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// The codec of videos encoded from MCAP images (av1, h264, hevc, vp9).
+    #[arg(long, default_value = "av1")]
+    pub video_codec: String,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
 
 /// The labels of an episode: the file itself, or `<dir>/<episode id>.labels.json`.
 pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Result<Labels, CliError> {
@@ -52,7 +114,7 @@ pub(crate) fn labels_for(path: &Path, ep: &Episode, only_episode: bool) -> Resul
 
 /// `volt resample`.
 pub(crate) fn run(args: &ResampleArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    let rates = args.rates;
     let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
     let wanted = args.format.unwrap_or(match dataset.kind() {
         DatasetKind::Mcap => OutputFormat::Mcap,
@@ -319,7 +381,7 @@ fn mcap_metadata(
         ("action".to_string(), ACTION_MEANING.to_string()),
         ("action_topic".to_string(), ACTION_TOPIC.to_string()),
         ("commanded_topic".to_string(), commanded_topic.to_string()),
-        ("rates".to_string(), args.rates.clone()),
+        ("rates".to_string(), args.rates.to_string()),
         ("ramp_steps".to_string(), args.ramp.to_string()),
         ("versions".to_string(), versions_name(args)),
         ("source".to_string(), source.display().to_string()),
@@ -356,7 +418,7 @@ fn chosen<'a>(args: &ResampleArgs, map: &'a IndexMap) -> &'a [Version] {
 fn volt_metadata(args: &ResampleArgs, source: &Path) -> serde_json::Value {
     json!({
         "action": ACTION_MEANING,
-        "rates": args.rates,
+        "rates": args.rates.to_string(),
         "ramp_steps": args.ramp,
         "versions": versions_name(args),
         "labels": args.labels,

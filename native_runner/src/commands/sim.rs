@@ -7,6 +7,7 @@
 //! offscreen as JPEG), `ground_truth/<id>.labels.json` and
 //! `sim.json` (the simulator settings and each episode's task, seed and object layout).
 
+use clap::Args;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -22,6 +23,7 @@ use volt_core::sim::tune::{tune_rates as tune, TuneOptions};
 
 use super::prelude::*;
 use super::resample::labels_for;
+use super::resample::OutputFormat;
 use volt_core::episode::Camera;
 use volt_core::resample::demo_d;
 use volt_core::robot::{hand_pose, JOINTS};
@@ -33,6 +35,155 @@ use volt_datasets::output_dir::OutputDir;
 use volt_datasets::sim_dir::{read_demo_dir, DemoDir, GROUND_TRUTH_DIR, SIM_FILE};
 use volt_datasets::DatasetError;
 use volt_render::offscreen::Offscreen;
+
+/// How the simulation runs.
+#[derive(Args, Debug, Clone)]
+pub struct SimSettings {
+    /// Physics steps per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub physics_hz: f64,
+    /// Rapier solver iterations (substeps) per physics step while anything is in or near
+    /// contact (fewer run faster; with 2 or 3 a grasped plug creeps between the pads).
+    #[arg(long, default_value_t = volt_core::sim::scene::SimConfig::default().solver_iterations)]
+    pub solver_iterations: usize,
+    /// Substeps per physics step while the arm moves alone (no object awake, nothing within
+    /// contact distance of the hand); equal to --solver-iterations, every step runs alike.
+    #[arg(long, default_value_t = volt_core::sim::scene::SimConfig::default().free_space_solver_iterations)]
+    pub free_space_solver_iterations: usize,
+    /// How 20 Hz targets are filled in at 1 kHz: cubic (Catmull–Rom, one period behind) or
+    /// linear.
+    #[arg(long, default_value = "cubic")]
+    pub interpolation: String,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct SimDemosArgs {
+    /// The task: pick-and-place, push-cup, tower-transfer, plug-insertion, table-sorting, or all.
+    #[arg(long)]
+    pub task: String,
+    /// Demonstrations per task.
+    #[arg(long, default_value_t = 5)]
+    pub n: usize,
+    /// The first seed; demo k uses seed S + k (a seed whose demo fails is skipped and said so).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// The person's pace (1 = typical; 0.5 = twice as slow).
+    #[arg(long, default_value_t = 1.0)]
+    pub pace: f64,
+    /// The person's wobble and tremor (1 = typical, 0 = none).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise: f64,
+    /// How far (m) each free reach may end off its mark (uniform over a horizontal disc); the
+    /// precise approach after it lines the hand up again, so the demos show corrections.
+    #[arg(long, default_value_t = 0.0)]
+    pub aim_error_m: f64,
+    /// Record without the front and wrist cameras (no rendering).
+    #[arg(long)]
+    pub no_cameras: bool,
+    /// mcap (one ROS 2 file per demo) or lerobot (one LeRobot v3.0 dataset, AV1 videos).
+    #[arg(long, value_enum, default_value = "mcap")]
+    pub format: OutputFormat,
+    /// The cameras' image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "192x144", value_parser = parse_size)]
+    pub camera_size: (u32, u32),
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+/// `WIDTHxHEIGHT` in pixels.
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text.split_once('x').ok_or_else(|| format!("{text:?}: give WIDTHxHEIGHT, e.g. 192x144"))?;
+    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|n| (16..=4096).contains(n));
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!("{text:?}: width and height are 16–4096 pixels")),
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct SimSpeedArgs {
+    /// Labels directory (or file, for one episode): replay the VOLT resampling with --rates.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Downsampling rate per kind with --labels.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: Rates,
+    /// Steps over which the rate changes at a boundary (with --labels).
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// Demo-D: keep every n-th step everywhere (instead of --labels).
+    #[arg(long, value_name = "N", conflicts_with = "labels")]
+    pub uniform: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct SimReplayArgs {
+    /// A `volt sim demos` output directory.
+    pub path: PathBuf,
+    #[command(flatten)]
+    pub speed: SimSpeedArgs,
+    /// Write the full report (with every step's tracking error and limit hits) here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+#[derive(Args, Debug)]
+pub struct SimTuneArgs {
+    /// A `volt sim demos` output directory.
+    pub path: PathBuf,
+    /// The labels whose segments get a rate each (directory, or file for one episode).
+    #[arg(long)]
+    pub labels: PathBuf,
+    /// Candidate rates.
+    #[arg(long, default_value = "1.5,2,3,4,5,6")]
+    pub candidates: String,
+    /// Share of a segment's control ticks the limit shaper may clip beyond the ×1 replay's.
+    #[arg(long, default_value_t = 0.05)]
+    pub limit_hit_share: f64,
+    /// Extra tracking error (mm) a segment may show over the ×1 replay.
+    #[arg(long, default_value_t = 10.0)]
+    pub tracking_budget_mm: f64,
+    /// Write the tuning (per-segment rates and both replays) here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
+
+#[derive(Args, Debug)]
+pub struct SimCalibrateArgs {
+    /// Tasks to calibrate (comma-separated, or all).
+    #[arg(long, default_value = "all")]
+    pub tasks: String,
+    /// Seeds per task (0, 1, …).
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u64,
+    /// Demo-D rate of the uniform replay.
+    #[arg(long, default_value_t = 4)]
+    pub uniform: usize,
+    /// Rates of the ground-truth-label replay.
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: Rates,
+    /// Write every run's result here as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimSettings,
+}
 
 impl SimSettings {
     fn config(&self) -> Result<SimConfig, CliError> {
@@ -381,8 +532,7 @@ pub(crate) fn replay(args: &SimReplayArgs, out: &mut dyn Write, err: &mut dyn Wr
     let sim = args.sim.config()?;
     let dir = read_demo_dir(&args.path)?;
     warn_if_recorded_otherwise(&args.path, &dir, &sim, err);
-    let rates: Rates =
-        args.speed.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.speed.rates)))?;
+    let rates = args.speed.rates;
     let plans = replay_plans(&args.speed, &dir.episodes)?;
     let jobs: Vec<usize> = (0..dir.episodes.len()).collect();
     let bar = progress(jobs.len(), "replays");
@@ -507,7 +657,7 @@ struct CalibrationRun {
 pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<i32, CliError> {
     let sim = args.sim.config()?;
     let tasks = parse_tasks(&args.tasks)?;
-    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    let rates = args.rates;
     if args.uniform == 0 || args.seeds == 0 {
         return Err(CliError::usage("--uniform and --seeds must be at least 1"));
     }
@@ -609,7 +759,7 @@ pub(crate) fn calibrate(args: &SimCalibrateArgs, out: &mut dyn Write, _err: &mut
             .collect();
         write_json_atomic(
             path,
-            &json!({"sim": sim, "uniform": args.uniform, "rates": args.rates, "tasks": table, "runs": per_run}),
+            &json!({"sim": sim, "uniform": args.uniform, "rates": args.rates.to_string(), "tasks": table, "runs": per_run}),
         )?;
     }
     Ok(if failures.is_empty() { 0 } else { 1 })

@@ -2,45 +2,142 @@
 //! samples, the training loop, and the ONNX export of the finished run (with an optional
 //! check against the burn model in ONNX Runtime).
 
+use clap::Args;
 use std::collections::BTreeMap;
 
 use burn::prelude::*;
-use volt_core::diffusion::Ddim;
 use volt_core::episode::Episode;
 use volt_core::sim::replay::{index_map, Speedup};
 use volt_core::sim::tasks::Layout;
 
+use super::dataset::RecordingArgs;
 use super::prelude::*;
 use super::resample::labels_for;
-use crate::policy::data::{SetOptions, SourceEpisode, TrainingSet};
-use crate::policy::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
-use crate::policy::train::{checkpoint_backend, load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
-use crate::policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
 use volt_datasets::frames::rgb_frames;
 use volt_datasets::sim_dir::{read_layouts, SIM_FILE};
 use volt_datasets::Dataset;
+use volt_policy::check::{compare_with_onnx, device};
+use volt_policy::data::{SetOptions, SourceEpisode, TrainingSet};
+use volt_policy::train::{checkpoint_backend, load_model, read_spec, Backend, TrainOptions, FINAL_MODEL};
+use volt_policy::{onnx, onnx_runtime, ActionSource, ActionSpace, PolicySpec, Preset};
 
-/// The burn device named on the command line.
-pub(crate) fn device(name: &str) -> Result<Device, CliError> {
-    match name {
-        "cpu" => Ok(Device::default()),
-        #[cfg(feature = "wgpu")]
-        "wgpu" => Ok(Device::wgpu(Default::default())),
-        #[cfg(not(feature = "wgpu"))]
-        "wgpu" => Err(built_without(name)),
-        #[cfg(feature = "cuda")]
-        "cuda" => Ok(Device::cuda(0)),
-        #[cfg(not(feature = "cuda"))]
-        "cuda" => Err(built_without(name)),
-        other => Err(CliError::usage(format!("--device {other}: use cpu, wgpu or cuda"))),
-    }
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The dataset: MCAP (a file or a directory of them), LeRobot, robomimic or ALOHA.
+    pub path: PathBuf,
+    /// The run directory (run.json, checkpoints/, loss.csv, loss.png, model.bpk).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// paper (the paper's policy, for a GPU) or cpu (small, trains on 2 cores in minutes).
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Optimiser steps (default: the preset's: 1000 epochs for paper, 3000 steps for cpu).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    #[arg(long)]
+    pub learning_rate: Option<f64>,
+    /// What the network predicts: epsilon (the noise, the paper's) or sample (the clean action
+    /// window); default: the preset's.
+    #[arg(long, value_parser = ["epsilon", "sample"])]
+    pub prediction: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Train on the dataset resampled by these labels (a directory of <episode id>.labels.json)
+    /// with --rates: VOLT (or SAIL, DemoSpeedup...), every version of every demo.
+    #[arg(long, conflicts_with = "uniform")]
+    pub labels: Option<PathBuf>,
+    #[arg(long, default_value = "speed-up=4,maintain-speed=2")]
+    pub rates: Rates,
+    /// Steps over which the rate changes at a label boundary.
+    #[arg(long, default_value_t = 0)]
+    pub ramp: usize,
+    /// Train on Demo-D: every demo split into N versions keeping every N-th step.
+    #[arg(long)]
+    pub uniform: Option<usize>,
+    /// Add the simulated scene's initial object poses (from sim.json) to the observation: a
+    /// state-only policy cannot find randomised objects from joints alone.
+    #[arg(long)]
+    pub object_poses: bool,
+    /// Add each object's initial position relative to the hand's tool centre point (object −
+    /// hand, m) to the observation: the reach as one feature. Implies --object-poses and
+    /// --hand-pose.
+    #[arg(long)]
+    pub object_offsets: bool,
+    /// Add the hand's pose (tool centre point position and orientation, by forward kinematics
+    /// of the joints) to the observation, as robomimic's low-dimensional observations do.
+    #[arg(long)]
+    pub hand_pose: bool,
+    /// What the policy learns to output: `commanded` (the recorded command that led to each
+    /// next kept state; the default when every episode records commands, as simulated demos
+    /// do) or `reached` (that state itself, the paper's choice).
+    #[arg(long, value_parser = ["commanded", "reached"])]
+    pub actions: Option<String>,
+    /// relative: the joints' actions are learned as offsets from the latest observed joint
+    /// positions (the gripper stays absolute); absolute: as the positions themselves.
+    #[arg(long, default_value = "relative", value_parser = ["relative", "absolute"])]
+    pub action_frame: String,
+    /// joints: the actions are the arm's joint targets (the paper's); cartesian: the hand's
+    /// target pose (tool centre point and orientation; relative: its position as an offset from
+    /// the observed hand), which `volt deploy` turns into joint targets by inverse kinematics.
+    /// Implies --hand-pose.
+    #[arg(long, default_value = "joints", value_parser = ["joints", "cartesian"])]
+    pub action_space: String,
+    /// Train on the episodes of this simulated task only (sim.json names each episode's task).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Cameras the policy sees, comma-separated (default: every camera with the paper preset,
+    /// none with cpu); "none" for none.
+    #[arg(long)]
+    pub cameras: Option<String>,
+    /// Continue from the run's last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop after this many steps (checkpointed; continue with --resume): training in slices.
+    #[arg(long)]
+    pub stop_after: Option<u64>,
+    /// The burn device: cpu (flex), wgpu or cuda (built with `--features wgpu|cuda`).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// The engine of the training steps (docs/guide/policy.md, "Training backends").
+    #[arg(long, value_enum, default_value_t = TrainBackend::Auto)]
+    pub backend: TrainBackend,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
 }
 
-#[cfg(not(all(feature = "wgpu", feature = "cuda")))]
-fn built_without(device: &str) -> CliError {
-    CliError::usage(format!(
-        "--device {device}: this volt was built without it; rebuild with `cargo build --release -p volt --features {device}`"
-    ))
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// A run directory written by `volt train`.
+    pub run: PathBuf,
+    /// The ONNX file to write.
+    #[arg(long)]
+    pub onnx: PathBuf,
+    /// Also run the file in ONNX Runtime and compare a whole 10-step chunk with the burn model.
+    #[arg(long)]
+    pub check: bool,
+    /// libonnxruntime.so (default: $ORT_DYLIB_PATH, else .tools/onnxruntime/ of the checkout).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+}
+
+/// Which engine trains the policy.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainBackend {
+    /// A resumed run's own engine; else fused where it applies (the CPU, a model without
+    /// cameras), else burn.
+    Auto,
+    /// The state network's step written out over sgemm (volt-fused): CPU only, no cameras.
+    Fused,
+    /// burn's autodiff: every model, every --device.
+    Burn,
 }
 
 /// Episodes resampled as a training run asks: every version of every demo.
@@ -200,7 +297,7 @@ pub(crate) fn prepare(args: &TrainArgs) -> Result<Prepared, CliError> {
             ));
         }
     }
-    let rates: Rates = args.rates.parse().map_err(|e| CliError::usage(format!("--rates {}: {e}", args.rates)))?;
+    let rates = args.rates;
     let labels: Vec<Labels> = match &args.labels {
         Some(dir) => episodes.iter().map(|e| labels_for(dir, e, episodes.len() == 1)).collect::<Result<_, _>>()?,
         None => Vec::new(),
@@ -337,7 +434,7 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
         progress: !args.quiet && !args.json,
         stop_after: args.stop_after,
     };
-    let report = crate::policy::train::train(&set, &spec, &options)?;
+    let report = volt_policy::train::train(&set, &spec, &options)?;
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&report).unwrap()).ok();
     } else {
@@ -360,49 +457,6 @@ pub(crate) fn train(args: &TrainArgs, out: &mut dyn Write, err: &mut dyn Write) 
         .ok();
     }
     Ok(0)
-}
-
-/// A query of random observations and noise for comparing two predictors.
-pub(crate) fn random_query(spec: &PolicySpec, seed: u64, with_future: bool) -> ChunkQuery {
-    let mut rng = fastrand::Rng::with_seed(seed);
-    let m = &spec.model;
-    // Observations inside the data's range: unnormalise uniform values in [−1, 1].
-    let obs_norm: Vec<f32> = (0..m.obs_horizon * m.obs_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
-    let future_norm: Vec<f32> = (0..m.future_horizon * m.action_dim).map(|_| rng.f32() * 2.0 - 1.0).collect();
-    ChunkQuery {
-        obs: spec.obs_normalizer.unnormalize(&obs_norm),
-        images: m
-            .image
-            .as_ref()
-            .map(|i| (0..m.obs_horizon * i.cameras.len() * 3 * i.height_px * i.width_px).map(|_| rng.f32()).collect()),
-        future: with_future.then(|| spec.action_normalizer.unnormalize(&future_norm)),
-        guidance_weight: 1.5,
-        noise: crate::policy::proxy::normal_noise(&mut rng, m.pred_horizon * m.action_dim),
-    }
-}
-
-/// The largest difference between burn and ONNX Runtime over every DDIM step of one chunk,
-/// with and without the future-action conditioning.
-pub(crate) fn compare_with_onnx(
-    spec: &PolicySpec,
-    model: &crate::policy::model::Denoiser,
-    policy: &mut onnx_runtime::OnnxPolicy,
-) -> Result<f32, String> {
-    let ddim = Ddim::squaredcos_cap_v2(spec.preset.train.train_diffusion_steps, spec.preset.train.inference_steps)
-        .map_err(|e| e.to_string())?;
-    let mut burn = BurnPredictor { model, spec, device: Device::default() };
-    let mut worst = 0.0f32;
-    for (seed, future) in [(1, false), (2, true)] {
-        let query = random_query(spec, seed, future);
-        let a = sample_chunk(&mut burn, spec, &ddim, &query)?;
-        let b = sample_chunk(policy, spec, &ddim, &query)?;
-        for (x, y) in a.samples.iter().flatten().zip(b.samples.iter().flatten()) {
-            // A NaN on either side is no agreement (f32::max would skip it).
-            let difference = (x - y).abs();
-            worst = if difference.is_nan() { f32::INFINITY } else { worst.max(difference) };
-        }
-    }
-    Ok(worst)
 }
 
 pub(crate) fn export(args: &ExportArgs, out: &mut dyn Write) -> Result<i32, CliError> {

@@ -5,12 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use volt::catalog::Catalog;
 use volt_app::api::Precondition;
 use volt_datasets::frames::rgb_frames;
 use volt_datasets::labels_input::{self, ReplyOptions};
 use volt_datasets::mcap_read::{ReadOptions, TimeBase};
 use volt_datasets::Dataset;
+use volt_serve::catalog::Catalog;
 
 /// One format: its fixtures (relative to the repository root; a directory is copied whole and
 /// one file in it mutated) and its reader.
@@ -140,14 +140,14 @@ fn read_sim_json(path: &Path) -> Result<String, String> {
 }
 
 fn read_run_json(path: &Path) -> Result<String, String> {
-    let spec = volt::policy::train::read_spec(path.parent().expect("run.json lies in a run")).map_err(text)?;
+    let spec = volt_policy::train::read_spec(path.parent().expect("run.json lies in a run")).map_err(text)?;
     Ok(format!("preset {}", spec.preset.name))
 }
 
 /// An exported policy through ONNX Runtime, as `volt deploy` opens it.
 fn read_onnx(path: &Path) -> Result<String, String> {
-    let library = volt::policy::onnx_runtime::find_library(None).map_err(text)?;
-    let policy = volt::policy::onnx_runtime::OnnxPolicy::open(path, &library, 1).map_err(text)?;
+    let library = volt_policy::onnx_runtime::find_library(None).map_err(text)?;
+    let policy = volt_policy::onnx_runtime::OnnxPolicy::open(path, &library, 1).map_err(text)?;
     Ok(format!("{} actions", policy.spec.action_columns.len()))
 }
 

@@ -10,6 +10,7 @@ use volt_core::vlm_chunks::ChunkSpan;
 use volt_core::vlm_request::batch_line;
 
 use super::{assemble, chunk_index, labels_from_response, manifest_path, span_of, Pending, RequestPlan};
+use crate::commands::label::LabelArgs;
 use crate::commands::prelude::*;
 use volt_datasets::output_dir::OutputDir;
 use volt_datasets::Dataset;
@@ -151,7 +152,7 @@ pub(crate) fn read_batch(
         write_atomic(&output.path().join(name), labels.to_json().as_bytes())?;
     }
     write_json_atomic(
-        &output.path().join(crate::commands::label::LABEL_REPORT),
+        &output.path().join(volt_datasets::labels_input::LABEL_REPORT),
         &json!({"method": "volt", "batch": results, "episodes": report}),
     )?;
     let target = output.commit()?;

@@ -7,6 +7,7 @@ use volt_core::prompts::Example;
 
 use super::{cameras_of, fit, mp4_of};
 use crate::commands::prelude::*;
+use crate::commands::prompt::ExamplesArgs;
 use volt_datasets::frames::{jpeg_frames, picks_at};
 use volt_datasets::output_dir::OutputDir;
 use volt_datasets::Dataset;

@@ -13,9 +13,10 @@ use volt_core::vlm::completion_content;
 use volt_core::vlm_chunks::ChunkSpan;
 
 use super::{assemble, chunk_index, episode_key, labels_from_response, Pending, Request, RequestPlan};
+use crate::commands::label::LabelArgs;
 use crate::commands::prelude::*;
-use crate::vlm_client::{ClientOptions, VlmClient};
 use volt_datasets::Dataset;
+use volt_vlm::client::{ClientOptions, VlmClient};
 
 /// What came back for one request.
 struct Outcome {
@@ -346,6 +347,6 @@ pub(crate) fn run_live(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Writ
     }
     let report =
         serde_json::json!({"method": "volt", "dataset": args.path, "model": args.volt.model, "episodes": summary});
-    write_json_atomic(&out_dir.join(crate::commands::label::LABEL_REPORT), &report)?;
+    write_json_atomic(&out_dir.join(volt_datasets::labels_input::LABEL_REPORT), &report)?;
     Ok(0)
 }

@@ -31,7 +31,9 @@ use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
 use volt_core::vlm_chunks::{chunk_spans, merge_chunks, ChunkSpan};
 use volt_core::vlm_request::{chat_request, request_key, RequestOptions, Sampling, Video};
 
+use super::label::{LabelArgs, VideoChoice};
 use super::prelude::*;
+use super::prompt::ExamplesChoice;
 use volt_datasets::frames::{jpeg_frames, picks_at};
 use volt_datasets::Dataset;
 
@@ -166,12 +168,12 @@ impl RequestPlan {
             return Err(CliError::usage("--fps must be a positive frame rate, e.g. 2"));
         }
         let set = match &args.volt.prompts {
-            Some(dir) => crate::prompt_dir::load_prompt_set(dir)?,
+            Some(dir) => volt_vlm::prompt_dir::load_prompt_set(dir)?,
             None => args.volt.prompt.embedded(),
         };
         let examples = match args.volt.examples {
             Some(ExamplesChoice::None) => Vec::new(),
-            _ => crate::prompt_dir::load_examples(args.volt.prompts.as_deref())?,
+            _ => volt_vlm::prompt_dir::load_examples(args.volt.prompts.as_deref())?,
         };
         // Each example's mp4: from the examples folder of --prompts, or the bundled ones.
         let folder = args.volt.prompts.as_ref().map(|d| d.join("examples"));
@@ -186,7 +188,7 @@ impl RequestPlan {
                             CliError::file(&path, format!("cannot read the video of example {name}: {e}"))
                         })?
                     }
-                    None => crate::prompt_dir::bundled_video(file)
+                    None => volt_vlm::prompt_dir::bundled_video(file)
                         .ok_or_else(|| CliError::usage(format!("example {name}: no bundled video {file}")))?
                         .to_vec(),
                 };

@@ -21,11 +21,11 @@ use volt_core::episode::Episode;
 use volt_core::schema::{labels_file_name, Labels};
 use volt_core::sim::tasks::Layout;
 
-use crate::commands::now;
-use crate::error::CliError;
+use crate::ServeError;
 use volt_datasets::frames::jpeg_frames;
 use volt_datasets::sim_dir::{read_layouts, SIM_FILE};
 use volt_datasets::Dataset;
+use volt_files::now_rfc3339 as now;
 use volt_files::output::write_atomic;
 
 /// JPEG quality of served frames.
@@ -62,12 +62,12 @@ fn invalid(what: impl Into<String>) -> Failure {
     Failure::new(FailureKind::Invalid, what)
 }
 
-fn internal(error: CliError) -> Failure {
+fn internal(error: impl std::fmt::Display) -> Failure {
     Failure::new(FailureKind::Other, error.to_string())
 }
 
 /// The labels directories given as `NAME=DIR` or `DIR` (named after the directory).
-pub fn labellings_arg(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, CliError> {
+pub fn labellings_arg(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, ServeError> {
     dirs.iter()
         .map(|arg| {
             let (name, dir) = match arg.split_once('=') {
@@ -79,13 +79,13 @@ pub fn labellings_arg(dirs: &[String]) -> Result<Vec<(String, PathBuf)>, CliErro
                 }
             };
             if !dir.is_dir() {
-                return Err(CliError::file(
+                return Err(ServeError::file(
                     &dir,
                     "is not a labels directory (one <episode id>.labels.json per episode)",
                 ));
             }
             if name == "human" {
-                return Err(CliError::usage(format!(
+                return Err(ServeError::Invalid(format!(
                     "--labels {arg}: \"human\" is the editable lane; give it with --human"
                 )));
             }
@@ -136,9 +136,9 @@ impl Catalog {
         path: &Path,
         labellings: Vec<(String, PathBuf)>,
         human_dir: PathBuf,
-    ) -> Result<Self, CliError> {
+    ) -> Result<Self, ServeError> {
         std::fs::create_dir_all(&human_dir)
-            .map_err(|e| CliError::file(&human_dir, format!("cannot create the human labels directory: {e}")))?;
+            .map_err(|e| ServeError::file(&human_dir, format!("cannot create the human labels directory: {e}")))?;
         let labellings = lanes_of(path, &dataset, labellings, &human_dir);
         let layouts = if path.join(SIM_FILE).is_file() { read_layouts(path)? } else { BTreeMap::new() };
         Ok(Catalog {
@@ -226,9 +226,8 @@ impl Catalog {
             Some(frames) => frames,
             None => {
                 let all: Vec<usize> = (0..e.frame_count()).collect();
-                let encoded = Arc::new(
-                    jpeg_frames(&self.dataset, number, camera, &all, FRAME_QUALITY).map_err(|e| internal(e.into()))?,
-                );
+                let encoded =
+                    Arc::new(jpeg_frames(&self.dataset, number, camera, &all, FRAME_QUALITY).map_err(internal)?);
                 self.frames.lock().expect("frame cache").insert(key, encoded.clone());
                 encoded
             }
@@ -302,12 +301,12 @@ impl Catalog {
         if let Some(previous) = &previous {
             let history = self.human_dir.join("history");
             std::fs::create_dir_all(&history)
-                .map_err(|err| internal(CliError::file(&history, format!("cannot create: {err}"))))?;
+                .map_err(|err| internal(ServeError::file(&history, format!("cannot create: {err}"))))?;
             let stamp = now().replace(':', "-");
             let kept = history.join(format!("{id}.{stamp}.{}.labels.json", revision(previous)));
-            write_atomic(&kept, previous).map_err(|e| internal(e.into()))?;
+            write_atomic(&kept, previous).map_err(internal)?;
         }
-        write_atomic(&target, text.as_bytes()).map_err(|e| internal(e.into()))?;
+        write_atomic(&target, text.as_bytes()).map_err(internal)?;
         Ok(Saved { saved: target.display().to_string(), revision: revision(text.as_bytes()) })
     }
 }

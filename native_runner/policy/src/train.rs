@@ -20,7 +20,7 @@ use volt_core::diffusion::{ema_decay, lr_multiplier, Ddim};
 use super::data::{TrainingSet, Windows};
 use super::model::{Denoiser, DenoiserInput};
 use super::{PolicySpec, Prediction};
-use crate::error::CliError;
+use crate::PolicyError;
 
 pub const SPEC_FILE: &str = "run.json";
 pub const CHECKPOINT_DIR: &str = "checkpoints";
@@ -156,22 +156,22 @@ fn checkpoint_dir(out: &Path) -> PathBuf {
     out.join(CHECKPOINT_DIR)
 }
 
-fn record_error(path: &Path, e: impl std::fmt::Display) -> CliError {
-    CliError::file(path, format!("{e}"))
+fn record_error(path: &Path, e: impl std::fmt::Display) -> PolicyError {
+    PolicyError::file(path, format!("{e}"))
 }
 
 /// Saves a module through a temporary file renamed into place.
-fn save_module<M: Module>(module: M, path: &Path) -> Result<(), CliError> {
+fn save_module<M: Module>(module: M, path: &Path) -> Result<(), PolicyError> {
     let tmp = path.with_extension("tmp.bpk");
     module.save_file(&tmp).map_err(|e| record_error(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| record_error(path, e))
 }
 
 /// Loads a model of `spec`'s shape from a burnpack file.
-pub fn load_model(spec: &PolicySpec, path: &Path, device: &Device) -> Result<Denoiser, CliError> {
-    let model = Denoiser::new(&spec.model, device).map_err(|e| CliError::file(path, e))?;
+pub fn load_model(spec: &PolicySpec, path: &Path, device: &Device) -> Result<Denoiser, PolicyError> {
+    let model = Denoiser::new(&spec.model, device).map_err(|e| PolicyError::file(path, e))?;
     model.try_load_file(path).map_err(|e| {
-        CliError::file(
+        PolicyError::file(
             path,
             format!("does not hold this run's model ({e}); was it written by another version or preset?"),
         )
@@ -179,18 +179,18 @@ pub fn load_model(spec: &PolicySpec, path: &Path, device: &Device) -> Result<Den
 }
 
 /// Reads a run's spec.
-pub fn read_spec(run: &Path) -> Result<PolicySpec, CliError> {
+pub fn read_spec(run: &Path) -> Result<PolicySpec, PolicyError> {
     let path = run.join(SPEC_FILE);
     if !path.is_file() {
-        return Err(CliError::file(run, format!("has no {SPEC_FILE}: give a directory written by `volt train`")));
+        return Err(PolicyError::file(run, format!("has no {SPEC_FILE}: give a directory written by `volt train`")));
     }
     let spec: PolicySpec = serde_json::from_value(volt_files::output::read_json(&path)?)
-        .map_err(|e| CliError::file(&path, format!("{e}; it was not written by this version of `volt train`")))?;
-    spec.check().map_err(|e| CliError::file(&path, format!("{e}; train the run again")))?;
+        .map_err(|e| PolicyError::file(&path, format!("{e}; it was not written by this version of `volt train`")))?;
+    spec.check().map_err(|e| PolicyError::file(&path, format!("{e}; train the run again")))?;
     Ok(spec)
 }
 
-fn save_checkpoint(out: &Path, engine: &dyn Engine, step: u64, losses: &[LossRow]) -> Result<(), CliError> {
+fn save_checkpoint(out: &Path, engine: &dyn Engine, step: u64, losses: &[LossRow]) -> Result<(), PolicyError> {
     let root = checkpoint_dir(out);
     let dir = step_dir(out, step);
     std::fs::create_dir_all(&dir).map_err(|e| record_error(&dir, e))?;
@@ -223,7 +223,7 @@ fn step_dir(out: &Path, step: u64) -> PathBuf {
 
 const STEP_PREFIX: &str = "step-";
 
-fn write_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
+fn write_losses(out: &Path, losses: &[LossRow]) -> Result<(), PolicyError> {
     let mut csv = String::from("step,loss,learning_rate\n");
     for row in losses {
         csv.push_str(&format!("{},{},{}\n", row.step, row.loss, row.learning_rate));
@@ -232,13 +232,13 @@ fn write_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
 }
 
 /// Reads `loss.csv`.
-pub fn read_losses(out: &Path) -> Result<Vec<LossRow>, CliError> {
+pub fn read_losses(out: &Path) -> Result<Vec<LossRow>, PolicyError> {
     let path = out.join(LOSS_CSV);
     let mut reader = csv::Reader::from_path(&path).map_err(|e| record_error(&path, e))?;
     reader.deserialize().collect::<Result<Vec<LossRow>, _>>().map_err(|e| record_error(&path, e))
 }
 
-fn plot_losses(out: &Path, losses: &[LossRow]) -> Result<(), CliError> {
+fn plot_losses(out: &Path, losses: &[LossRow]) -> Result<(), PolicyError> {
     let raw: Vec<(f64, f64)> = losses.iter().map(|r| (r.step as f64, r.loss)).collect();
     // A running mean over 1 % of the run shows the trend through the batch noise.
     let window = (losses.len() / 100).max(1);
@@ -290,10 +290,10 @@ fn draws(ctx: &StepContext, step: u64) -> Draws {
 /// One engine's model, EMA model and optimiser state.
 trait Engine {
     /// One optimiser step and EMA update; the batch's loss before the step.
-    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, CliError>;
+    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, PolicyError>;
     /// Writes the model, the EMA model and the optimiser state into a checkpoint folder.
-    fn save(&self, dir: &Path) -> Result<(), CliError>;
-    fn ema_model(&self) -> Result<Denoiser, CliError>;
+    fn save(&self, dir: &Path) -> Result<(), PolicyError>;
+    fn ema_model(&self) -> Result<Denoiser, PolicyError>;
     fn parameters(&self) -> usize;
     fn backend(&self) -> Backend;
     fn shards(&self) -> Option<usize>;
@@ -309,19 +309,19 @@ struct BurnEngine {
 }
 
 impl BurnEngine {
-    fn new(spec: &PolicySpec, device: &Device) -> Result<Self, CliError> {
+    fn new(spec: &PolicySpec, device: &Device) -> Result<Self, PolicyError> {
         let device = device.clone().autodiff();
         // The initial weights come from the seed too.
         device.seed(spec.seed);
-        let model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
+        let model = Denoiser::new(&spec.model, &device).map_err(PolicyError::invalid)?;
         Ok(BurnEngine { ema: model.valid(), model: Some(model), optim: optimizer(spec), device })
     }
 
-    fn load(spec: &PolicySpec, dir: &Path, plain: &Device) -> Result<Self, CliError> {
+    fn load(spec: &PolicySpec, dir: &Path, plain: &Device) -> Result<Self, PolicyError> {
         let device = plain.clone().autodiff();
         let optimizer_path = dir.join("optimizer.bpk");
         if !optimizer_path.is_file() {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 dir,
                 "holds no burn optimiser state (optimizer.bpk): the run was trained with --backend fused; resume it with that",
             ));
@@ -340,7 +340,7 @@ impl BurnEngine {
 }
 
 impl Engine for BurnEngine {
-    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, CliError> {
+    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, PolicyError> {
         let (spec, device) = (ctx.spec, &self.device);
         let train = &spec.preset.train;
         let batch_size = train.batch_size;
@@ -376,7 +376,7 @@ impl Engine for BurnEngine {
         Ok(loss_value)
     }
 
-    fn save(&self, dir: &Path) -> Result<(), CliError> {
+    fn save(&self, dir: &Path) -> Result<(), PolicyError> {
         save_module(self.model().clone(), &dir.join("model.bpk"))?;
         save_module(self.ema.clone(), &dir.join("ema.bpk"))?;
         let optim_path = dir.join("optimizer.bpk");
@@ -385,7 +385,7 @@ impl Engine for BurnEngine {
         std::fs::rename(&tmp, &optim_path).map_err(|e| record_error(&optim_path, e))
     }
 
-    fn ema_model(&self) -> Result<Denoiser, CliError> {
+    fn ema_model(&self) -> Result<Denoiser, PolicyError> {
         Ok(self.ema.clone())
     }
 
@@ -412,10 +412,11 @@ struct FusedEngine {
 }
 
 impl FusedEngine {
-    fn trainer(spec: &PolicySpec, shards: usize) -> Result<volt_fused::Trainer, CliError> {
-        let shape = super::fused::shape(&spec.model).map_err(|e| CliError::usage(format!("--backend fused: {e}")))?;
+    fn trainer(spec: &PolicySpec, shards: usize) -> Result<volt_fused::Trainer, PolicyError> {
+        let shape =
+            super::fused::shape(&spec.model).map_err(|e| PolicyError::invalid(format!("--backend fused: {e}")))?;
         volt_fused::Trainer::new(shape, spec.preset.train.batch_size, shards)
-            .map_err(|e| CliError::usage(format!("--backend fused: {e}")))
+            .map_err(|e| PolicyError::invalid(format!("--backend fused: {e}")))
     }
 
     fn adamw(spec: &PolicySpec, layout: &volt_fused::Layout) -> volt_fused::AdamW {
@@ -424,13 +425,13 @@ impl FusedEngine {
         volt_fused::AdamW::new(layout, betas, 1e-8, train.weight_decay as f32)
     }
 
-    fn new(spec: &PolicySpec, shards: usize) -> Result<Self, CliError> {
+    fn new(spec: &PolicySpec, shards: usize) -> Result<Self, PolicyError> {
         let trainer = Self::trainer(spec, shards)?;
         // The same initial weights as the burn engine's: burn draws them from the seed.
         let device = Device::default();
         device.seed(spec.seed);
-        let model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
-        let params = super::fused::flatten(&model, trainer.layout()).map_err(CliError::usage)?;
+        let model = Denoiser::new(&spec.model, &device).map_err(PolicyError::invalid)?;
+        let params = super::fused::flatten(&model, trainer.layout()).map_err(PolicyError::invalid)?;
         Ok(FusedEngine {
             config: spec.model.clone(),
             adamw: Self::adamw(spec, trainer.layout()),
@@ -440,19 +441,19 @@ impl FusedEngine {
         })
     }
 
-    fn load(spec: &PolicySpec, dir: &Path, shards: usize) -> Result<Self, CliError> {
+    fn load(spec: &PolicySpec, dir: &Path, shards: usize) -> Result<Self, PolicyError> {
         let trainer = Self::trainer(spec, shards)?;
         let device = Device::default();
-        let read = |name: &str| -> Result<Vec<f32>, CliError> {
+        let read = |name: &str| -> Result<Vec<f32>, PolicyError> {
             let path = dir.join(name);
             let model = load_model(spec, &path, &device)?;
-            super::fused::flatten(&model, trainer.layout()).map_err(|e| CliError::file(&path, e))
+            super::fused::flatten(&model, trainer.layout()).map_err(|e| PolicyError::file(&path, e))
         };
         let (params, ema) = (read("model.bpk")?, read("ema.bpk")?);
         let mut adamw = Self::adamw(spec, trainer.layout());
         let path = dir.join(FUSED_OPTIMIZER_FILE);
         if !path.is_file() {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 dir,
                 format!(
                     "holds no {FUSED_OPTIMIZER_FILE}: the run was trained with --backend burn; resume it with that"
@@ -460,17 +461,18 @@ impl FusedEngine {
             ));
         }
         let (time, moment_1, moment_2) = read_fused_optimizer(&path, trainer.layout().len)?;
-        adamw.restore(time, moment_1, moment_2).map_err(|e| CliError::file(&path, e.to_string()))?;
+        adamw.restore(time, moment_1, moment_2).map_err(|e| PolicyError::file(&path, e.to_string()))?;
         Ok(FusedEngine { config: spec.model.clone(), trainer, params, ema, adamw })
     }
 
-    fn model(&self, values: &[f32]) -> Result<Denoiser, CliError> {
-        super::fused::to_model(&self.config, self.trainer.layout(), values, &Device::default()).map_err(CliError::usage)
+    fn model(&self, values: &[f32]) -> Result<Denoiser, PolicyError> {
+        super::fused::to_model(&self.config, self.trainer.layout(), values, &Device::default())
+            .map_err(PolicyError::invalid)
     }
 }
 
 impl Engine for FusedEngine {
-    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, CliError> {
+    fn step(&mut self, ctx: &StepContext, step: u64, learning_rate: f64, ema_decay: f64) -> Result<f32, PolicyError> {
         let spec = ctx.spec;
         let mut draws = draws(ctx, step);
         let Windows { obs, actions, future, .. } = ctx.set.windows(&draws.picks, &spec.model);
@@ -501,15 +503,15 @@ impl Engine for FusedEngine {
         let loss = self
             .trainer
             .loss_and_gradients(&self.params, &batch, Some(dropout_seed))
-            .map_err(|e| CliError::usage(format!("fused training step: {e}")))?;
+            .map_err(|e| PolicyError::invalid(format!("fused training step: {e}")))?;
         self.adamw
             .step(&mut self.params, self.trainer.gradients(), learning_rate)
-            .map_err(|e| CliError::usage(format!("fused optimiser step: {e}")))?;
+            .map_err(|e| PolicyError::invalid(format!("fused optimiser step: {e}")))?;
         volt_fused::ema_update(&mut self.ema, &self.params, ema_decay);
         Ok(loss as f32)
     }
 
-    fn save(&self, dir: &Path) -> Result<(), CliError> {
+    fn save(&self, dir: &Path) -> Result<(), PolicyError> {
         save_module(self.model(&self.params)?, &dir.join("model.bpk"))?;
         save_module(self.model(&self.ema)?, &dir.join("ema.bpk"))?;
         let mut bytes = Vec::with_capacity(FUSED_HEADER + 8 * self.params.len());
@@ -522,7 +524,7 @@ impl Engine for FusedEngine {
         Ok(volt_files::output::write_atomic(&dir.join(FUSED_OPTIMIZER_FILE), &bytes)?)
     }
 
-    fn ema_model(&self) -> Result<Denoiser, CliError> {
+    fn ema_model(&self) -> Result<Denoiser, PolicyError> {
         self.model(&self.ema)
     }
 
@@ -544,21 +546,21 @@ impl Engine for FusedEngine {
 const FUSED_MAGIC: &[u8; 8] = b"VOLTADW1";
 const FUSED_HEADER: usize = 24;
 
-fn read_fused_optimizer(path: &Path, parameters: usize) -> Result<(u64, Vec<f32>, Vec<f32>), CliError> {
+fn read_fused_optimizer(path: &Path, parameters: usize) -> Result<(u64, Vec<f32>, Vec<f32>), PolicyError> {
     let bytes = std::fs::read(path).map_err(|e| record_error(path, e))?;
     if bytes.len() < FUSED_HEADER || &bytes[..8] != FUSED_MAGIC {
-        return Err(CliError::file(path, "is not a fused optimiser state (bad header); train the run again"));
+        return Err(PolicyError::file(path, "is not a fused optimiser state (bad header); train the run again"));
     }
     let word = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().expect("8 bytes"));
     let (time, count) = (word(8), word(16));
     if count != parameters as u64 {
-        return Err(CliError::file(
+        return Err(PolicyError::file(
             path,
             format!("holds {count} parameters' moments where this run's model has {parameters}; train the run again"),
         ));
     }
     if bytes.len() != FUSED_HEADER + 8 * parameters {
-        return Err(CliError::file(
+        return Err(PolicyError::file(
             path,
             format!(
                 "is {} bytes where {parameters} parameters' moments take {}; the file is cut or corrupt",
@@ -577,12 +579,12 @@ fn read_fused_optimizer(path: &Path, parameters: usize) -> Result<(u64, Vec<f32>
 }
 
 /// Trains (or resumes) a run of `spec` on `set`, writing into `options.out`.
-pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Result<TrainReport, CliError> {
+pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Result<TrainReport, PolicyError> {
     let out = &options.out;
     std::fs::create_dir_all(out).map_err(|e| record_error(out, e))?;
     let train = &spec.preset.train;
     let ddim = Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps)
-        .map_err(|e| CliError::usage(format!("preset {}: {e}", spec.preset.name)))?;
+        .map_err(|e| PolicyError::invalid(format!("preset {}: {e}", spec.preset.name)))?;
 
     let mut losses = Vec::new();
     let mut start = 0;
@@ -607,7 +609,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             ("seed", saved.seed != spec.seed),
         ];
         if let Some((what, _)) = differs.iter().find(|(_, differs)| *differs) {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 &out.join(SPEC_FILE),
                 format!(
                     "the run was started with another {what}; resume with the same dataset and options or use a new --out"
@@ -617,7 +619,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
         let state: CheckpointState = serde_json::from_value(volt_files::output::read_json(&state_path)?)
             .map_err(|e| record_error(&state_path, e))?;
         if state.backend != options.backend {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 &state_path,
                 format!(
                     "the run was trained with the {} backend; resume it with --backend {}",
@@ -639,7 +641,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
             }
         }
     } else if options.resume {
-        return Err(CliError::file(out, "has no checkpoint to resume from; drop --resume to start the run"));
+        return Err(PolicyError::file(out, "has no checkpoint to resume from; drop --resume to start the run"));
     } else {
         // A fresh run: an earlier run's final model or checkpoints in --out would otherwise be
         // exported, or resumed, as this one's.
@@ -680,7 +682,7 @@ pub fn train(set: &TrainingSet, spec: &PolicySpec, options: &TrainOptions) -> Re
         let decay = ema_decay(step, train.ema_inv_gamma, train.ema_power, train.ema_max_decay);
         let loss_value = engine.step(&ctx, step, learning_rate, decay)?;
         if !loss_value.is_finite() {
-            return Err(CliError::usage(format!(
+            return Err(PolicyError::invalid(format!(
                 "the loss became {loss_value} at step {step}: lower the learning rate (preset {})",
                 spec.preset.name
             )));

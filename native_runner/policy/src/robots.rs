@@ -18,7 +18,7 @@ use volt_core::sim::scene::{Scene, SimConfig};
 use volt_core::sim::tasks::{Layout, Outcome, TaskMonitor};
 use volt_core::sim::view::{scene_primitives, view_projection, CameraSpec};
 
-use crate::policy::data::chw_bytes;
+use crate::data::chw_bytes;
 use volt_render::offscreen::Offscreen;
 
 /// One observation's camera images [cameras × 3 × h × w] in [0, 1], or why rendering failed.

@@ -362,7 +362,7 @@ fn demo(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::hand_pose_from_features;
+    use crate::hand_pose_from_features;
     use volt_core::episode::Series;
     use volt_core::robot::hand_pose;
 
@@ -398,7 +398,7 @@ mod tests {
         assert_eq!(window, vec![0.0, 0.0, 0.08, 10.0, -1.0, 0.0, 20.0, -2.0, 0.0]);
         // The spec's inverse gives the absolute targets back.
         let mut absolute = window.clone();
-        crate::policy::to_absolute(&mut absolute, 3, &set.relative, &set.demos[0].obs[2 * 3..3 * 3]);
+        crate::to_absolute(&mut absolute, 3, &set.relative, &set.demos[0].obs[2 * 3..3 * 3]);
         assert_eq!(absolute, vec![20.0, -2.0, 0.08, 30.0, -3.0, 0.0, 40.0, -4.0, 0.0]);
         // The normaliser covers the offsets, not the positions: joint 1 spans [0, 20] rather
         // than [10, 40].
@@ -422,7 +422,7 @@ mod tests {
         let franka = Episode { state: Series::from_rows(names, &rows).unwrap(), ..episode() };
         let source = SourceEpisode { episode: &franka, layout: None, images: None };
         let set = TrainingSet::new(&[source], options(true, true, ActionSpace::Joints), None).unwrap();
-        assert_eq!(set.obs.width(), 8 + crate::policy::HAND_POSE_WIDTH);
+        assert_eq!(set.obs.width(), 8 + crate::HAND_POSE_WIDTH);
         let row = &set.demos[0].obs[..set.obs.width()];
         let pose = volt_core::robot::hand_pose(&q);
         let rotation = pose.rotation.to_rotation_matrix();
@@ -464,7 +464,7 @@ mod tests {
         // Without --hand-pose: Cartesian actions imply it.
         let set = TrainingSet::new(&[source], options(false, true, ActionSpace::Cartesian), None).unwrap();
         assert!(set.obs.hand_pose);
-        assert_eq!(set.action_columns.len(), crate::policy::HAND_POSE_WIDTH + 1);
+        assert_eq!(set.action_columns.len(), crate::HAND_POSE_WIDTH + 1);
         assert_eq!(set.action_columns[..3], ["tcp_x_m", "tcp_y_m", "tcp_z_m"]);
         assert_eq!(set.action_columns[9], "gripper");
         assert_eq!(set.relative, vec![(0, 8), (1, 9), (2, 10)]);
@@ -481,7 +481,7 @@ mod tests {
         let row = &window[10..20];
         assert!((nalgebra::Vector3::new(row[0], row[1], row[2]).cast::<f64>() - offset).norm() < 1e-6);
         let mut absolute = row.to_vec();
-        crate::policy::to_absolute(&mut absolute, 10, &set.relative, &set.demos[0].obs[2 * 17..3 * 17]);
+        crate::to_absolute(&mut absolute, 10, &set.relative, &set.demos[0].obs[2 * 17..3 * 17]);
         let back = hand_pose_from_features(&absolute).unwrap();
         assert!((back.translation.vector - next.translation.vector).norm() < 1e-5);
         assert!(back.rotation.angle_to(&next.rotation) < 1e-5);
@@ -527,7 +527,7 @@ mod tests {
         // The offsets imply the hand pose and the object poses.
         assert!(set.obs.hand_pose && set.obs.object_offsets);
         assert_eq!(set.obs.objects, ["cup", "plate"]);
-        let poses = 8 + crate::policy::HAND_POSE_WIDTH + 4 * 2;
+        let poses = 8 + crate::HAND_POSE_WIDTH + 4 * 2;
         assert_eq!(set.obs.width(), poses + 3 * 2);
         let width = set.obs.width();
         for t in [0, 4] {

@@ -1,20 +1,30 @@
 //! The diffusion policy: its network in burn ([`model`]), training samples from a dataset
 //! ([`data`]), the training loop ([`train`]), the hand-written ONNX exporter ([`onnx`]) and
-//! chunk sampling through either burn or ONNX Runtime ([`sampler`], [`onnx_runtime`]).
+//! chunk sampling through either burn or ONNX Runtime ([`sampler`], [`onnx_runtime`]),
+//! the export's check against burn ([`check`]), asynchronous chunked deployment ([`deploy`])
+//! on the robots of [`robots`] (the simulated Franka, a fake arm) or the real one
+//! (`franka_arm`, feature `franka`), and the training step of `volt-fused` bridged ([`fused`]).
 //!
 //! A training run is a directory: `run.json` (presets, shapes, normalisers, observation
 //! layout), `checkpoints/` (`step-N/`: model, EMA model, optimiser state; `state.json` names
 //! N), `loss.csv`, `loss.png` and, at the end, `model.bpk` (the EMA weights).
 
+pub mod check;
 pub mod data;
 pub mod deploy;
+mod error;
+#[cfg(feature = "franka")]
+pub mod franka_arm;
 pub mod fused;
 pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
 pub mod proxy;
+pub mod robots;
 pub mod sampler;
 pub mod train;
+
+pub use error::PolicyError;
 
 use serde::{Deserialize, Serialize};
 use volt_core::diffusion::Normalizer;
@@ -513,8 +523,8 @@ mod tests {
     }
 }
 
-#[cfg(test)]
-pub(crate) mod test_support {
+/// For tests here and in the crates above: a policy small enough to train in a test.
+pub mod test_support {
     use super::*;
 
     /// A tiny untrained policy spec.

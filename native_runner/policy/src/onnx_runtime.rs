@@ -11,19 +11,19 @@ use ort::value::Tensor;
 use super::onnx::{input_names, OUTPUT};
 use super::sampler::{NetInput, NoisePredictor, Stacked};
 use super::PolicySpec;
-use crate::error::CliError;
+use crate::PolicyError;
 
 /// The ONNX Runtime release install-prereqs.sh fetches.
 pub const ORT_VERSION: &str = "1.32.0";
 
 /// Where libonnxruntime is: `explicit`, else $ORT_DYLIB_PATH, else `.tools/onnxruntime/` of the
 /// current directory or of a directory above the `volt` executable (a checkout's build).
-pub fn find_library(explicit: Option<&Path>) -> Result<PathBuf, CliError> {
+pub fn find_library(explicit: Option<&Path>) -> Result<PathBuf, PolicyError> {
     if let Some(path) = explicit {
         return if path.is_file() {
             Ok(path.to_path_buf())
         } else {
-            Err(CliError::file(path, "is not a file: give the path of libonnxruntime.so"))
+            Err(PolicyError::file(path, "is not a file: give the path of libonnxruntime.so"))
         };
     }
     if let Some(path) = std::env::var_os("ORT_DYLIB_PATH") {
@@ -31,7 +31,7 @@ pub fn find_library(explicit: Option<&Path>) -> Result<PathBuf, CliError> {
         return if path.is_file() {
             Ok(path)
         } else {
-            Err(CliError::file(&path, "(from ORT_DYLIB_PATH) is not a file"))
+            Err(PolicyError::file(&path, "(from ORT_DYLIB_PATH) is not a file"))
         };
     }
     let relative = PathBuf::from(".tools/onnxruntime").join(format!("libonnxruntime.so.{ORT_VERSION}"));
@@ -40,20 +40,20 @@ pub fn find_library(explicit: Option<&Path>) -> Result<PathBuf, CliError> {
         places.extend(exe.ancestors().skip(1).map(Path::to_path_buf));
     }
     places.iter().map(|p| p.join(&relative)).find(|p| p.is_file()).ok_or_else(|| {
-        CliError::usage(format!(
+        PolicyError::invalid(format!(
             "ONNX Runtime {ORT_VERSION} was not found: run `bash scripts/install-prereqs.sh`, set ORT_DYLIB_PATH or give --onnxruntime PATH"
         ))
     })
 }
 
 /// The process's ONNX Runtime environment (one per process; the first library found wins).
-pub fn environment(library: &Path) -> Result<&'static ort::environment::Environment, CliError> {
+pub fn environment(library: &Path) -> Result<&'static ort::environment::Environment, PolicyError> {
     static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
     let result = ENVIRONMENT.get_or_init(|| {
         let builder = ort::init_from(library).map_err(|e| format!("loading {}: {e}", library.display()))?;
         builder.with_name("volt").build().map_err(|e| format!("starting ONNX Runtime: {e}"))
     });
-    result.as_ref().map_err(|e| CliError::file(library, e))
+    result.as_ref().map_err(|e| PolicyError::file(library, e))
 }
 
 /// ONNX Runtime's intra-op threads where none are asked for: every core.
@@ -69,15 +69,15 @@ pub struct OnnxPolicy {
 
 impl OnnxPolicy {
     /// Opens `path`, reads its spec and checks its inputs against it.
-    pub fn open(path: &Path, library: &Path, threads: usize) -> Result<Self, CliError> {
+    pub fn open(path: &Path, library: &Path, threads: usize) -> Result<Self, PolicyError> {
         let env = environment(library)?;
-        let bytes = std::fs::read(path).map_err(|e| CliError::file(path, e))?;
+        let bytes = std::fs::read(path).map_err(|e| PolicyError::file(path, e))?;
         let session = Session::builder(env)
             .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
             .and_then(|mut b| b.commit_from_memory(&bytes))
-            .map_err(|e| CliError::file(path, format!("is not a policy ONNX Runtime can load: {e}")))?;
+            .map_err(|e| PolicyError::file(path, format!("is not a policy ONNX Runtime can load: {e}")))?;
         let spec_json = session.metadata().ok().and_then(|m| m.custom(PolicySpec::ONNX_KEY)).ok_or_else(|| {
-            CliError::file(
+            PolicyError::file(
                 path,
                 format!("has no \"{}\" metadata: export it with `volt export RUN --onnx FILE`", PolicySpec::ONNX_KEY),
             )
@@ -86,7 +86,7 @@ impl OnnxPolicy {
             .map_err(|e| e.to_string())
             .and_then(|spec: PolicySpec| spec.check().map(|()| spec))
             .map_err(|e| {
-                CliError::file(
+                PolicyError::file(
                     path,
                     format!(
                         "metadata \"{}\": {e}; export the run again with this version's `volt export RUN --onnx FILE`",
@@ -97,14 +97,14 @@ impl OnnxPolicy {
         let wanted = input_names(&spec);
         let found: Vec<&str> = session.inputs().iter().map(|o| o.name()).collect();
         if found != wanted {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 path,
                 format!("has inputs [{}] where a policy has [{}]", found.join(", "), wanted.join(", ")),
             ));
         }
         let outputs: Vec<&str> = session.outputs().iter().map(|o| o.name()).collect();
         if outputs != [OUTPUT] {
-            return Err(CliError::file(
+            return Err(PolicyError::file(
                 path,
                 format!("has outputs [{}] where a policy has one, \"{OUTPUT}\"", outputs.join(", ")),
             ));
@@ -116,7 +116,7 @@ impl OnnxPolicy {
             // The batch is dynamic (−1); every other dimension must be the spec's.
             let ok = shape.len() == dims.len() && shape.iter().zip(&dims).skip(1).all(|(a, b)| *a == *b as i64);
             if !ok {
-                return Err(CliError::file(
+                return Err(PolicyError::file(
                     path,
                     format!(
                         "input \"{}\" has shape {:?} where the policy's spec (obs {} × {}, actions {} × {}) needs [batch, {:?}]",
@@ -175,9 +175,9 @@ impl NoisePredictor for OnnxPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::model::Denoiser;
-    use crate::policy::onnx::export;
-    use crate::policy::test_support::spec;
+    use crate::model::Denoiser;
+    use crate::onnx::export;
+    use crate::test_support::spec;
     use burn::prelude::Device;
 
     fn library() -> PathBuf {
@@ -193,7 +193,7 @@ mod tests {
         std::fs::write(&path, export(&model, &spec)).unwrap();
         let mut policy = OnnxPolicy::open(&path, &library(), 1).unwrap();
         assert_eq!(policy.spec, spec);
-        let worst = crate::commands::train::compare_with_onnx(&spec, &model, &mut policy).unwrap();
+        let worst = crate::check::compare_with_onnx(&spec, &model, &mut policy).unwrap();
         assert!(worst < 1e-5, "max |Δ| {worst}");
     }
 

@@ -382,7 +382,7 @@ mod tests {
 
     #[test]
     fn the_network_predicts_noise_of_the_sample_shape_and_uses_the_future_switch() {
-        let spec = crate::policy::test_support::spec();
+        let spec = crate::test_support::spec();
         let device = Device::default();
         device.seed(7);
         let model = Denoiser::new(&spec.model, &device).unwrap();

@@ -518,7 +518,7 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::test_support::spec;
+    use crate::test_support::spec;
 
     #[test]
     fn every_linear_layer_of_the_decoder_is_a_gemm_and_every_attention_one_node() {

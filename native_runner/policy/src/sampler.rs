@@ -211,7 +211,7 @@ pub fn sample_chunk(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::test_support::spec;
+    use crate::test_support::spec;
 
     /// Predicts the same clean window whatever it is given.
     struct Constant(Vec<f32>);

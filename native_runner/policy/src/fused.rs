@@ -109,11 +109,11 @@ pub fn to_model(config: &ModelConfig, layout: &Layout, values: &[f32], device: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::model::DenoiserInput;
+    use crate::model::DenoiserInput;
 
     /// The test network with two layers, so a layer's output feeding the next is covered too.
     fn config() -> ModelConfig {
-        let mut config = crate::policy::test_support::spec().model;
+        let mut config = crate::test_support::spec().model;
         config.layers = 2;
         config.obs_dim = 5;
         config.action_dim = 3;
@@ -227,7 +227,7 @@ mod tests {
 
     #[test]
     fn camera_models_are_refused_with_the_reason() {
-        let spec = crate::policy::PolicySpec::untrained(crate::policy::Preset::cpu(), &["front".to_string()]);
+        let spec = crate::PolicySpec::untrained(crate::Preset::cpu(), &["front".to_string()]);
         let error = shape(&spec.model).unwrap_err();
         assert!(error.contains("cameras train through burn"), "{error}");
     }

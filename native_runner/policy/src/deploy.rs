@@ -161,6 +161,10 @@ impl DeployOptions {
 /// How the stop on excessive tracking error starts its message in `DeployReport::stopped`.
 pub const TRACKING_ERROR_STOP: &str = "tracking error";
 
+/// A rollout's `failure` when the tracking-error stop ended it (the other failures are the
+/// task's checks: "tipped", "spilled", "short of the bowl"…).
+pub const TRACKING_STOP_FAILURE: &str = "tracking-error stop";
+
 /// What a run did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct DeployReport {
@@ -525,9 +529,9 @@ pub fn run<P: NoisePredictor + Send>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::sampler::NetInput;
-    use crate::policy::test_support::spec;
     use crate::robots::{FakeArmConfig, FakeRobot};
+    use crate::sampler::NetInput;
+    use crate::test_support::spec;
     use volt_core::sim::demonstrator::start_configuration;
 
     /// Predicts zero noise after `delay`, and fails from call `fail_at` on.
@@ -586,7 +590,7 @@ mod tests {
         let mut goal = seed;
         goal[0] += 0.05;
         goal[3] -= 0.04;
-        let mut action: Vec<f32> = crate::policy::hand_pose_features(&goal).to_vec();
+        let mut action: Vec<f32> = crate::hand_pose_features(&goal).to_vec();
         action.push(0.08);
         let (q, miss) = joint_target(&spec, &action, &seed, DEFAULT_IK_DAMPING_M).unwrap();
         let (reached, wanted) = (hand_pose(&q), hand_pose(&goal));

@@ -2,6 +2,7 @@
 //! editor's requests from files, through the same [`Catalog`] as `volt serve`, on worker
 //! threads; over label files alone it shows their lanes from memory.
 
+use clap::Args;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
@@ -10,11 +11,25 @@ use volt_app::api::{DataSource, Failure, Reply, Request};
 use volt_app::memory_source::MemorySource;
 use volt_app::VoltApp;
 
-use crate::catalog::{labellings_arg, Catalog};
-use crate::cli::AppArgs;
+use super::dataset::RecordingArgs;
+use super::serve::LaneArgs;
 use crate::error::CliError;
 use volt_datasets::labels_input::{label_paths, read_label_file};
 use volt_datasets::Dataset;
+use volt_serve::catalog::{labellings_arg, Catalog};
+
+#[derive(Args, Debug)]
+pub struct AppArgs {
+    /// A dataset (MCAP, LeRobot, robomimic, ALOHA) to label, or label files and labels
+    /// directories to look at without one (each labelling a lane of its episode). None: the
+    /// bundled example labelling.
+    pub paths: Vec<PathBuf>,
+    /// With a dataset: its lanes (`--labels`) and where human labels go (`--human`).
+    #[command(flatten)]
+    pub lanes: LaneArgs,
+    #[command(flatten)]
+    pub recording: RecordingArgs,
+}
 
 /// Worker threads answering the editor's requests.
 const WORKERS: usize = 2;

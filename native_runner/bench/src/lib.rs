@@ -1,0 +1,82 @@
+//! The experiment runner behind `volt bench policies`: the paper's comparison in simulation.
+//! [`policies::run`] plans each task's rows ([`rows`]), runs the `volt` calls that record
+//! demos, label, train, export and roll out ([`jobs`] as child processes, [`steps`] in this
+//! process through the binary's dispatcher), reads the rollouts back ([`rollouts`]), and
+//! writes the tables, statistics ([`stats`]) and figures ([`report`]).
+
+pub mod jobs;
+pub mod policies;
+pub mod report;
+pub mod rollouts;
+pub mod rows;
+pub mod stats;
+pub mod steps;
+#[cfg(test)]
+mod tests;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use volt_core::sim::tasks::TaskKind;
+use volt_datasets::DatasetError;
+use volt_files::FileError;
+use volt_policy::PolicyError;
+
+/// What a run of the comparison is asked for (`volt bench policies`' flags, parsed).
+#[derive(Clone, Debug)]
+pub struct BenchSpec {
+    pub tasks: Vec<TaskKind>,
+    /// The training preset's name (`cpu`, `paper`).
+    pub preset: String,
+    /// Demos recorded per task.
+    pub demos: usize,
+    /// Training seeds per row.
+    pub seeds: usize,
+    /// Evaluation rollouts per policy.
+    pub rollouts: usize,
+    /// Optimiser steps (else the preset's, or the `cpu` preset's per-task steps).
+    pub steps: Option<u64>,
+    /// Control periods a rollout may take.
+    pub max_steps: usize,
+    /// Chunk smoothing widths in periods: one, or several chosen between on validation scenes.
+    pub smooth_sigma: Vec<f64>,
+    pub validation_rollouts: usize,
+    pub blend_steps: usize,
+    /// The vLLM server that labels the demos for the VLM row.
+    pub endpoint: Option<String>,
+    pub model: Option<String>,
+    pub out: PathBuf,
+    /// Trainings and rollout batches run at once.
+    pub jobs: usize,
+    /// `--rows`: a comma-separated list of row keys (every row without it).
+    pub rows: Option<String>,
+    pub onnxruntime: Option<PathBuf>,
+    /// The training device (`cpu`, `wgpu`, `cuda`).
+    pub device: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BenchError {
+    /// A file the bench wrote or reads back (a report, a log, a run) that is missing or wrong.
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    /// Settings that do not fit, or a step that failed.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl BenchError {
+    /// A problem with a file: `<path>: <problem>`.
+    pub fn file(path: &Path, problem: impl fmt::Display) -> Self {
+        BenchError::File(FileError::new(path, problem))
+    }
+
+    /// Settings that do not fit, or a step that failed.
+    pub fn invalid(problem: impl fmt::Display) -> Self {
+        BenchError::Invalid(problem.to_string())
+    }
+}

@@ -1,0 +1,135 @@
+//! A policy's rollouts: the scenes they run (evaluation or validation seeds), the file their
+//! report goes to, the `volt deploy` job that writes it, and the report read back.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use volt_core::sim::tasks::TaskKind;
+
+use crate::jobs::{fresh, Call, Job};
+use crate::steps::{path as p, s};
+use crate::{BenchError, BenchSpec};
+
+/// Rollout results of one row and seed.
+pub struct Evaluated {
+    pub successes: usize,
+    pub rollouts: usize,
+    pub times_s: Vec<f64>,
+    /// Why each failed rollout failed (`volt deploy`'s `failure`).
+    pub failures: Vec<String>,
+}
+
+/// The first scene seed of the rollouts: far from the demos' (1000 on), so no rollout runs a
+/// training layout.
+pub const FIRST_ROLLOUT_SEED: usize = 10_000;
+/// The first scene seed of the validation rollouts that choose the smoothing: neither a demo's
+/// nor an evaluation scene.
+pub const FIRST_VALIDATION_SEED: usize = 20_000;
+
+/// Which scenes a batch of rollouts runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scenes {
+    /// The scenes every row is reported on.
+    Evaluation,
+    /// The scenes a policy's smoothing width is chosen on.
+    Validation,
+}
+
+impl Scenes {
+    fn seeds(self, args: &BenchSpec) -> std::ops::Range<usize> {
+        match self {
+            Scenes::Evaluation => FIRST_ROLLOUT_SEED..FIRST_ROLLOUT_SEED + args.rollouts,
+            Scenes::Validation => FIRST_VALIDATION_SEED..FIRST_VALIDATION_SEED + args.validation_rollouts,
+        }
+    }
+}
+
+/// How one batch of a policy's rollouts runs: its scenes, the width of the chunk smoothing and
+/// the Action-D factor (1: none).
+#[derive(Clone, Copy, Debug)]
+pub struct Rollouts {
+    pub scenes: Scenes,
+    pub smooth_sigma: f64,
+    pub action_d: usize,
+}
+
+/// The rollouts' report (`volt deploy --json`), in the policy's run directory.
+pub fn rollouts_file(run: &Path, args: &BenchSpec, batch: Rollouts) -> PathBuf {
+    let action_d = if batch.action_d > 1 { format!("-action-d{}", batch.action_d) } else { String::new() };
+    let (prefix, plain) = match batch.scenes {
+        Scenes::Evaluation => ("rollouts", (batch.smooth_sigma, args.blend_steps) == (2.0, 3)),
+        Scenes::Validation => ("validation", false),
+    };
+    // Evaluation rollouts with the default chunk filters keep the plain name.
+    let filters = if plain { String::new() } else { format!("-sigma{}-blend{}", batch.smooth_sigma, args.blend_steps) };
+    let count = batch.scenes.seeds(args).len();
+    run.join(format!("{prefix}-{count}x{}{filters}{action_d}.json", args.max_steps))
+}
+
+/// The simulated inference delay of every rollout, in 20 Hz periods. Fixed, so that a
+/// comparison does not depend on how loaded the machine was while it ran (`volt deploy`'s own
+/// default times the policy's chunks), and the value every reported rollout so far ran at.
+pub const INFERENCE_DELAY_STEPS: usize = 2;
+
+/// The `volt deploy` job that writes `rollouts_file`: seeded rollouts of the run's policy in
+/// the task's scenes. None when that file is newer than the policy (its rollouts are reused).
+pub fn rollouts_job(run: &Path, task: TaskKind, args: &BenchSpec, batch: Rollouts, library: &Path) -> Option<Job> {
+    let file = rollouts_file(run, args, batch);
+    let policy = run.join("policy.onnx");
+    if policy.is_file() && fresh(&file, &[&policy]) {
+        return None;
+    }
+    let seeds = batch.scenes.seeds(args);
+    let mut call = vec![
+        s("deploy"),
+        s("--policy"),
+        p(&policy),
+        s("--robot"),
+        s("sim"),
+        s("--task"),
+        s(task.name()),
+        s("--seeds"),
+        format!("{}..{}", seeds.start, seeds.end),
+        s("--max-steps"),
+        args.max_steps.to_string(),
+        s("--smooth-sigma"),
+        batch.smooth_sigma.to_string(),
+        s("--blend-steps"),
+        args.blend_steps.to_string(),
+        s("--inference-delay-steps"),
+        INFERENCE_DELAY_STEPS.to_string(),
+        s("--onnxruntime"),
+        p(library),
+        s("--json"),
+    ];
+    if batch.action_d > 1 {
+        call.extend([s("--action-d"), batch.action_d.to_string()]);
+    }
+    let mut log = file.clone();
+    log.set_extension("log");
+    Some(Job { log, calls: VecDeque::from([Call { args: call, stdout: Some(file) }]) })
+}
+
+/// The successes and completion times of a `rollouts_file`.
+pub fn read_evaluation(file: &Path) -> Result<Evaluated, BenchError> {
+    let rollouts = volt_files::output::read_json(file)?;
+    let rollouts = rollouts
+        .as_array()
+        .ok_or_else(|| BenchError::file(file, "is not a list of rollouts (volt deploy --json's report)"))?;
+    if let Some(k) = rollouts.iter().position(|r| r["success"].as_bool().is_none()) {
+        return Err(BenchError::file(
+            file,
+            format!("rollout {k} has no \"success\"; delete the file to run the rollouts again"),
+        ));
+    }
+    Ok(Evaluated {
+        successes: rollouts.iter().filter(|r| r["success"] == true).count(),
+        rollouts: rollouts.len(),
+        times_s: rollouts.iter().filter_map(|r| r["completion_time_s"].as_f64()).collect(),
+        failures: rollouts
+            .iter()
+            .filter(|r| r["success"] != true)
+            .map(|r| r["failure"].as_str().unwrap_or("not recorded").to_string())
+            .collect(),
+    })
+}

@@ -1,0 +1,54 @@
+//! The rows of the paper's table the bench can run, how `--rows` picks them, and how a task's
+//! policies are trained with the `cpu` preset.
+
+use std::path::PathBuf;
+
+use volt_core::sim::tasks::TaskKind;
+use volt_policy::ActionSpace;
+
+use crate::BenchError;
+
+/// How a task's policies are trained with the `cpu` preset: optimiser steps and action space,
+/// what made each task's Normal Speed policy pass 70 % here (the preset's own 3000 steps are too
+/// few for any task). Push-cup: 6000 steps of joint targets, 18 of 20 rollouts; pick-and-place:
+/// 12000 steps of Cartesian targets, 15 of 20 (6000 gave 3 of 20, joint targets 4 of 20).
+pub fn cpu_training(task: TaskKind) -> (u64, ActionSpace) {
+    match task {
+        TaskKind::PickAndPlace => (12_000, ActionSpace::Cartesian),
+        _ => (6000, ActionSpace::Joints),
+    }
+}
+
+/// The rows `--rows` names, in the report's order.
+pub const ROW_KEYS: [&str; 10] =
+    ["normal", "demo-d2", "demo-d4", "sail", "vlm", "gt", "xlarge", "demospeedup", "action-d2", "action-d4"];
+
+/// The row keys `--rows` asks for (every row without it); Normal Speed always, since the other
+/// rows are compared with it, Action-D runs it and DemoSpeedup's proxy is it.
+pub fn selected_rows(list: Option<&str>) -> Result<Vec<&'static str>, BenchError> {
+    let Some(list) = list else { return Ok(ROW_KEYS.to_vec()) };
+    let mut keys = vec!["normal"];
+    for name in list.split(',').map(str::trim).filter(|name| !name.is_empty()) {
+        let key = ROW_KEYS.iter().find(|key| key.eq_ignore_ascii_case(name)).ok_or_else(|| {
+            BenchError::invalid(format!("--rows: unknown row \"{name}\"; the rows are {}", ROW_KEYS.join(", ")))
+        })?;
+        if !keys.contains(key) {
+            keys.push(key);
+        }
+    }
+    Ok(keys)
+}
+
+/// A row of the comparison: how its policies are trained and run.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// Its `--rows` key.
+    pub key: &'static str,
+    pub name: String,
+    /// Extra `volt train` arguments (resampling).
+    pub train: Vec<String>,
+    /// Trained policies of another row run with Action-D (no training of their own).
+    pub action_d_of: Option<(String, usize)>,
+    /// The labelling compared with the ground truth.
+    pub labels: Option<PathBuf>,
+}

@@ -1,0 +1,102 @@
+//! The bench's unit tests: statistics, rows, the files it reuses.
+
+use crate::report::counted_cause;
+use crate::rollouts::Evaluated;
+use crate::rows::{selected_rows, ROW_KEYS};
+use crate::stats::*;
+use crate::steps::{planned_training, same_episodes};
+
+#[test]
+fn labels_of_videos_recorded_for_the_vlm_must_be_of_the_policies_demos() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = |name: &str, frames: u64| {
+        let path = dir.path().join(name);
+        let episodes = serde_json::json!({"cameras": [], "episodes": [{"id": "push-cup-1000", "frames": frames}]});
+        volt_files::output::write_json_atomic(&path, &episodes).unwrap();
+        path
+    };
+    let (recorded, filmed) = (sim("demos.json", 412), sim("videos.json", 412));
+    assert!(same_episodes(&recorded, &filmed).is_ok());
+    let other = sim("other.json", 411);
+    let refused = same_episodes(&recorded, &other).unwrap_err().to_string();
+    assert!(refused.contains("other.json") && refused.contains("differ from"), "{refused}");
+}
+
+#[test]
+fn a_run_tells_the_preset_and_steps_it_was_planned_with() {
+    let run = tempfile::tempdir().unwrap();
+    assert_eq!(planned_training(run.path()), None, "no run.json: not started");
+    let mut spec = volt_policy::test_support::spec();
+    spec.total_steps = 6000;
+    let json = serde_json::to_value(&spec).unwrap();
+    volt_files::output::write_json_atomic(&run.path().join(volt_policy::train::SPEC_FILE), &json).unwrap();
+    assert_eq!(planned_training(run.path()), Some(("cpu".to_string(), 6000)));
+}
+
+#[test]
+fn anova_of_two_groups_matches_a_known_value() {
+    // Two groups of three: means 2 and 5, within-group variance 1 → F = 13.5, p ≈ 0.0213.
+    let (f, p) = anova(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]).unwrap();
+    assert!((f - 13.5).abs() < 1e-9, "{f}");
+    assert!((p - 0.02131).abs() < 1e-4, "{p}");
+    assert!(anova(&[1.0], &[2.0, 3.0]).is_none());
+    // Far apart: scipy.stats.f_oneway gives F = 684, p = 6.668e-26 (1 − cdf would be 0).
+    let spread: Vec<f64> = (0..20).map(|i| (i % 5) as f64).collect();
+    let (slow, fast): (Vec<f64>, Vec<f64>) = spread.iter().map(|d| (15.0 + d, 3.0 + d)).unzip();
+    let (f, p) = anova(&slow, &fast).unwrap();
+    assert!((f - 684.0).abs() < 1e-6, "{f}");
+    assert!((p / 6.668256513158975e-26 - 1.0).abs() < 1e-6, "{p:e}");
+    let (m, se) = mean_se(&[1.0, 2.0, 3.0]);
+    assert!((m - 2.0).abs() < 1e-12 && (se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+    assert!(mean_se(&[4.8]).1.is_nan(), "one completion time has no standard error");
+}
+
+#[test]
+fn failures_are_counted_by_cause_the_most_frequent_first() {
+    let failures: Vec<String> =
+        ["tipped", "spilled", "tracking-error stop", "spilled", "tipped", "spilled"].map(String::from).into();
+    let counts = count_failures(&failures);
+    assert_eq!(counts, [("spilled", 3), ("tipped", 2), ("tracking-error stop", 1)].map(|(c, n)| (c.to_string(), n)));
+    assert!(count_failures(&[]).is_empty());
+    assert_eq!(counted_cause(15, "tracking-error stop"), "15 tracking-error stops");
+    assert_eq!(counted_cause(1, "tracking-error stop"), "1 tracking-error stop");
+    assert_eq!(counted_cause(3, "tipped"), "3 tipped");
+}
+
+#[test]
+fn the_smoothing_with_the_most_validation_successes_then_the_fastest_is_chosen() {
+    let validated = |successes: usize, times_s: &[f64]| Evaluated {
+        successes,
+        rollouts: 10,
+        times_s: times_s.to_vec(),
+        failures: vec![String::from("tipped"); 10 - successes],
+    };
+    let most = [(1.0, validated(3, &[9.0; 3])), (2.0, validated(5, &[9.5; 5])), (4.0, validated(4, &[8.0; 4]))];
+    assert_eq!(choose_smoothing(&most), 2.0);
+    // 5 against 4 of 10 is within chance (one standard error is 2.2 successes); 9 against
+    // 3 is not.
+    assert_eq!(lead_within_chance(&most), Some(1));
+    let clear = [(1.0, validated(3, &[9.0; 3])), (2.0, validated(9, &[9.5; 9]))];
+    assert_eq!(lead_within_chance(&clear), None);
+    assert_eq!(lead_within_chance(&clear[..1]), None, "one width: nothing to tell apart");
+    let tied = [(2.0, validated(5, &[9.5; 5])), (6.0, validated(5, &[9.1; 5])), (4.0, validated(5, &[9.3; 5]))];
+    assert_eq!(choose_smoothing(&tied), 6.0, "the fastest of equal successes");
+    let none = [(2.0, validated(0, &[])), (6.0, validated(0, &[]))];
+    assert_eq!(choose_smoothing(&none), 2.0, "nothing succeeds: the first listed");
+}
+
+#[test]
+fn seventy_percent_is_counted_in_whole_rollouts() {
+    // Three seeds of 14/20: their mean rate is 0.6999…98 in floating point.
+    assert!(clears_the_bar(42, 60) && clears_the_bar(14, 20));
+    assert!(!clears_the_bar(41, 60) && !clears_the_bar(0, 0));
+}
+
+#[test]
+fn rows_are_chosen_by_key_with_normal_speed_always_in() {
+    assert_eq!(selected_rows(None).unwrap(), ROW_KEYS.to_vec());
+    assert_eq!(selected_rows(Some("SAIL, demospeedup,sail")).unwrap(), vec!["normal", "sail", "demospeedup"]);
+    assert_eq!(selected_rows(Some("normal")).unwrap(), vec!["normal"]);
+    let message = selected_rows(Some("sail,volt-xl")).unwrap_err().to_string();
+    assert!(message.contains("volt-xl") && message.contains("xlarge"), "{message}");
+}

@@ -1,0 +1,29 @@
+//! The one error type of the policy crate: training, export, inference and deployment.
+
+use std::fmt;
+use std::path::Path;
+
+use volt_files::FileError;
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PolicyError {
+    /// A file of a run (spec, checkpoint, model, loss curve) that cannot be read or written,
+    /// or is not what it claims to be.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// A request that does not fit the run or the machine: a preset, a device, a shape.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl PolicyError {
+    /// A problem with a file: `<path>: <problem>`.
+    pub fn file(path: &Path, problem: impl fmt::Display) -> Self {
+        PolicyError::File(FileError::new(path, problem))
+    }
+
+    /// A request that does not fit the run or the machine.
+    pub fn invalid(problem: impl fmt::Display) -> Self {
+        PolicyError::Invalid(problem.to_string())
+    }
+}
