@@ -5,7 +5,7 @@
 //! Neighbours of one kind are allowed while editing (a split makes two); [`canonical`] merges
 //! them, as the core's validator would, before a save.
 
-use volt_core::schema::{Labels, Segment, SegmentKind};
+use volt_core::labels::schema::{Labels, Segment, SegmentKind};
 
 /// Why an edit was not made (shown in the status line).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -30,7 +30,7 @@ pub fn blank(episode_id: &str, fps: f64, frame_count: u64, created_at: &str) -> 
             subtask: "unlabelled".into(),
             reasoning: String::new(),
         }],
-        provenance: volt_core::schema::Provenance::new("human", env!("CARGO_PKG_VERSION"), created_at),
+        provenance: volt_core::labels::schema::Provenance::new("human", env!("CARGO_PKG_VERSION"), created_at),
     }
 }
 
@@ -285,7 +285,7 @@ impl Editor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use volt_core::normalize::is_cover;
+    use volt_core::labels::normalize::is_cover;
     use wasm_bindgen_test::wasm_bindgen_test;
 
     const M: SegmentKind = SegmentKind::MaintainSpeed;

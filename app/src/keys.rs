@@ -2,7 +2,7 @@
 //! help overlay that lists them.
 
 use egui::{Key, Modifiers};
-use volt_core::schema::SegmentKind;
+use volt_core::labels::schema::SegmentKind;
 
 /// What a shortcut does.
 #[derive(Clone, Copy, Debug, PartialEq)]

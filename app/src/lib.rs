@@ -24,8 +24,8 @@ pub mod timeline;
 mod view;
 
 use egui::Ui;
+use volt_core::labels::schema::{Labels, GROUND_TRUTH_LABELLER};
 use volt_core::resample::{plan, summarize, IndexMap, PlanSummary, Rates, ResampleError};
-use volt_core::schema::{Labels, GROUND_TRUTH_LABELLER};
 
 use crate::api::{DataSource, EpisodeData, EpisodeSummary, Failure, FailureKind, LabellingSet, Reply, Request};
 use crate::edit::Editor;

@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 
 use crate::api::{
     DataSource, EpisodeData, EpisodeList, EpisodeSummary, Failure, FailureKind, LabellingSet, Precondition, Reply,

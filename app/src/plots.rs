@@ -4,7 +4,7 @@
 use egui::{Color32, Ui};
 use egui_plot::{Legend, Line, Plot, PlotPoints, Span, VLine};
 use volt_core::episode::Series;
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 
 use crate::api::EpisodeData;
 use crate::timeline::{kind_color, TimeView};

@@ -4,7 +4,7 @@ use egui::{Key, Modifiers};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use volt_core::episode::{CameraRole, Series};
-use volt_core::schema::{Labels, Segment, SegmentKind};
+use volt_core::labels::schema::{Labels, Segment, SegmentKind};
 
 use crate::api::{CameraInfo, EpisodeData, EpisodeSummary};
 use crate::memory_source::MemorySource;

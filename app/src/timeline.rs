@@ -4,8 +4,8 @@
 //! the app turns that into edits.
 
 use egui::{Align2, Color32, CursorIcon, FontId, Pos2, Rect, Sense, Stroke, StrokeKind, Ui, Vec2};
-use volt_core::schema::{Labels, Segment, SegmentKind};
-use volt_core::timecode::{format_frame, format_timecode};
+use volt_core::labels::schema::{Labels, Segment, SegmentKind};
+use volt_core::labels::timecode::{format_frame, format_timecode};
 
 /// Fill colour of a kind: warm for speed-up, cool for maintain-speed.
 pub fn kind_color(kind: SegmentKind) -> Color32 {

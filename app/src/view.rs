@@ -3,9 +3,9 @@
 //! function reads the state, draws it and turns clicks into the same actions as the keys.
 
 use egui::{Color32, RichText, Ui};
-use volt_core::agreement::compare;
-use volt_core::schema::{Labels, SegmentKind};
-use volt_core::timecode::{format_frame, format_timecode};
+use volt_core::labels::agreement::compare;
+use volt_core::labels::schema::{Labels, SegmentKind};
+use volt_core::labels::timecode::{format_frame, format_timecode};
 
 use crate::api::{DataSource, EpisodeSummary};
 use crate::keys::Action;

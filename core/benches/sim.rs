@@ -6,9 +6,10 @@
 
 use std::time::Instant;
 
+use volt_core::resample::speedup::Speedup;
 use volt_core::robot::PANDA_READY_RAD;
 use volt_core::sim::demonstrator::{demonstrate, DemoConfig};
-use volt_core::sim::replay::{replay_sped_up, Speedup};
+use volt_core::sim::replay::replay_sped_up;
 use volt_core::sim::scene::{Scene, SimConfig};
 use volt_core::sim::tasks::{layout, TaskKind};
 

@@ -1,6 +1,6 @@
 //! Helpers shared by the unit tests of several modules.
 
-use crate::schema::{Labels, Provenance, Segment, SegmentKind};
+use crate::labels::schema::{Labels, Provenance, Segment, SegmentKind};
 
 /// Labels of episode "e" at 20 fps from (start, end, kind) spans; the last end sets the length.
 pub(crate) fn labels(spans: &[(u64, u64, SegmentKind)]) -> Labels {

@@ -1,6 +1,6 @@
 //! The reply corpus: realistic VLM replies, good and malformed, each with the outcome the
 //! documented rules give (`reply_corpus.json`). Every case goes through
-//! [`volt_core::vlm::parse_reply`] with the default normalisation; all cases are checked
+//! [`volt_core::vlm::reply::parse_reply`] with the default normalisation; all cases are checked
 //! before the test fails, and the failure lists each wrong case with what it actually gave.
 //!
 //! Each case: `name`, `categories` (what it covers), `about`, the episode (`fps`,
@@ -14,9 +14,9 @@ wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);
 use std::collections::BTreeSet;
 
 use serde::Deserialize;
-use volt_core::normalize::{is_cover, NormalizeOptions, Normalized, WarningCode};
-use volt_core::schema::{LabelError, Segment};
-use volt_core::vlm::{parse_reply, ReplyContext};
+use volt_core::labels::normalize::{is_cover, NormalizeOptions, Normalized, WarningCode};
+use volt_core::labels::schema::{LabelError, Segment};
+use volt_core::vlm::reply::{parse_reply, ReplyContext};
 
 const CORPUS: &str = include_str!("reply_corpus.json");
 

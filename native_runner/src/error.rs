@@ -1,4 +1,5 @@
-//! The one error type of the command line: a single line naming the file and the problem.
+//! The one error type of the command line: a single line naming the file and the problem;
+//! the libraries' errors turn into it.
 //! Every such error exits with status 2.
 
 use std::fmt;
@@ -29,44 +30,23 @@ impl fmt::Display for CliError {
 
 impl std::error::Error for CliError {}
 
-impl From<volt_files::FileError> for CliError {
-    fn from(error: volt_files::FileError) -> Self {
-        CliError { message: error.to_string() }
-    }
+/// Every library's error becomes one line (`?` in a command), exit status 2.
+macro_rules! from_library_errors {
+    ($($error:ty),+ $(,)?) => {
+        $(impl From<$error> for CliError {
+            fn from(error: $error) -> Self {
+                CliError { message: error.to_string() }
+            }
+        })+
+    };
 }
 
-impl From<volt_datasets::DatasetError> for CliError {
-    fn from(error: volt_datasets::DatasetError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
-
-impl From<volt_render::RenderError> for CliError {
-    fn from(error: volt_render::RenderError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
-
-impl From<volt_policy::PolicyError> for CliError {
-    fn from(error: volt_policy::PolicyError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
-
-impl From<volt_vlm::VlmError> for CliError {
-    fn from(error: volt_vlm::VlmError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
-
-impl From<volt_serve::ServeError> for CliError {
-    fn from(error: volt_serve::ServeError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
-
-impl From<volt_bench::BenchError> for CliError {
-    fn from(error: volt_bench::BenchError) -> Self {
-        CliError { message: error.to_string() }
-    }
-}
+from_library_errors!(
+    volt_files::FileError,
+    volt_datasets::DatasetError,
+    volt_render::RenderError,
+    volt_policy::PolicyError,
+    volt_vlm::VlmError,
+    volt_serve::ServeError,
+    volt_bench::BenchError,
+);

@@ -99,7 +99,7 @@ pub fn write_thirds_labels(episodes: &[(String, u64)], dir: &Path) {
 
 /// [`write_thirds_labels`] for episodes recorded at `fps`.
 pub fn write_thirds_labels_at(episodes: &[(String, u64)], fps: f64, dir: &Path) {
-    use volt_core::schema::{labels_file_name, Labels, Provenance, Segment, SegmentKind};
+    use volt_core::labels::schema::{labels_file_name, Labels, Provenance, Segment, SegmentKind};
     std::fs::create_dir_all(dir).unwrap();
     for (id, n) in episodes {
         let cuts = [0, n / 3, 2 * n / 3, *n];

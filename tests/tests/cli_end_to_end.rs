@@ -1,7 +1,7 @@
 //! End-to-end runs of the `volt` binary over the bundled assets, and the app drawing what the
 //! command wrote. The binary is the one `cargo test --workspace` builds (target/<profile>/volt).
 
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 use volt_tests::{repo, stderr, stdout, volt};
 
 const LABELS: &str = "assets/labels/example/pick_place_demo.labels.json";

@@ -6,8 +6,8 @@ use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use volt_core::schema::{Labels, SegmentKind};
-use volt_core::timecode::nearest_frame;
+use volt_core::labels::schema::{Labels, SegmentKind};
+use volt_core::labels::timecode::nearest_frame;
 use volt_datasets::mcap_read::{self, parse_frame_ref, McapRecording, ReadOptions, TimeBase};
 use volt_datasets::messages::Picture;
 use volt_datasets::topics::TopicOverrides;

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use image::RgbaImage;
 use serde_json::Value;
-use volt_core::schema::{Labels, SegmentKind};
+use volt_core::labels::schema::{Labels, SegmentKind};
 use volt_tests::webdriver::{Browser, CONTROL};
 use volt_tests::{http, repo, serve};
 

@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 use volt_core::baselines::sail::{sail_labels, tcp_rows_from_joints, SailParams};
+use volt_core::labels::schema::Labels;
+use volt_core::labels::timecode::nearest_frame;
+use volt_core::resample::step_actions::{covered, step_actions, ActionLayout};
 use volt_core::resample::{plan, Rates};
-use volt_core::schema::Labels;
-use volt_core::step_actions::{covered, step_actions, ActionLayout};
-use volt_core::timecode::nearest_frame;
 use volt_datasets::frames::jpeg_frames;
 use volt_datasets::h5::Table;
 use volt_datasets::{aloha, robomimic, Dataset};

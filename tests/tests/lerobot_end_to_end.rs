@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use volt_core::timecode::nearest_frame;
+use volt_core::labels::timecode::nearest_frame;
 use volt_datasets::frames::jpeg_frames;
 use volt_datasets::lerobot_read::{self, LeRobotDataset};
 use volt_datasets::Dataset;
@@ -366,10 +366,11 @@ fn volt_batches_go_out_for_vllm_and_come_back_as_labels() {
     ]);
     assert_eq!(output.status.code(), Some(1), "one episode failed: {}", stderr(&output));
     assert!(stderr(&output).contains("line 2"), "{}", stderr(&output));
-    let labels =
-        volt_core::schema::Labels::from_json(&std::fs::read_to_string(out.join("episode_000000.labels.json")).unwrap())
-            .unwrap()
-            .labels;
+    let labels = volt_core::labels::schema::Labels::from_json(
+        &std::fs::read_to_string(out.join("episode_000000.labels.json")).unwrap(),
+    )
+    .unwrap()
+    .labels;
     assert_eq!(labels.provenance.labeller, "volt");
     assert_eq!(labels.provenance.model.as_deref(), Some("Qwen/Qwen3-VL-32B-Instruct-FP8"));
     assert!(labels.provenance.prompt_hash.as_deref().unwrap().starts_with("sha256:"));

@@ -6,7 +6,7 @@
 use std::io::Read;
 
 use serde_json::Value;
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 use volt_tests::{copy_dir, http, painted_index, repo, serve, Server};
 
 /// `volt serve DATASET` with the web app in `web` and human labels under `tmp`.

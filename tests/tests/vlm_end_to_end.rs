@@ -6,7 +6,7 @@ use std::process::Output;
 use std::time::Duration;
 
 use serde_json::Value;
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 use volt_tests::standin::{default_answer, Behavior, StandIn};
 use volt_tests::{repo, stderr, stdout, volt};
 
@@ -48,7 +48,7 @@ fn labels_every_episode_and_a_rerun_sends_nothing() {
     assert_eq!(labels.provenance.labeller, "volt");
     assert_eq!(labels.provenance.model.as_deref(), Some(MODEL));
     assert_eq!(labels.frame_count, 40);
-    assert_eq!(labels.segments.last().unwrap().kind, volt_core::schema::SegmentKind::MaintainSpeed);
+    assert_eq!(labels.segments.last().unwrap().kind, volt_core::labels::schema::SegmentKind::MaintainSpeed);
     assert_eq!(server.requests().len(), 2);
     let body = &server.requests()[0];
     assert_eq!(body["seed"], 3047);

@@ -21,7 +21,7 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use super::awe::{AweError, Metric, Trajectory};
+use super::trajectory::{AweError, Metric, Trajectory};
 
 /// What the reference reads: the measured points, the chord end points and the gripper.
 #[derive(Clone, Debug)]

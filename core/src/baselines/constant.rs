@@ -1,7 +1,7 @@
 //! The two constant labellings the paper compares against: `uniform` (every frame speed-up,
 //! which with one rate is plain Demo-D) and `all-maintain` (every frame maintain-speed).
 
-use crate::schema::{check_timebase, LabelError, Labels, Provenance, Segment, SegmentKind};
+use crate::labels::schema::{check_timebase, LabelError, Labels, Provenance, Segment, SegmentKind};
 
 /// Labels that give the whole episode one kind. `labeller` is `uniform` for speed-up and
 /// `all-maintain` for maintain-speed; `created_at` comes from the caller.

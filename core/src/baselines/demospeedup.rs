@@ -15,7 +15,7 @@ use serde_json::json;
 
 use super::clustering::{hdbscan, ClusterError};
 use super::{segments_from_flags, StretchTexts};
-use crate::schema::{check_timebase, LabelError, Labels, Provenance};
+use crate::labels::schema::{check_timebase, LabelError, Labels, Provenance};
 
 /// DemoSpeedup's knobs, with its defaults.
 #[derive(Clone, Debug, PartialEq)]
@@ -202,7 +202,7 @@ pub fn keep_frames(precise: &[bool]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::SegmentKind;
+    use crate::labels::schema::SegmentKind;
     use wasm_bindgen_test::wasm_bindgen_test;
 
     #[wasm_bindgen_test(unsupported = test)]

@@ -13,9 +13,10 @@ pub mod clustering;
 pub mod constant;
 pub mod demospeedup;
 pub mod sail;
+pub mod trajectory;
 
-use crate::normalize::{normalize, NormalizeOptions, Proposal};
-use crate::schema::{LabelError, Segment, SegmentKind};
+use crate::labels::normalize::{normalize, NormalizeOptions, Proposal};
+use crate::labels::schema::{LabelError, Segment, SegmentKind};
 
 /// The subtask and reasoning a labeller writes for its precise and its casual stretches.
 pub(crate) struct StretchTexts {

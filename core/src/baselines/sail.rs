@@ -12,8 +12,8 @@ use super::awe::{AweError, Metric, Trajectory};
 use super::awe_reference::{reference_waypoints, ReferenceInput};
 use super::clustering::{dbscan, ClusterError};
 use super::{segments_from_flags, StretchTexts};
+use crate::labels::schema::{check_timebase, LabelError, Labels, Provenance};
 use crate::robot::{hand_pose, JOINTS};
-use crate::schema::{check_timebase, LabelError, Labels, Provenance};
 
 /// Which stretches between waypoints count as precise.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -144,7 +144,7 @@ pub fn precise_frames(frames: usize, waypoints: &[usize], clusters: &[i64], rule
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::SegmentKind;
+    use crate::labels::schema::SegmentKind;
     use wasm_bindgen_test::wasm_bindgen_test;
 
     #[wasm_bindgen_test(unsupported = test)]
@@ -174,7 +174,7 @@ mod tests {
             poses.extend([x, y, 0.3, 1.0, 0.0, 0.0, 0.0]);
         }
         let result = sail_labels("circle", 20.0, &poses, None, &SailParams::default(), "now").unwrap();
-        assert!(crate::normalize::is_cover(&result.labels.segments, 200));
+        assert!(crate::labels::normalize::is_cover(&result.labels.segments, 200));
         assert!(result.clusters.iter().any(|&c| c != -1), "{:?} {:?}", result.waypoints, result.clusters);
         let kinds = result.labels.kind_per_frame();
         assert_eq!(kinds[100], SegmentKind::MaintainSpeed, "{:?}", result.labels.segments);

@@ -11,8 +11,8 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::episode::{Episode, Series};
+use crate::labels::schema::{Labels, Provenance, Segment, SegmentKind, GROUND_TRUTH_LABELLER};
 use crate::robot::{solve_ik, JOINTS, PANDA_READY_RAD};
-use crate::schema::{Labels, Provenance, Segment, SegmentKind, GROUND_TRUTH_LABELLER};
 use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
 use crate::sim::scene::{Scene, SimConfig};
 use crate::sim::tasks::{layout, plan, Layout, Leg, Outcome, TaskKind, TaskMonitor};

@@ -4,6 +4,7 @@
 //!
 //! Units: metres, radians, seconds. The base stands at the world origin on the table top, z up.
 
+use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 use rapier3d_urdf::{urdf_rs, UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 
@@ -121,7 +122,7 @@ impl Arm {
         type LinkBody<'h> = (RigidBodyHandle, &'h [rapier3d_urdf::UrdfColliderHandle], Pose);
         let link_body = |name: &str| -> Result<LinkBody<'_>, SimError> {
             let (carrier, offset) = match fused.iter().find(|f| f.name == name) {
-                Some(f) => (f.into.as_str(), crate::sim::scene::to_pose_f32(&f.offset)),
+                Some(f) => (f.into.as_str(), to_pose_f32(&f.offset)),
                 None => (name, Pose::IDENTITY),
             };
             let i = link_names
@@ -307,4 +308,13 @@ impl Arm {
             * self.hand_in_body
             * Pose::from_translation(Vector::new(0.0, 0.0, TCP_IN_HAND_M as Real))
     }
+}
+
+/// A double-precision nalgebra isometry as a rapier pose.
+pub fn to_pose_f32(iso: &Isometry3<f64>) -> Pose {
+    let (t, q) = (iso.translation.vector, iso.rotation);
+    Pose::from_parts(
+        Vector::new(t.x as Real, t.y as Real, t.z as Real),
+        Rotation::from_xyzw(q.i as Real, q.j as Real, q.k as Real, q.w as Real),
+    )
 }

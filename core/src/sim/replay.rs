@@ -5,11 +5,10 @@
 
 use serde::Serialize;
 
-use crate::control::{check_targets, LimitHits};
 use crate::episode::{Episode, Series};
-use crate::resample::{demo_d, plan, IndexMap, Rates};
+use crate::resample::speedup::Speedup;
+use crate::robot::control::{check_targets, LimitHits};
 use crate::robot::{JOINTS, PANDA_LIMITS};
-use crate::schema::Labels;
 use crate::sim::franka::GRIPPER_MAX_WIDTH_M;
 use crate::sim::scene::{Scene, SimConfig};
 use crate::sim::tasks::{Layout, TaskMonitor};
@@ -224,36 +223,6 @@ pub fn replay(layout: &Layout, episode: &Episode, sim: &SimConfig) -> Result<Rep
     Ok(Replayer::new(layout, episode, sim)?.finish())
 }
 
-/// How a demo is sped up before replay.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Speedup<'a> {
-    /// Every step, as recorded.
-    Original,
-    /// Demo-D: every n-th step everywhere.
-    Uniform(usize),
-    /// VOLT: per-kind rates from labels, with a ramp of this many steps at rate changes.
-    Labels(&'a Labels, Rates, usize),
-}
-
-/// The index map of a speed-up applied to an episode.
-pub fn index_map(episode: &Episode, speedup: &Speedup) -> Result<IndexMap, SimError> {
-    let frames = episode.frame_count() as u64;
-    let map = match speedup {
-        Speedup::Original => demo_d(frames, 1, episode.fps),
-        Speedup::Uniform(n) => demo_d(frames, *n, episode.fps),
-        Speedup::Labels(labels, rates, ramp_steps) => {
-            if labels.frame_count != frames {
-                return Err(SimError::Replay(format!(
-                    "labels for {} cover {} frames but the episode has {frames}",
-                    labels.episode_id, labels.frame_count
-                )));
-            }
-            plan(labels, *rates, *ramp_steps)
-        }
-    };
-    map.map_err(|e| SimError::Replay(e.to_string()))
-}
-
 /// Replays the first version (offset 0) of `episode` sped up as asked.
 pub fn replay_sped_up(
     layout: &Layout,
@@ -261,6 +230,7 @@ pub fn replay_sped_up(
     speedup: &Speedup,
     sim: &SimConfig,
 ) -> Result<ReplayReport, SimError> {
-    let map = index_map(episode, speedup)?;
+    let map =
+        speedup.index_map(episode.frame_count() as u64, episode.fps).map_err(|e| SimError::Replay(e.to_string()))?;
     replay(layout, &episode.resampled(&map.versions[0]), sim)
 }

@@ -1,6 +1,6 @@
 //! One simulated tabletop: the physics world, the arm, the table and the task's objects, and
 //! the control loop that turns 20 Hz joint targets into 1 kHz motor commands
-//! ([`crate::control`]), with tracking error and limit hits accumulated as it runs.
+//! ([`crate::robot::control`]), with tracking error and limit hits accumulated as it runs.
 //!
 //! Frames: world z up, the table top at z = 0, the arm's base at the origin, x forward.
 //!
@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlConfig, LimitHits, LimitShaper, TargetInterpolator};
+use crate::robot::control::{ControlConfig, LimitHits, LimitShaper, TargetInterpolator};
 use crate::robot::{hand_pose, JOINTS, PANDA_LIMITS};
 use crate::sim::franka::{Arm, MotorGains, GRIPPER_MAX_WIDTH_M, PANDA_URDF};
 use crate::sim::SimError;
@@ -178,15 +178,6 @@ pub fn to_isometry(pose: &Pose) -> Isometry3<f64> {
     Isometry3::from_parts(
         Translation3::new(pose.translation.x as f64, pose.translation.y as f64, pose.translation.z as f64),
         UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64)),
-    )
-}
-
-/// A double-precision nalgebra isometry as a rapier pose.
-pub fn to_pose_f32(iso: &Isometry3<f64>) -> Pose {
-    let (t, q) = (iso.translation.vector, iso.rotation);
-    Pose::from_parts(
-        Vector::new(t.x as Real, t.y as Real, t.z as Real),
-        Rotation::from_xyzw(q.i as Real, q.j as Real, q.k as Real, q.w as Real),
     )
 }
 

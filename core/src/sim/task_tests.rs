@@ -2,11 +2,12 @@
 //! one calibration point per kind of failure. Native only: each records a whole demo.
 
 use super::demonstrator::{demonstrate, DemoConfig};
-use super::replay::{replay, replay_sped_up, Speedup};
+use super::replay::{replay, replay_sped_up};
 use super::scene::SimConfig;
 use super::tasks::TaskKind;
+use crate::labels::schema::Labels;
+use crate::resample::speedup::Speedup;
 use crate::resample::Rates;
-use crate::schema::Labels;
 
 fn demo(task: TaskKind, seed: u64) -> super::demonstrator::Demo {
     demonstrate(task, seed, &SimConfig::default(), &DemoConfig::default(), "2026-12-14T00:00:00Z").unwrap()

@@ -11,8 +11,8 @@
 use serde::Serialize;
 
 use crate::episode::Episode;
+use crate::labels::schema::{Labels, SegmentKind};
 use crate::resample::plan_segment_rates;
-use crate::schema::{Labels, SegmentKind};
 use crate::sim::replay::{replay, ReplayReport};
 use crate::sim::scene::SimConfig;
 use crate::sim::tasks::Layout;

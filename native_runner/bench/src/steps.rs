@@ -5,8 +5,8 @@
 use std::io::Write;
 use std::path::Path;
 
-use volt_core::agreement::compare;
-use volt_core::schema::SegmentKind;
+use volt_core::labels::agreement::compare;
+use volt_core::labels::schema::SegmentKind;
 use volt_datasets::labels_input::read_labellings;
 
 use crate::BenchError;

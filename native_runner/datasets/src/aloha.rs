@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 use volt_core::episode::{Camera, CameraRole, Episode, Series};
-use volt_core::schema::SegmentKind;
-use volt_core::step_actions::{step_actions, ActionLayout};
+use volt_core::labels::schema::SegmentKind;
+use volt_core::resample::step_actions::{step_actions, ActionLayout};
 
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};

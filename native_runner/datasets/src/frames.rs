@@ -254,7 +254,9 @@ pub fn picks_at(frame_count: usize, episode_fps: f64, fps: f64) -> Vec<usize> {
     let duration_s = frame_count as f64 / episode_fps;
     let count = ((duration_s * fps) - 1e-9).ceil().max(1.0) as usize;
     (0..count)
-        .map(|k| (volt_core::timecode::nearest_frame(k as f64 * episode_fps / fps) as usize).min(frame_count - 1))
+        .map(|k| {
+            (volt_core::labels::timecode::nearest_frame(k as f64 * episode_fps / fps) as usize).min(frame_count - 1)
+        })
         .collect()
 }
 

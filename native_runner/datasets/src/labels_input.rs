@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 use volt_core::episode::Episode;
-use volt_core::normalize::{NormalizeOptions, Normalized, Warning, WarningCode};
-use volt_core::schema::{labels_file_name, Labels, Provenance, LABELS_FILE_SUFFIX};
-use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
+use volt_core::labels::normalize::{NormalizeOptions, Normalized, Warning, WarningCode};
+use volt_core::labels::schema::{labels_file_name, Labels, Provenance, LABELS_FILE_SUFFIX};
+use volt_core::vlm::reply::{completion_content, parse_reply, ReplyContext};
 
 use crate::DatasetError;
 

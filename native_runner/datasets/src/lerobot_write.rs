@@ -26,7 +26,7 @@ use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use serde_json::{json, Value};
 use volt_core::episode::{Episode, Series};
-use volt_core::schema::{Labels, SegmentKind};
+use volt_core::labels::schema::{Labels, SegmentKind};
 
 use super::frames::FrameSource;
 use super::lerobot_read::{
@@ -521,7 +521,7 @@ pub fn write(
     for (k, o) in outputs.iter().enumerate() {
         let Some(mut labels) = o.labels.clone() else { continue };
         labels.episode_id = format!("episode_{k:06}");
-        let name = volt_core::schema::labels_file_name(&labels.episode_id).expect("portable ids");
+        let name = volt_core::labels::schema::labels_file_name(&labels.episode_id).expect("portable ids");
         std::fs::write(labels_dir.join(name), labels.to_json()).map_err(|e| DatasetError::file(&labels_dir, e))?;
     }
     Ok(LeRobotReport { episodes: count, frames, videos_copied: copy })

@@ -48,7 +48,7 @@ pub struct ResampledOutput<'a> {
     pub number: usize,
     pub source: &'a volt_core::episode::Episode,
     pub resampled: volt_core::episode::Episode,
-    pub labels: volt_core::schema::Labels,
+    pub labels: volt_core::labels::schema::Labels,
     pub version: volt_core::resample::Version,
 }
 

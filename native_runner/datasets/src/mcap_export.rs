@@ -9,7 +9,7 @@ use std::path::Path;
 
 use mcap::records::Metadata;
 use volt_core::episode::{Episode, Series};
-use volt_core::schema::Labels;
+use volt_core::labels::schema::Labels;
 
 use super::cdr::{CompressedImage, JointState, Time, COMPRESSED_IMAGE_MSG, JOINT_STATE_MSG};
 use super::mcap_write::{volt_channels, Sequenced};

@@ -20,7 +20,7 @@ use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use serde::Serialize;
-use volt_core::align::{self, AlignmentError};
+use volt_core::episode::align::{self, AlignmentError};
 use volt_core::episode::{Camera, Episode, Series};
 
 use super::mcap_check::{self, McapLayout, Tracked, OPCODE_CHANNEL, OPCODE_DATA_END, OPCODE_MESSAGE, OPCODE_SCHEMA};

@@ -16,8 +16,8 @@ use std::path::Path;
 
 use mcap::records::{MessageHeader, Metadata};
 use volt_core::episode::Episode;
-use volt_core::schema::Labels;
-use volt_core::timecode::nearest_frame;
+use volt_core::labels::schema::Labels;
+use volt_core::labels::timecode::nearest_frame;
 
 use super::mcap_read::{messages, parse_frame_ref, JointPart, McapEpisode, McapRecording};
 use super::messages::{segment_event, Codec, JointSample, EVENT_SCHEMA};

@@ -335,7 +335,7 @@ struct FoxgloveRawImage {
 /// is the event type; episode, kind, subtask, reasoning and frames are its properties.
 pub fn segment_event(
     episode_id: &str,
-    segment: &volt_core::schema::Segment,
+    segment: &volt_core::labels::schema::Segment,
     start_ns: u64,
     duration_ns: u64,
 ) -> Vec<u8> {

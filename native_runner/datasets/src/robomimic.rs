@@ -7,7 +7,7 @@
 //! (or the `state` array VOLT writes when converting other formats), the recorded command is
 //! `actions`, the end-effector pose `robot0_eef_pos` + `robot0_eef_quat`, the cameras the
 //! `*_image` arrays. What `actions` mean comes from the controller in `env_args`: robosuite's
-//! OSC controllers take scaled deltas, which [`volt_core::step_actions`] composes over the
+//! OSC controllers take scaled deltas, which [`volt_core::resample::step_actions`] composes over the
 //! frames a resampled step skips.
 
 use std::collections::BTreeMap;
@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 use volt_core::episode::{Camera, CameraRole, Episode, Series};
-use volt_core::schema::SegmentKind;
-use volt_core::step_actions::{covered, out_of_range, step_actions, ActionLayout};
-use volt_core::timecode::nearest_frame;
+use volt_core::labels::schema::SegmentKind;
+use volt_core::labels::timecode::nearest_frame;
+use volt_core::resample::step_actions::{covered, out_of_range, step_actions, ActionLayout};
 
 use super::frames::{h5_ref, rgb_frames};
 use super::h5::{H5Writer, Table, H5};

@@ -8,15 +8,17 @@
 //!
 //! Only the state-observation network: the camera path (convolutions) trains through burn.
 
+mod batch;
 mod kernels;
 mod layout;
 mod optim;
 mod shard;
 mod trainer;
 
+pub use batch::Batch;
 pub use layout::{AttentionSpan, LayerSpan, Layout, LinearSpan, NormSpan, Span};
 pub use optim::{ema_update, AdamW};
-pub use trainer::{Batch, Trainer};
+pub use trainer::Trainer;
 
 /// What can be wrong with a request (never with the numbers themselves).
 #[derive(Debug, thiserror::Error)]

@@ -1,12 +1,12 @@
 //! One shard of a batch (a few samples, one thread): the forward pass keeping what the
 //! backward needs, and the backward pass into the shard's own gradient vector.
 
+use crate::batch::Batch;
 use crate::kernels::{
     add_column_sums, fill_rows, gelu, gelu_derivative, layer_norm, layer_norm_backward, matmul, mish, mish_derivative,
     MaskRng,
 };
 use crate::layout::{AttentionSpan, LayerSpan, LinearSpan, NormSpan};
-use crate::trainer::Batch;
 use crate::{Layout, Shape};
 
 /// Dropout of one step: masks drawn from the step's seed, per sample.

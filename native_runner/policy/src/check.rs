@@ -2,7 +2,7 @@
 //! burn model does (`volt export --check`, `volt bench inference`'s queries).
 
 use burn::prelude::*;
-use volt_core::diffusion::Ddim;
+use volt_core::policy_math::diffusion::Ddim;
 
 use crate::sampler::{sample_chunk, BurnPredictor, ChunkQuery};
 use crate::{onnx_runtime, PolicyError, PolicySpec};

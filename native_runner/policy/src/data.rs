@@ -10,8 +10,8 @@
 //! state.
 
 use burn::prelude::*;
-use volt_core::diffusion::Normalizer;
 use volt_core::episode::{is_gripper_column, Episode};
+use volt_core::policy_math::diffusion::Normalizer;
 use volt_core::sim::tasks::Layout;
 
 use super::model::{ImageConfig, ModelConfig};

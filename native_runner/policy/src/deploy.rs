@@ -16,9 +16,9 @@
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use volt_core::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
-use volt_core::diffusion::Ddim;
 use volt_core::episode::is_gripper_column;
+use volt_core::policy_math::chunk_schedule::{smooth_chunk, ChunkSchedule, EagGate, Plan, Tick};
+use volt_core::policy_math::diffusion::Ddim;
 use volt_core::robot::{hand_pose, track_hand_target, ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
 use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};
@@ -37,7 +37,7 @@ pub enum Clock {
 /// The periods of the 20 Hz clock a chunk that takes `latency_ms` needs to arrive: rounded up,
 /// at least one (a chunk is not there in the period whose observation it answers).
 pub fn delay_steps(latency_ms: f64) -> usize {
-    let period_ms = 1e3 / volt_core::control::ControlConfig::default().target_hz;
+    let period_ms = 1e3 / volt_core::robot::control::ControlConfig::default().target_hz;
     (latency_ms / period_ms).ceil().max(1.0) as usize
 }
 

@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use franka::{Finishable, JointPositions, RobotState};
-use volt_core::control::{ControlConfig, LimitShaper, TargetInterpolator};
+use volt_core::robot::control::{ControlConfig, LimitShaper, TargetInterpolator};
 use volt_core::robot::{ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 
 /// What the control thread and the 20 Hz caller share.

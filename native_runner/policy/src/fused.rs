@@ -26,7 +26,7 @@ pub fn shape(config: &ModelConfig) -> Result<Shape, String> {
         future_horizon: f,
         dropout: config.attention_dropout as f32,
         layer_norm_epsilon: LAYER_NORM_EPSILON as f32,
-        time_frequencies: volt_core::diffusion::timestep_frequencies(config.width),
+        time_frequencies: volt_core::policy_math::diffusion::timestep_frequencies(config.width),
         self_visible: causal_bias(h).iter().map(|&b| b == 0.0).collect(),
         cross_visible: memory_bias(h, to, f).iter().map(|&b| b == 0.0).collect(),
     };

@@ -27,7 +27,7 @@ pub mod train;
 pub use error::PolicyError;
 
 use serde::{Deserialize, Serialize};
-use volt_core::diffusion::Normalizer;
+use volt_core::policy_math::diffusion::Normalizer;
 
 use model::{ImageConfig, ModelConfig};
 

@@ -331,7 +331,7 @@ impl Denoiser {
 /// [sin(t f), cos(t f)] of each timestep [B] → [B, width].
 fn time_embedding(timestep: Tensor<1>, width: usize) -> Tensor<2> {
     let device = timestep.device();
-    let frequencies = volt_core::diffusion::timestep_frequencies(width);
+    let frequencies = volt_core::policy_math::diffusion::timestep_frequencies(width);
     let half = frequencies.len();
     let frequencies = Tensor::<2>::from_data(TensorData::new(frequencies, [1, half]), &device);
     let [batch] = timestep.dims();

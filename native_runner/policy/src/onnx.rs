@@ -392,7 +392,7 @@ pub fn export(model: &Denoiser, spec: &PolicySpec) -> Vec<u8> {
     let mut g = Graph { nodes: Vec::new(), initializers: Vec::new(), count: 0 };
 
     // Time token [B, 1, d].
-    let frequencies = volt_core::diffusion::timestep_frequencies(d);
+    let frequencies = volt_core::policy_math::diffusion::timestep_frequencies(d);
     let frequencies = g.floats("frequencies", &[1, frequencies.len()], &frequencies);
     let t = g.reshape("timestep", &[-1, 1]);
     let angles = g.node("MatMul", &[&t, &frequencies], vec![]);

@@ -5,8 +5,8 @@
 //! steps in between take the later actions of the chunks predicted at the query (the chunks
 //! cover them anyway, as with temporal aggregation).
 
-use volt_core::diffusion::Ddim;
 use volt_core::episode::Episode;
+use volt_core::policy_math::diffusion::Ddim;
 
 use super::sampler::{sample_chunk, ChunkQuery, NoisePredictor};
 use super::PolicySpec;

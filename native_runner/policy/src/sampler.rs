@@ -3,8 +3,8 @@
 //! plan's next actions when asked (the core's `guided_epsilon`: ε = ε_u + (1 + w)(ε_c − ε_u)).
 
 use burn::prelude::*;
-use volt_core::chunk_schedule::guided_epsilon;
-use volt_core::diffusion::Ddim;
+use volt_core::policy_math::chunk_schedule::guided_epsilon;
+use volt_core::policy_math::diffusion::Ddim;
 
 use super::model::{Denoiser, DenoiserInput};
 use super::{PolicySpec, Prediction};

@@ -15,7 +15,7 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
-use volt_core::diffusion::{ema_decay, lr_multiplier, Ddim};
+use volt_core::policy_math::diffusion::{ema_decay, lr_multiplier, Ddim};
 
 use super::data::{TrainingSet, Windows};
 use super::model::{Denoiser, DenoiserInput};

@@ -18,7 +18,7 @@ use volt_app::api::{
     Request, Saved, StoredLabelling,
 };
 use volt_core::episode::Episode;
-use volt_core::schema::{labels_file_name, Labels};
+use volt_core::labels::schema::{labels_file_name, Labels};
 use volt_core::sim::tasks::Layout;
 
 use crate::ServeError;

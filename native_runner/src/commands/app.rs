@@ -121,7 +121,7 @@ pub fn run(args: &AppArgs) -> Result<(), CliError> {
 }
 
 /// The label files under `paths` (the bundled example when there are none).
-fn read_labellings(paths: &[PathBuf]) -> Result<Vec<volt_core::schema::Labels>, CliError> {
+fn read_labellings(paths: &[PathBuf]) -> Result<Vec<volt_core::labels::schema::Labels>, CliError> {
     let mut labellings = Vec::new();
     for path in paths {
         for file in label_paths(path)? {

@@ -7,8 +7,8 @@ use clap::Args;
 use std::time::Instant;
 
 use burn::prelude::*;
-use volt_core::control::{ControlConfig, LimitShaper, TargetInterpolator};
-use volt_core::diffusion::Ddim;
+use volt_core::policy_math::diffusion::Ddim;
+use volt_core::robot::control::{ControlConfig, LimitShaper, TargetInterpolator};
 use volt_core::robot::{JOINTS, PANDA_LIMITS};
 use volt_core::sim::demonstrator::start_configuration;
 

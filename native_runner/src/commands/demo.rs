@@ -281,7 +281,7 @@ pub(crate) fn run(args: &DemoArgs, run: Runner, out: &mut dyn Write, err: &mut d
 #[cfg(test)]
 mod tests {
     use super::*;
-    use volt_core::schema::{labels_file_name, Labels, Provenance, Segment};
+    use volt_core::labels::schema::{labels_file_name, Labels, Provenance, Segment};
     use SegmentKind::{MaintainSpeed as M, SpeedUp as S};
 
     fn write_labels(dir: &Path, id: &str, spans: &[(u64, u64, SegmentKind)]) {

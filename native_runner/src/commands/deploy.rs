@@ -482,7 +482,7 @@ fn franka(
             "the policy observes simulated object poses, which the real arm cannot supply: train it without --object-poses",
         ));
     }
-    let config = volt_core::control::ControlConfig::default();
+    let config = volt_core::robot::control::ControlConfig::default();
     let mut robot = volt_policy::franka_arm::FrankaRobot::connect(address, config)
         .map_err(|e| {
             CliError::usage(format!(

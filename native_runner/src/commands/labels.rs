@@ -238,7 +238,7 @@ fn timeline_text(labels: &Labels, with_reasoning: bool) -> String {
 
 /// `volt labels compare`.
 pub(crate) fn compare(args: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    use volt_core::agreement::compare;
+    use volt_core::labels::agreement::compare;
     let (a, b) = (read_labellings(&args.a, err)?, read_labellings(&args.b, err)?);
     let mut results = Vec::new();
     for (id, left) in &a {

@@ -15,7 +15,6 @@ pub(crate) mod resample;
 pub(crate) mod serve;
 pub(crate) mod sim;
 pub(crate) mod train;
-pub(crate) mod vlm_label;
 pub(crate) mod waypoints;
 
 /// The creation time written into provenance (RFC 3339, seconds).
@@ -27,10 +26,10 @@ mod prelude {
     pub(crate) use std::path::{Path, PathBuf};
 
     pub(crate) use serde_json::json;
-    pub(crate) use volt_core::normalize::{NormalizeOptions, Normalized};
+    pub(crate) use volt_core::labels::normalize::{NormalizeOptions, Normalized};
+    pub(crate) use volt_core::labels::schema::{labels_file_name, Labels, SegmentKind};
+    pub(crate) use volt_core::labels::timecode::{format_frame, format_timecode};
     pub(crate) use volt_core::resample::{plan, summarize, Rates};
-    pub(crate) use volt_core::schema::{labels_file_name, Labels, SegmentKind};
-    pub(crate) use volt_core::timecode::{format_frame, format_timecode};
 
     pub(crate) use super::now;
     pub(crate) use crate::error::CliError;

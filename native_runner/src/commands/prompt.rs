@@ -17,19 +17,19 @@ pub enum PromptChoice {
 
 impl PromptChoice {
     /// The embedded prompt set of this name.
-    pub fn embedded(self) -> volt_core::prompts::PromptSet {
+    pub fn embedded(self) -> volt_core::vlm::prompts::PromptSet {
         match self {
-            PromptChoice::Paper => volt_core::prompts::PromptSet::paper(),
-            PromptChoice::VoltRs => volt_core::prompts::PromptSet::volt_rs(),
-            PromptChoice::Simple => volt_core::prompts::PromptSet::simple(),
+            PromptChoice::Paper => volt_core::vlm::prompts::PromptSet::paper(),
+            PromptChoice::VoltRs => volt_core::vlm::prompts::PromptSet::volt_rs(),
+            PromptChoice::Simple => volt_core::vlm::prompts::PromptSet::simple(),
         }
     }
 }
 
 /// A length of video: seconds (`20`, `19.5`) or `mm:ss.ff` (`00:20.00`).
 fn video_length_s(text: &str) -> Result<f64, String> {
-    let parsed = volt_core::timecode::parse_timecode(text).map_err(|e| e.to_string())?;
-    if parsed.form == volt_core::timecode::TimeForm::FrameNumber {
+    let parsed = volt_core::labels::timecode::parse_timecode(text).map_err(|e| e.to_string())?;
+    if parsed.form == volt_core::labels::timecode::TimeForm::FrameNumber {
         return Err(format!("{text:?} is a frame number; give seconds or mm:ss.ff"));
     }
     if !(parsed.value.is_finite() && parsed.value > 0.0) {
@@ -106,11 +106,11 @@ pub(crate) fn run(args: &PromptArgs, out: &mut dyn Write, err: &mut dyn Write) -
         ExamplesChoice::Text | ExamplesChoice::Video => volt_vlm::prompt_dir::load_examples(args.prompts.as_deref())?,
         ExamplesChoice::None => Vec::new(),
     };
-    let (kept, left_out) = volt_core::prompts::examples_for(&examples, &args.task);
+    let (kept, left_out) = volt_core::vlm::prompts::examples_for(&examples, &args.task);
     for name in &left_out {
         let _ = writeln!(err, "note: example {name} is of the target task itself; left out");
     }
-    let rendered = volt_core::prompts::RenderedPrompt::new(&set, &kept, &args.task, args.video_length);
+    let rendered = volt_core::vlm::prompts::RenderedPrompt::new(&set, &kept, &args.task, args.video_length);
     if args.json {
         let report = json!({"prompt": set.name, "hash": rendered.hash(), "left_out": left_out, "rendered": rendered});
         let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).expect("prompt serialises"));

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use burn::prelude::*;
 use volt_core::episode::Episode;
-use volt_core::sim::replay::{index_map, Speedup};
+use volt_core::resample::speedup::Speedup;
 use volt_core::sim::tasks::Layout;
 
 use super::dataset::RecordingArgs;
@@ -157,7 +157,9 @@ pub(crate) fn resample_all<'a>(
     let mut out = Resampled { episodes: Vec::new(), sources: Vec::new() };
     for (k, episode) in episodes.iter().enumerate() {
         let speedup = speedup_of(episode)?;
-        let map = index_map(episode, &speedup).map_err(|e| CliError::usage(format!("episode {}: {e}", episode.id)))?;
+        let map = speedup
+            .index_map(episode.frame_count() as u64, episode.fps)
+            .map_err(|e| CliError::usage(format!("episode {}: {e}", episode.id)))?;
         for version in &map.versions {
             if version.steps.len() >= 2 {
                 let mut resampled = episode.resampled(version);

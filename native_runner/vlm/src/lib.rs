@@ -1,7 +1,7 @@
 //! The VLM labeller's native half: chat completions against vLLM's OpenAI-compatible servers
 //! with retries and failover ([`client`]), and prompt sets and in-context examples read from a
 //! directory laid out like `prompts/` ([`prompt_dir`]). The requests themselves and the
-//! parsing of replies are `volt_core::vlm*` (pure, shared with the browser).
+//! parsing of replies are `volt_core::vlm` (pure, shared with the browser).
 
 pub mod client;
 pub mod prompt_dir;

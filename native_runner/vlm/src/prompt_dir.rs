@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use volt_core::prompts::{builtin_examples, Example, PromptSet};
+use volt_core::vlm::prompts::{builtin_examples, Example, PromptSet};
 
 use crate::VlmError;
 

@@ -19,8 +19,8 @@
 
 use serde::Serialize;
 
-use crate::schema::{check_timebase, LabelError, Segment, SegmentKind};
-use crate::timecode::format_frame;
+use crate::labels::schema::{check_timebase, LabelError, Segment, SegmentKind};
+use crate::labels::timecode::format_frame;
 
 /// What kind of change a warning reports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

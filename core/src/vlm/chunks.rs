@@ -10,7 +10,7 @@
 //! the same kind across a cut is joined with it (subtask and reasoning of both, joined with
 //! "; " when they differ). The result covers the episode without gaps.
 
-use crate::schema::Segment;
+use crate::labels::schema::Segment;
 
 /// One chunk, in episode frames (inclusive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,10 +107,10 @@ pub fn merge_chunks(chunks: &[(ChunkSpan, Vec<Segment>)]) -> Vec<Segment> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::SegmentKind::{MaintainSpeed as M, SpeedUp as S};
+    use crate::labels::schema::SegmentKind::{MaintainSpeed as M, SpeedUp as S};
     use wasm_bindgen_test::wasm_bindgen_test;
 
-    fn seg(start: u64, end: u64, kind: crate::schema::SegmentKind, text: &str) -> Segment {
+    fn seg(start: u64, end: u64, kind: crate::labels::schema::SegmentKind, text: &str) -> Segment {
         Segment { start_frame: start, end_frame: end, kind, subtask: text.into(), reasoning: text.into() }
     }
 

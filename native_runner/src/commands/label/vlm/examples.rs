@@ -3,7 +3,7 @@
 //! `--max-side`), and its labels in the VLM's JSON form as the answer: `<id>.json` and
 //! `<id>.mp4`, the layout of `prompts/examples/` (use them with `--prompts DIR`).
 
-use volt_core::prompts::Example;
+use volt_core::vlm::prompts::Example;
 
 use super::{cameras_of, fit, mp4_of};
 use crate::commands::prelude::*;

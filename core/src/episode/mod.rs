@@ -4,10 +4,12 @@
 //! Arrays are row-major `frames × columns` ([`Series`]). Camera frames are references (the
 //! reader knows how to fetch them); resampling only reorders references.
 
+pub mod align;
+
 use serde::{Deserialize, Serialize};
 
+use crate::labels::timecode::nearest_frame;
 use crate::resample::Version;
-use crate::timecode::nearest_frame;
 
 /// A named, row-major table of `f64`: one row per frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -208,8 +210,8 @@ fn normalized_quaternions(mut poses: Series) -> Series {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::labels::schema::SegmentKind;
     use crate::resample::{demo_d, plan, Rates};
-    use crate::schema::SegmentKind;
     use crate::test_support::labels;
     use wasm_bindgen_test::wasm_bindgen_test;
 

@@ -5,14 +5,14 @@
 //! after, a single object or a `{"segments": [...]}` wrapper instead of a list, trailing
 //! commas, smart or single quotes, other spellings of the field names, kinds and times, and
 //! replies cut off by `finish_reason: length` (read up to the last complete segment). The
-//! segments then go through [`crate::normalize`]. What cannot be read is an error naming the
+//! segments then go through [`crate::labels::normalize`]. What cannot be read is an error naming the
 //! segment and field.
 
 use serde_json::{Map, Value};
 
-use crate::normalize::{normalize, NormalizeOptions, Normalized, Proposal, Warning, WarningCode};
-use crate::schema::{check_timebase, LabelError, Segment, SegmentKind};
-use crate::timecode::{parse_timecode, time_to_frame, TimeForm};
+use crate::labels::normalize::{normalize, NormalizeOptions, Normalized, Proposal, Warning, WarningCode};
+use crate::labels::schema::{check_timebase, LabelError, Segment, SegmentKind};
+use crate::labels::timecode::{parse_timecode, time_to_frame, TimeForm};
 
 /// What the parser needs to know about the episode and the request.
 #[derive(Clone, Debug, PartialEq)]

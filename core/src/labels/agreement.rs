@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::schema::{Labels, SegmentKind};
+use crate::labels::schema::{Labels, SegmentKind};
 
 /// The agreement of labelling `b` with labelling `a`.
 #[derive(Clone, Debug, PartialEq, Serialize)]

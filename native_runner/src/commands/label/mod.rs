@@ -1,6 +1,8 @@
 //! `volt label --method sail|demospeedup|uniform|all-maintain`: the baseline labellers over
 //! every episode of a dataset, one `<episode id>.labels.json` per episode (`--method volt`
-//! is in `vlm_label`).
+//! is in `vlm/`).
+
+pub(crate) mod vlm;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -418,9 +420,9 @@ pub(crate) fn out_dir(args: &LabelArgs) -> Result<&Path, CliError> {
 pub(crate) fn run(args: &LabelArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     if args.method == LabelMethod::Volt {
         return match (&args.volt.write_batch, &args.volt.read_batch, args.volt.endpoint.is_empty()) {
-            (Some(batch), None, true) => super::vlm_label::write_batch(args, batch, out, err),
-            (None, Some(results), true) => super::vlm_label::read_batch(args, results, out, err),
-            (None, None, false) => super::vlm_label::run_live(args, out, err),
+            (Some(batch), None, true) => vlm::write_batch(args, batch, out, err),
+            (None, Some(results), true) => vlm::read_batch(args, results, out, err),
+            (None, None, false) => vlm::run_live(args, out, err),
             _ => Err(CliError::usage(
                 "--method volt needs one of --endpoint URL (live), --write-batch FILE.jsonl (requests for vllm run-batch) or --read-batch RESULTS.jsonl (its output)",
             )),

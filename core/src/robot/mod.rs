@@ -1,6 +1,8 @@
 //! The Franka Emika Panda: modified-DH forward kinematics (Craig's convention), the hand
 //! offset, and the published joint limits. Units are in the names: metres, radians, seconds.
 
+pub mod control;
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// Number of arm joints.

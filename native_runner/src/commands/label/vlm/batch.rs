@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 use volt_core::episode::Episode;
-use volt_core::vlm_chunks::ChunkSpan;
-use volt_core::vlm_request::batch_line;
+use volt_core::vlm::chunks::ChunkSpan;
+use volt_core::vlm::request::batch_line;
 
 use super::{assemble, chunk_index, labels_from_response, manifest_path, span_of, Pending, RequestPlan};
 use crate::commands::label::LabelArgs;

@@ -14,7 +14,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
-use crate::prompts::RenderedPrompt;
+use crate::vlm::prompts::RenderedPrompt;
 
 /// Sampling settings, the paper's by default.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -160,7 +160,7 @@ pub fn batch_line(custom_id: &str, body: &Value) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::prompts::{ExampleTurn, RenderedPrompt};
+    use crate::vlm::prompts::{ExampleTurn, RenderedPrompt};
     use wasm_bindgen_test::wasm_bindgen_test;
 
     fn prompt() -> RenderedPrompt {

@@ -8,8 +8,8 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::schema::VlmSegment;
-use crate::timecode::format_timecode;
+use crate::labels::schema::VlmSegment;
+use crate::labels::timecode::format_timecode;
 
 /// A system prompt and a user prompt template.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -35,7 +35,7 @@ impl PromptSet {
     /// The VOLT paper's prompts, word for word (`prompts/system.md`, `prompts/user.md`; see
     /// `prompts/README.md` for the source).
     pub fn paper() -> Self {
-        Self::embedded("paper", include_str!("../../prompts/system.md"), include_str!("../../prompts/user.md"))
+        Self::embedded("paper", include_str!("../../../prompts/system.md"), include_str!("../../../prompts/user.md"))
     }
 
     /// VOLT-rs's own wording of the paper's rules, from before the paper's text was at hand
@@ -43,8 +43,8 @@ impl PromptSet {
     pub fn volt_rs() -> Self {
         Self::embedded(
             "volt-rs",
-            include_str!("../../prompts/volt-rs/system.md"),
-            include_str!("../../prompts/volt-rs/user.md"),
+            include_str!("../../../prompts/volt-rs/system.md"),
+            include_str!("../../../prompts/volt-rs/user.md"),
         )
     }
 
@@ -52,8 +52,8 @@ impl PromptSet {
     pub fn simple() -> Self {
         Self::embedded(
             "simple",
-            include_str!("../../prompts/simple/system.md"),
-            include_str!("../../prompts/simple/user.md"),
+            include_str!("../../../prompts/simple/system.md"),
+            include_str!("../../../prompts/simple/user.md"),
         )
     }
 
@@ -81,7 +81,7 @@ impl PromptSet {
     /// The user prompt for a task and a video of `video_length_s` seconds.
     ///
     /// ```
-    /// let user = volt_core::prompts::PromptSet::paper().render_user("Insert the plug.", 19.5);
+    /// let user = volt_core::vlm::prompts::PromptSet::paper().render_user("Insert the plug.", 19.5);
     /// assert!(user.contains("Insert the plug.") && user.contains("00:00.00 - 00:19.50"));
     /// ```
     pub fn render_user(&self, task: &str, video_length_s: f64) -> String {
@@ -134,13 +134,13 @@ impl Example {
 /// out for its own task by [`examples_for`]).
 pub fn builtin_examples() -> Vec<(String, Example)> {
     let files = [
-        ("drawer.json", include_str!("../../prompts/examples/drawer.json")),
-        ("hang_mug.json", include_str!("../../prompts/examples/hang_mug.json")),
-        ("pick-and-place-0000.json", include_str!("../../prompts/examples/pick-and-place-0000.json")),
-        ("plug-insertion-0000.json", include_str!("../../prompts/examples/plug-insertion-0000.json")),
-        ("push-cup-0000.json", include_str!("../../prompts/examples/push-cup-0000.json")),
-        ("stack_blocks.json", include_str!("../../prompts/examples/stack_blocks.json")),
-        ("tower-transfer-0000.json", include_str!("../../prompts/examples/tower-transfer-0000.json")),
+        ("drawer.json", include_str!("../../../prompts/examples/drawer.json")),
+        ("hang_mug.json", include_str!("../../../prompts/examples/hang_mug.json")),
+        ("pick-and-place-0000.json", include_str!("../../../prompts/examples/pick-and-place-0000.json")),
+        ("plug-insertion-0000.json", include_str!("../../../prompts/examples/plug-insertion-0000.json")),
+        ("push-cup-0000.json", include_str!("../../../prompts/examples/push-cup-0000.json")),
+        ("stack_blocks.json", include_str!("../../../prompts/examples/stack_blocks.json")),
+        ("tower-transfer-0000.json", include_str!("../../../prompts/examples/tower-transfer-0000.json")),
     ];
     files
         .iter()
@@ -211,8 +211,8 @@ impl RenderedPrompt {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::normalize::NormalizeOptions;
-    use crate::vlm::{parse_reply, ReplyContext};
+    use crate::labels::normalize::NormalizeOptions;
+    use crate::vlm::reply::{parse_reply, ReplyContext};
     use wasm_bindgen_test::wasm_bindgen_test;
 
     #[wasm_bindgen_test(unsupported = test)]
@@ -232,8 +232,8 @@ mod tests {
     fn the_default_prompt_is_the_papers_word_for_word() {
         let words = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
         let paper = PromptSet::paper();
-        assert_eq!(words(&paper.system), words(include_str!("../../tests/fixtures/paper-prompts/system.md")));
-        let expected = include_str!("../../tests/fixtures/paper-prompts/user.md")
+        assert_eq!(words(&paper.system), words(include_str!("../../../tests/fixtures/paper-prompts/system.md")));
+        let expected = include_str!("../../../tests/fixtures/paper-prompts/user.md")
             .replace("<|video-description|>", "push the cup")
             .replace("<|video-length|>", "00:20.00");
         assert_eq!(words(&paper.render_user("push the cup", 20.0)), words(&expected));

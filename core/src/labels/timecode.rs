@@ -67,7 +67,7 @@ fn fail(text: &str, reason: impl Into<String>) -> TimecodeError {
 /// `hh:mm:ss.ff`, `mm:ss:ff` (read as hundredths), and frame numbers (`frame 45`, `f45`, `#45`).
 ///
 /// ```
-/// use volt_core::timecode::{parse_timecode, TimeForm};
+/// use volt_core::labels::timecode::{parse_timecode, TimeForm};
 /// let t = parse_timecode("01:05.25").unwrap();
 /// assert_eq!((t.value, t.form), (65.25, TimeForm::MinutesSeconds));
 /// assert_eq!(parse_timecode("00:03:50").unwrap().value, 3.5);
@@ -171,7 +171,7 @@ fn seconds_field(text: &str, field: &str, after_minutes: bool) -> Result<f64, Ti
 /// Negative or non-finite input is written as `00:00.00`.
 ///
 /// ```
-/// assert_eq!(volt_core::timecode::format_timecode(65.254), "01:05.25");
+/// assert_eq!(volt_core::labels::timecode::format_timecode(65.254), "01:05.25");
 /// ```
 pub fn format_timecode(seconds: f64) -> String {
     let hundredths = if seconds.is_finite() && seconds > 0.0 { (seconds * 100.0).round() as u64 } else { 0 };
@@ -182,7 +182,7 @@ pub fn format_timecode(seconds: f64) -> String {
 /// to the episode: the caller decides what an out-of-range time means. Negative times give 0.
 ///
 /// ```
-/// use volt_core::timecode::time_to_frame;
+/// use volt_core::labels::timecode::time_to_frame;
 /// assert_eq!(time_to_frame(3.5, 20.0), 70);
 /// assert_eq!(time_to_frame(0.07, 15.0), 1); // stamp of frame 1 is 0.0667 s
 /// assert_eq!(time_to_frame(0.025, 20.0), 0); // exactly half-way: the earlier frame

@@ -88,8 +88,8 @@ pub fn out_of_range(series: &Series, columns: &[usize], low: f64, high: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::labels::schema::SegmentKind;
     use crate::resample::{demo_d, plan, Rates};
-    use crate::schema::SegmentKind;
     use crate::test_support::labels;
     use wasm_bindgen_test::wasm_bindgen_test;
 

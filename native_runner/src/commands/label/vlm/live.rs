@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use volt_core::episode::Episode;
-use volt_core::vlm::completion_content;
-use volt_core::vlm_chunks::ChunkSpan;
+use volt_core::vlm::chunks::ChunkSpan;
+use volt_core::vlm::reply::completion_content;
 
 use super::{assemble, chunk_index, episode_key, labels_from_response, Pending, Request, RequestPlan};
 use crate::commands::label::LabelArgs;

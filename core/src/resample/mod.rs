@@ -27,14 +27,17 @@
 //! each ramp rate at least once (sometimes twice). Ramps lie in the faster segment only: a
 //! precise segment never runs faster than its own rate.
 
+pub mod speedup;
+pub mod step_actions;
+
 use std::collections::BTreeMap;
 use std::fmt;
 use std::str::FromStr;
 
 use serde::Serialize;
 
-use crate::schema::{Labels, Segment, SegmentKind};
-use crate::timecode::nearest_frame;
+use crate::labels::schema::{Labels, Segment, SegmentKind};
+use crate::labels::timecode::nearest_frame;
 
 /// Downsampling rate per segment kind.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -109,6 +112,8 @@ pub enum ResampleError {
     BadActionStride { every: usize, chunk: usize, max: usize },
     #[error("the episode has no frames")]
     Empty,
+    #[error("labels for {episode_id} cover {labelled_frames} frames but the episode has {frames}")]
+    LabelsMismatch { episode_id: String, labelled_frames: u64, frames: u64 },
 }
 
 /// One output step.
@@ -366,7 +371,7 @@ pub fn summarize(labels: &Labels, rates: Rates, ramp_steps: usize, map: &IndexMa
 #[cfg(test)]
 mod segment_rate_tests {
     use super::*;
-    use crate::schema::SegmentKind::{MaintainSpeed, SpeedUp};
+    use crate::labels::schema::SegmentKind::{MaintainSpeed, SpeedUp};
     use crate::test_support::labels;
     use wasm_bindgen_test::wasm_bindgen_test;
 

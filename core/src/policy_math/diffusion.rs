@@ -302,7 +302,7 @@ mod tests {
     }
 
     /// Made by `tests/fixtures/diffusion/make_ddim_fixture.py` with diffusers itself.
-    const DIFFUSERS: &str = include_str!("../../tests/fixtures/diffusion/ddim_reference.json");
+    const DIFFUSERS: &str = include_str!("../../../tests/fixtures/diffusion/ddim_reference.json");
 
     #[wasm_bindgen_test(unsupported = test)]
     fn equals_diffusers_over_the_whole_schedule_and_a_ten_step_denoising() {

@@ -24,16 +24,16 @@ use std::path::PathBuf;
 use base64::Engine;
 use serde_json::Value;
 use volt_core::episode::{CameraRole, Episode};
-use volt_core::normalize::NormalizeOptions;
-use volt_core::prompts::{examples_for, PromptSet, RenderedPrompt};
-use volt_core::schema::Provenance;
-use volt_core::vlm::{completion_content, parse_reply, ReplyContext};
-use volt_core::vlm_chunks::{chunk_spans, merge_chunks, ChunkSpan};
-use volt_core::vlm_request::{chat_request, request_key, RequestOptions, Sampling, Video};
+use volt_core::labels::normalize::NormalizeOptions;
+use volt_core::labels::schema::Provenance;
+use volt_core::vlm::chunks::{chunk_spans, merge_chunks, ChunkSpan};
+use volt_core::vlm::prompts::{examples_for, PromptSet, RenderedPrompt};
+use volt_core::vlm::reply::{completion_content, parse_reply, ReplyContext};
+use volt_core::vlm::request::{chat_request, request_key, RequestOptions, Sampling, Video};
 
-use super::label::{LabelArgs, VideoChoice};
-use super::prelude::*;
-use super::prompt::ExamplesChoice;
+use super::{LabelArgs, VideoChoice};
+use crate::commands::prelude::*;
+use crate::commands::prompt::ExamplesChoice;
 use volt_datasets::frames::{jpeg_frames, picks_at};
 use volt_datasets::Dataset;
 
@@ -154,7 +154,7 @@ fn tile(frames: &[Vec<u8>]) -> Result<Vec<u8>, String> {
 /// What every request of a run shares.
 struct RequestPlan {
     set: PromptSet,
-    examples: Vec<(String, volt_core::prompts::Example)>,
+    examples: Vec<(String, volt_core::vlm::prompts::Example)>,
     options: RequestOptions,
     /// `--tasks FILE`: task text per episode id.
     tasks: BTreeMap<String, String>,
@@ -359,7 +359,7 @@ fn labels_from_response(
 }
 
 /// The labels of a whole episode from its chunks' (chunk-local) labels, merged by
-/// `volt_core::vlm_chunks`'s rule.
+/// `volt_core::vlm::chunks`'s rule.
 fn assemble(episode: &Episode, parts: Vec<(ChunkSpan, Labels)>, key: String) -> Labels {
     if parts.len() == 1 {
         let (_, mut labels) = parts.into_iter().next().unwrap();
@@ -370,13 +370,13 @@ fn assemble(episode: &Episode, parts: Vec<(ChunkSpan, Labels)>, key: String) -> 
         .iter()
         .map(|(span, l)| json!({"start_frame": span.start_frame, "end_frame": span.end_frame, "request_key": l.provenance.parameters.get("request_key")}))
         .collect();
-    let shifted: Vec<(ChunkSpan, Vec<volt_core::schema::Segment>)> = parts
+    let shifted: Vec<(ChunkSpan, Vec<volt_core::labels::schema::Segment>)> = parts
         .iter()
         .map(|(span, l)| {
             let segments = l
                 .segments
                 .iter()
-                .map(|s| volt_core::schema::Segment {
+                .map(|s| volt_core::labels::schema::Segment {
                     start_frame: s.start_frame + span.start_frame,
                     end_frame: s.end_frame + span.start_frame,
                     ..s.clone()
