@@ -1,10 +1,139 @@
-//! The report's wording: failures counted by cause.
+//! The report: its introduction (the settings every row ran with), each task's table in
+//! Markdown, the completion-time figure, and failures counted by cause.
 
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use volt_core::sim::tasks::TaskKind;
 use volt_policy::deploy::TRACKING_STOP_FAILURE;
+
+use crate::rollouts::{FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED};
+use crate::{BenchError, BenchSpec};
 
 /// "3 tipped", "2 tracking-error stops": the task's causes are participles ("spilled", "short
 /// of the bowl"), the safety stop's a noun.
 pub fn counted_cause(rollouts: u64, cause: &str) -> String {
     let plural = if rollouts > 1 && cause == TRACKING_STOP_FAILURE { "s" } else { "" };
     format!("{rollouts} {cause}{plural}")
+}
+
+/// The report's title and the settings every row ran with.
+pub fn intro(args: &BenchSpec, tuning: bool) -> String {
+    let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
+    let sigmas: Vec<String> = args.smooth_sigma.iter().map(f64::to_string).collect();
+    let smoothing = if tuning {
+        format!(
+            " Each policy's `--smooth-sigma` σ was chosen from {} on {} validation scenes of its own (seeds \
+             {}..{}, none of them an evaluation scene): the width with the most successes, then the shortest \
+             mean completion time, then the first listed; the table's last column gives it per seed.",
+            sigmas.join(", "),
+            args.validation_rollouts,
+            FIRST_VALIDATION_SEED,
+            FIRST_VALIDATION_SEED + args.validation_rollouts
+        )
+    } else {
+        String::new()
+    };
+    md.push_str(&format!(
+        "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
+         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}`).{smoothing} The observation \
+         holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
+         object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
+         alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
+         error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's.\n\n",
+        args.preset,
+        args.seeds,
+        args.rollouts,
+        FIRST_ROLLOUT_SEED + args.rollouts,
+        args.max_steps,
+        if tuning { "σ" } else { &sigmas[0] },
+        args.blend_steps
+    ));
+    md
+}
+
+/// One task's table in Markdown, from its rows' JSON (`report.json`'s `rows`).
+pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
+    let mut md = String::new();
+    md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain | failures |");
+    md.push_str(if tuning {
+        " smoothing σ |\n|---|---|---|---|---|---|---|---|---|\n"
+    } else {
+        "\n|---|---|---|---|---|---|---|---|\n"
+    });
+    for r in table {
+        let num = |v: &Value, digits: usize| {
+            v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
+        };
+        // The success's standard error is over training seeds: none with one.
+        let success_se = match seeds {
+            1 => String::new(),
+            _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
+        };
+        // With several widths, the last column: the one each seed's policy chose.
+        let smoothing = if tuning {
+            let sigmas: Vec<String> = r["smooth_sigma"]
+                .as_array()
+                .map(Vec::as_slice)
+                .unwrap_or_default()
+                .iter()
+                .filter_map(|sigma| sigma.as_f64().map(|sigma| sigma.to_string()))
+                .collect();
+            format!(" {} |", sigmas.join(", "))
+        } else {
+            String::new()
+        };
+        md.push_str(&format!(
+            "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} |{smoothing}\n",
+            r["row"].as_str().unwrap_or_default(),
+            r["success"].as_f64().unwrap_or(0.0) * 100.0,
+            r["successes"],
+            r["rollouts"],
+            num(&r["completion_time_s"], 1),
+            r["completion_time_se"].as_f64().map_or(String::new(), |se| format!(" ± {se:.1}")),
+            num(&r["speedup_vs_normal"], 2),
+            match (r["anova_f"].as_f64(), r["anova_p"].as_f64()) {
+                (Some(f), Some(p)) if p < 1e-3 => format!("{f:.1}, {p:.1e}"),
+                (Some(f), Some(p)) => format!("{f:.1}, {p:.3}"),
+                _ => "–".into(),
+            },
+            num(&r["frame_accuracy"], 3),
+            num(&r["iou_maintain"], 2),
+            match r["failures"].as_array().map(Vec::as_slice).unwrap_or_default() {
+                [] => "–".to_string(),
+                failures => failures
+                    .iter()
+                    .map(|f| counted_cause(
+                        f["rollouts"].as_u64().unwrap_or(0),
+                        f["cause"].as_str().unwrap_or_default()
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            },
+        ));
+    }
+    md.push('\n');
+    md
+}
+
+/// The completion-time figure of one task (bars, success above them), written as
+/// `<root>/<task>.png`; its path.
+pub fn figure(root: &Path, task: TaskKind, table: &[Value]) -> Result<PathBuf, BenchError> {
+    let bars: Vec<volt_files::plot::Bar> = table
+        .iter()
+        .map(|r| volt_files::plot::Bar {
+            label: r["row"].as_str().unwrap_or_default().to_string(),
+            value: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
+            error: r["completion_time_se"].as_f64().unwrap_or(0.0),
+            note: format!("{:.0}%", r["success"].as_f64().unwrap_or(0.0) * 100.0),
+        })
+        .collect();
+    let figure = root.join(format!("{}.png", task.name()));
+    volt_files::plot::bar_chart(
+        &figure,
+        &format!("{}: completion time (bars) and success (above)", task.name()),
+        "seconds",
+        &bars,
+    )?;
+    Ok(figure)
 }

@@ -1,5 +1,5 @@
 //! Where each parameter of the denoising network lives in one flat `f32` vector. The order is
-//! burn's visiting order of `volt::policy::model::Denoiser` (fields in declaration order, a
+//! burn's visiting order of `volt_policy::model::Denoiser` (fields in declaration order, a
 //! linear layer's weight `[d_in, d_out]` then its bias, a norm's gamma then beta), so a model
 //! converts to and from this vector parameter by parameter.
 

@@ -1,5 +1,5 @@
 //! The diffusion policy's denoising network (REFERENCE §4 with the EAG future-action tokens,
-//! the network of `volt::policy::model`) trained on the CPU with its forward and backward
+//! the network of `volt_policy::model`) trained on the CPU with its forward and backward
 //! written out: every linear layer one sgemm over the whole batch, attention, LayerNorm, GELU,
 //! Mish and dropout fused in loops over rows, the batch split into shards that run on their
 //! own threads, then AdamW and the EMA over one flat parameter vector. It holds no model
