@@ -27,10 +27,12 @@ pub fn step(run: Runner, args: &[String], out: &mut dyn Write, err: &mut dyn Wri
     }
 }
 
+/// A `volt` argument from text.
 pub fn s(text: impl AsRef<str>) -> String {
     text.as_ref().to_string()
 }
 
+/// A `volt` argument from a path.
 pub fn path(p: &Path) -> String {
     p.display().to_string()
 }

@@ -2,18 +2,11 @@
 //! demonstrator's plan (hand waypoints with what each part of the task is and whether it
 //! genuinely needs precision), and the success predicate.
 //!
-//! Sizes are in metres, masses in kilograms. What "precise" means per task — the ground truth
-//! the demonstrator records, never shown to a labeller:
-//! - pick-and-place: reaching into the grasp, the grasp, carrying the full cup (it spills when
-//!   its 50 ms mean horizontal acceleration exceeds g·freeboard/radius, the quasi-static slosh
-//!   limit: liquid is not simulated), setting it on the plate and letting go.
-//! - push-cup: lowering behind the cup and the push until it touches the bowl's outside.
-//! - tower-transfer: everything from the grasp of the bottom block until the released tower
-//!   stands on the platform (the two upper blocks are free and topple under hard accelerations).
-//! - plug-insertion: the grasp, the alignment above the socket and the insertion of a square
-//!   plug (3 mm clearance per side; square, because a round one pivots between flat finger
-//!   pads, which touch it in one point each).
-//! - table-sorting: each grasp and each placement; the carries in between are free.
+//! Sizes are in metres, masses in kilograms. One file per task (`pick_and_place.rs`,
+//! `push_cup.rs`, `tower_transfer.rs`, `plug_insertion.rs`, `table_sorting.rs`) holds its objects,
+//! the demonstrator's plan and its success checks, and says what "precise" means there — the
+//! ground truth the demonstrator records, never shown to a labeller. This module dispatches
+//! on [`TaskKind`] and holds what they share: the layout, the legs, the monitor, the outcome.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
