@@ -7,9 +7,6 @@
 pub mod offscreen;
 pub mod scene;
 
-/// The wgpu this crate draws with (the one egui's renderer uses too).
-pub use wgpu;
-
 /// Why a camera frame could not be rendered.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum RenderError {

@@ -34,7 +34,7 @@ pub fn read_layouts(path: &Path) -> Result<BTreeMap<String, Layout>, DatasetErro
 }
 
 /// A demo directory's `sim.json`: its path and contents.
-pub fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), DatasetError> {
+fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), DatasetError> {
     let sim_file = path.join(SIM_FILE);
     if !sim_file.is_file() {
         return Err(DatasetError::file(
@@ -47,7 +47,7 @@ pub fn read_sim_file(path: &Path) -> Result<(std::path::PathBuf, Value), Dataset
 }
 
 /// The layouts of the `sim.json` read from `sim_file` (named in errors).
-pub fn layouts_in(sim_file: &Path, sim: &Value) -> Result<BTreeMap<String, Layout>, DatasetError> {
+fn layouts_in(sim_file: &Path, sim: &Value) -> Result<BTreeMap<String, Layout>, DatasetError> {
     let mut layouts: BTreeMap<String, Layout> = BTreeMap::new();
     let entries = sim["episodes"].as_array().ok_or_else(|| {
         DatasetError::file(sim_file, "has no \"episodes\" list; record the demos again with `volt sim demos`")

@@ -9,7 +9,6 @@ use crate::sim::scene::{ObjectSpec, Scene};
 
 /// The task's objects, placed by draws of `uniform(lo, hi)`.
 pub(super) fn objects(uniform: &mut dyn FnMut(f64, f64) -> f64) -> Vec<ObjectSpec> {
-    let white = WHITE;
     let bowl = [uniform(0.5, 0.6), uniform(-0.2, -0.1), 0.0];
     vec![
         object(
@@ -20,7 +19,7 @@ pub(super) fn objects(uniform: &mut dyn FnMut(f64, f64) -> f64) -> Vec<ObjectSpe
             0.0,
             [0.85, 0.35, 0.2],
         ),
-        object("bowl", bowl_parts(BOWL_RADIUS_M, 0.05, 0.006), 0.35, bowl, 0.0, white),
+        object("bowl", bowl_parts(BOWL_RADIUS_M, 0.05, 0.006), 0.35, bowl, 0.0, WHITE),
     ]
 }
 

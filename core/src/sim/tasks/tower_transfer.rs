@@ -8,7 +8,6 @@ use crate::sim::scene::{ObjectSpec, Scene};
 
 /// The task's objects, placed by draws of `uniform(lo, hi)`.
 pub(super) fn objects(uniform: &mut dyn FnMut(f64, f64) -> f64) -> Vec<ObjectSpec> {
-    let white = WHITE;
     let at = [uniform(0.38, 0.46), uniform(0.08, 0.16), 0.0];
     let yaw = uniform(-0.3, 0.3);
     let bottom_top = BLOCK_BOTTOM_M[2];
@@ -43,7 +42,7 @@ pub(super) fn objects(uniform: &mut dyn FnMut(f64, f64) -> f64) -> Vec<ObjectSpe
             1.0,
             [uniform(0.38, 0.46), uniform(-0.2, -0.12), 0.0],
             0.0,
-            white,
+            WHITE,
         )),
     ]
 }
