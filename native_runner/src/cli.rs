@@ -135,7 +135,7 @@ pub fn run(args: Vec<String>, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Command::Labels(LabelsCommand::Compare(args)) => labels::compare(&args, out, err),
         Command::Plan(args) => plan::run(&args, out, err),
         Command::Prompt(args) => prompt::run(&args, out, err),
-        Command::Examples(args) => crate::commands::label::vlm::examples::run(&args, out),
+        Command::Examples(args) => prompt::examples(&args, out),
         Command::Waypoints(args) => waypoints::run(&args, out),
         Command::Demo(args) => crate::commands::demo::run(&args, run, out, err),
         Command::App(args) => crate::commands::app::run(&args).map(|()| 0),

@@ -44,9 +44,9 @@ macro_rules! from_library_errors {
 from_library_errors!(
     volt_files::FileError,
     volt_datasets::DatasetError,
-    volt_render::RenderError,
     volt_policy::PolicyError,
-    volt_vlm::VlmError,
+    volt_label::LabelError,
+    volt_sim::SimError,
     volt_serve::ServeError,
     volt_bench::BenchError,
 );

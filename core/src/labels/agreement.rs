@@ -86,6 +86,33 @@ pub fn compare(a: &Labels, b: &Labels) -> Result<Agreement, AgreementError> {
     })
 }
 
+/// The per-episode agreement table of `volt labels compare`.
+pub fn agreement_table(results: &[(String, Agreement)]) -> String {
+    let iou = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+    let mut text = String::new();
+    text += &format!(
+        "{:<24} {:>7} {:>9} {:>9} {:>9} {:>17} {:>9}\n",
+        "episode", "frames", "accuracy", "IoU up", "IoU keep", "boundary mean/max", "switches"
+    );
+    for (id, r) in results {
+        let boundary = match (r.boundary_distance_mean_frames, r.boundary_distance_max_frames) {
+            (Some(mean), Some(max)) => format!("{mean:.1}/{max}"),
+            _ => "-".to_string(),
+        };
+        text += &format!(
+            "{:<24} {:>7} {:>9.3} {:>9} {:>9} {:>17} {:>9}\n",
+            id,
+            r.frames,
+            r.frame_accuracy,
+            iou(r.iou[&SegmentKind::SpeedUp]),
+            iou(r.iou[&SegmentKind::MaintainSpeed]),
+            boundary,
+            format!("{}/{}", r.switches.0, r.switches.1)
+        );
+    }
+    text
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

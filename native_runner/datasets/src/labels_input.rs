@@ -108,6 +108,37 @@ pub fn read_label_file(path: &Path) -> Result<Normalized<Labels>, DatasetError> 
     Labels::from_json(&text).map_err(|e| DatasetError::file(path, e.to_string()))
 }
 
+/// The labels of an episode: the file itself (`only_episode`: the dataset has one episode),
+/// or `<dir>/<episode id>.labels.json`.
+pub fn labels_for(path: &Path, episode: &Episode, only_episode: bool) -> Result<Labels, DatasetError> {
+    if !path.exists() {
+        return Err(DatasetError::file(path, "--labels: no such file or directory; give a labels directory (volt label … --out DIR) or, for a one-episode dataset, its label file"));
+    }
+    let file = if path.is_dir() {
+        let name = labels_file_name(&episode.id).map_err(|e| DatasetError::file(path, e))?;
+        let file = path.join(name);
+        if !file.is_file() {
+            return Err(DatasetError::file(
+                &file,
+                format!(
+                    "no labels for episode {}; label it first (volt label …) or give its file with --labels",
+                    episode.id
+                ),
+            ));
+        }
+        file
+    } else {
+        if !only_episode {
+            return Err(DatasetError::file(
+                path,
+                "is one label file but the dataset has several episodes; give a labels directory",
+            ));
+        }
+        path.to_path_buf()
+    };
+    read_episode_labels(&file, episode)
+}
+
 /// Reads the label file of `episode` and checks that it covers the episode's frames at its rate.
 pub fn read_episode_labels(path: &Path, episode: &Episode) -> Result<Labels, DatasetError> {
     let labels = read_label_file(path)?.labels;

@@ -10,11 +10,14 @@
 //! - [`lerobot_read`] / [`lerobot_write`]: LeRobot datasets (reads v3.0 and v2.1, writes v3.0).
 //! - [`h5`]: HDF5 access for [`robomimic`] (one file of demos) and [`aloha`] (a folder of
 //!   episode files), each read and written.
+//! - [`info`]: what a dataset holds, as `volt info` prints it.
 //! - [`video`]: ffmpeg and ffprobe for LeRobot's videos.
 //! - [`frames`]: one camera's frames as JPEG, from either kind of dataset.
 //! - [`output_dir`]: a temporary directory renamed into place when complete.
 //! - [`sim_dir`]: the demo directories of `volt sim demos` (`sim.json`, layouts, cameras).
+//! - [`resample_write`]: a dataset written resampled by its labels, in any of the formats.
 //! - [`labels_input`]: label files, raw VLM replies and saved responses, read.
+//! - [`labels_check`]: labellings checked and repaired (`volt labels check`).
 //! - [`matrix_input`]: numeric tables from .csv, .npy and .json.
 
 pub mod aloha;
@@ -22,6 +25,8 @@ pub mod cdr;
 mod error;
 pub mod frames;
 pub mod h5;
+pub mod info;
+pub mod labels_check;
 pub mod labels_input;
 pub mod lerobot_read;
 pub mod lerobot_write;
@@ -33,6 +38,7 @@ pub mod mcap_write;
 pub mod messages;
 pub mod output_dir;
 pub mod protobuf;
+pub mod resample_write;
 pub mod robomimic;
 pub mod sim_dir;
 pub mod topics;
@@ -41,6 +47,10 @@ pub mod video;
 use std::path::{Path, PathBuf};
 
 pub use error::DatasetError;
+
+/// What the action of a resampled step is, as `volt info` and the outputs' metadata say it.
+pub const ACTION_MEANING: &str =
+    "the robot state at the next kept step (the reached pose, as the paper trains on); the recorded command, if any, stays in its own field";
 
 /// One output episode of the HDF5 writers: a version of a source episode, resampled.
 pub struct ResampledOutput<'a> {

@@ -3,7 +3,9 @@
 use std::fmt;
 use std::path::Path;
 
+use volt_datasets::DatasetError;
 use volt_files::FileError;
+use volt_render::RenderError;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PolicyError {
@@ -11,6 +13,12 @@ pub enum PolicyError {
     /// or is not what it claims to be.
     #[error(transparent)]
     File(#[from] FileError),
+    /// A dataset to train on that cannot be read (its episodes, labels, camera frames).
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The simulated cameras of a policy that sees images cannot be rendered.
+    #[error(transparent)]
+    Render(#[from] RenderError),
     /// A request that does not fit the run or the machine: a preset, a device, a shape.
     #[error("{0}")]
     Invalid(String),

@@ -4,6 +4,9 @@
 //! the export's check against burn ([`check`]), asynchronous chunked deployment ([`deploy`])
 //! on the robots of [`robots`] (the simulated Franka, a fake arm) or the real one
 //! (`franka_arm`, feature `franka`), and the training step of `volt-fused` bridged ([`fused`]).
+//! The commands on top: `volt train` from a dataset on disk ([`train_run`]), `volt export`
+//! ([`export_run`]), `volt deploy` ([`deploy_run`]) and `volt bench inference`
+//! ([`inference_bench`]), each from a plain spec of its settings.
 //!
 //! A training run is a directory: `run.json` (presets, shapes, normalisers, observation
 //! layout), `checkpoints/` (`step-N/`: model, EMA model, optimiser state; `state.json` names
@@ -12,10 +15,13 @@
 pub mod check;
 pub mod data;
 pub mod deploy;
+pub mod deploy_run;
 mod error;
+pub mod export_run;
 #[cfg(feature = "franka")]
 pub mod franka_arm;
 pub mod fused;
+pub mod inference_bench;
 pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
@@ -23,6 +29,7 @@ pub mod proxy;
 pub mod robots;
 pub mod sampler;
 pub mod train;
+pub mod train_run;
 
 pub use error::PolicyError;
 

@@ -31,6 +31,13 @@ pub trait NoisePredictor {
     fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String>;
 }
 
+/// A borrowed predictor predicts as its owner's (a deployment then borrows its policy).
+impl<P: NoisePredictor + ?Sized> NoisePredictor for &mut P {
+    fn predict(&mut self, inputs: &[NetInput]) -> Result<Vec<Vec<f32>>, String> {
+        (**self).predict(inputs)
+    }
+}
+
 /// Inputs stacked along the batch, each row-major.
 pub struct Stacked {
     pub batch: usize,

@@ -1,24 +1,10 @@
-//! `volt bench inference`: the policy's performance figures — the latency of one action chunk
-//! (10 DDIM steps) through ONNX Runtime and through burn for the same untrained `paper` model
-//! (state only, and with two 224×224 cameras), training throughput of both presets, and the
-//! 1 kHz control tick of the core (interpolation + limit shaping).
+//! `volt bench inference`: its arguments, as the spec of volt-policy's
+//! [`inference_bench`](volt_policy::inference_bench).
 
 use clap::Args;
-use std::time::Instant;
-
-use burn::prelude::*;
-use volt_core::policy_math::diffusion::Ddim;
-use volt_core::robot::control::{ControlConfig, LimitShaper, TargetInterpolator};
-use volt_core::robot::{JOINTS, PANDA_LIMITS};
-use volt_core::sim::demonstrator::start_configuration;
 
 use super::prelude::*;
-use volt_policy::check::random_query;
-use volt_policy::deploy::delay_steps;
-use volt_policy::model::Denoiser;
-use volt_policy::onnx_runtime::{default_threads, find_library, OnnxPolicy};
-use volt_policy::sampler::{sample_chunk, BurnPredictor, NoisePredictor};
-use volt_policy::{onnx, percentiles, PolicySpec, Preset};
+use volt_policy::inference_bench::{self, InferenceBenchSpec};
 
 #[derive(Args, Debug)]
 pub struct BenchInferenceArgs {
@@ -41,150 +27,15 @@ pub struct BenchInferenceArgs {
     pub onnxruntime: Option<PathBuf>,
 }
 
-/// Milliseconds per chunk of `chunks` chunks (random queries; with `eag`, guided: two passes a
-/// step), after two that warm the session up.
-pub(crate) fn chunk_latencies(
-    predictor: &mut dyn NoisePredictor,
-    spec: &PolicySpec,
-    chunks: usize,
-    eag: bool,
-) -> Result<Vec<f64>, String> {
-    let train = &spec.preset.train;
-    let ddim =
-        Ddim::squaredcos_cap_v2(train.train_diffusion_steps, train.inference_steps).map_err(|e| e.to_string())?;
-    let mut out = Vec::with_capacity(chunks);
-    for k in 0..chunks + 2 {
-        let query = random_query(spec, k as u64, eag);
-        let started = Instant::now();
-        sample_chunk(predictor, spec, &ddim, &query)?;
-        // The first two warm the caches and the allocator up.
-        if k >= 2 {
-            out.push(started.elapsed().as_secs_f64() * 1e3);
-        }
-    }
-    Ok(out)
-}
-
 pub(crate) fn inference(args: &BenchInferenceArgs, out: &mut dyn Write) -> Result<i32, CliError> {
-    let library = find_library(args.onnxruntime.as_deref())?;
-    let threads = args.threads.unwrap_or_else(default_threads);
-    let device = Device::default();
-    let dir = tempfile::tempdir().map_err(|e| CliError::usage(format!("a temporary directory: {e}")))?;
-    let mut results = Vec::new();
-    writeln!(
-        out,
-        "chunk latency: 32 actions (paper: H 32) × 10 DDIM steps, {} chunks each, {threads} ONNX Runtime thread(s); periods: the p50 in 20 Hz periods, rounded up (volt deploy's default inference delay)",
-        args.chunks
-    )
-    .ok();
-    let cameras = ["front".to_string(), "wrist".to_string()];
-    for (name, cams) in [("paper, state", &cameras[..0]), ("paper, 2 cameras 224×224", &cameras[..])] {
-        let spec = PolicySpec::untrained(Preset::paper(), cams);
-        device.seed(0);
-        let model = Denoiser::new(&spec.model, &device).map_err(CliError::usage)?;
-        let path = dir.path().join("bench.onnx");
-        write_atomic(&path, &onnx::export(&model, &spec))?;
-        let mut ort = OnnxPolicy::open(&path, &library, threads)?;
-        for eag in [false, true] {
-            let label = format!("{name}{}", if eag { ", EAG (2 passes a step)" } else { "" });
-            let mut ort_ms = chunk_latencies(&mut ort, &spec, args.chunks, eag).map_err(CliError::usage)?;
-            let mut burn = BurnPredictor { model: &model, spec: &spec, device: device.clone() };
-            let mut burn_ms =
-                chunk_latencies(&mut burn, &spec, args.chunks.div_ceil(4).max(3), eag).map_err(CliError::usage)?;
-            let (o50, o99) = percentiles(&mut ort_ms);
-            let (b50, b99) = percentiles(&mut burn_ms);
-            let periods = delay_steps(o50);
-            writeln!(
-                out,
-                "  {label:<44} ort p50 {o50:7.1} ms  p99 {o99:7.1} ms ({periods} period{})   burn p50 {b50:7.1} ms  p99 {b99:7.1} ms",
-                if periods == 1 { "" } else { "s" }
-            )
-            .ok();
-            results.push(json!({
-                "model": label, "ort_threads": threads, "ort_ms_p50": o50, "ort_ms_p99": o99, "ort_periods": periods,
-                "burn_ms_p50": b50, "burn_ms_p99": b99
-            }));
-        }
-    }
-
-    writeln!(out, "training throughput (flex CPU backend, synthetic batches):").ok();
-    let mut training = Vec::new();
-    for preset in [Preset::cpu(), Preset::paper()] {
-        let spec = PolicySpec::untrained(preset.clone(), &[]);
-        let samples_per_s = training_throughput(&spec, args.train_steps)?;
-        writeln!(out, "  {:<6} batch {:>3}: {samples_per_s:8.0} samples/s", preset.name, preset.train.batch_size).ok();
-        training.push(json!({"preset": preset.name, "samples_per_s": samples_per_s}));
-    }
-
-    let mut ticks = control_ticks(args.ticks);
-    let (t50, t99) = percentiles(&mut ticks);
-    writeln!(
-        out,
-        "1 kHz control tick (interpolation + limit shaping): p50 {:.2} µs, p99 {:.2} µs",
-        t50 * 1e3,
-        t99 * 1e3
-    )
-    .ok();
-    if let Some(path) = &args.json {
-        write_json_atomic(
-            path,
-            &json!({"chunks": results, "training": training, "control_tick_us_p50": t50 * 1e3, "control_tick_us_p99": t99 * 1e3}),
-        )?;
-    }
+    let spec = InferenceBenchSpec {
+        chunks: args.chunks,
+        threads: args.threads,
+        train_steps: args.train_steps,
+        ticks: args.ticks,
+        json: args.json.clone(),
+        onnxruntime: args.onnxruntime.clone(),
+    };
+    inference_bench::run(&spec, out)?;
     Ok(0)
-}
-
-/// Samples per second of the training step on random batches.
-fn training_throughput(spec: &PolicySpec, steps: usize) -> Result<f64, CliError> {
-    use burn::optim::{AdamWConfig, GradientsParams};
-    use burn::tensor::Distribution;
-    let device = Device::default().autodiff();
-    let m = &spec.model;
-    let b = spec.preset.train.batch_size;
-    let mut model = Denoiser::new(m, &device).map_err(CliError::usage)?;
-    let mut optim = AdamWConfig::new().init();
-    let mut elapsed = 0.0;
-    for step in 0..steps + 1 {
-        let started = Instant::now();
-        let input = volt_policy::model::DenoiserInput {
-            sample: Tensor::random([b, m.pred_horizon, m.action_dim], Distribution::Normal(0.0, 1.0), &device),
-            timestep: Tensor::random([b], Distribution::Uniform(0.0, 99.0), &device),
-            obs: Tensor::random([b, m.obs_horizon, m.obs_dim], Distribution::Uniform(-1.0, 1.0), &device),
-            images: None,
-            future: Tensor::random([b, m.future_horizon, m.action_dim], Distribution::Uniform(-1.0, 1.0), &device),
-            future_on: Tensor::ones([b], &device),
-        };
-        let noise = Tensor::random([b, m.pred_horizon, m.action_dim], Distribution::Normal(0.0, 1.0), &device);
-        let loss = (model.forward(input) - noise).powi_scalar(2).mean();
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(1e-4, model, grads);
-        // The first step is a warm-up.
-        if step > 0 {
-            elapsed += started.elapsed().as_secs_f64();
-        }
-    }
-    Ok((steps * b) as f64 / elapsed.max(1e-9))
-}
-
-/// Milliseconds per 1 kHz control tick over `ticks` ticks of a moving target.
-fn control_ticks(ticks: usize) -> Vec<f64> {
-    let config = ControlConfig::default();
-    let q0 = start_configuration().unwrap_or([0.0; JOINTS]);
-    let mut interpolator = TargetInterpolator::new(&config, q0);
-    let mut shaper = LimitShaper::new(&config, &PANDA_LIMITS, q0);
-    let per_target = config.ticks_per_target();
-    let dt = config.control_dt_s();
-    let mut out = Vec::with_capacity(ticks);
-    for tick in 0..ticks {
-        if tick % per_target == 0 {
-            let k = (tick / per_target) as f64;
-            interpolator.push(std::array::from_fn(|j| q0[j] + 0.3 * (0.05 * k + j as f64).sin()));
-        }
-        let started = Instant::now();
-        let (q, dq) = interpolator.sample((tick % per_target) as f64 * dt);
-        let shaped = shaper.step(&q, &dq);
-        std::hint::black_box(shaped);
-        out.push(started.elapsed().as_secs_f64() * 1e3);
-    }
-    out
 }

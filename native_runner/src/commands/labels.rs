@@ -2,6 +2,7 @@
 
 use super::prelude::*;
 use clap::Args;
+use volt_datasets::labels_check::{check_labels, load_repaired, CheckSpec};
 use volt_datasets::labels_input::ReplyOptions;
 
 #[derive(Args, Debug)]
@@ -100,145 +101,32 @@ pub struct ShowArgs {
 /// Reads a label file or a reply as the input options say; label files get the requested
 /// slow-down margin and minimum maintain-speed length too.
 pub(crate) fn load_input(path: &Path, input: &InputArgs) -> Result<(Normalized<Labels>, InputKind), CliError> {
-    let options = input.reply_options()?;
-    let (mut loaded, kind) = load(path, &options, &now())?;
-    if kind == InputKind::LabelFile && input.applies_repairs() {
-        // Label files were read strictly; apply the requested margin and minimum as well.
-        let strict = NormalizeOptions { gap_tolerance_s: 0.0, ..options.normalize };
-        let repaired = loaded.labels.renormalized(&strict).map_err(|e| CliError::file(path, e.to_string()))?;
-        loaded.labels = repaired.labels;
-        loaded.warnings.extend(repaired.warnings);
-    }
-    Ok((loaded, kind))
+    Ok(load_repaired(path, &input.reply_options()?, input.applies_repairs())?)
 }
 
 /// `volt labels check`.
 pub(crate) fn check(args: &CheckArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    // A directory is checked file by file; all are read before anything is written.
-    let (files, fix_dir) = if args.file.is_dir() {
-        if let Some(dir) = args.fix.as_ref().filter(|d| !d.is_dir()) {
-            return Err(CliError::file(dir, "is not a directory; with a labels directory, --fix names a directory"));
-        }
-        (label_files(&args.file)?, true)
-    } else {
-        (vec![args.file.clone()], false)
+    let spec = CheckSpec {
+        file: args.file.clone(),
+        options: args.input.reply_options()?,
+        repair_label_files: args.input.applies_repairs(),
+        fix: args.fix.clone(),
+        json: args.json,
     };
-    let mut checked = Vec::with_capacity(files.len());
-    for path in files {
-        let (mut loaded, kind) = load_input(&path, &args.input)?;
-        if kind == InputKind::LabelFile {
-            loaded.warnings.extend(file_name_warning(&path, &loaded.labels));
-        }
-        checked.push((path, loaded, kind));
-    }
-    let mut reports = Vec::new();
-    let mut status = 0;
-    for (path, loaded, kind) in &checked {
-        let labels = &loaded.labels;
-        let target = match &args.fix {
-            Some(dir) if fix_dir => {
-                Some(dir.join(labels_file_name(&labels.episode_id).map_err(|e| CliError::file(path, e))?))
-            }
-            other => other.clone(),
-        };
-        if let Some(target) = &target {
-            write_atomic(target, labels.to_json().as_bytes())?;
-        }
-        let clean = loaded.warnings.is_empty();
-        status = status.max(if clean { 0 } else { 1 });
-        if args.json {
-            reports.push(json!({
-                "file": path.display().to_string(),
-                "input": kind.as_str(),
-                "clean": clean,
-                "episode_id": labels.episode_id,
-                "segments": labels.segments.len(),
-                "warnings": loaded.warnings,
-                "fixed": target.as_ref().map(|p| p.display().to_string()),
-            }));
-            continue;
-        }
-        print_warnings(err, path, &loaded.warnings);
-        let _ = writeln!(
-            out,
-            "{}: {} ({}): episode {}, {} segments over {} frames ({} at {} fps), {} repairs{}",
-            if clean { "ok" } else { "needs repair" },
-            path.display(),
-            kind.as_str(),
-            labels.episode_id,
-            labels.segments.len(),
-            labels.frame_count,
-            format_timecode(labels.duration_s()),
-            labels.fps,
-            loaded.warnings.len(),
-            match &target {
-                Some(target) => format!("; normalised labels written to {}", target.display()),
-                None if !clean => "; --fix OUT writes the repaired file".to_string(),
-                None => String::new(),
-            }
-        );
-    }
-    if args.json {
-        let value = if fix_dir { serde_json::Value::Array(reports) } else { reports.remove(0) };
-        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&value).expect("report serialises"));
-    }
-    Ok(status)
+    Ok(if check_labels(&spec, out, err)? { 0 } else { 1 })
 }
 
 /// `volt labels show`.
 pub(crate) fn show(args: &ShowArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
     let (loaded, _) = load_input(&args.file, &args.input)?;
     print_warnings(err, &args.file, &loaded.warnings);
-    let _ = write!(out, "{}", timeline_text(&loaded.labels, args.reasoning));
+    let _ = write!(out, "{}", volt_core::labels::timeline::timeline_text(&loaded.labels, args.reasoning));
     Ok(0)
-}
-
-/// The text timeline `volt labels show` prints.
-fn timeline_text(labels: &Labels, with_reasoning: bool) -> String {
-    const WIDTH: u64 = 64;
-    let p = &labels.provenance;
-    let mut text = format!(
-        "{} · {} frames · {} at {} fps · {} {}{}\n",
-        labels.episode_id,
-        labels.frame_count,
-        format_timecode(labels.duration_s()),
-        labels.fps,
-        p.labeller,
-        p.labeller_version,
-        p.model.as_ref().map(|m| format!(" · {m}")).unwrap_or_default()
-    );
-    let bar: String = (0..WIDTH)
-        .map(|column| {
-            let frame = ((2 * column + 1) * labels.frame_count / (2 * WIDTH)).min(labels.frame_count - 1);
-            match labels.segment_at(frame).map(|s| s.kind) {
-                Some(SegmentKind::SpeedUp) => '>',
-                Some(SegmentKind::MaintainSpeed) => '=',
-                None => ' ',
-            }
-        })
-        .collect();
-    text.push_str(&format!("|{bar}|   > speed-up   = maintain-speed\n"));
-    text.push_str(&format!("{:>3}  {:<15} {:<9} {:<9} {:>6}  subtask\n", "#", "kind", "start", "end", "frames"));
-    for (i, s) in labels.segments.iter().enumerate() {
-        text.push_str(&format!(
-            "{:>3}  {:<15} {:<9} {:<9} {:>6}  {}\n",
-            i + 1,
-            s.kind.as_str(),
-            format_frame(s.start_frame, labels.fps),
-            format_frame(s.end_frame, labels.fps),
-            s.len_frames(),
-            s.subtask
-        ));
-        if with_reasoning && !s.reasoning.is_empty() {
-            text.push_str(&format!("{:>5}{}\n", "", s.reasoning));
-        }
-    }
-    text
 }
 
 /// `volt labels compare`.
 pub(crate) fn compare(args: &CompareArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    use volt_core::labels::agreement::compare;
+    use volt_core::labels::agreement::{agreement_table, compare};
     let (a, b) = (read_labellings(&args.a, err)?, read_labellings(&args.b, err)?);
     let mut results = Vec::new();
     for (id, left) in &a {
@@ -264,29 +152,7 @@ pub(crate) fn compare(args: &CompareArgs, out: &mut dyn Write, err: &mut dyn Wri
         let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).expect("report serialises"));
         return Ok(0);
     }
-    let iou = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
-    let _ = writeln!(
-        out,
-        "{:<24} {:>7} {:>9} {:>9} {:>9} {:>17} {:>9}",
-        "episode", "frames", "accuracy", "IoU up", "IoU keep", "boundary mean/max", "switches"
-    );
-    for (id, r) in &results {
-        let boundary = match (r.boundary_distance_mean_frames, r.boundary_distance_max_frames) {
-            (Some(mean), Some(max)) => format!("{mean:.1}/{max}"),
-            _ => "-".to_string(),
-        };
-        let _ = writeln!(
-            out,
-            "{:<24} {:>7} {:>9.3} {:>9} {:>9} {:>17} {:>9}",
-            id,
-            r.frames,
-            r.frame_accuracy,
-            iou(r.iou[&SegmentKind::SpeedUp]),
-            iou(r.iou[&SegmentKind::MaintainSpeed]),
-            boundary,
-            format!("{}/{}", r.switches.0, r.switches.1)
-        );
-    }
+    let _ = write!(out, "{}", agreement_table(&results));
     let _ = writeln!(out, "{} episodes, {frames} frames: frame accuracy {accuracy:.3}", results.len());
     Ok(0)
 }

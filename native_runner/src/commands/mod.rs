@@ -17,9 +17,6 @@ pub(crate) mod sim;
 pub(crate) mod train;
 pub(crate) mod waypoints;
 
-/// The creation time written into provenance (RFC 3339, seconds).
-pub(crate) use volt_files::now_rfc3339 as now;
-
 /// What the command modules use.
 mod prelude {
     pub(crate) use std::io::Write;
@@ -27,14 +24,10 @@ mod prelude {
 
     pub(crate) use serde_json::json;
     pub(crate) use volt_core::labels::normalize::{NormalizeOptions, Normalized};
-    pub(crate) use volt_core::labels::schema::{labels_file_name, Labels, SegmentKind};
-    pub(crate) use volt_core::labels::timecode::{format_frame, format_timecode};
+    pub(crate) use volt_core::labels::schema::Labels;
     pub(crate) use volt_core::resample::{plan, summarize, Rates};
 
-    pub(crate) use super::now;
     pub(crate) use crate::error::CliError;
-    pub(crate) use volt_datasets::labels_input::{
-        file_name_warning, label_files, load, print_warnings, read_episode_labels, read_labellings, InputKind,
-    };
-    pub(crate) use volt_files::output::{write_atomic, write_json_atomic};
+    pub(crate) use volt_datasets::labels_input::{print_warnings, read_labellings, InputKind};
+    pub(crate) use volt_files::output::write_json_atomic;
 }

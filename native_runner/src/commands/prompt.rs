@@ -1,30 +1,14 @@
-//! `volt prompt`: the VLM prompt for a task as it would be sent, with its hash.
+//! `volt prompt`: the VLM prompt for a task as it would be sent, with its hash
+//! (`volt_label::prompts`); and `volt examples`: in-context examples for the VLM from labelled
+//! episodes, laid out like `prompts/examples/` (`volt_label::examples`).
+
+use clap::Args;
+use volt_datasets::Dataset;
+use volt_label::examples::{write_examples, ExamplesSettings};
+use volt_label::prompts::{print_prompt, ExamplesChoice, PromptChoice, PromptSettings, PromptSource};
 
 use super::dataset::RecordingArgs;
 use super::prelude::*;
-use clap::Args;
-
-/// Which prompt wording to use.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PromptChoice {
-    /// The VOLT paper's system and user prompts, word for word (prompts/).
-    Paper,
-    /// VOLT-rs's own wording of the paper's rules (prompts/volt-rs/).
-    VoltRs,
-    /// The ablation's goal-only prompt (prompts/simple/).
-    Simple,
-}
-
-impl PromptChoice {
-    /// The embedded prompt set of this name.
-    pub fn embedded(self) -> volt_core::vlm::prompts::PromptSet {
-        match self {
-            PromptChoice::Paper => volt_core::vlm::prompts::PromptSet::paper(),
-            PromptChoice::VoltRs => volt_core::vlm::prompts::PromptSet::volt_rs(),
-            PromptChoice::Simple => volt_core::vlm::prompts::PromptSet::simple(),
-        }
-    }
-}
 
 /// A length of video: seconds (`20`, `19.5`) or `mm:ss.ff` (`00:20.00`).
 fn video_length_s(text: &str) -> Result<f64, String> {
@@ -36,18 +20,6 @@ fn video_length_s(text: &str) -> Result<f64, String> {
         return Err(format!("{text:?}: the video must be longer than zero"));
     }
     Ok(parsed.value)
-}
-
-/// How in-context examples are shown.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ExamplesChoice {
-    /// Each example as a user turn with its video (an mp4 named by the example's "video",
-    /// relative to the examples folder) and its JSON answer; examples without one go as text.
-    Video,
-    /// Each example as a user turn (text) and its JSON answer.
-    Text,
-    /// No examples.
-    None,
 }
 
 #[derive(Args, Debug)]
@@ -98,35 +70,26 @@ pub struct PromptArgs {
 
 /// `volt prompt`.
 pub(crate) fn run(args: &PromptArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<i32, CliError> {
-    let set = match &args.prompts {
-        Some(dir) => volt_vlm::prompt_dir::load_prompt_set(dir)?,
-        None => args.prompt.embedded(),
+    let source = PromptSource { wording: args.prompt, dir: args.prompts.clone(), examples: Some(args.examples) };
+    let settings =
+        PromptSettings { source, task: args.task.clone(), video_length_s: args.video_length, json: args.json };
+    print_prompt(&settings, out, err)?;
+    Ok(0)
+}
+
+/// `volt examples`.
+pub(crate) fn examples(args: &ExamplesArgs, out: &mut dyn Write) -> Result<i32, CliError> {
+    // A bad --fps is told before the dataset is read.
+    volt_label::check_video_fps(args.fps)?;
+    let dataset = Dataset::open(&args.path, &args.recording.read_options()?)?;
+    let settings = ExamplesSettings {
+        labels_dir: args.labels.clone(),
+        out_dir: args.out.clone(),
+        force: args.force,
+        camera: args.camera.clone(),
+        video_fps: args.fps,
+        max_side_px: args.max_side,
     };
-    let examples = match args.examples {
-        ExamplesChoice::Text | ExamplesChoice::Video => volt_vlm::prompt_dir::load_examples(args.prompts.as_deref())?,
-        ExamplesChoice::None => Vec::new(),
-    };
-    let (kept, left_out) = volt_core::vlm::prompts::examples_for(&examples, &args.task);
-    for name in &left_out {
-        let _ = writeln!(err, "note: example {name} is of the target task itself; left out");
-    }
-    let rendered = volt_core::vlm::prompts::RenderedPrompt::new(&set, &kept, &args.task, args.video_length);
-    if args.json {
-        let report = json!({"prompt": set.name, "hash": rendered.hash(), "left_out": left_out, "rendered": rendered});
-        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&report).expect("prompt serialises"));
-        return Ok(0);
-    }
-    let _ = writeln!(out, "=== system ({})\n{}", set.name, rendered.system);
-    for (i, turn) in rendered.examples.iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "\n=== example {} · user\n{}\n=== example {} · assistant\n{}",
-            i + 1,
-            turn.user,
-            i + 1,
-            turn.answer
-        );
-    }
-    let _ = writeln!(out, "\n=== user\n{}\n\n{}", rendered.user, rendered.hash());
+    write_examples(&dataset, &settings, out)?;
     Ok(0)
 }
