@@ -380,10 +380,12 @@ fn a_normal_speed_policy_is_demospeedups_proxy() {
 fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("bench");
+    let cells = tmp.path().join("cells");
     // Two demos, one seed, one rollout, four optimiser steps: every row, quickly.
     let bench = |rows: &[&str]| {
         let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
         args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--out", out.to_str().unwrap()]);
+        args.extend(["--cells", cells.to_str().unwrap()]);
         args.extend(rows);
         volt(&args)
     };
@@ -444,7 +446,17 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let png = std::fs::read(out.join("push-cup.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
 
-    // Again with a few rows: the demos, labels, replays, finished runs and their rollouts are reused.
+    // Every (row, seed) is a committed cell holding its rollouts, the training's facts and the
+    // configuration's hash.
+    let cell: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cells.join("push-cup/sail-seed0.json")).unwrap()).unwrap();
+    assert_eq!(cell["format"], "volt-bench-cell/1");
+    assert_eq!(cell["rollouts"][0]["scene_seed"], 30000, "fresh evaluation scenes");
+    assert_eq!(cell["training"]["steps"], 4);
+    assert_eq!(cell["training"]["checkpoint_sha256"].as_str().unwrap().len(), 64);
+    assert_eq!(cell["config_hash"].as_str().unwrap().len(), 64);
+
+    // Again with a few rows: their cells are current, so nothing is trained, labelled or run.
     let again = bench(&["--rows", "action-d2,sail,xlarge"]);
     let printed = stdout(&again);
     assert_eq!(again.status.code(), Some(0), "{printed}\n{}", stderr(&again));
@@ -463,8 +475,8 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
     assert!(deploys.len() == 2 && deploys.iter().all(|d| d.contains("--smooth-sigma 1 --blend-steps 0")), "{printed}");
     assert!(!printed.contains("$ volt train "), "{printed}");
-    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20-sigma1-blend0.json").is_file());
-    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-1x20.json").is_file());
+    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-from30000-1x20-sigma1-blend0.json").is_file());
+    assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-from30000-1x20.json").is_file());
 
     // Several smoothing widths: each policy runs them all on its validation scenes, then its
     // evaluation at the one it chose (with nothing succeeding, the first listed).
@@ -478,9 +490,11 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         printed.contains("SAIL (seed 0) on the validation scenes: σ 1 0/1, σ 2 0/1; evaluated at σ 1"),
         "{printed}"
     );
-    for file in
-        ["validation-1x20-sigma1-blend3.json", "validation-1x20-sigma2-blend3.json", "rollouts-1x20-sigma1-blend3.json"]
-    {
+    for file in [
+        "validation-1x20-sigma1-blend3.json",
+        "validation-1x20-sigma2-blend3.json",
+        "rollouts-from30000-1x20-sigma1-blend3.json",
+    ] {
         assert!(out.join("push-cup/runs/SAIL-seed0").join(file).is_file(), "{file}");
     }
     let report: serde_json::Value =
@@ -504,6 +518,23 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let trained: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt train ")).collect();
     assert!(trained.len() == 1 && trained[0].contains("SAIL-seed0") && !trained[0].contains("--resume"), "{printed}");
     assert!(printed.contains("$ volt deploy ") && !printed.contains("$ volt label "), "{printed}");
+
+    // The report from the cells alone: nothing runs, every row is there.
+    std::fs::remove_dir_all(&out).unwrap();
+    let report = bench(&["--report"]);
+    let printed = stdout(&report);
+    assert_eq!(report.status.code(), Some(0), "{printed}\n{}", stderr(&report));
+    assert!(!printed.contains("$ volt "), "{printed}");
+    let rows = report_rows();
+    assert!(rows.len() == 9 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
+    // A cell whose totals do not match its rollouts is refused.
+    let path = cells.join("push-cup/sail-seed0.json");
+    let mut cell: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    cell["successes"] = serde_json::json!(cell["rollout_count"].as_u64().unwrap() + 1);
+    std::fs::write(&path, cell.to_string()).unwrap();
+    let refused = bench(&["--report"]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(stderr(&refused).contains("do not match its rollouts"), "{}", stderr(&refused));
 }
 
 #[test]
@@ -512,10 +543,12 @@ fn the_vlm_row_labels_the_demos_videos_through_the_endpoint() {
     let server = volt_tests::standin::StandIn::start(MODEL);
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("bench");
+    let cells = tmp.path().join("cells");
     let bench = || {
         let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
         args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--rows", "normal,vlm"]);
         args.extend(["--endpoint", &server.url, "--model", MODEL, "--out", out.to_str().unwrap()]);
+        args.extend(["--cells", cells.to_str().unwrap()]);
         volt(&args)
     };
     let run = bench();

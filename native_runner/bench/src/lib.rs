@@ -5,6 +5,7 @@
 //! writes the tables, statistics ([`stats`]) and figures ([`report`]). [`demo`] is `volt demo`'s
 //! steps on simulated demos.
 
+pub mod cells;
 pub mod demo;
 pub mod jobs;
 pub mod policies;
@@ -13,6 +14,7 @@ pub mod rollouts;
 pub mod rows;
 pub mod stats;
 pub mod steps;
+pub mod table;
 #[cfg(test)]
 mod tests;
 
@@ -55,6 +57,10 @@ pub struct BenchSpec {
     pub onnxruntime: Option<PathBuf>,
     /// The training device (`cpu`, `wgpu`, `cuda`).
     pub device: String,
+    /// Where the committed cells are read and written.
+    pub cells: PathBuf,
+    /// Render the report from the cells alone: train and run nothing.
+    pub report_only: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -14,17 +14,25 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 use volt_core::resample::Rates;
-use volt_policy::ActionSpace;
 
+use crate::cells::{
+    cell_rollouts, cell_state, config_hash, labels_digest, run_config, sha256_of, task_cells, volt_commit, Cell,
+    CellState, CellTraining, CELL_FORMAT,
+};
 use crate::jobs::{fresh, run_jobs, Call, Job};
 use crate::report::{figure, intro, table_markdown};
 use crate::rollouts::*;
-use crate::rows::{cpu_training, selected_rows, Row};
+use crate::rows::{cpu_training, selected_rows, Row, ROW_KEYS};
 use crate::stats::*;
 use crate::steps::{agreement, path as p, planned_training, replay_summary, s, same_episodes, step, Runner};
+use crate::table::{row_cells, task_table, RowCells};
 use crate::{BenchError, BenchSpec};
+use std::collections::{BTreeMap, BTreeSet};
 use volt_datasets::labels_input::LABEL_REPORT;
 use volt_files::output::{write_atomic, write_json_atomic};
+
+/// The seed of each task's first demo: demos are recorded from it on.
+pub const FIRST_DEMO_SEED: u64 = 1000;
 
 /// Runs the comparison `args` asks for; `runner` runs the steps done in this process.
 pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), BenchError> {
@@ -33,6 +41,9 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         return Err(BenchError::invalid(format!("--tasks names {} twice", again.name())));
     }
     volt_policy::Preset::named(&args.preset).map_err(|e| BenchError::invalid(format!("--preset: {e}")))?;
+    if args.report_only {
+        return report_from_cells(args, out);
+    }
     // Every rollout needs ONNX Runtime, every training the device: better missed now than after
     // hours of training.
     let library = volt_policy::onnx_runtime::find_library(args.onnxruntime.as_deref())?;
@@ -69,7 +80,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         // The task's demos (seeds from 1000 on): without cameras for the policies, which see none.
         let record = |into: &Path, cameras: bool, out: &mut dyn Write, err: &mut dyn Write| {
             let mut call = vec![s("sim"), s("demos"), s("--task"), s(task.name()), s("--n"), args.demos.to_string()];
-            call.extend([s("--seed"), s("1000"), s("--out"), p(into), s("--force")]);
+            call.extend([s("--seed"), FIRST_DEMO_SEED.to_string(), s("--out"), p(into), s("--force")]);
             if !cameras {
                 call.push(s("--no-cameras"));
             }
@@ -219,6 +230,31 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         });
         rows.retain(|row| wants(row.key));
 
+        // Each row's cell configuration; the cells already committed at it are not run again.
+        let mut hashes = BTreeMap::new();
+        for row in &rows {
+            let config = json!({"run": run_config(args), "row": row_config(task, row, err)?});
+            hashes.insert(row.key, (config_hash(&config), config));
+        }
+        let mut done = BTreeSet::new();
+        for row in &rows {
+            for seed in 0..args.seeds {
+                if let CellState::Current(_) = cell_state(&args.cells, task.name(), row.key, seed, &hashes[row.key].0)?
+                {
+                    done.insert((row.key, seed));
+                }
+            }
+        }
+        let all_done = |key: &str| (0..args.seeds).all(|seed| done.contains(&(key, seed)));
+        // Normal Speed's policy of a seed is needed while any of its cells or an Action-D cell of
+        // that seed is still to run, and seed 0's while DemoSpeedup's are (it is the proxy).
+        let policy_needed = |row: &Row, seed: usize| {
+            !done.contains(&(row.key, seed))
+                || row.key == "normal"
+                    && (rows.iter().any(|r| r.action_d_of.is_some() && !done.contains(&(r.key, seed)))
+                        || seed == 0 && rows.iter().any(|r| r.key == "demospeedup") && !all_done("demospeedup"))
+        };
+
         let policy_path = |row: &str, seed: usize| {
             dir.join("runs").join(format!("{}-seed{seed}", row.replace([' ', '(', ')', '/', '×'], "_")))
         };
@@ -240,7 +276,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             let planned = planned_training(&run).filter(|(preset, _)| *preset == args.preset).map(|(_, total)| total);
             let reusable = planned.is_some_and(|total| steps.is_none_or(|s| total == s));
             let resumable = planned.is_some_and(|total| steps.is_none_or(|s| total <= s));
-            if row.action_d_of.is_some() || reusable && fresh(&onnx, &inputs) {
+            if row.action_d_of.is_some() || !policy_needed(row, seed) || reusable && fresh(&onnx, &inputs) {
                 return None;
             }
             let mut call = vec![
@@ -258,7 +294,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 s("none"),
                 s("--device"),
                 args.device.clone(),
-                s("--quiet"),
+                s("--json"),
             ];
             if let Some(steps) = steps {
                 call.extend([s("--steps"), steps.to_string()]);
@@ -271,7 +307,8 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             }
             call.extend(row.train.iter().cloned());
             let export = vec![s("export"), p(&run), s("--onnx"), p(&onnx)];
-            let calls = [call, export].map(|args| Call { args, stdout: None });
+            let calls =
+                [Call { args: call, stdout: Some(run.join(TRAIN_REPORT)) }, Call { args: export, stdout: None }];
             Some(Job { log: run.join("volt.log"), calls: calls.into() })
         };
         let jobs_of = |pick: &dyn Fn(&Row) -> bool| -> Vec<Job> {
@@ -287,7 +324,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         if !proxy_trained {
             run_jobs(jobs_of(&|row| row.key != "demospeedup"), args.jobs, out)?;
         }
-        if wants("demospeedup") && !labelled(&demospeedup, &[&recorded, &proxy]) {
+        if wants("demospeedup") && !all_done("demospeedup") && !labelled(&demospeedup, &[&recorded, &proxy]) {
             step(
                 runner,
                 &[
@@ -317,8 +354,10 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             Some((of, n)) => (policy_path(of, seed), *n),
             None => (policy_path(&row.name, seed), 1),
         };
-        let policies: Vec<(usize, usize)> =
-            (0..rows.len()).flat_map(|r| (0..args.seeds).map(move |seed| (r, seed))).collect();
+        let policies: Vec<(usize, usize)> = (0..rows.len())
+            .flat_map(|r| (0..args.seeds).map(move |seed| (r, seed)))
+            .filter(|&(r, seed)| !done.contains(&(rows[r].key, seed)))
+            .collect();
         let validation_batch = |row: &Row, seed: usize, smooth_sigma: f64| {
             let (run, action_d) = evaluated(row, seed);
             (run, Rollouts { scenes: Scenes::Validation, smooth_sigma, action_d })
@@ -335,11 +374,12 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             run_jobs(validations, args.jobs, out)?;
         }
         // The width each policy is evaluated at, by row and seed, and what chose it.
-        let mut chosen = vec![Vec::new(); rows.len()];
-        let mut validation_report = vec![Vec::new(); rows.len()];
+        let mut chosen = BTreeMap::new();
+        let mut validation_report = BTreeMap::new();
         for &(r, seed) in &policies {
             if !tuning {
-                chosen[r].push(args.smooth_sigma[0]);
+                chosen.insert((r, seed), args.smooth_sigma[0]);
+                validation_report.insert((r, seed), Value::Null);
                 continue;
             }
             let mut validated = Vec::new();
@@ -358,14 +398,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                     .collect::<Vec<_>>()
                     .join(", ")
             );
-            validation_report[r].push(json!({
-                "seed": seed,
-                "chosen_smooth_sigma": sigma,
-                "candidates": validated.iter().map(|(sigma, e)| json!({
-                    "smooth_sigma": sigma, "successes": e.successes, "rollouts": e.rollouts,
-                    "completion_time_s": mean_se(&e.times_s).0,
-                })).collect::<Vec<_>>(),
-            }));
+            validation_report.insert(
+                (r, seed),
+                json!({
+                    "chosen_smooth_sigma": sigma,
+                    "candidates": validated.iter().map(|(sigma, e)| json!({
+                        "smooth_sigma": sigma, "successes": e.successes, "rollouts": e.rollouts,
+                        "completion_time_s": mean_se(&e.times_s).0,
+                    })).collect::<Vec<_>>(),
+                }),
+            );
             if let Some(lead) = lead_within_chance(&validated) {
                 let n = args.validation_rollouts;
                 let _ = writeln!(
@@ -374,11 +416,11 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                     2 * n
                 );
             }
-            chosen[r].push(sigma);
+            chosen.insert((r, seed), sigma);
         }
         let evaluation_batch = |r: usize, seed: usize| {
             let (run, action_d) = evaluated(&rows[r], seed);
-            (run, Rollouts { scenes: Scenes::Evaluation, smooth_sigma: chosen[r][seed], action_d })
+            (run, Rollouts { scenes: Scenes::Evaluation, smooth_sigma: chosen[&(r, seed)], action_d })
         };
         let evaluations = policies
             .iter()
@@ -387,82 +429,189 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             .collect();
         run_jobs(evaluations, args.jobs, out)?;
 
-        let mut table = Vec::new();
-        let mut normal_times: Vec<f64> = Vec::new();
-        // Normal Speed's successes and rollouts over all its seeds.
-        let mut normal_counts = (0, 0);
-        for (r, row) in rows.iter().enumerate() {
-            let mut per_seed = Vec::new();
-            for seed in 0..args.seeds {
-                let (run, batch) = evaluation_batch(r, seed);
-                let evaluation = read_evaluation(&rollouts_file(&run, args, batch))?;
-                let _ = writeln!(
-                    out,
-                    "{} (seed {seed}): {}/{} successes",
-                    row.name, evaluation.successes, evaluation.rollouts
-                );
-                per_seed.push(evaluation);
-            }
-            let rates: Vec<f64> = per_seed.iter().map(|e| e.successes as f64 / e.rollouts.max(1) as f64).collect();
-            let times: Vec<f64> = per_seed.iter().flat_map(|e| e.times_s.iter().copied()).collect();
-            let (success, success_se) = mean_se(&rates);
-            let (time, time_se) = mean_se(&times);
-            if row.key == "normal" {
-                normal_times = times.clone();
-                normal_counts = per_seed.iter().fold((0, 0), |(k, n), e| (k + e.successes, n + e.rollouts));
-            }
-            let test = if row.key == "normal" { None } else { anova(&normal_times, &times) };
-            let agreement = match &row.labels {
+        // Every policy just evaluated becomes its cell.
+        for &(r, seed) in &policies {
+            let row = &rows[r];
+            let (run, batch) = evaluation_batch(r, seed);
+            let file = rollouts_file(&run, args, batch);
+            let report = volt_files::output::read_json(&file)?;
+            let rollouts = cell_rollouts(report.as_array().map(Vec::as_slice).unwrap_or_default());
+            let labels_dir = row.labels.clone().or_else(|| train_labels(row));
+            let labels_agreement = match &row.labels {
                 Some(dir) if dir != &truth => Some(agreement(dir, &truth, err)?),
                 Some(_) => Some((1.0, 1.0)),
                 None => None,
             };
-            table.push(json!({
-                "row": row.name,
-                "success": success, "success_se": success_se,
-                "completion_time_s": time, "completion_time_se": time_se,
-                "speedup_vs_normal": if normal_times.is_empty() { Value::Null } else { json!(mean_se(&normal_times).0 / time) },
-                "anova_f": test.map(|t| t.0), "anova_p": test.map(|t| t.1),
-                "frame_accuracy": agreement.map(|a| a.0), "iou_maintain": agreement.map(|a| a.1),
-                "successes": per_seed.iter().map(|e| e.successes).sum::<usize>(),
-                "rollouts": per_seed.iter().map(|e| e.rollouts).sum::<usize>(),
-                "smooth_sigma": chosen[r],
-                "validation": validation_report[r],
-                "failures": count_failures(&per_seed.iter().flat_map(|e| e.failures.iter().cloned()).collect::<Vec<_>>())
-                    .into_iter()
-                    .map(|(cause, n)| json!({"cause": cause, "rollouts": n}))
-                    .collect::<Vec<_>>(),
-            }));
+            let (hash, config) = hashes[row.key].clone();
+            let cell = Cell {
+                format: CELL_FORMAT.into(),
+                task: task.name().into(),
+                row: row.key.into(),
+                row_name: row.name.clone(),
+                training_seed: seed,
+                config_hash: hash,
+                config,
+                volt_commit: volt_commit(),
+                created_at: volt_files::now_rfc3339(),
+                training: cell_training(args, row, &run, &demos, labels_dir.as_deref())?,
+                labels_agreement,
+                smooth_sigma: chosen[&(r, seed)],
+                validation: validation_report.remove(&(r, seed)).unwrap_or(Value::Null),
+                successes: rollouts.iter().filter(|r| r.success).count(),
+                rollout_count: rollouts.len(),
+                rollouts,
+            };
+            let path = cell.write(&args.cells)?;
+            let _ = writeln!(out, "cell {}: {}/{} successes", path.display(), cell.successes, cell.rollout_count);
         }
-        let meaningful = clears_the_bar(normal_counts.0, normal_counts.1);
-        md.push_str(&format!("## {}\n\n", task.name()));
-        // What the policies were trained with, as their runs record it (reused runs included).
-        let mut trainings = std::collections::BTreeSet::new();
-        for row in rows.iter().filter(|row| row.action_d_of.is_none()) {
-            for seed in 0..args.seeds {
-                let spec = volt_policy::train::read_spec(&policy_path(&row.name, seed))?;
-                let targets = match spec.action_space {
-                    ActionSpace::Joints => "joint",
-                    ActionSpace::Cartesian => "Cartesian (the hand's pose)",
-                };
-                trainings.insert(format!("{} optimiser steps, {targets} targets", spec.total_steps));
-            }
-        }
-        let trainings: Vec<String> = trainings.into_iter().collect();
-        md.push_str(&format!("{demo_count} demos. Each policy: {}.\n\n", trainings.join("; or ")));
-        if !meaningful {
-            md.push_str(&format!(
-                "**Not meaningful:** Normal Speed succeeds in {} of {} rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
-                normal_counts.0, normal_counts.1
-            ));
-        }
-        md.push_str(&table_markdown(&table, tuning, args.seeds));
-        let figure = figure(root, task, &table)?;
-        md.push_str(&format!("![{}]({})\n\n", task.name(), figure.file_name().unwrap().to_string_lossy()));
-        report_tasks.push(json!({"task": task.name(), "meaningful": meaningful, "rows": table, "figure": p(&figure)}));
+
+        // The task's table, from its cells.
+        let cells = task_cells(&args.cells, task.name())?;
+        let keys: Vec<&str> = rows.iter().map(|row| row.key).collect();
+        let current = |cell: &Cell| hashes.get(cell.row.as_str()).is_some_and(|(hash, _)| *hash == cell.config_hash);
+        let table_rows = row_cells(&keys, &cells, args.seeds, &current);
+        report_tasks.push(render_task(args, task, &table_rows, Some(demo_count), tuning, &mut md, out)?);
     }
     write_atomic(&root.join("report.md"), md.as_bytes())?;
     write_json_atomic(&root.join("report.json"), &json!({"preset": args.preset, "tasks": report_tasks}))?;
     let _ = writeln!(out, "\n{md}\nreport: {}", root.join("report.md").display());
+    Ok(())
+}
+
+/// The run's training report (`volt train --json`), in its directory.
+const TRAIN_REPORT: &str = "train.json";
+
+/// The labels directory a row trains on (`--labels DIR`), if any.
+fn train_labels(row: &Row) -> Option<PathBuf> {
+    row.train.iter().position(|a| a == "--labels").map(|i| PathBuf::from(&row.train[i + 1]))
+}
+
+/// What makes a row's cells what they are, beside the run's settings: the task, the row, its
+/// resampling (a labels directory by its name) and the digest of the labels it trains on
+/// (DemoSpeedup's follow from its proxy, the Normal Speed policy; the VLM's from the model).
+fn row_config(task: volt_core::sim::tasks::TaskKind, row: &Row, err: &mut dyn Write) -> Result<Value, BenchError> {
+    let resampling: Vec<String> = row
+        .train
+        .iter()
+        .map(|a| match Path::new(a).file_name() {
+            Some(name) if a.contains(std::path::MAIN_SEPARATOR) => name.to_string_lossy().to_string(),
+            _ => a.clone(),
+        })
+        .collect();
+    let labels = match train_labels(row) {
+        Some(dir) if row.key != "demospeedup" && dir.is_dir() => Some(labels_digest(&dir, err)?),
+        _ => None,
+    };
+    Ok(json!({
+        "task": task.name(), "key": row.key, "name": row.name, "resampling": resampling,
+        "action_d": row.action_d_of.as_ref().map(|(_, n)| n), "labels_digest": labels,
+    }))
+}
+
+/// The training facts of a cell: the run's spec and report, the hashes of its model and data.
+fn cell_training(
+    args: &BenchSpec,
+    row: &Row,
+    run: &Path,
+    demos: &Path,
+    labels: Option<&Path>,
+) -> Result<CellTraining, BenchError> {
+    let spec = volt_policy::train::read_spec(run)?;
+    let report = volt_files::output::read_json(&run.join(TRAIN_REPORT)).ok();
+    Ok(CellTraining {
+        preset: args.preset.clone(),
+        steps: spec.total_steps,
+        action_space: spec.action_space.name().to_string(),
+        backend: report.as_ref().and_then(|r| r["backend"].as_str()).unwrap_or("unknown").to_string(),
+        time_s: report.as_ref().and_then(|r| r["seconds"].as_f64()),
+        resampling: json!(row.train.iter().map(|a| a.to_string()).collect::<Vec<_>>()),
+        checkpoint_sha256: sha256_of(&run.join(volt_policy::train::FINAL_MODEL))?,
+        dataset_sha256: sha256_of(demos)?,
+        labels_sha256: labels.filter(|dir| dir.is_dir()).map(sha256_of).transpose()?,
+    })
+}
+
+/// One task's part of the report from its rows' cells: the table (printed, and in `md`), the
+/// figure; the task's `report.json` entry.
+fn render_task(
+    args: &BenchSpec,
+    task: volt_core::sim::tasks::TaskKind,
+    rows: &[RowCells],
+    demo_count: Option<usize>,
+    tuning: bool,
+    md: &mut String,
+    out: &mut dyn Write,
+) -> Result<Value, BenchError> {
+    for row in rows {
+        for (seed, cell) in row.cells.iter().enumerate() {
+            let standing = match cell {
+                Some((cell, true)) => format!("{}/{} successes", cell.successes, cell.rollout_count),
+                Some((cell, false)) => {
+                    format!("{}/{} successes (a cell of another configuration)", cell.successes, cell.rollout_count)
+                }
+                None => "no cell yet".to_string(),
+            };
+            let _ = writeln!(out, "{} (seed {seed}): {standing}", row.name);
+        }
+    }
+    let (table, overall) = task_table(rows);
+    let normal = table.iter().find(|r| r["key"] == "normal");
+    let count = |r: Option<&Value>, key: &str| r.and_then(|r| r[key].as_u64()).unwrap_or(0) as usize;
+    let meaningful = clears_the_bar(count(normal, "successes"), count(normal, "rollouts"));
+    md.push_str(&format!("## {}\n\n", task.name()));
+    let mut trainings = BTreeSet::new();
+    for row in rows.iter().filter(|row| !row.key.starts_with("action-d")) {
+        for (cell, _) in row.cells.iter().flatten() {
+            let targets =
+                if cell.training.action_space == "cartesian" { "Cartesian (the hand's pose)" } else { "joint" };
+            trainings.insert(format!("{} optimiser steps, {targets} targets", cell.training.steps));
+        }
+    }
+    let trainings: Vec<String> = trainings.into_iter().collect();
+    let demos = demo_count.map_or(String::new(), |n| format!("{n} demos. "));
+    md.push_str(&format!("{demos}Each policy: {}.\n\n", trainings.join("; or ")));
+    if !meaningful {
+        md.push_str(&format!(
+            "**Not meaningful:** Normal Speed succeeds in {} of {} rollouts (under 70 %), so this task's comparison is not a result; the rows are printed for diagnosis only.\n\n",
+            count(normal, "successes"),
+            count(normal, "rollouts")
+        ));
+    }
+    md.push_str(&table_markdown(&table, tuning, args.seeds));
+    if let Some((f, p)) = overall {
+        md.push_str(&format!("One-way ANOVA of completion times over all rows: F {f:.2}, p {p:.3}.\n\n"));
+    }
+    let figure = figure(&args.out, task, &table)?;
+    md.push_str(&format!("![{}]({})\n\n", task.name(), figure.file_name().unwrap().to_string_lossy()));
+    Ok(json!({
+        "task": task.name(), "meaningful": meaningful, "rows": table, "figure": p(&figure),
+        "anova_all_rows": overall.map(|(f, p)| json!({"f": f, "p": p})),
+    }))
+}
+
+/// `--report`: the report rendered from the committed cells alone (nothing is trained or run);
+/// a row's cells of another run configuration are marked, missing ones counted.
+fn report_from_cells(args: &BenchSpec, out: &mut dyn Write) -> Result<(), BenchError> {
+    let wanted = selected_rows(args.rows.as_deref())?;
+    let tuning = args.smooth_sigma.len() > 1;
+    let run = run_config(args);
+    let current = |cell: &Cell| cell.config["run"] == run;
+    std::fs::create_dir_all(&args.out).map_err(|e| BenchError::file(&args.out, e))?;
+    let mut md = intro(args, tuning);
+    let mut report_tasks = Vec::new();
+    for &task in &args.tasks {
+        let cells = task_cells(&args.cells, task.name())?;
+        // The VLM's row only where it has cells (it needs an endpoint to run).
+        let keys: Vec<&str> = ROW_KEYS
+            .iter()
+            .copied()
+            .filter(|key| wanted.contains(key) && (*key != "vlm" || cells.keys().any(|(row, _)| row == key)))
+            .collect();
+        let rows = row_cells(&keys, &cells, args.seeds, &current);
+        report_tasks.push(render_task(args, task, &rows, None, tuning, &mut md, out)?);
+    }
+    write_atomic(&args.out.join("report.md"), md.as_bytes())?;
+    write_json_atomic(&args.out.join("report.json"), &json!({"preset": args.preset, "tasks": report_tasks}))?;
+    let _ = writeln!(out, "\n{md}\nreport: {}", args.out.join("report.md").display());
     Ok(())
 }

@@ -40,7 +40,9 @@ pub fn intro(args: &BenchSpec, tuning: bool) -> String {
          holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
-         error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's.\n\n",
+         error over the successful rollouts of all seeds, which the one-way ANOVA compares with Normal Speed's; \
+         Fisher's exact test compares success counts with Normal Speed's. Cells: the committed results \
+         present of the training seeds asked for.\n\n",
         args.preset,
         args.seeds,
         args.rollouts,
@@ -55,11 +57,11 @@ pub fn intro(args: &BenchSpec, tuning: bool) -> String {
 /// One task's table in Markdown, from its rows' JSON (`report.json`'s `rows`).
 pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
     let mut md = String::new();
-    md.push_str("| row | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | frame accuracy vs GT | IoU maintain | failures |");
+    md.push_str("| row | cells | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | Fisher vs Normal (p) | frame accuracy vs GT | IoU maintain | failures |");
     md.push_str(if tuning {
-        " smoothing σ |\n|---|---|---|---|---|---|---|---|---|\n"
+        " smoothing σ |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
     } else {
-        "\n|---|---|---|---|---|---|---|---|\n"
+        "\n|---|---|---|---|---|---|---|---|---|---|\n"
     });
     for r in table {
         let num = |v: &Value, digits: usize| {
@@ -83,8 +85,14 @@ pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
         } else {
             String::new()
         };
+        // Cells present of those asked for; missing ones and ones of another configuration marked.
+        let count = |key: &str| r[key].as_u64().unwrap_or(0);
+        let mut cells = format!("{}/{}", count("cells") - count("cells_missing"), count("cells"));
+        if count("cells_stale") > 0 {
+            cells.push_str(&format!(" ({} of another configuration)", count("cells_stale")));
+        }
         md.push_str(&format!(
-            "| {} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} |{smoothing}\n",
+            "| {} | {cells} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} | {} |{smoothing}\n",
             r["row"].as_str().unwrap_or_default(),
             r["success"].as_f64().unwrap_or(0.0) * 100.0,
             r["successes"],
@@ -96,6 +104,11 @@ pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
                 (Some(f), Some(p)) if p < 1e-3 => format!("{f:.1}, {p:.1e}"),
                 (Some(f), Some(p)) => format!("{f:.1}, {p:.3}"),
                 _ => "–".into(),
+            },
+            match r["fisher_p"].as_f64() {
+                Some(p) if p < 1e-3 => format!("{p:.1e}"),
+                Some(p) => format!("{p:.3}"),
+                None => "–".into(),
             },
             num(&r["frame_accuracy"], 3),
             num(&r["iou_maintain"], 2),

@@ -19,9 +19,10 @@ pub struct Evaluated {
     pub failures: Vec<String>,
 }
 
-/// The first scene seed of the rollouts: far from the demos' (1000 on), so no rollout runs a
-/// training layout.
-pub const FIRST_ROLLOUT_SEED: usize = 10_000;
+/// The first scene seed of the reported rollouts: far from the demos' (1000 on), so no rollout
+/// runs a training layout, and fresh: no default, width, rate or step count was ever chosen on
+/// them (the earlier evaluation scenes, 10000 on, chose the smoothing width and blend steps).
+pub const FIRST_ROLLOUT_SEED: usize = 30_000;
 /// The first scene seed of the validation rollouts that choose the smoothing: neither a demo's
 /// nor an evaluation scene.
 pub const FIRST_VALIDATION_SEED: usize = 20_000;
@@ -62,8 +63,10 @@ pub fn rollouts_file(run: &Path, args: &BenchSpec, batch: Rollouts) -> PathBuf {
     };
     // Evaluation rollouts with the default chunk filters keep the plain name.
     let filters = if plain { String::new() } else { format!("-sigma{}-blend{}", batch.smooth_sigma, args.blend_steps) };
-    let count = batch.scenes.seeds(args).len();
-    run.join(format!("{prefix}-{count}x{}{filters}{action_d}.json", args.max_steps))
+    let seeds = batch.scenes.seeds(args);
+    // Evaluation files name their first scene: rollouts of the earlier scenes are not reused.
+    let from = if batch.scenes == Scenes::Evaluation { format!("-from{}", seeds.start) } else { String::new() };
+    run.join(format!("{prefix}{from}-{}x{}{filters}{action_d}.json", seeds.len(), args.max_steps))
 }
 
 /// The simulated inference delay of every rollout, in 20 Hz periods. Fixed, so that a

@@ -1,5 +1,5 @@
 //! The comparison's statistics: mean and standard error, the one-way ANOVA of completion
-//! times, the 70 % bar Normal Speed must clear, failures counted by cause, and the choice of a
+//! times, Fisher's exact test of success counts, the 70 % bar Normal Speed must clear, failures counted by cause, and the choice of a
 //! smoothing width on validation scenes.
 
 use statrs::distribution::{ContinuousCDF, FisherSnedecor};
@@ -38,21 +38,26 @@ pub fn clears_the_bar(successes: usize, rollouts: usize) -> bool {
 
 /// One-way ANOVA of two groups: (F, p).
 pub fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
-    if a.len() < 2 || b.len() < 2 {
+    anova_groups(&[a, b])
+}
+
+/// One-way ANOVA over `groups` (each at least two values, at least two groups): (F, p).
+pub fn anova_groups(groups: &[&[f64]]) -> Option<(f64, f64)> {
+    if groups.len() < 2 || groups.iter().any(|g| g.len() < 2) {
         return None;
     }
-    let all: Vec<f64> = a.iter().chain(b).copied().collect();
-    let grand = all.iter().sum::<f64>() / all.len() as f64;
+    let n: usize = groups.iter().map(|g| g.len()).sum();
+    let grand = groups.iter().flat_map(|g| g.iter()).sum::<f64>() / n as f64;
     let mean = |g: &[f64]| g.iter().sum::<f64>() / g.len() as f64;
-    let between: f64 = [a, b].iter().map(|g| g.len() as f64 * (mean(g) - grand).powi(2)).sum();
-    let within: f64 = [a, b]
+    let between: f64 = groups.iter().map(|g| g.len() as f64 * (mean(g) - grand).powi(2)).sum();
+    let within: f64 = groups
         .iter()
         .map(|g| {
             let m = mean(g);
             g.iter().map(|v| (v - m).powi(2)).sum::<f64>()
         })
         .sum();
-    let (df1, df2) = (1.0, (all.len() - 2) as f64);
+    let (df1, df2) = ((groups.len() - 1) as f64, (n - groups.len()) as f64);
     if within <= 0.0 {
         return None;
     }
@@ -60,6 +65,29 @@ pub fn anova(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     // The survival function keeps its precision where 1 − cdf would round to 0.
     let p = FisherSnedecor::new(df1, df2).ok()?.sf(f);
     Some((f, p))
+}
+
+/// Fisher's exact test, two-sided, of successes `a` of `n_a` against `b` of `n_b`: the
+/// probability, under equal success rates and the observed totals, of a table at most as
+/// likely as the observed one (as scipy.stats.fisher_exact computes it).
+pub fn fisher_exact(a: usize, n_a: usize, b: usize, n_b: usize) -> Option<f64> {
+    if a > n_a || b > n_b || n_a == 0 || n_b == 0 {
+        return None;
+    }
+    let successes = a + b;
+    let ln_choose = |n: usize, k: usize| ln_factorial(n) - ln_factorial(k) - ln_factorial(n - k);
+    // The hypergeometric log-probability of `x` successes in the first group.
+    let ln_p = |x: usize| ln_choose(n_a, x) + ln_choose(n_b, successes - x) - ln_choose(n_a + n_b, successes);
+    let observed = ln_p(a);
+    let lowest = successes.saturating_sub(n_b);
+    let highest = successes.min(n_a);
+    // Tables within a relative 1e-7 of the observed probability count as equally likely.
+    let p: f64 = (lowest..=highest).map(ln_p).filter(|&l| l <= observed + 1e-7).map(f64::exp).sum();
+    Some(p.min(1.0))
+}
+
+fn ln_factorial(n: usize) -> f64 {
+    (2..=n).map(|k| (k as f64).ln()).sum()
 }
 
 /// The lead of the most successful width over the next, in validation successes, when it is

@@ -100,3 +100,29 @@ fn rows_are_chosen_by_key_with_normal_speed_always_in() {
     let message = selected_rows(Some("sail,volt-xl")).unwrap_err().to_string();
     assert!(message.contains("volt-xl") && message.contains("xlarge"), "{message}");
 }
+
+#[test]
+fn fisher_exact_matches_scipy() {
+    // scipy.stats.fisher_exact([[a, na - a], [b, nb - b]]) (two-sided), scipy 1.x.
+    let cases = [
+        ((18, 20, 13, 20), 0.12738612738612737),
+        ((15, 20, 5, 20), 0.003847527308377529),
+        ((20, 20, 20, 20), 1.0),
+        ((0, 20, 20, 20), 1.4508889103849688e-11),
+        ((8, 10, 1, 6), 0.034965034965034975),
+        ((3, 4, 1, 4), 0.48571428571428565),
+    ];
+    for ((a, na, b, nb), want) in cases {
+        let p = fisher_exact(a, na, b, nb).unwrap();
+        assert!((p - want).abs() <= 1e-9 * want.max(1e-300) + 1e-15, "{a}/{na} vs {b}/{nb}: {p} against {want}");
+    }
+    assert_eq!(fisher_exact(21, 20, 0, 20), None, "more successes than rollouts");
+}
+
+#[test]
+fn anova_over_several_groups_matches_scipy() {
+    // scipy.stats.f_oneway([1, 2, 3], [2, 3, 4.5], [5, 6, 5.5, 7]).
+    let (f, p) = anova_groups(&[&[1.0, 2.0, 3.0], &[2.0, 3.0, 4.5], &[5.0, 6.0, 5.5, 7.0]]).unwrap();
+    assert!((f - 13.347592067988675).abs() < 1e-9 && (p - 0.0040865396866786325).abs() < 1e-9, "{f} {p}");
+    assert_eq!(anova_groups(&[&[1.0, 2.0]]), None, "one group");
+}

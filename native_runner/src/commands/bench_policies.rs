@@ -74,6 +74,14 @@ pub struct BenchPoliciesArgs {
     /// `--features wgpu|cuda`; checked before anything is trained).
     #[arg(long, default_value = "cpu")]
     pub device: String,
+    /// The committed results: one JSON cell per task, row and training seed. A cell already
+    /// there at this run's configuration is not trained or rolled out again.
+    #[arg(long, default_value = volt_bench::cells::DEFAULT_CELLS_DIR)]
+    pub cells: PathBuf,
+    /// Render the report (tables, figures) from the cells alone: nothing is trained or run;
+    /// missing cells and cells of another configuration are marked.
+    #[arg(long)]
+    pub report: bool,
 }
 
 /// `volt bench policies`; `run` is the dispatcher its in-process steps go through.
@@ -106,6 +114,8 @@ pub(crate) fn policies(
         rows: args.rows.clone(),
         onnxruntime: args.onnxruntime.clone(),
         device: args.device.clone(),
+        cells: args.cells.clone(),
+        report_only: args.report,
     };
     volt_bench::policies::run(&spec, run, out, err)?;
     Ok(0)

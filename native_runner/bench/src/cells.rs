@@ -1,0 +1,283 @@
+//! The comparison's results as committed cells: one small JSON file per task, row and training
+//! seed (`<cells>/<task>/<row>-seed<k>.json`) holding every evaluation rollout, the training's
+//! facts and the hash of the configuration that made it. Only the bench writes cells; a rerun
+//! skips a cell whose configuration is unchanged, and the report is rendered from the cells.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use sha2::{Digest, Sha256};
+
+use crate::rollouts::Evaluated;
+use crate::{BenchError, BenchSpec};
+
+/// The cell files' format.
+pub const CELL_FORMAT: &str = "volt-bench-cell/1";
+
+/// Bumped whenever the code changes what a cell's training or rollouts would give (the
+/// trainer, the policy, the deployment loop, the simulator, the labellers), so that every
+/// older cell is marked as of another configuration and run again.
+pub const CELL_CODE_VERSION: u32 = 1;
+
+/// Where the cells live by default, from the repository's root.
+pub const DEFAULT_CELLS_DIR: &str = "docs/results/comparison/cells";
+
+/// One evaluation rollout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellRollout {
+    pub scene_seed: u64,
+    pub success: bool,
+    pub completion_time_s: Option<f64>,
+    /// Why it failed (`volt deploy`'s failure cause).
+    pub failure: Option<String>,
+}
+
+/// What trained the cell's policy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellTraining {
+    pub preset: String,
+    pub steps: u64,
+    pub action_space: String,
+    /// The engine that ran it (`fused`, `burn`; "unknown" for a run trained before the bench
+    /// kept its report) and how long its last invocation took.
+    pub backend: String,
+    pub time_s: Option<f64>,
+    /// The resampling (`--uniform N`, `--labels … --rates …`), none for Normal Speed.
+    pub resampling: Value,
+    /// SHA-256 of the final model (`model.bpk`) and of the training data (demos and labels).
+    pub checkpoint_sha256: String,
+    pub dataset_sha256: String,
+    pub labels_sha256: Option<String>,
+}
+
+/// The cell of one task, row and training seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    pub format: String,
+    pub task: String,
+    /// The row's `--rows` key and its name in the table.
+    pub row: String,
+    pub row_name: String,
+    pub training_seed: usize,
+    /// SHA-256 of `config`, the canonical JSON of everything that changes the result.
+    pub config_hash: String,
+    pub config: Value,
+    /// The `volt` checkout that ran it (`git rev-parse HEAD`, "unknown" outside a checkout).
+    pub volt_commit: String,
+    pub created_at: String,
+    pub training: CellTraining,
+    /// The labels' agreement with the ground-truth phases: (frame accuracy, IoU of maintain-speed).
+    pub labels_agreement: Option<(f64, f64)>,
+    /// The chunk smoothing width the rollouts ran at, and the validation that chose it.
+    pub smooth_sigma: f64,
+    pub validation: Value,
+    pub rollouts: Vec<CellRollout>,
+    /// Totals, checked against the rollouts whenever a cell is read.
+    pub successes: usize,
+    pub rollout_count: usize,
+}
+
+/// What every cell of a run shares and that changes a result: the code's version, the
+/// training preset, steps and device, the demos, the deployment's settings, the scenes and the
+/// simulator's settings.
+pub fn run_config(args: &BenchSpec) -> Value {
+    use crate::rollouts::{FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS};
+    json!({
+        "code_version": CELL_CODE_VERSION,
+        "volt_version": env!("CARGO_PKG_VERSION"),
+        "preset": args.preset,
+        "steps": args.steps,
+        "device": args.device,
+        "demos": {"count": args.demos, "first_seed": crate::policies::FIRST_DEMO_SEED},
+        "deploy": {
+            "max_steps": args.max_steps,
+            "smooth_sigma": args.smooth_sigma,
+            "blend_steps": args.blend_steps,
+            "inference_delay_steps": INFERENCE_DELAY_STEPS,
+        },
+        "scenes": {
+            "first_evaluation_seed": FIRST_ROLLOUT_SEED,
+            "rollouts": args.rollouts,
+            "first_validation_seed": FIRST_VALIDATION_SEED,
+            "validation_rollouts": if args.smooth_sigma.len() > 1 { args.validation_rollouts } else { 0 },
+        },
+        "sim": volt_core::sim::scene::SimConfig::default(),
+    })
+}
+
+/// The SHA-256 of a configuration: of its JSON with object keys sorted.
+pub fn config_hash(config: &Value) -> String {
+    // serde_json's maps keep their keys sorted, so the text is canonical.
+    hex(&Sha256::digest(config.to_string().as_bytes()))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The SHA-256 of a file, or of a directory's files (their paths, sorted, and contents).
+pub fn sha256_of(path: &Path) -> Result<String, BenchError> {
+    let mut files = Vec::new();
+    collect_files(path, path, &mut files)?;
+    files.sort();
+    let mut hasher = Sha256::new();
+    for (relative, file) in files {
+        let bytes = std::fs::read(&file).map_err(|e| BenchError::file(&file, e))?;
+        hasher.update(relative.as_bytes());
+        hasher.update((bytes.len() as u64).to_le_bytes());
+        hasher.update(&bytes);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+fn collect_files(root: &Path, path: &Path, files: &mut Vec<(String, PathBuf)>) -> Result<(), BenchError> {
+    if path.is_file() {
+        let relative = path.strip_prefix(root).unwrap_or(path).to_string_lossy().to_string();
+        files.push((relative, path.to_path_buf()));
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(path).map_err(|e| BenchError::file(path, e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| BenchError::file(path, e))?;
+        collect_files(root, &entry.path(), files)?;
+    }
+    Ok(())
+}
+
+/// The file of a cell.
+pub fn cell_path(cells: &Path, task: &str, row: &str, seed: usize) -> PathBuf {
+    cells.join(task).join(format!("{row}-seed{seed}.json"))
+}
+
+/// The rollouts of an evaluation, as a cell keeps them: scene seed, success, time, failure.
+pub fn cell_rollouts(report: &[Value]) -> Vec<CellRollout> {
+    report
+        .iter()
+        .map(|r| CellRollout {
+            scene_seed: r["seed"].as_u64().unwrap_or(0),
+            success: r["success"] == true,
+            completion_time_s: r["completion_time_s"].as_f64(),
+            failure: r["failure"].as_str().map(str::to_string),
+        })
+        .collect()
+}
+
+impl Cell {
+    /// The cell's rollouts as the table's statistics take them.
+    pub fn evaluated(&self) -> Evaluated {
+        Evaluated {
+            successes: self.successes,
+            rollouts: self.rollout_count,
+            times_s: self.rollouts.iter().filter_map(|r| r.completion_time_s).collect(),
+            failures: self
+                .rollouts
+                .iter()
+                .filter(|r| !r.success)
+                .map(|r| r.failure.clone().unwrap_or_else(|| "not recorded".into()))
+                .collect(),
+        }
+    }
+
+    /// Writes the cell (whole, or not at all).
+    pub fn write(&self, cells: &Path) -> Result<PathBuf, BenchError> {
+        let path = cell_path(cells, &self.task, &self.row, self.training_seed);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| BenchError::file(dir, e))?;
+        }
+        let text = serde_json::to_string_pretty(self).expect("a cell serialises") + "\n";
+        volt_files::output::write_atomic(&path, text.as_bytes())?;
+        Ok(path)
+    }
+
+    /// Reads a cell and checks it: its format, its hash against its configuration, and its
+    /// totals against its rollouts.
+    pub fn read(path: &Path) -> Result<Cell, BenchError> {
+        let value = volt_files::output::read_json(path)?;
+        let cell: Cell = serde_json::from_value(value)
+            .map_err(|e| BenchError::file(path, format!("is not a bench cell ({CELL_FORMAT}): {e}")))?;
+        if cell.format != CELL_FORMAT {
+            return Err(BenchError::file(path, format!("format {:?}, expected {CELL_FORMAT:?}", cell.format)));
+        }
+        if config_hash(&cell.config) != cell.config_hash {
+            return Err(BenchError::file(path, "config_hash does not match its config; the cell was edited by hand"));
+        }
+        let successes = cell.rollouts.iter().filter(|r| r.success).count();
+        if successes != cell.successes || cell.rollouts.len() != cell.rollout_count {
+            return Err(BenchError::file(
+                path,
+                format!(
+                    "totals ({} of {}) do not match its rollouts ({successes} of {}); delete the cell to run it again",
+                    cell.successes,
+                    cell.rollout_count,
+                    cell.rollouts.len()
+                ),
+            ));
+        }
+        Ok(cell)
+    }
+}
+
+/// A cell's standing against the configuration a run would give it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CellState {
+    /// Present, of this configuration.
+    Current(Box<Cell>),
+    /// Present, of another configuration (kept for the report, marked; run again).
+    Stale(Box<Cell>),
+    Missing,
+}
+
+/// The state of the cell of `task`, `row`, `seed` against `hash`.
+pub fn cell_state(cells: &Path, task: &str, row: &str, seed: usize, hash: &str) -> Result<CellState, BenchError> {
+    let path = cell_path(cells, task, row, seed);
+    if !path.is_file() {
+        return Ok(CellState::Missing);
+    }
+    let cell = Cell::read(&path)?;
+    Ok(if cell.config_hash == hash { CellState::Current(Box::new(cell)) } else { CellState::Stale(Box::new(cell)) })
+}
+
+/// Every cell of a task, by row key and seed.
+pub fn task_cells(cells: &Path, task: &str) -> Result<BTreeMap<(String, usize), Cell>, BenchError> {
+    let dir = cells.join(task);
+    let mut found = BTreeMap::new();
+    let Ok(entries) = std::fs::read_dir(&dir) else { return Ok(found) };
+    for entry in entries {
+        let path = entry.map_err(|e| BenchError::file(&dir, e))?.path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let cell = Cell::read(&path)?;
+            found.insert((cell.row.clone(), cell.training_seed), cell);
+        }
+    }
+    Ok(found)
+}
+
+/// The commit of the `volt` checkout in the working directory, or "unknown".
+pub fn volt_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The SHA-256 of a labelling's segments (each episode's id and its segments' frames and
+/// kinds, by episode id), leaving out provenance and reasoning: the same labels give the same
+/// digest on any machine and at any time.
+pub fn labels_digest(dir: &Path, err: &mut dyn std::io::Write) -> Result<String, BenchError> {
+    let labellings = volt_datasets::labels_input::read_labellings(dir, err)?;
+    let mut hasher = Sha256::new();
+    for (id, labels) in &labellings {
+        hasher.update(id.as_bytes());
+        for s in &labels.segments {
+            hasher.update(format!(";{}-{}-{}", s.start_frame, s.end_frame, s.kind.as_str()).as_bytes());
+        }
+        hasher.update(b"\n");
+    }
+    Ok(hex(&hasher.finalize()))
+}
