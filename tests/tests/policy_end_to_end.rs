@@ -426,8 +426,11 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(
         rows.iter().any(|r| r == "DemoSpeedup")
             && rows.iter().any(|r| r == "Action-D ×4")
+            && rows.iter().any(|r| r == "Action-D ×2 (a₁, a₁₊ₙ, …)")
+            && rows.iter().any(|r| r == "VOLT ×4 (speed-up only)")
             && rows.iter().any(|r| r.starts_with("VOLT xLarge"))
     );
+    assert!(printed.contains("--action-d 2 --action-d-start current"), "{printed}");
     // Four optimiser steps make no policy: the report must not pass the rows off as a result.
     assert_eq!(task["meaningful"], false);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -526,7 +529,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(report.status.code(), Some(0), "{printed}\n{}", stderr(&report));
     assert!(!printed.contains("$ volt "), "{printed}");
     let rows = report_rows();
-    assert!(rows.len() == 9 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
+    assert!(rows.len() == 13 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
     // A cell whose totals do not match its rollouts is refused.
     let path = cells.join("push-cup/sail-seed0.json");
     let mut cell: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();

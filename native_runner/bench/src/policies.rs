@@ -2,18 +2,22 @@
 //! printed as it runs. Per task: scripted demos; labels from SAIL, the ground-truth phases
 //! (what a perfect VLM would give), the VLM (with --endpoint) and DemoSpeedup (its proxy is the
 //! Normal Speed policy); policies trained on Normal Speed, Demo-D ×2 and ×4, each labelling at
-//! the paper's rates, and "VOLT xLarge" (ground-truth labels at the highest rates of a ladder
-//! whose open-loop replay still succeeds as often as ×1); Action-D ×2 and ×4 on the Normal
-//! Speed policy at execution time. Each row: several training seeds, seeded rollouts each;
-//! success rate and completion time (mean ± standard error), a one-way ANOVA of completion
-//! times against Normal Speed, each labeller's agreement with the ground truth; a table, JSON
-//! and a PNG figure. Normal Speed under 70 % success makes a task's comparison not meaningful.
+//! the paper's rates, the ground truth with only its speed-up frames downsampled (×2, ×4), and
+//! "VOLT xLarge" (ground-truth labels at the highest rates of a ladder whose open-loop replay
+//! still succeeds as often as ×1); Action-D ×2 and ×4 on the Normal Speed policy at execution
+//! time (from the window's start, and from a_1 as the paper writes it). Each (row, training
+//! seed) is rolled out on seeded scenes and written as a committed cell ([`crate::cells`]); the
+//! tables come from the cells ([`crate::table`]): success rate and completion time (mean ±
+//! standard error), the ANOVA and Fisher's exact test against Normal Speed, each labeller's
+//! agreement with the ground truth; a table, JSON and a PNG figure. Normal Speed under 70 %
+//! success makes a task's comparison not meaningful.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 use volt_core::resample::Rates;
+use volt_policy::deploy::ActionDStart;
 
 use crate::cells::{
     cell_rollouts, cell_state, config_hash, labels_digest, run_config, sha256_of, task_cells, volt_commit, Cell,
@@ -171,6 +175,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             action_d_of: None,
             labels: Some(truth.clone()),
         });
+        // Section 4's "VOLT ×2/×4": only the speed-up frames downsampled, maintain-speed kept whole.
+        for (key, name, n) in [("volt-x2", "VOLT ×2 (speed-up only)", 2), ("volt-x4", "VOLT ×4 (speed-up only)", 4)] {
+            rows.push(Row {
+                key,
+                name: s(name),
+                train: vec![s("--labels"), p(&truth), s("--rates"), format!("speed-up={n},maintain-speed=1")],
+                action_d_of: None,
+                labels: None,
+            });
+        }
 
         // VOLT xLarge: the ground-truth labels at the highest rates whose replay still succeeds
         // as often as the recording (within one demo). Replays newer than the demos are reused.
@@ -214,20 +228,22 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             action_d_of: None,
             labels: Some(demospeedup.clone()),
         });
-        rows.push(Row {
-            key: "action-d2",
-            name: s("Action-D ×2"),
-            train: vec![],
-            action_d_of: Some((s("Normal Speed"), 2)),
-            labels: None,
-        });
-        rows.push(Row {
-            key: "action-d4",
-            name: s("Action-D ×4"),
-            train: vec![],
-            action_d_of: Some((s("Normal Speed"), 4)),
-            labels: None,
-        });
+        // Action-D on the Normal Speed policies: every n-th action from the window's start, and
+        // a_1, a_{1+n}, … from the observation step's action as the paper writes it.
+        for (key, name, n, start) in [
+            ("action-d2", "Action-D ×2", 2, ActionDStart::Window),
+            ("action-d4", "Action-D ×4", 4, ActionDStart::Window),
+            ("action-d2-a1", "Action-D ×2 (a₁, a₁₊ₙ, …)", 2, ActionDStart::Current),
+            ("action-d4-a1", "Action-D ×4 (a₁, a₁₊ₙ, …)", 4, ActionDStart::Current),
+        ] {
+            rows.push(Row {
+                key,
+                name: s(name),
+                train: vec![],
+                action_d_of: Some((s("Normal Speed"), n, start)),
+                labels: None,
+            });
+        }
         rows.retain(|row| wants(row.key));
 
         // Each row's cell configuration; the cells already committed at it are not run again.
@@ -351,16 +367,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         // Every row's rollouts, --jobs policies at a time: with several smoothing widths, first
         // each one on the validation scenes, then the evaluation at the width each policy chose.
         let evaluated = |row: &Row, seed: usize| match &row.action_d_of {
-            Some((of, n)) => (policy_path(of, seed), *n),
-            None => (policy_path(&row.name, seed), 1),
+            Some((of, n, start)) => (policy_path(of, seed), (*n, *start)),
+            None => (policy_path(&row.name, seed), (1, ActionDStart::Window)),
         };
         let policies: Vec<(usize, usize)> = (0..rows.len())
             .flat_map(|r| (0..args.seeds).map(move |seed| (r, seed)))
             .filter(|&(r, seed)| !done.contains(&(rows[r].key, seed)))
             .collect();
         let validation_batch = |row: &Row, seed: usize, smooth_sigma: f64| {
-            let (run, action_d) = evaluated(row, seed);
-            (run, Rollouts { scenes: Scenes::Validation, smooth_sigma, action_d })
+            let (run, (action_d, action_d_start)) = evaluated(row, seed);
+            (run, Rollouts { scenes: Scenes::Validation, smooth_sigma, action_d, action_d_start })
         };
         if tuning {
             let rows = &rows;
@@ -419,8 +435,9 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             chosen.insert((r, seed), sigma);
         }
         let evaluation_batch = |r: usize, seed: usize| {
-            let (run, action_d) = evaluated(&rows[r], seed);
-            (run, Rollouts { scenes: Scenes::Evaluation, smooth_sigma: chosen[&(r, seed)], action_d })
+            let (run, (action_d, action_d_start)) = evaluated(&rows[r], seed);
+            let smooth_sigma = chosen[&(r, seed)];
+            (run, Rollouts { scenes: Scenes::Evaluation, smooth_sigma, action_d, action_d_start })
         };
         let evaluations = policies
             .iter()
@@ -502,10 +519,15 @@ fn row_config(task: volt_core::sim::tasks::TaskKind, row: &Row, err: &mut dyn Wr
         Some(dir) if row.key != "demospeedup" && dir.is_dir() => Some(labels_digest(&dir, err)?),
         _ => None,
     };
-    Ok(json!({
+    let mut config = json!({
         "task": task.name(), "key": row.key, "name": row.name, "resampling": resampling,
-        "action_d": row.action_d_of.as_ref().map(|(_, n)| n), "labels_digest": labels,
-    }))
+        "action_d": row.action_d_of.as_ref().map(|(_, n, _)| n), "labels_digest": labels,
+    });
+    // Action-D from a_1 says so; from the window's start (the first Action-D rows) it says nothing.
+    if let Some((_, _, start @ ActionDStart::Current)) = &row.action_d_of {
+        config["action_d_start"] = json!(start);
+    }
+    Ok(config)
 }
 
 /// The training facts of a cell: the run's spec and report, the hashes of its model and data.

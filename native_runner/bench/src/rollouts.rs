@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use volt_core::sim::tasks::TaskKind;
+use volt_policy::deploy::ActionDStart;
 
 use crate::jobs::{fresh, Call, Job};
 use crate::steps::{path as p, s};
@@ -46,17 +47,22 @@ impl Scenes {
 }
 
 /// How one batch of a policy's rollouts runs: its scenes, the width of the chunk smoothing and
-/// the Action-D factor (1: none).
+/// the Action-D factor (1: none) with where its grid starts.
 #[derive(Clone, Copy, Debug)]
 pub struct Rollouts {
     pub scenes: Scenes,
     pub smooth_sigma: f64,
     pub action_d: usize,
+    pub action_d_start: ActionDStart,
 }
 
 /// The rollouts' report (`volt deploy --json`), in the policy's run directory.
 pub fn rollouts_file(run: &Path, args: &BenchSpec, batch: Rollouts) -> PathBuf {
-    let action_d = if batch.action_d > 1 { format!("-action-d{}", batch.action_d) } else { String::new() };
+    let action_d = match (batch.action_d, batch.action_d_start) {
+        (1, _) => String::new(),
+        (n, ActionDStart::Window) => format!("-action-d{n}"),
+        (n, ActionDStart::Current) => format!("-action-d{n}-a1"),
+    };
     let (prefix, plain) = match batch.scenes {
         Scenes::Evaluation => ("rollouts", (batch.smooth_sigma, args.blend_steps) == (2.0, 3)),
         Scenes::Validation => ("validation", false),
@@ -107,6 +113,9 @@ pub fn rollouts_job(run: &Path, task: TaskKind, args: &BenchSpec, batch: Rollout
     ];
     if batch.action_d > 1 {
         call.extend([s("--action-d"), batch.action_d.to_string()]);
+        if batch.action_d_start == ActionDStart::Current {
+            call.extend([s("--action-d-start"), s("current")]);
+        }
     }
     let mut log = file.clone();
     log.set_extension("log");

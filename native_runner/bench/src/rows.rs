@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use volt_core::sim::tasks::TaskKind;
+use volt_policy::deploy::ActionDStart;
 use volt_policy::ActionSpace;
 
 use crate::BenchError;
@@ -20,8 +21,22 @@ pub fn cpu_training(task: TaskKind) -> (u64, ActionSpace) {
 }
 
 /// The rows `--rows` names, in the report's order.
-pub const ROW_KEYS: [&str; 10] =
-    ["normal", "demo-d2", "demo-d4", "sail", "vlm", "gt", "xlarge", "demospeedup", "action-d2", "action-d4"];
+pub const ROW_KEYS: [&str; 14] = [
+    "normal",
+    "demo-d2",
+    "demo-d4",
+    "sail",
+    "vlm",
+    "gt",
+    "volt-x2",
+    "volt-x4",
+    "xlarge",
+    "demospeedup",
+    "action-d2",
+    "action-d4",
+    "action-d2-a1",
+    "action-d4-a1",
+];
 
 /// The row keys `--rows` asks for (every row without it); Normal Speed always, since the other
 /// rows are compared with it, Action-D runs it and DemoSpeedup's proxy is it.
@@ -47,8 +62,9 @@ pub struct Row {
     pub name: String,
     /// Extra `volt train` arguments (resampling).
     pub train: Vec<String>,
-    /// Trained policies of another row run with Action-D (no training of their own).
-    pub action_d_of: Option<(String, usize)>,
+    /// Trained policies of another row run with Action-D, every n-th action from where the
+    /// start says (no training of their own).
+    pub action_d_of: Option<(String, usize, ActionDStart)>,
     /// The labelling compared with the ground truth.
     pub labels: Option<PathBuf>,
 }

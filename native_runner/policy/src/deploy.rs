@@ -53,6 +53,8 @@ pub struct DeployOptions {
     pub eag_gate: EagGate,
     /// Action-D: keep every n-th action of each chunk (1 = off).
     pub action_d: usize,
+    /// Where Action-D's grid of kept actions starts.
+    pub action_d_start: ActionDStart,
     /// Gaussian width (periods) of the local linear smoothing of each chunk's joint targets
     /// along time (0: as sampled).
     pub smooth_sigma_steps: f64,
@@ -137,6 +139,37 @@ impl GripperCommand {
     }
 }
 
+/// Where Action-D's grid of kept actions starts in a chunk whose first `obs_horizon − 1`
+/// actions lie before the observation.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionDStart {
+    /// Every n-th action from the window's first (past) action on: the first executed action
+    /// is the n-th after the window's start.
+    #[default]
+    Window,
+    /// As the paper writes it: a_1, a_{1+n}, a_{1+2n}, … from the action at the observation
+    /// step (REFERENCE §1); the past actions stay as they are.
+    Current,
+}
+
+/// Action-D's kept actions of a chunk: every `n`-th, from where `start` says.
+pub fn thin_chunk<T>(actions: Vec<T>, n: usize, start: ActionDStart, obs_horizon: usize) -> Vec<T> {
+    let n = n.max(1);
+    match start {
+        ActionDStart::Window => actions.into_iter().step_by(n).collect(),
+        ActionDStart::Current => {
+            let past = obs_horizon.saturating_sub(1);
+            actions
+                .into_iter()
+                .enumerate()
+                .filter(|(k, _)| *k < past || (k - past).is_multiple_of(n))
+                .map(|(_, a)| a)
+                .collect()
+        }
+    }
+}
+
 impl DeployOptions {
     pub fn for_spec(spec: &PolicySpec) -> Self {
         DeployOptions {
@@ -145,6 +178,7 @@ impl DeployOptions {
             guidance_weight: Some(0.5),
             eag_gate: EagGate::default(),
             action_d: 1,
+            action_d_start: ActionDStart::Window,
             blend_steps: 0,
             smooth_sigma_steps: 0.0,
             ik_damping_m: DEFAULT_IK_DAMPING_M,
@@ -300,7 +334,7 @@ pub fn run<P: NoisePredictor + Send>(
     };
     let (request_tx, request_rx) = mpsc::channel::<Request>();
     let (plan_tx, plan_rx) = mpsc::channel::<Result<(Plan<Vec<f32>>, f64), String>>();
-    let action_d = options.action_d.max(1);
+    let (action_d, action_d_start) = (options.action_d.max(1), options.action_d_start);
     let worker_spec = spec.clone();
     let smoothed_columns: Vec<usize> =
         (0..spec.action_columns.len()).filter(|&c| !is_gripper_column(&spec.action_columns[c])).collect();
@@ -323,10 +357,9 @@ pub fn run<P: NoisePredictor + Send>(
             for request in request_rx {
                 let started = Instant::now();
                 let result = sample_chunk(&mut predictor, &worker_spec, &ddim, &request.query).map(|trace| {
-                    // Action-D keeps a_1, a_{1+n}, … of the chunk (REFERENCE §1).
                     let mut actions = trace.actions;
                     smooth_chunk(&mut actions, &smoothed_columns, smooth_sigma_steps);
-                    let actions: Vec<Vec<f32>> = actions.into_iter().step_by(action_d).collect();
+                    let actions = thin_chunk(actions, action_d, action_d_start, m.obs_horizon);
                     (Plan { observed_at: request.observed_at, actions }, started.elapsed().as_secs_f64() * 1e3)
                 });
                 if plan_tx.send(result).is_err() {
@@ -669,6 +702,17 @@ mod tests {
         // The first plan, observed at step 0, arrives at step 2: steps 0 and 1 hold.
         assert_eq!(a.held_steps, 2, "{a:?}");
         assert_eq!((a.plans, a.held_steps, a.refused_plans), (b.plans, b.held_steps, b.refused_plans));
+    }
+
+    #[test]
+    fn action_d_keeps_every_nth_action_from_the_window_or_from_the_observation() {
+        let chunk: Vec<usize> = (0..8).collect();
+        // To = 2: action 1 is the observation step's (the paper's a_1).
+        assert_eq!(thin_chunk(chunk.clone(), 4, ActionDStart::Window, 2), [0, 4]);
+        assert_eq!(thin_chunk(chunk.clone(), 4, ActionDStart::Current, 2), [0, 1, 5]);
+        assert_eq!(thin_chunk(chunk.clone(), 2, ActionDStart::Current, 2), [0, 1, 3, 5, 7]);
+        assert_eq!(thin_chunk(chunk.clone(), 1, ActionDStart::Current, 2), chunk);
+        assert_eq!(thin_chunk(chunk, 3, ActionDStart::Current, 1), [0, 3, 6]);
     }
 
     #[test]

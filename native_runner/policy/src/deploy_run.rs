@@ -46,6 +46,8 @@ pub struct DeploySpec {
     pub eag: bool,
     /// Action-D: every N-th action of each chunk executed.
     pub action_d: usize,
+    /// Where Action-D's grid of kept actions starts.
+    pub action_d_start: crate::deploy::ActionDStart,
     /// Periods of cross-fade from the replaced chunk to the new one.
     pub blend_steps: usize,
     /// Width (periods) of the Gaussian smoothing of each chunk's joint targets (0: none).
@@ -156,6 +158,7 @@ impl DeploySpec {
         options.request_lead = self.request_lead_steps;
         options.guidance_weight = self.eag.then_some(self.guidance_weight);
         options.action_d = self.action_d.max(1);
+        options.action_d_start = self.action_d_start;
         options.blend_steps = self.blend_steps;
         options.smooth_sigma_steps = self.smooth_sigma_steps;
         options.ik_damping_m = self.ik_damping_m;
@@ -569,6 +572,7 @@ mod tests {
             guidance_weight: 0.5,
             eag: true,
             action_d: 1,
+            action_d_start: crate::deploy::ActionDStart::Window,
             blend_steps: 0,
             smooth_sigma_steps: 0.0,
             ik_damping_m: crate::deploy::DEFAULT_IK_DAMPING_M,

@@ -61,9 +61,10 @@ pub struct BenchPoliciesArgs {
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     pub jobs: usize,
     /// The rows to train and report, comma-separated, of: normal, demo-d2, demo-d4, sail, vlm
-    /// (with --endpoint), gt, xlarge, demospeedup, action-d2, action-d4 (default: all). Normal
-    /// Speed is always in: the other rows are compared with it, Action-D runs it and
-    /// DemoSpeedup's proxy is it.
+    /// (with --endpoint), gt, volt-x2, volt-x4 (the ground truth, only speed-up downsampled),
+    /// xlarge, demospeedup, action-d2, action-d4, action-d2-a1, action-d4-a1 (Action-D from a_1,
+    /// as the paper writes it) (default: all). Normal Speed is always in: the other rows are
+    /// compared with it, Action-D runs it and DemoSpeedup's proxy is it.
     #[arg(long)]
     pub rows: Option<String>,
     /// libonnxruntime.so for the rollouts and DemoSpeedup's proxy (default: $ORT_DYLIB_PATH, else

@@ -4,6 +4,7 @@
 use clap::Args;
 
 use super::prelude::*;
+use volt_policy::deploy::ActionDStart;
 use volt_policy::deploy_run::{self, DeployEnd, DeploySpec};
 use volt_policy::robots::FakeArmConfig;
 
@@ -47,6 +48,10 @@ pub struct DeployArgs {
     /// actions at the policy's own rate).
     #[arg(long, default_value_t = 1)]
     pub action_d: usize,
+    /// Where Action-D's grid starts: window (every N-th from the window's first, past action)
+    /// or current (a_1, a_{1+N}, … from the observation step's action, as the paper writes).
+    #[arg(long, value_enum, default_value = "window")]
+    pub action_d_start: ActionDStart,
     /// Cross-fade over this many periods from the replaced chunk's actions to the new one's
     /// (0: switch at once).
     #[arg(long, default_value_t = 0)]
@@ -113,6 +118,7 @@ impl DeployArgs {
             guidance_weight: self.guidance,
             eag: !self.no_eag,
             action_d: self.action_d,
+            action_d_start: self.action_d_start,
             blend_steps: self.blend_steps,
             smooth_sigma_steps: self.smooth_sigma,
             ik_damping_m: self.ik_damping,
