@@ -446,8 +446,10 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         assert_eq!(counted, failed, "{row}");
     }
     assert!(md.contains("| IoU maintain | failures |"), "{md}");
-    let png = std::fs::read(out.join("push-cup.png")).unwrap();
-    assert_eq!(&png[..4], b"\x89PNG");
+    for figure in ["push-cup.png", "push-cup-success-time.png"] {
+        let png = std::fs::read(out.join(figure)).unwrap();
+        assert_eq!(&png[..4], b"\x89PNG", "{figure}");
+    }
 
     // Every (row, seed) is a committed cell holding its rollouts, the training's facts and the
     // configuration's hash.

@@ -24,7 +24,7 @@ use crate::cells::{
     CellState, CellTraining, CELL_FORMAT,
 };
 use crate::jobs::{fresh, run_jobs, Call, Job};
-use crate::report::{figure, intro, table_markdown};
+use crate::report::{figure, intro, success_time_figure, table_markdown};
 use crate::rollouts::*;
 use crate::rows::{cpu_training, selected_rows, Row, ROW_KEYS};
 use crate::stats::*;
@@ -604,9 +604,13 @@ fn render_task(
         md.push_str(&format!("One-way ANOVA of completion times over all rows: F {f:.2}, p {p:.3}.\n\n"));
     }
     let figure = figure(&args.out, task, &table)?;
-    md.push_str(&format!("![{}]({})\n\n", task.name(), figure.file_name().unwrap().to_string_lossy()));
+    let scatter = success_time_figure(&args.out, task, &table)?;
+    for file in [&figure, &scatter] {
+        md.push_str(&format!("![{}]({})\n\n", task.name(), file.file_name().unwrap().to_string_lossy()));
+    }
     Ok(json!({
         "task": task.name(), "meaningful": meaningful, "rows": table, "figure": p(&figure),
+        "success_time_figure": p(&scatter),
         "anova_all_rows": overall.map(|(f, p)| json!({"f": f, "p": p})),
     }))
 }

@@ -129,6 +129,35 @@ pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
     md
 }
 
+/// The success-versus-time figure of one task, written as `<root>/<task>-success-time.png`:
+/// each row at its mean completion time and success (± standard errors), and the lower bound
+/// of the time, Normal Speed's completion time if every frame ran at the speed-up rate; its path.
+pub fn success_time_figure(root: &Path, task: TaskKind, table: &[Value]) -> Result<PathBuf, BenchError> {
+    let points: Vec<volt_files::plot::Point> = table
+        .iter()
+        .map(|r| volt_files::plot::Point {
+            label: r["row"].as_str().unwrap_or_default().to_string(),
+            x: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
+            y: r["success"].as_f64().unwrap_or(f64::NAN) * 100.0,
+            x_error: r["completion_time_se"].as_f64().unwrap_or(0.0),
+            y_error: r["success_se"].as_f64().unwrap_or(0.0) * 100.0,
+        })
+        .collect();
+    let normal = table.iter().find(|r| r["key"] == "normal").and_then(|r| r["completion_time_s"].as_f64());
+    let rate = task.paper_rates().speed_up;
+    let bound = normal.map(|t| (t / rate, format!("lower bound: Normal Speed ÷ {rate}")));
+    let figure = root.join(format!("{}-success-time.png", task.name()));
+    volt_files::plot::scatter_chart(
+        &figure,
+        &format!("{}: success against completion time", task.name()),
+        ("completion time of the successes (s)", "success (%)"),
+        &points,
+        100.0,
+        bound.as_ref().map(|(x, label)| (*x, label.as_str())),
+    )?;
+    Ok(figure)
+}
+
 /// The completion-time figure of one task (bars, success above them), written as
 /// `<root>/<task>.png`; its path.
 pub fn figure(root: &Path, task: TaskKind, table: &[Value]) -> Result<PathBuf, BenchError> {

@@ -1,4 +1,4 @@
-//! PNG line charts (plotters over a bitmap, text in egui's bundled Ubuntu font so no system
+//! PNG line, bar and scatter charts (plotters over a bitmap, text in egui's bundled Ubuntu font so no system
 //! font is needed): the training loss curve and the experiment's figures.
 
 use std::path::Path;
@@ -163,6 +163,88 @@ pub fn bar_chart(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Resul
                     (x - 0.3, y + top * 0.04),
                     ("sans-serif", 13),
                 )))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())
+    };
+    draw(&mut pixels).map_err(|e| FileError::new(path, format!("drawing the chart: {e}")))?;
+    write_png(path, width, height, pixels)
+}
+
+/// One labelled point of a scatter chart, with its standard errors along x and y.
+pub struct Point {
+    pub label: String,
+    pub x: f64,
+    pub y: f64,
+    pub x_error: f64,
+    pub y_error: f64,
+}
+
+/// Writes a scatter chart of labelled points to `path` (atomically), with an optional
+/// dashed vertical line at `marker` (its x and its label). Points that are not finite are left
+/// out; the y axis runs from 0 to `y_max`.
+pub fn scatter_chart(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    points: &[Point],
+    y_max: f64,
+    marker: Option<(f64, &str)>,
+) -> Result<(), FileError> {
+    register_font();
+    let shown: Vec<&Point> = points.iter().filter(|p| p.x.is_finite() && p.y.is_finite()).collect();
+    let x_max = shown
+        .iter()
+        .map(|p| p.x + p.x_error.max(0.0))
+        .chain(marker.map(|(x, _)| x))
+        .filter(|x| x.is_finite())
+        .fold(1.0, f64::max)
+        * 1.15;
+    let (width, height) = (960u32, 600u32);
+    let mut pixels = vec![0u8; (width * height * 3) as usize];
+    let draw = |pixels: &mut [u8]| -> Result<(), String> {
+        let root = BitMapBackend::with_buffer(pixels, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x_max, 0.0..y_max * 1.08)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        if let Some((x, label)) = marker.filter(|(x, _)| x.is_finite()) {
+            let dashes = (0..40).map(|k| {
+                let (a, b) = (y_max * 1.08 * k as f64 / 40.0, y_max * 1.08 * (k as f64 + 0.5) / 40.0);
+                PathElement::new(vec![(x, a), (x, b)], BLACK.stroke_width(1))
+            });
+            chart.draw_series(dashes).map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(Text::new(label.to_string(), (x, y_max * 1.04), ("sans-serif", 13))))
+                .map_err(|e| e.to_string())?;
+        }
+        for (i, point) in shown.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let (x, y) = (point.x, point.y);
+            let mut whiskers = Vec::new();
+            if point.x_error.is_finite() && point.x_error > 0.0 {
+                whiskers.push(vec![(x - point.x_error, y), (x + point.x_error, y)]);
+            }
+            if point.y_error.is_finite() && point.y_error > 0.0 {
+                whiskers.push(vec![(x, y - point.y_error), (x, y + point.y_error)]);
+            }
+            chart
+                .draw_series(whiskers.into_iter().map(|w| PathElement::new(w, color.stroke_width(1))))
+                .map_err(|e| e.to_string())?;
+            chart.draw_series(std::iter::once(Circle::new((x, y), 5, color.filled()))).map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(Text::new(point.label.clone(), (x, y), ("sans-serif", 12))))
                 .map_err(|e| e.to_string())?;
         }
         root.present().map_err(|e| e.to_string())
