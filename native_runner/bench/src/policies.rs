@@ -601,7 +601,8 @@ fn render_task(
     }
     md.push_str(&table_markdown(&table, tuning, args.seeds));
     if let Some((f, p)) = overall {
-        md.push_str(&format!("One-way ANOVA of completion times over all rows: F {f:.2}, p {p:.3}.\n\n"));
+        let p = if p < 1e-3 { format!("{p:.1e}") } else { format!("{p:.3}") };
+        md.push_str(&format!("One-way ANOVA of completion times over all rows: F {f:.2}, p {p}.\n\n"));
     }
     let figure = figure(&args.out, task, &table)?;
     let scatter = success_time_figure(&args.out, task, &table)?;
