@@ -91,12 +91,18 @@ pub fn table_markdown(table: &[Value], tuning: bool, seeds: usize) -> String {
         if count("cells_stale") > 0 {
             cells.push_str(&format!(" ({} of another configuration)", count("cells_stale")));
         }
+        let success = match count("rollouts") {
+            0 => "no cell yet".to_string(),
+            _ => format!(
+                "{:.0} %{success_se} ({}/{})",
+                r["success"].as_f64().unwrap_or(0.0) * 100.0,
+                r["successes"],
+                r["rollouts"]
+            ),
+        };
         md.push_str(&format!(
-            "| {} | {cells} | {:.0} %{success_se} ({}/{}) | {}{} | {} | {} | {} | {} | {} | {} |{smoothing}\n",
+            "| {} | {cells} | {success} | {}{} | {} | {} | {} | {} | {} | {} |{smoothing}\n",
             r["row"].as_str().unwrap_or_default(),
-            r["success"].as_f64().unwrap_or(0.0) * 100.0,
-            r["successes"],
-            r["rollouts"],
             num(&r["completion_time_s"], 1),
             r["completion_time_se"].as_f64().map_or(String::new(), |se| format!(" ± {se:.1}")),
             num(&r["speedup_vs_normal"], 2),
