@@ -2,7 +2,8 @@
 //! [`policies::run`] plans each task's rows ([`rows`]), runs the `volt` calls that record
 //! demos, label, train, export and roll out ([`jobs`] as child processes, [`steps`] in this
 //! process through the binary's dispatcher), reads the rollouts back ([`rollouts`]), and
-//! writes the tables, statistics ([`stats`]) and figures ([`report`]). [`demo`] is `volt demo`'s
+//! writes each (row, training seed) as a committed cell ([`cells`]), and the tables from the
+//! cells ([`table`]), statistics ([`stats`]) and figures ([`report`]). [`demo`] is `volt demo`'s
 //! steps on simulated demos.
 
 pub mod cells;
