@@ -459,6 +459,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(cell["rollouts"][0]["scene_seed"], 30000, "fresh evaluation scenes");
     assert_eq!(cell["training"]["steps"], 4);
     assert_eq!(cell["training"]["checkpoint_sha256"].as_str().unwrap().len(), 64);
+    assert_eq!(cell["training"]["policy_sha256"].as_str().unwrap().len(), 64);
     assert_eq!(cell["config_hash"].as_str().unwrap().len(), 64);
 
     // Again with a few rows: their cells are current, so nothing is trained, labelled or run.

@@ -46,8 +46,11 @@ pub struct CellTraining {
     pub time_s: Option<f64>,
     /// The resampling (`--uniform N`, `--labels … --rates …`), none for Normal Speed.
     pub resampling: Value,
-    /// SHA-256 of the final model (`model.bpk`) and of the training data (demos and labels).
+    /// SHA-256 of the final model (`model.bpk`, whose header differs between identical runs),
+    /// of its ONNX export (`policy.onnx`: the same weights give the same file), and of the
+    /// training data (demos and labels).
     pub checkpoint_sha256: String,
+    pub policy_sha256: String,
     pub dataset_sha256: String,
     pub labels_sha256: Option<String>,
 }
@@ -117,8 +120,13 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The SHA-256 of a file, or of a directory's files (their paths, sorted, and contents).
+/// The SHA-256 of a file (as `sha256sum` prints it), or of a directory's files: of each file's
+/// path below it (sorted), length and contents in turn.
 pub fn sha256_of(path: &Path) -> Result<String, BenchError> {
+    if path.is_file() {
+        let bytes = std::fs::read(path).map_err(|e| BenchError::file(path, e))?;
+        return Ok(hex(&Sha256::digest(&bytes)));
+    }
     let mut files = Vec::new();
     collect_files(path, path, &mut files)?;
     files.sort();

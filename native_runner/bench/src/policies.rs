@@ -548,6 +548,7 @@ fn cell_training(
         time_s: report.as_ref().and_then(|r| r["seconds"].as_f64()),
         resampling: json!(row.train.iter().map(|a| a.to_string()).collect::<Vec<_>>()),
         checkpoint_sha256: sha256_of(&run.join(volt_policy::train::FINAL_MODEL))?,
+        policy_sha256: sha256_of(&run.join("policy.onnx"))?,
         dataset_sha256: sha256_of(demos)?,
         labels_sha256: labels.filter(|dir| dir.is_dir()).map(sha256_of).transpose()?,
     })

@@ -126,3 +126,16 @@ fn anova_over_several_groups_matches_scipy() {
     assert!((f - 13.347592067988675).abs() < 1e-9 && (p - 0.0040865396866786325).abs() < 1e-9, "{f} {p}");
     assert_eq!(anova_groups(&[&[1.0, 2.0]]), None, "one group");
 }
+
+#[test]
+fn a_files_hash_is_its_sha256_and_a_folders_covers_names_and_contents() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("model.bpk");
+    std::fs::write(&file, b"abc").unwrap();
+    // sha256sum of "abc".
+    let abc = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+    assert_eq!(crate::cells::sha256_of(&file).unwrap(), abc);
+    let folder = crate::cells::sha256_of(dir.path()).unwrap();
+    std::fs::rename(&file, dir.path().join("other.bpk")).unwrap();
+    assert_ne!(crate::cells::sha256_of(dir.path()).unwrap(), folder, "a renamed file changes the folder's hash");
+}
