@@ -227,24 +227,11 @@ impl Cell {
     }
 }
 
-/// A cell's standing against the configuration a run would give it.
-#[derive(Clone, Debug, PartialEq)]
-pub enum CellState {
-    /// Present, of this configuration.
-    Current(Box<Cell>),
-    /// Present, of another configuration (kept for the report, marked; run again).
-    Stale(Box<Cell>),
-    Missing,
-}
-
-/// The state of the cell of `task`, `row`, `seed` against `hash`.
-pub fn cell_state(cells: &Path, task: &str, row: &str, seed: usize, hash: &str) -> Result<CellState, BenchError> {
+/// Whether the cell of `task`, `row`, `seed` is committed at the configuration `hash` (a
+/// missing cell, or one of another configuration, is not).
+pub fn is_current(cells: &Path, task: &str, row: &str, seed: usize, hash: &str) -> Result<bool, BenchError> {
     let path = cell_path(cells, task, row, seed);
-    if !path.is_file() {
-        return Ok(CellState::Missing);
-    }
-    let cell = Cell::read(&path)?;
-    Ok(if cell.config_hash == hash { CellState::Current(Box::new(cell)) } else { CellState::Stale(Box::new(cell)) })
+    Ok(path.is_file() && Cell::read(&path)?.config_hash == hash)
 }
 
 /// Every cell of a task, by row key and seed.

@@ -67,35 +67,35 @@ pub fn run_demo(
         std::fs::remove_dir_all(o).map_err(|e| BenchError::file(o, format!("cannot replace: {e}")))?;
     }
     std::fs::create_dir_all(o).map_err(|e| BenchError::file(o, format!("cannot create: {e}")))?;
-    let data = if let DemoData::Generate { tasks, demos_per_task, first_seed } = &spec.data {
-        let dir = o.join("demos");
-        step(
-            &[
-                s("sim"),
-                s("demos"),
-                s("--task"),
-                tasks.clone(),
-                s("--n"),
-                demos_per_task.to_string(),
-                s("--seed"),
-                first_seed.to_string(),
-                s("--out"),
-                path(&dir),
-                s("--force"),
-            ],
-            out,
-            err,
-        )?;
-        dir
-    } else {
-        let DemoData::Dir(dir) = &spec.data else { unreachable!("Generate is handled above") };
-        if !dir.join("sim.json").is_file() {
+    let data = match &spec.data {
+        DemoData::Generate { tasks, demos_per_task, first_seed } => {
+            let dir = o.join("demos");
+            step(
+                &[
+                    s("sim"),
+                    s("demos"),
+                    s("--task"),
+                    tasks.clone(),
+                    s("--n"),
+                    demos_per_task.to_string(),
+                    s("--seed"),
+                    first_seed.to_string(),
+                    s("--out"),
+                    path(&dir),
+                    s("--force"),
+                ],
+                out,
+                err,
+            )?;
+            dir
+        }
+        DemoData::Dir(dir) if !dir.join("sim.json").is_file() => {
             return Err(BenchError::file(
                 dir,
                 "is not a `volt sim demos` directory (no sim.json); give --data DIR or --generate",
-            ));
+            ))
         }
-        dir.clone()
+        DemoData::Dir(dir) => dir.clone(),
     };
     let truth = data.join("ground_truth");
     for dir in ["labels", "replays"] {

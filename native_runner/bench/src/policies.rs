@@ -20,8 +20,8 @@ use volt_core::resample::Rates;
 use volt_policy::deploy::ActionDStart;
 
 use crate::cells::{
-    cell_rollouts, cell_state, config_hash, labels_digest, run_config, sha256_of, task_cells, volt_commit, Cell,
-    CellState, CellTraining, CELL_FORMAT,
+    cell_rollouts, config_hash, is_current, labels_digest, run_config, sha256_of, task_cells, volt_commit, Cell,
+    CellTraining, CELL_FORMAT,
 };
 use crate::jobs::{fresh, run_jobs, Call, Job};
 use crate::report::{figure, intro, success_time_figure, table_markdown};
@@ -255,8 +255,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         let mut done = BTreeSet::new();
         for row in &rows {
             for seed in 0..args.seeds {
-                if let CellState::Current(_) = cell_state(&args.cells, task.name(), row.key, seed, &hashes[row.key].0)?
-                {
+                if is_current(&args.cells, task.name(), row.key, seed, &hashes[row.key].0)? {
                     done.insert((row.key, seed));
                 }
             }
