@@ -263,6 +263,75 @@ fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stop
     assert_eq!(trace.lines().count() as u64, 1 + steps, "a header and one row per period");
     assert!(trace.starts_with("seed,step,time_s,q1_rad,") && trace.lines().nth(1).unwrap().starts_with("0,0,"));
 
+    // Recorded: each rollout as an MCAP recording the editor opens like a demo, beside the
+    // scripted demo of its scene; the rollouts themselves are those of the run without it.
+    let recordings = tmp.path().join("recordings");
+    // (A fixed inference delay: the measured one follows the machine's load.)
+    let sim_args = ["deploy", "--policy", policy, "--robot", "sim", "--seeds", "0..2", "--max-steps", "40", "--json"];
+    let fixed = [&sim_args[..], &["--inference-delay-steps", "1"]].concat();
+    let plain = volt(&fixed);
+    assert_eq!(plain.status.code(), Some(0), "{}", stderr(&plain));
+    let rollouts: serde_json::Value = serde_json::from_str(&stdout(&plain)).unwrap();
+    let recorded = volt(&[&fixed[..], &["--record", recordings.to_str().unwrap()]].concat());
+    assert_eq!(recorded.status.code(), Some(0), "{}", stderr(&recorded));
+    let again: serde_json::Value = serde_json::from_str(&stdout(&recorded)).unwrap();
+    let options = volt_datasets::mcap_read::ReadOptions {
+        rate_hz: Some(20.0),
+        time_base: volt_datasets::mcap_read::TimeBase::Log,
+        overrides: Default::default(),
+    };
+    for (k, (first, second)) in rollouts.as_array().unwrap().iter().zip(again.as_array().unwrap()).enumerate() {
+        for field in ["success", "failure", "detail", "completion_time_s"] {
+            assert_eq!(first[field], second[field], "rollout {k}: {field}");
+        }
+        for field in ["steps", "plans", "guided_plans", "max_tracking_error_rad"] {
+            assert_eq!(first["report"][field], second["report"][field], "rollout {k}: {field}");
+        }
+        let rollout =
+            volt_datasets::mcap_read::read(&recordings.join(format!("pick-and-place-{k}-rollout.mcap")), &options)
+                .unwrap();
+        let episode = &rollout.episodes[0].episode;
+        let steps = first["report"]["steps"].as_u64().unwrap() as usize;
+        assert_eq!(episode.frame_count(), steps + 1, "the first observation, then one frame per period");
+        assert!(episode.commanded.is_some());
+        assert_eq!(episode.cameras.len(), 2);
+        assert!(episode.cameras.iter().all(|c| c.frames.len() == steps + 1));
+        let record: serde_json::Value = serde_json::from_str(&rollout.metadata["volt"]["rollout"]).unwrap();
+        assert_eq!(record["seed"], k as u64);
+        assert_eq!(record["success"], false);
+        assert_eq!(record["failure"], first["failure"]);
+        let chunks = record["chunks"].as_array().unwrap();
+        let report = &first["report"];
+        assert_eq!(chunks.len() as u64, report["plans"].as_u64().unwrap() - report["refused_plans"].as_u64().unwrap());
+        assert!(chunks.iter().all(|c| c["accepted_at_step"].as_u64() >= c["observed_at_step"].as_u64()));
+        let guided = chunks.iter().filter(|c| c["guided"] == true).count() as u64;
+        assert!(guided <= report["guided_plans"].as_u64().unwrap());
+        let demo = volt_datasets::mcap_read::read(
+            &recordings.join(format!("pick-and-place-{k}-scripted-demo.mcap")),
+            &options,
+        )
+        .unwrap();
+        assert!(demo.episodes[0].episode.frame_count() > steps, "the demonstrator does the whole task");
+        assert!(demo.metadata["volt"]["sim"].contains(&format!("\"seed\":{k}")));
+    }
+    // A demo directory: the editor replays each recording in its scene from sim.json.
+    let dir = volt_datasets::sim_dir::read_demo_dir(&recordings).unwrap();
+    let ids: Vec<&str> = dir.episodes.iter().map(|(e, _)| e.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "pick-and-place-0-rollout",
+            "pick-and-place-0-scripted-demo",
+            "pick-and-place-1-rollout",
+            "pick-and-place-1-scripted-demo"
+        ]
+    );
+    assert!(dir.episodes.iter().all(|(e, layout)| e.id.contains(&format!("-{}-", layout.seed))));
+    // Only the simulated arm is recorded.
+    let fake = volt(&["deploy", "--policy", policy, "--robot", "fake", "--record", recordings.to_str().unwrap()]);
+    assert_eq!(fake.status.code(), Some(2));
+    assert!(stderr(&fake).contains("only simulated rollouts"), "{}", stderr(&fake));
+
     // The fake arm: chunks keep coming on the wall clock.
     let fake = volt(&[
         "deploy",
@@ -461,6 +530,16 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(cell["training"]["checkpoint_sha256"].as_str().unwrap().len(), 64);
     assert_eq!(cell["training"]["policy_sha256"].as_str().unwrap().len(), 64);
     assert_eq!(cell["config_hash"].as_str().unwrap().len(), 64);
+    // Its failed evaluation rollouts are kept as recordings beside the demos of their scenes.
+    let recordings = out.join("push-cup/runs/SAIL-seed0/recordings/rollouts-from30000-1x20");
+    if cell["rollouts"][0]["success"] == false {
+        assert!(
+            recordings.join("push-cup-30000-rollout.mcap").is_file()
+                && recordings.join("push-cup-30000-scripted-demo.mcap").is_file()
+        );
+    } else {
+        assert!(!recordings.join("push-cup-30000-rollout.mcap").exists(), "a success is not recorded");
+    }
 
     // Again with a few rows: their cells are current, so nothing is trained, labelled or run.
     let again = bench(&["--rows", "action-d2,sail,xlarge"]);

@@ -3,7 +3,10 @@
 //! which `scripts/install-prereqs.sh` installs), one colour and depth target of the camera's
 //! size, and the frame read back as RGB.
 
-use volt_core::sim::view::Primitive;
+use nalgebra::Isometry3;
+use volt_core::robot::{hand_pose, JOINTS};
+use volt_core::sim::tasks::Layout;
+use volt_core::sim::view::{arm_primitives, table_primitives, view_projection, CameraSpec, Primitive};
 
 use crate::scene::{matrix_f32, SceneRenderer, DEPTH_FORMAT};
 use crate::RenderError;
@@ -168,5 +171,35 @@ impl Offscreen {
             .encode_image(&image)
             .map_err(|e| RenderError::Encode(e.to_string()))?;
         Ok(jpeg)
+    }
+
+    /// Every camera's JPEG view of every frame of a recorded run: frame k has the arm at
+    /// `states[k]` (7 joints, then the gripper's width in m) and the task's objects at
+    /// `object_poses[k]` (the layout's order). Returns one list of frames per camera.
+    pub fn render_run_jpegs(
+        &mut self,
+        layout: &Layout,
+        states: &[[f64; JOINTS + 1]],
+        object_poses: &[Vec<Isometry3<f64>>],
+        cameras: &[CameraSpec],
+    ) -> Result<Vec<Vec<Vec<u8>>>, RenderError> {
+        if states.len() != object_poses.len() {
+            return Err(RenderError::Failed(format!(
+                "{} arm states but {} sets of object poses",
+                states.len(),
+                object_poses.len()
+            )));
+        }
+        let mut jpegs = vec![Vec::with_capacity(states.len()); cameras.len()];
+        for (state, poses) in states.iter().zip(object_poses) {
+            let q: [f64; JOINTS] = state[..JOINTS].try_into().expect("JOINTS + 1 values");
+            let mut primitives = table_primitives(layout, poses);
+            primitives.extend(arm_primitives(&q, state[JOINTS]));
+            let tcp = hand_pose(&q);
+            for (camera, out) in cameras.iter().zip(&mut jpegs) {
+                out.push(self.render_jpeg(&primitives, &view_projection(camera, &tcp))?);
+            }
+        }
+        Ok(jpegs)
     }
 }

@@ -117,9 +117,22 @@ pub fn rollouts_job(run: &Path, task: TaskKind, args: &BenchSpec, batch: Rollout
             call.extend([s("--action-d-start"), s("current")]);
         }
     }
+    // The failed evaluation rollouts are kept as recordings to watch (outside git).
+    if batch.scenes == Scenes::Evaluation {
+        // `volt deploy` refuses a folder whose parent is missing; a failure here shows there.
+        let _ = std::fs::create_dir_all(run.join("recordings"));
+        call.extend([s("--record"), p(&recordings_dir(&file)), s("--record-failed-only")]);
+    }
     let mut log = file.clone();
     log.set_extension("log");
     Some(Job { log, calls: VecDeque::from([Call { args: call, stdout: Some(file) }]) })
+}
+
+/// Where the failed rollouts of a `rollouts_file` are recorded (`volt deploy --record`): the
+/// file's name without `.json`, under `recordings/` in the run directory.
+pub fn recordings_dir(rollouts_file: &Path) -> PathBuf {
+    let name = rollouts_file.file_stem().map(|s| s.to_os_string()).unwrap_or_default();
+    rollouts_file.with_file_name("recordings").join(name)
 }
 
 /// The successes and completion times of a `rollouts_file`.

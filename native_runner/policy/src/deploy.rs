@@ -220,9 +220,21 @@ pub struct DeployReport {
     pub stopped: Option<String>,
     /// Whether `done` said the task was done.
     pub done: bool,
-    /// Every period's state and target (for `volt deploy --trace`).
+    /// Every period's state and target (for `volt deploy --trace` and `--record`).
     #[serde(skip)]
     pub trace: Vec<TracePoint>,
+    /// Every chunk the schedule took, in order (for `volt deploy --record`).
+    #[serde(skip)]
+    pub chunks: Vec<ChunkRecord>,
+}
+
+/// A chunk the schedule took: the period whose observation it answers, the period it arrived
+/// (and replaced what ran before), and whether EAG guided it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct ChunkRecord {
+    pub observed_at_step: u64,
+    pub accepted_at_step: u64,
+    pub guided: bool,
 }
 
 /// One period of a run: the state reached and the target sent (None: held).
@@ -349,6 +361,8 @@ pub fn run<P: NoisePredictor + Send>(
     let mut last_target: Option<[f64; JOINTS]> = None;
     let mut held_in_a_row = 0usize;
     let mut in_flight = false;
+    // Whether EAG guided each chunk asked for, by the period it observes.
+    let mut requested_guided: std::collections::HashMap<u64, bool> = std::collections::HashMap::new();
     let mut pending: Vec<(u64, Plan<Vec<f32>>)> = Vec::new();
 
     let predictor = std::thread::scope(|scope| {
@@ -427,8 +441,12 @@ pub fn run<P: NoisePredictor + Send>(
                             latencies.push(ms);
                         }
                         report.plans += 1;
+                        let observed_at_step = plan.observed_at;
                         if schedule.accept(plan, step).is_err() {
                             report.refused_plans += 1;
+                        } else {
+                            let guided = requested_guided.remove(&observed_at_step).unwrap_or(false);
+                            report.chunks.push(ChunkRecord { observed_at_step, accepted_at_step: step, guided });
                         }
                     }
                     Err(e) => {
@@ -475,6 +493,7 @@ pub fn run<P: NoisePredictor + Send>(
                 };
                 if request_tx.send(Request { observed_at: step, query }).is_ok() {
                     in_flight = true;
+                    requested_guided.insert(step, guides);
                 }
             }
             let mut sent = None;

@@ -18,7 +18,8 @@ use crate::deploy::{
 };
 use crate::inference_bench::chunk_latencies;
 use crate::onnx_runtime::{default_threads, find_library, OnnxPolicy};
-use crate::robots::{FakeArmConfig, FakeRobot, SimCameras, SimRobot};
+use crate::record::{RecordWhich, RecordedRollout, Recorder};
+use crate::robots::{FakeArmConfig, FakeRobot, RunLog, SimCameras, SimRobot};
 use crate::{percentiles, ActionSpace, PolicyError, PolicySpec};
 
 /// A deployment as asked for. The robot, task and seeds stay as written: they are checked
@@ -67,6 +68,9 @@ pub struct DeploySpec {
     pub inference_threads: Option<usize>,
     /// The per-period CSV trace to write.
     pub trace: Option<PathBuf>,
+    /// The folder to write simulated rollouts into as MCAP recordings, and which of them.
+    pub record: Option<PathBuf>,
+    pub record_which: RecordWhich,
     /// The report as JSON rather than as text.
     pub json: bool,
 }
@@ -145,6 +149,15 @@ impl DeploySpec {
         }
         if let Some(path) = &self.trace {
             volt_files::output::output_folder(path).map_err(|e| PolicyError::invalid(format!("--trace {e}")))?;
+        }
+        if let Some(path) = &self.record {
+            if self.robot != "sim" {
+                return Err(PolicyError::invalid(format!(
+                    "--record {}: only simulated rollouts (--robot sim) are recorded",
+                    path.display()
+                )));
+            }
+            volt_files::output::output_folder(path).map_err(|e| PolicyError::invalid(format!("--record {e}")))?;
         }
         Ok(())
     }
@@ -269,10 +282,36 @@ fn simulated(
     };
     options.clock = Clock::Simulated { inference_delay_steps };
     let mut cameras = sim_cameras(trained)?;
+    let mut recorder = match &spec.record {
+        Some(dir) => Some(Recorder::create(dir, spec.record_which, &spec.policy)?),
+        None => None,
+    };
     let mut rollouts = Vec::new();
     for seed in seeds {
         options.seed = seed;
-        rollouts.push(rollout(spec, policy, trained, &options, task, inference_delay_steps, &mut cameras)?);
+        let (r, log) =
+            rollout(spec, policy, trained, &options, task, inference_delay_steps, &mut cameras, recorder.is_some())?;
+        if let (Some(recorder), Some(log)) = (&mut recorder, &log) {
+            recorder.keep(&RecordedRollout {
+                task,
+                seed,
+                log,
+                report: &r.report,
+                success: r.success,
+                failure: r.failure.as_deref(),
+                detail: &r.detail,
+                completion_time_s: r.completion_time_s,
+                inference_delay_steps,
+            })?;
+        }
+        rollouts.push(r);
+    }
+    if let Some(recorder) = recorder {
+        let (dir, written) = recorder.finish()?;
+        if !spec.json {
+            writeln!(out, "recorded {written} rollout(s), each beside the demo of its scene, in {}", dir.display())
+                .ok();
+        }
     }
     if let Some(path) = &spec.trace {
         write_trace(path, &rollouts.iter().map(|r| (r.seed, &r.report)).collect::<Vec<_>>())?;
@@ -314,7 +353,8 @@ fn sim_cameras(trained: &PolicySpec) -> Result<Option<SimCameras>, PolicyError> 
 }
 
 /// One rollout in the scene of `options.seed`, on the simulated clock of `inference_delay_steps`
-/// (`options.clock`), lending it the camera rig.
+/// (`options.clock`), lending it the camera rig; with its periods when `log` is asked for.
+#[allow(clippy::too_many_arguments)]
 fn rollout(
     spec: &DeploySpec,
     policy: &mut OnnxPolicy,
@@ -323,7 +363,8 @@ fn rollout(
     task: TaskKind,
     inference_delay_steps: usize,
     cameras: &mut Option<SimCameras>,
-) -> Result<Rollout, PolicyError> {
+    log: bool,
+) -> Result<(Rollout, Option<RunLog>), PolicyError> {
     let scene = layout(task, options.seed);
     let extra = object_features(&scene, &trained.obs.objects).map_err(|e| {
         let trained_on = trained.sim_task.as_deref().map_or(String::new(), |t| format!("; it was trained on {t}"));
@@ -332,6 +373,9 @@ fn rollout(
     let mut robot = SimRobot::new(&scene, &SimConfig::default()).map_err(PolicyError::Invalid)?;
     if let Some(rig) = cameras.take() {
         robot = robot.with_cameras(rig);
+    }
+    if log {
+        robot = robot.with_log();
     }
     let success = robot.success.clone();
     let view = robot.images.clone();
@@ -349,8 +393,9 @@ fn rollout(
         None => outcome.failure,
     };
     let completion_time_s = robot.done_since_s;
+    let log = robot.take_log();
     *cameras = robot.into_cameras();
-    Ok(Rollout {
+    let rollout = Rollout {
         seed: options.seed,
         inference_delay_steps,
         success: outcome.success,
@@ -358,7 +403,8 @@ fn rollout(
         failure,
         completion_time_s,
         report,
-    })
+    };
+    Ok((rollout, log))
 }
 
 /// A rollout in one line.
@@ -583,6 +629,8 @@ mod tests {
             onnxruntime: None,
             inference_threads: None,
             trace: None,
+            record: None,
+            record_which: RecordWhich::All,
             json: false,
         }
     }

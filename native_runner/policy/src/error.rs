@@ -24,6 +24,18 @@ pub enum PolicyError {
     Invalid(String),
 }
 
+/// The simulator's errors (recording a rollout's demo, writing its MCAP) are the same kinds.
+impl From<volt_sim::SimError> for PolicyError {
+    fn from(e: volt_sim::SimError) -> Self {
+        match e {
+            volt_sim::SimError::File(e) => PolicyError::File(e),
+            volt_sim::SimError::Dataset(e) => PolicyError::Dataset(e),
+            volt_sim::SimError::Render(e) => PolicyError::Render(e),
+            volt_sim::SimError::Invalid(e) => PolicyError::Invalid(e),
+        }
+    }
+}
+
 impl PolicyError {
     /// A problem with a file: `<path>: <problem>`.
     pub fn file(path: &Path, problem: impl fmt::Display) -> Self {

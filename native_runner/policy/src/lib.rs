@@ -26,6 +26,7 @@ pub mod model;
 pub mod onnx;
 pub mod onnx_runtime;
 pub mod proxy;
+pub mod record;
 pub mod robots;
 pub mod sampler;
 pub mod train;

@@ -10,6 +10,8 @@ use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use nalgebra::Isometry3;
+
 use volt_core::robot::{ArmState, Robot, RobotError, JOINTS, PANDA_LIMITS};
 use volt_core::sim::demonstrator::start_configuration;
 use volt_core::sim::franka::GRIPPER_MAX_WIDTH_M;
@@ -71,6 +73,24 @@ pub struct SimRobot {
     cameras: Option<SimCameras>,
     /// The cameras' view after the last period (shared with the deploy loop), or why it failed.
     pub images: Rc<RefCell<Option<CameraView>>>,
+    /// Every period of the rollout, when it is to be recorded.
+    log: Option<RunLog>,
+    /// The target sent this period (None: held).
+    sent: Option<[f64; JOINTS + 1]>,
+}
+
+/// A simulated rollout period by period, from the first observation on: what `volt deploy
+/// --record` renders and writes. Frame k is the state after k periods.
+#[derive(Clone, Debug, Default)]
+pub struct RunLog {
+    pub times_s: Vec<f64>,
+    /// The 7 joints (rad), then the gripper's width (m).
+    pub states: Vec<[f64; JOINTS + 1]>,
+    /// The target sent in the period that ended at this frame (None: held; the first frame's
+    /// is None).
+    pub targets: Vec<Option<[f64; JOINTS + 1]>>,
+    /// Each object's pose, in the layout's order.
+    pub object_poses: Vec<Vec<Isometry3<f64>>>,
 }
 
 impl SimRobot {
@@ -87,7 +107,35 @@ impl SimRobot {
             layout: layout.clone(),
             cameras: None,
             images: Rc::new(RefCell::new(None)),
+            log: None,
+            sent: None,
         })
+    }
+
+    /// Keeps every period's state, target and object poses (the first frame at once).
+    pub fn with_log(mut self) -> Self {
+        self.log = Some(RunLog::default());
+        self.log_frame();
+        self
+    }
+
+    /// The periods logged since [`SimRobot::with_log`] (None when not asked for).
+    pub fn take_log(&mut self) -> Option<RunLog> {
+        self.log.take()
+    }
+
+    fn log_frame(&mut self) {
+        let Some(log) = &mut self.log else {
+            return;
+        };
+        let (q, width_m) = self.scene.measured();
+        let mut state = [0.0; JOINTS + 1];
+        state[..JOINTS].copy_from_slice(&q);
+        state[JOINTS] = width_m;
+        log.times_s.push(self.scene.time_s);
+        log.states.push(state);
+        log.targets.push(self.sent.take());
+        log.object_poses.push(self.scene.objects.iter().map(|o| self.scene.pose_of(&o.spec.name)).collect());
     }
 
     /// Renders `cameras` after every period into `images` (the first view at once).
@@ -116,6 +164,7 @@ impl SimRobot {
     fn observe(&mut self) -> ArmState {
         self.monitor.observe(&self.scene, self.period_s);
         self.render_cameras();
+        self.log_frame();
         let success = self.monitor.outcome(&self.scene).success;
         self.success.set(success);
         if success {
@@ -138,6 +187,10 @@ impl Robot for SimRobot {
         PANDA_LIMITS.check_target(&q_target_rad)?;
         let width = gripper_m.clamp(0.0, GRIPPER_MAX_WIDTH_M);
         self.last_target = (q_target_rad, width);
+        let mut sent = [0.0; JOINTS + 1];
+        sent[..JOINTS].copy_from_slice(&q_target_rad);
+        sent[JOINTS] = width;
+        self.sent = Some(sent);
         // A hand told to open fully opens fully, as the demonstrator's did (its open width is
         // what the policy saw); a narrower width keeps squeezing what it holds, as in replay.
         let squeezed = if width >= GRIPPER_MAX_WIDTH_M - 1e-3 { width } else { width - GRIP_SQUEEZE_M };

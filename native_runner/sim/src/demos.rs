@@ -10,11 +10,11 @@ use serde_json::json;
 use volt_core::episode::{Camera, Episode};
 use volt_core::labels::schema::labels_file_name;
 use volt_core::resample::demo_d;
-use volt_core::robot::{hand_pose, JOINTS};
+use volt_core::robot::JOINTS;
 use volt_core::sim::demonstrator::{demonstrate, Demo, DemoConfig};
 use volt_core::sim::scene::SimConfig;
-use volt_core::sim::tasks::TaskKind;
-use volt_core::sim::view::{arm_primitives, default_cameras, table_primitives, view_projection, CameraSpec};
+use volt_core::sim::tasks::{Layout, TaskKind};
+use volt_core::sim::view::{default_cameras, CameraSpec};
 use volt_datasets::frames::FrameSource;
 use volt_datasets::lerobot_write::{self, LeRobotOutput, Source};
 use volt_datasets::mcap_export::{self, ExportEpisode};
@@ -168,44 +168,45 @@ fn successful_demos(
 }
 
 /// Every camera's view of every frame of a demo, as JPEG.
-fn render_demo(demo: &Demo, cameras: &[CameraSpec], offscreen: &mut Offscreen) -> Result<Vec<Vec<Vec<u8>>>, SimError> {
+pub fn render_demo(
+    demo: &Demo,
+    cameras: &[CameraSpec],
+    offscreen: &mut Offscreen,
+) -> Result<Vec<Vec<Vec<u8>>>, SimError> {
     let state = &demo.episode.state;
-    let mut jpegs = vec![Vec::with_capacity(state.rows()); cameras.len()];
-    for (frame, poses) in demo.object_poses.iter().enumerate() {
-        let row = state.row(frame);
-        let q: [f64; JOINTS] = row[..JOINTS].try_into().expect("sim states start with the 7 joints");
-        let mut primitives = table_primitives(&demo.layout, poses);
-        primitives.extend(arm_primitives(&q, row[JOINTS]));
-        let tcp = hand_pose(&q);
-        for (camera, out) in cameras.iter().zip(&mut jpegs) {
-            let jpeg = offscreen
-                .render_jpeg(&primitives, &view_projection(camera, &tcp))
-                .map_err(|e| SimError::invalid(format!("{}: {e}", demo.episode.id)))?;
-            out.push(jpeg);
-        }
-    }
-    Ok(jpegs)
+    let states: Vec<[f64; JOINTS + 1]> = (0..demo.object_poses.len())
+        .map(|frame| state.row(frame)[..=JOINTS].try_into().expect("sim states are the 7 joints and the gripper"))
+        .collect();
+    offscreen
+        .render_run_jpegs(&demo.layout, &states, &demo.object_poses, cameras)
+        .map_err(|e| SimError::invalid(format!("{}: {e}", demo.episode.id)))
 }
 
 /// One demo as `<id>.mcap` in `dir`.
 fn write_demo(dir: &Path, demo: &Demo, cameras: &[CameraSpec], jpegs: Vec<Vec<Vec<u8>>>) -> Result<(), SimError> {
-    let id = &demo.episode.id;
-    let mut metadata = BTreeMap::new();
-    metadata.insert(
-        "sim".to_string(),
-        json!({"task": demo.layout.task, "seed": demo.layout.seed, "cameras": cameras}).to_string(),
-    );
-    metadata.insert("task".to_string(), demo.episode.task.clone());
+    let path = dir.join(format!("{}.mcap", demo.episode.id));
+    write_run_mcap(&path, &demo.episode, &demo.layout, cameras, jpegs, BTreeMap::new())
+}
+
+/// A run in the simulated scene of `layout` — a demo, or a policy's rollout — as one ROS 2
+/// MCAP file at `path`: the episode's states and commands, each camera's JPEG frames, and the
+/// `sim` metadata (task, seed, cameras) that lets the editor replay it in its scene; `extra`
+/// adds metadata records. Callers write into an [`OutputDir`], which appears whole or not at all.
+pub fn write_run_mcap(
+    path: &Path,
+    episode: &Episode,
+    layout: &Layout,
+    cameras: &[CameraSpec],
+    jpegs: Vec<Vec<Vec<u8>>>,
+    extra: BTreeMap<String, String>,
+) -> Result<(), SimError> {
+    let mut metadata = extra;
+    metadata
+        .insert("sim".to_string(), json!({"task": layout.task, "seed": layout.seed, "cameras": cameras}).to_string());
+    metadata.insert("task".to_string(), episode.task.clone());
     let names: Vec<String> = cameras.iter().map(|c| c.name.clone()).collect();
-    let export = ExportEpisode { episode: demo.episode.clone(), labels: None, jpegs };
-    mcap_export::write(
-        &dir.join(format!("{id}.mcap")),
-        std::iter::once(Ok(export)),
-        &names,
-        Some(mcap::Compression::Zstd),
-        false,
-        metadata,
-    )?;
+    let export = ExportEpisode { episode: episode.clone(), labels: None, jpegs };
+    mcap_export::write(path, std::iter::once(Ok(export)), &names, Some(mcap::Compression::Zstd), false, metadata)?;
     Ok(())
 }
 

@@ -6,6 +6,7 @@ use clap::Args;
 use super::prelude::*;
 use volt_policy::deploy::ActionDStart;
 use volt_policy::deploy_run::{self, DeployEnd, DeploySpec};
+use volt_policy::record::RecordWhich;
 use volt_policy::robots::FakeArmConfig;
 
 #[derive(Args, Debug)]
@@ -98,6 +99,15 @@ pub struct DeployArgs {
     /// rollouts, with their seed).
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Write each simulated rollout into DIR as an MCAP recording (states, targets, the front
+    /// and wrist cameras, each chunk's arrival and whether EAG guided it, the outcome) beside
+    /// the scripted demo of the same scene; `volt serve DIR` or `volt app DIR` opens them.
+    /// DIR is replaced when the run ends.
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+    /// With --record: only the rollouts that failed.
+    #[arg(long, requires = "record")]
+    pub record_failed_only: bool,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -136,6 +146,8 @@ impl DeployArgs {
             onnxruntime: self.onnxruntime.clone(),
             inference_threads: self.inference_threads,
             trace: self.trace.clone(),
+            record: self.record.clone(),
+            record_which: if self.record_failed_only { RecordWhich::Failures } else { RecordWhich::All },
             json: self.json,
         }
     }
