@@ -327,6 +327,14 @@ fn deploy_runs_the_policy_on_the_simulated_and_the_fake_arm_with_its_safety_stop
         ]
     );
     assert!(dir.episodes.iter().all(|(e, layout)| e.id.contains(&format!("-{}-", layout.seed))));
+    // A folder that is not an earlier recording is never replaced.
+    let data = tmp.path().join("data");
+    std::fs::create_dir(&data).unwrap();
+    std::fs::write(data.join("notes.txt"), "mine").unwrap();
+    let refused = volt(&[&fixed[..], &["--record", data.to_str().unwrap()]].concat());
+    assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
+    assert!(stderr(&refused).contains("is not a recording"), "{}", stderr(&refused));
+    assert!(data.join("notes.txt").is_file());
     // Only the simulated arm is recorded.
     let fake = volt(&["deploy", "--policy", policy, "--robot", "fake", "--record", recordings.to_str().unwrap()]);
     assert_eq!(fake.status.code(), Some(2));

@@ -158,6 +158,7 @@ impl DeploySpec {
                 )));
             }
             volt_files::output::output_folder(path).map_err(|e| PolicyError::invalid(format!("--record {e}")))?;
+            crate::record::check_record_dir(path)?;
         }
         Ok(())
     }

@@ -65,8 +65,10 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts the recordings of `policy`'s rollouts in `dir` (replacing an earlier folder).
+    /// Starts the recordings of `policy`'s rollouts in `dir` (replacing an earlier recording
+    /// there, never another folder: see [`check_record_dir`]).
     pub fn create(dir: &Path, which: RecordWhich, policy: &Path) -> Result<Self, PolicyError> {
+        check_record_dir(dir)?;
         let (width_px, height_px) = RECORDED_CAMERA_SIZE_PX;
         let offscreen = Offscreen::new(width_px, height_px)?;
         Ok(Recorder {
@@ -164,7 +166,7 @@ impl Recorder {
     /// scene from it), moves the folder into place; returns it and the rollouts written.
     pub fn finish(self) -> Result<(PathBuf, usize), PolicyError> {
         let sim_json = json!({
-            "generator": concat!("volt-rs ", env!("CARGO_PKG_VERSION"), " (volt deploy --record)"),
+            "generator": format!("volt-rs {} {GENERATOR_MARK}", env!("CARGO_PKG_VERSION")),
             "created_at": self.created_at,
             "policy": self.policy,
             "sim": SimConfig::default(),
@@ -176,6 +178,38 @@ impl Recorder {
         });
         volt_files::output::write_json_atomic(&self.output.path().join(SIM_FILE), &sim_json)?;
         Ok((self.output.commit()?, self.written))
+    }
+}
+
+/// What `sim.json`'s generator says in a folder of recordings.
+const GENERATOR_MARK: &str = "(volt deploy --record)";
+
+/// Refuses a `--record` folder that exists and is not an earlier recording (whose
+/// `sim.json` this module wrote), since the run replaces it; an empty folder is fine.
+pub fn check_record_dir(dir: &Path) -> Result<(), PolicyError> {
+    if !dir.exists() {
+        return Ok(());
+    }
+    let refuse = || {
+        PolicyError::file(
+            dir,
+            "exists and is not a recording of `volt deploy --record` (which --record replaces): give a new folder",
+        )
+    };
+    if !dir.is_dir() {
+        return Err(refuse());
+    }
+    let empty =
+        std::fs::read_dir(dir).map_err(|e| PolicyError::file(dir, format!("cannot read: {e}")))?.next().is_none();
+    if empty {
+        return Ok(());
+    }
+    let generator = volt_files::output::read_json(&dir.join(SIM_FILE))
+        .ok()
+        .and_then(|sim| sim["generator"].as_str().map(str::to_string));
+    match generator {
+        Some(g) if g.ends_with(GENERATOR_MARK) => Ok(()),
+        _ => Err(refuse()),
     }
 }
 
