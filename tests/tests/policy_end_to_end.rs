@@ -619,7 +619,8 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(report.status.code(), Some(0), "{printed}\n{}", stderr(&report));
     assert!(!printed.contains("$ volt "), "{printed}");
     let rows = report_rows();
-    assert!(rows.len() == 13 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
+    assert!(rows.len() == 14 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
+    assert_eq!(rows[4], "VLM (no cell: runs with --endpoint)", "every row of the paper, the missing ones said");
     // A cell whose totals do not match its rollouts is refused.
     let path = cells.join("push-cup/sail-seed0.json");
     let mut cell: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();

@@ -628,13 +628,12 @@ fn report_from_cells(args: &BenchSpec, out: &mut dyn Write) -> Result<(), BenchE
     let mut report_tasks = Vec::new();
     for &task in &args.tasks {
         let cells = task_cells(&args.cells, task.name())?;
-        // The VLM's row only where it has cells (it needs an endpoint to run).
-        let keys: Vec<&str> = ROW_KEYS
-            .iter()
-            .copied()
-            .filter(|key| wanted.contains(key) && (*key != "vlm" || cells.keys().any(|(row, _)| row == key)))
-            .collect();
-        let rows = row_cells(&keys, &cells, args.seeds, &current);
+        // Every row asked for, the VLM's too: without cells it says what it needs to run.
+        let keys: Vec<&str> = ROW_KEYS.iter().copied().filter(|key| wanted.contains(key)).collect();
+        let mut rows = row_cells(&keys, &cells, args.seeds, &current);
+        for row in rows.iter_mut().filter(|r| r.key == "vlm" && r.cells.iter().all(Option::is_none)) {
+            row.name = "VLM (no cell: runs with --endpoint)".to_string();
+        }
         report_tasks.push(render_task(args, task, &rows, None, tuning, &mut md, out)?);
     }
     write_atomic(&args.out.join("report.md"), md.as_bytes())?;
