@@ -142,7 +142,7 @@ pub fn success_time_figure(root: &Path, task: TaskKind, table: &[Value]) -> Resu
     let points: Vec<volt_files::plot::Point> = table
         .iter()
         .map(|r| volt_files::plot::Point {
-            label: r["row"].as_str().unwrap_or_default().to_string(),
+            label: figure_label(r["row"].as_str().unwrap_or_default()),
             x: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
             y: r["success"].as_f64().unwrap_or(f64::NAN) * 100.0,
             x_error: r["completion_time_se"].as_f64().unwrap_or(0.0),
@@ -170,10 +170,13 @@ pub fn figure(root: &Path, task: TaskKind, table: &[Value]) -> Result<PathBuf, B
     let bars: Vec<volt_files::plot::Bar> = table
         .iter()
         .map(|r| volt_files::plot::Bar {
-            label: r["row"].as_str().unwrap_or_default().to_string(),
+            label: figure_label(r["row"].as_str().unwrap_or_default()),
             value: r["completion_time_s"].as_f64().unwrap_or(f64::NAN),
             error: r["completion_time_se"].as_f64().unwrap_or(0.0),
-            note: format!("{:.0}%", r["success"].as_f64().unwrap_or(0.0) * 100.0),
+            note: match r["rollouts"].as_u64() {
+                Some(0) | None => "no cell".to_string(),
+                Some(_) => format!("{:.0}%", r["success"].as_f64().unwrap_or(0.0) * 100.0),
+            },
         })
         .collect();
     let figure = root.join(format!("{}.png", task.name()));
@@ -184,4 +187,16 @@ pub fn figure(root: &Path, task: TaskKind, table: &[Value]) -> Result<PathBuf, B
         &bars,
     )?;
     Ok(figure)
+}
+
+/// A row's name as the figures' font can draw it: subscripts written on the line (a₁₊ₙ → a1+n).
+fn figure_label(name: &str) -> String {
+    name.chars()
+        .map(|c| match c {
+            '₀'..='₉' => char::from(b'0' + (c as u32 - '₀' as u32) as u8),
+            '₊' => '+',
+            'ₙ' => 'n',
+            other => other,
+        })
+        .collect()
 }
