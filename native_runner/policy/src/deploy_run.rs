@@ -18,7 +18,7 @@ use crate::deploy::{
 };
 use crate::inference_bench::chunk_latencies;
 use crate::onnx_runtime::{default_threads, find_library, OnnxPolicy};
-use crate::record::{RecordWhich, RecordedRollout, Recorder};
+use crate::record::{RecordWhich, Recorder};
 use crate::robots::{FakeArmConfig, FakeRobot, RunLog, SimCameras, SimRobot};
 use crate::{percentiles, ActionSpace, PolicyError, PolicySpec};
 
@@ -244,17 +244,17 @@ const MAX_SEEDS: u64 = 100_000;
 
 /// One simulated rollout's result.
 #[derive(serde::Serialize)]
-struct Rollout {
-    seed: u64,
+pub(crate) struct Rollout {
+    pub(crate) seed: u64,
     /// The periods each chunk took to arrive (the simulated clock's delay).
-    inference_delay_steps: usize,
-    success: bool,
-    detail: String,
+    pub(crate) inference_delay_steps: usize,
+    pub(crate) success: bool,
+    pub(crate) detail: String,
     /// Why it failed, in a few words that repeat across rollouts: the safety stop, or what
     /// the task found wrong at the end.
-    failure: Option<String>,
-    completion_time_s: Option<f64>,
-    report: DeployReport,
+    pub(crate) failure: Option<String>,
+    pub(crate) completion_time_s: Option<f64>,
+    pub(crate) report: DeployReport,
 }
 
 /// The simulated arm: one rollout per seed, each judged by the task's success predicate.
@@ -293,17 +293,7 @@ fn simulated(
         let (r, log) =
             rollout(spec, policy, trained, &options, task, inference_delay_steps, &mut cameras, recorder.is_some())?;
         if let (Some(recorder), Some(log)) = (&mut recorder, &log) {
-            recorder.keep(&RecordedRollout {
-                task,
-                seed,
-                log,
-                report: &r.report,
-                success: r.success,
-                failure: r.failure.as_deref(),
-                detail: &r.detail,
-                completion_time_s: r.completion_time_s,
-                inference_delay_steps,
-            })?;
+            recorder.keep(task, &r, log)?;
         }
         rollouts.push(r);
     }

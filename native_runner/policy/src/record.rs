@@ -19,9 +19,9 @@ use volt_core::sim::view::{default_cameras, CameraSpec};
 use volt_datasets::output_dir::OutputDir;
 use volt_datasets::sim_dir::SIM_FILE;
 use volt_render::offscreen::Offscreen;
-use volt_sim::demos::{render_demo, write_run_mcap};
+use volt_sim::demos::{render_demo, sim_episode, write_run_mcap};
 
-use crate::deploy::DeployReport;
+use crate::deploy_run::Rollout;
 use crate::robots::RunLog;
 use crate::PolicyError;
 
@@ -35,19 +35,6 @@ pub enum RecordWhich {
     All,
     /// Only the failed ones (what the bench keeps).
     Failures,
-}
-
-/// One finished rollout as `volt deploy` saw it.
-pub struct RecordedRollout<'a> {
-    pub task: TaskKind,
-    pub seed: u64,
-    pub log: &'a RunLog,
-    pub report: &'a DeployReport,
-    pub success: bool,
-    pub failure: Option<&'a str>,
-    pub detail: &'a str,
-    pub completion_time_s: Option<f64>,
-    pub inference_delay_steps: usize,
 }
 
 /// The recordings of one `volt deploy` run, written into a folder that appears whole when
@@ -85,16 +72,15 @@ impl Recorder {
 
     /// Writes `<task>-<seed>-rollout.mcap` and `<task>-<seed>-scripted-demo.mcap` (listed
     /// together, the rollout first) if this rollout is one to keep.
-    pub fn keep(&mut self, rollout: &RecordedRollout) -> Result<(), PolicyError> {
+    pub(crate) fn keep(&mut self, task: TaskKind, rollout: &Rollout, log: &RunLog) -> Result<(), PolicyError> {
         if self.which == RecordWhich::Failures && rollout.success {
             return Ok(());
         }
-        let scene = layout(rollout.task, rollout.seed);
-        let log = rollout.log;
-        let id = format!("{}-{}-rollout", rollout.task.name(), rollout.seed);
-        let demo_id = format!("{}-{}-scripted-demo", rollout.task.name(), rollout.seed);
+        let scene = layout(task, rollout.seed);
+        let id = format!("{}-{}-rollout", task.name(), rollout.seed);
+        let demo_id = format!("{}-{}-scripted-demo", task.name(), rollout.seed);
         let period_s = log.times_s.get(1).zip(log.times_s.first()).map_or(0.05, |(b, a)| b - a);
-        let episode = rollout_episode(&id, rollout.task, log, period_s)?;
+        let episode = rollout_episode(&id, task, log, period_s)?;
         let jpegs = self.offscreen.render_run_jpegs(&scene, &log.states, &log.object_poses, &self.cameras)?;
         let chunks: Vec<_> = rollout
             .report
@@ -111,7 +97,7 @@ impl Recorder {
             .collect();
         let record = json!({
             "policy": self.policy,
-            "task": rollout.task.name(),
+            "task": task.name(),
             "seed": rollout.seed,
             "success": rollout.success,
             "failure": rollout.failure,
@@ -127,21 +113,12 @@ impl Recorder {
         let metadata = BTreeMap::from([("rollout".to_string(), record.to_string())]);
         let path = self.output.path().join(format!("{id}.mcap"));
         write_run_mcap(&path, &episode, &scene, &self.cameras, jpegs, metadata)?;
-        self.episodes.push(json!({
-            "id": id,
-            "task": scene.task,
-            "seed": scene.seed,
-            "frames": episode.frame_count(),
-            "layout": scene,
-            "outcome": {"success": rollout.success, "failure": rollout.failure, "detail": rollout.detail},
-        }));
+        let outcome = json!({"success": rollout.success, "failure": rollout.failure, "detail": rollout.detail});
+        self.episodes.push(sim_episode(&id, &scene, episode.frame_count(), outcome));
 
         // The scripted demonstrator in the same scene, whether or not it succeeds there.
-        let mut demo =
-            demonstrate(rollout.task, rollout.seed, &SimConfig::default(), &DemoConfig::default(), &self.created_at)
-                .map_err(|e| {
-                    PolicyError::invalid(format!("the demo of {} seed {}: {e}", rollout.task.name(), rollout.seed))
-                })?;
+        let mut demo = demonstrate(task, rollout.seed, &SimConfig::default(), &DemoConfig::default(), &self.created_at)
+            .map_err(|e| PolicyError::invalid(format!("the demo of {} seed {}: {e}", task.name(), rollout.seed)))?;
         demo.episode.id = demo_id;
         let jpegs = render_demo(&demo, &self.cameras, &mut self.offscreen)?;
         let metadata = BTreeMap::from([(
@@ -150,14 +127,12 @@ impl Recorder {
         )]);
         let path = self.output.path().join(format!("{}.mcap", demo.episode.id));
         write_run_mcap(&path, &demo.episode, &demo.layout, &self.cameras, jpegs, metadata)?;
-        self.episodes.push(json!({
-            "id": demo.episode.id,
-            "task": demo.layout.task,
-            "seed": demo.layout.seed,
-            "frames": demo.episode.frame_count(),
-            "layout": demo.layout,
-            "outcome": demo.outcome,
-        }));
+        self.episodes.push(sim_episode(
+            &demo.episode.id,
+            &demo.layout,
+            demo.episode.frame_count(),
+            json!(demo.outcome),
+        ));
         self.written += 1;
         Ok(())
     }

@@ -96,15 +96,9 @@ pub fn record_demos(spec: &DemosSpec, out: &mut dyn Write, err: &mut dyn Write) 
                 demo.episode.frame_count() as f64 / demo.episode.fps,
                 demo.ground_truth.segments.len()
             );
-            episodes.push(json!({
-                "id": id,
-                "demo": demo.episode.id,
-                "task": demo.layout.task,
-                "seed": demo.layout.seed,
-                "frames": demo.episode.frame_count(),
-                "layout": demo.layout,
-                "outcome": demo.outcome,
-            }));
+            let mut entry = sim_episode(&id, &demo.layout, demo.episode.frame_count(), json!(demo.outcome));
+            entry["demo"] = json!(demo.episode.id);
+            episodes.push(entry);
             if lerobot {
                 rendered.push((demo, jpegs));
             } else {
@@ -129,6 +123,19 @@ pub fn record_demos(spec: &DemosSpec, out: &mut dyn Write, err: &mut dyn Write) 
     let target = output.commit()?;
     let _ = writeln!(out, "{} demos in {}", episodes.len(), target.display());
     Ok(episodes.len())
+}
+
+/// One episode of a demo directory's `sim.json`: its id, task, seed, frame count, object
+/// layout (what the editor replays it in) and outcome.
+pub fn sim_episode(id: &str, layout: &Layout, frames: usize, outcome: serde_json::Value) -> serde_json::Value {
+    json!({
+        "id": id,
+        "task": layout.task,
+        "seed": layout.seed,
+        "frames": frames,
+        "layout": layout,
+        "outcome": outcome,
+    })
 }
 
 /// Up to `demos_per_task` successful demos of `task`: seeds in rounds until enough succeeded
