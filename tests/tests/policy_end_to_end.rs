@@ -494,10 +494,12 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("bench");
     let cells = tmp.path().join("cells");
-    // Two demos, one seed, one rollout, four optimiser steps: every row, quickly.
+    // Two demos, one seed, one rollout (and one validation scene), four optimiser steps: every
+    // row, quickly.
     let bench = |rows: &[&str]| {
         let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
-        args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--out", out.to_str().unwrap()]);
+        args.extend(["--rollouts", "1", "--validation-rollouts", "1", "--steps", "4", "--max-steps", "20"]);
+        args.extend(["--out", out.to_str().unwrap()]);
         args.extend(["--cells", cells.to_str().unwrap()]);
         args.extend(rows);
         volt(&args)
@@ -544,6 +546,19 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
             && rows.iter().any(|r| r.starts_with("VOLT xLarge"))
     );
     assert!(printed.contains("--action-d 2 --action-d-start current"), "{printed}");
+    // By default EAG's weight is chosen per policy on its validation scenes, 0.5 against 0 (with
+    // nothing succeeding, the first listed).
+    assert!(
+        printed.contains("SAIL (seed 0) on the validation scenes: σ 2 w 0.5 0/1, σ 2 w 0 0/1; evaluated at σ 2 w 0.5"),
+        "{printed}"
+    );
+    // Action-D's chunks run unguided: its rows, with one width, validate nothing.
+    assert!(
+        !printed
+            .lines()
+            .any(|l| l.starts_with("$ volt deploy ") && l.contains("--action-d") && l.contains("--seeds 20000")),
+        "{printed}"
+    );
     // Four optimiser steps make no policy: the report must not pass the rows off as a result.
     assert_eq!(task["meaningful"], false);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -598,7 +613,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(rows[2].starts_with("VOLT xLarge"), "{rows:?}");
 
     // Other chunk filters: new rollouts in their own files, the same policies.
-    let filtered = bench(&["--rows", "sail", "--smooth-sigma", "1", "--blend-steps", "0"]);
+    let filtered = bench(&["--rows", "sail", "--smooth-sigma", "1", "--blend-steps", "0", "--guidance", "0.5"]);
     let printed = stdout(&filtered);
     assert_eq!(filtered.status.code(), Some(0), "{printed}\n{}", stderr(&filtered));
     let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
@@ -607,14 +622,15 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-from30000-1x20-sigma1-blend0.json").is_file());
     assert!(out.join("push-cup/runs/SAIL-seed0/rollouts-from30000-1x20.json").is_file());
 
-    // Several smoothing widths: each policy runs them all on its validation scenes, then its
-    // evaluation at the one it chose (with nothing succeeding, the first listed).
-    let tuned = bench(&["--rows", "sail", "--smooth-sigma", "1,2", "--validation-rollouts", "1"]);
+    // Several smoothing widths: each policy runs them all on its validation scenes (those at σ 2
+    // ran above), then its evaluation at the one it chose (with nothing succeeding, the first
+    // listed).
+    let tuned = bench(&["--rows", "sail", "--smooth-sigma", "1,2", "--guidance", "0.5"]);
     let printed = stdout(&tuned);
     assert_eq!(tuned.status.code(), Some(0), "{printed}\n{}", stderr(&tuned));
     let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
     let validations = deploys.iter().filter(|d| d.contains("--seeds 20000..20001")).count();
-    assert!(deploys.len() == 6 && validations == 4, "{printed}");
+    assert!(deploys.len() == 4 && validations == 2, "{printed}");
     assert!(
         printed.contains("SAIL (seed 0) on the validation scenes: σ 1 0/1, σ 2 0/1; evaluated at σ 1"),
         "{printed}"
@@ -640,15 +656,13 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         "{md}"
     );
 
-    // Several guidance weights: chosen like the widths, the weight in the files' and lines' names
-    // where it is not the default.
-    let weighted = bench(&["--rows", "sail", "--guidance", "0,0.5", "--validation-rollouts", "1"]);
+    // The weights listed the other way round: the validations of the first run are reused, the
+    // first listed (0) chosen, the weight in the files' and lines' names where it is not 0.5.
+    let weighted = bench(&["--rows", "sail", "--guidance", "0,0.5"]);
     let printed = stdout(&weighted);
     assert_eq!(weighted.status.code(), Some(0), "{printed}\n{}", stderr(&weighted));
     let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
-    // Only the new weight's validations run: those at 0.5 (and σ 2) are the widths' above.
-    let validations: Vec<&&str> = deploys.iter().filter(|d| d.contains("--seeds 20000..20001")).collect();
-    assert!(validations.len() == 2 && validations.iter().all(|d| d.contains("--guidance 0 ")), "{printed}");
+    assert!(!deploys.iter().any(|d| d.contains("--seeds 20000..20001")), "{printed}");
     assert!(
         deploys
             .iter()
@@ -712,7 +726,8 @@ fn the_vlm_row_labels_the_demos_videos_through_the_endpoint() {
     let cells = tmp.path().join("cells");
     let bench = || {
         let mut args = vec!["bench", "policies", "--tasks", "push-cup", "--demos", "2", "--seeds", "1"];
-        args.extend(["--rollouts", "1", "--steps", "4", "--max-steps", "20", "--rows", "normal,vlm"]);
+        args.extend(["--rollouts", "1", "--validation-rollouts", "1", "--steps", "4", "--max-steps", "20"]);
+        args.extend(["--rows", "normal,vlm"]);
         args.extend(["--endpoint", &server.url, "--model", MODEL, "--out", out.to_str().unwrap()]);
         args.extend(["--cells", cells.to_str().unwrap()]);
         volt(&args)

@@ -384,32 +384,42 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             .flat_map(|r| (0..args.seeds).map(move |seed| (r, seed)))
             .filter(|&(r, seed)| !done.contains(&(rows[r].key, seed)))
             .collect();
+        // Action-D's thinned chunks run unguided (EAG needs the previous chunk's actions at the
+        // policy's own rate): its rows compare the widths at the first weight listed alone, and
+        // with one width choose nothing.
+        let row_candidates = |row: &Row| -> Vec<Execution> {
+            let first_weight = candidates[0].guidance;
+            candidates.iter().copied().filter(|e| row.action_d_of.is_none() || e.guidance == first_weight).collect()
+        };
         let validation_batch = |row: &Row, seed: usize, execution: Execution| {
             let (run, (action_d, action_d_start)) = evaluated(row, seed);
             (run, Rollouts { scenes: Scenes::Validation, execution, action_d, action_d_start })
         };
-        if tuning {
-            let (rows, candidates) = (&rows, &candidates);
-            let validations = policies
+        let validations = {
+            let rows = &rows;
+            policies
                 .iter()
                 .flat_map(|&(r, seed)| {
-                    candidates.iter().map(move |&execution| validation_batch(&rows[r], seed, execution))
+                    let executions = row_candidates(&rows[r]);
+                    let validated = if executions.len() > 1 { executions } else { vec![] };
+                    validated.into_iter().map(move |execution| validation_batch(&rows[r], seed, execution))
                 })
                 .filter_map(|(run, batch)| rollouts_job(&run, task, args, batch, &library))
-                .collect();
-            run_jobs(validations, args.jobs, out)?;
-        }
+                .collect()
+        };
+        run_jobs(validations, args.jobs, out)?;
         // The execution each policy is evaluated at, by row and seed, and what chose it.
         let mut chosen = BTreeMap::new();
         let mut validation_report = BTreeMap::new();
         for &(r, seed) in &policies {
-            if !tuning {
-                chosen.insert((r, seed), candidates[0]);
+            let executions = row_candidates(&rows[r]);
+            if executions.len() == 1 {
+                chosen.insert((r, seed), executions[0]);
                 validation_report.insert((r, seed), Value::Null);
                 continue;
             }
             let mut validated = Vec::new();
-            for &execution in &candidates {
+            for execution in executions {
                 let (run, batch) = validation_batch(&rows[r], seed, execution);
                 validated.push((execution, read_evaluation(&rollouts_file(&run, args, batch))?));
             }

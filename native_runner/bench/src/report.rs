@@ -27,7 +27,11 @@ pub fn intro(args: &BenchSpec) -> String {
             1 => ("`--smooth-sigma` σ was".to_string(), listed(&args.smooth_sigma)),
             _ => (
                 "`--smooth-sigma` σ and EAG `--guidance` w were".to_string(),
-                format!("σ {} with w {}", listed(&args.smooth_sigma), listed(&args.guidance)),
+                format!(
+                    "σ {} with w {} (Action-D, which runs unguided, σ alone)",
+                    listed(&args.smooth_sigma),
+                    listed(&args.guidance)
+                ),
             ),
         };
         format!(

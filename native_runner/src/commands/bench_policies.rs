@@ -41,10 +41,11 @@ pub struct BenchPoliciesArgs {
     #[arg(long, value_delimiter = ',', default_value = "2")]
     pub smooth_sigma: Vec<f64>,
     /// `volt deploy --guidance` (EAG's weight) for every row's rollouts. Several values,
-    /// comma-separated (e.g. 0,0.5): each policy runs every weight with every width on the
-    /// validation scenes and is evaluated at the pair that succeeded most often there (then the
-    /// fastest, then the first listed).
-    #[arg(long, value_delimiter = ',', default_value = "0.5")]
+    /// comma-separated: each policy runs every weight with every width on the validation scenes
+    /// and is evaluated at the pair that succeeded most often there (then the fastest, then the
+    /// first listed). The default compares 0.5 with 0: the weight that works differs by task
+    /// and policy (docs/results/ablations.md).
+    #[arg(long, value_delimiter = ',', default_value = "0.5,0")]
     pub guidance: Vec<f64>,
     /// Seeded validation scenes per policy and execution (width, weight) when --smooth-sigma or
     /// --guidance lists several.
