@@ -552,6 +552,22 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
         printed.contains("SAIL (seed 0) on the validation scenes: σ 2 w 0.5 0/1, σ 2 w 0 0/1; evaluated at σ 2 w 0.5"),
         "{printed}"
     );
+    // The tuned row validates a policy per candidate rate, the first of them the ground-truth
+    // row's (trained once), and with nothing succeeding is evaluated with it.
+    assert!(
+        printed.contains("VOLT (rates tuned in closed loop) (seed 0) on the validation scenes: ×4/×2 at σ 2 w 0.5 0/1")
+            && printed.contains("; evaluated at ×4/×2 σ 2 w 0.5"),
+        "{printed}"
+    );
+    let trained_gt =
+        printed.lines().filter(|l| l.starts_with("$ volt train ") && l.contains("/VOLT__GT_phases_-seed0 "));
+    assert_eq!(trained_gt.count(), 1, "{printed}");
+    let tuned: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cells.join("push-cup/tuned-seed0.json")).unwrap()).unwrap();
+    assert_eq!(tuned["validation"]["chosen_rates"], "speed-up=4,maintain-speed=2", "{tuned}");
+    assert_eq!(tuned["training"]["resampling"][3], "speed-up=4,maintain-speed=2", "{tuned}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| ×4/×2 σ 2 w 0.5 |") && md.contains("rates tuned in closed loop"), "{md}");
     // Action-D's chunks run unguided: its rows, with one width, validate nothing.
     assert!(
         !printed
@@ -705,7 +721,7 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     assert_eq!(report.status.code(), Some(0), "{printed}\n{}", stderr(&report));
     assert!(!printed.contains("$ volt "), "{printed}");
     let rows = report_rows();
-    assert!(rows.len() == 14 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
+    assert!(rows.len() == 15 && rows[0] == "Normal Speed" && rows[3] == "SAIL", "{rows:?}");
     assert_eq!(rows[4], "VLM (no cell: runs with --endpoint)", "every row of the paper, the missing ones said");
     // A cell whose totals do not match its rollouts is refused.
     let path = cells.join("push-cup/sail-seed0.json");

@@ -4,8 +4,10 @@
 //! Normal Speed policy); policies trained on Normal Speed, Demo-D ×2 and ×4, each labelling at
 //! the paper's rates, the ground truth with only its speed-up frames downsampled (×2, ×4), and
 //! "VOLT xLarge" (ground-truth labels at the highest rates of a ladder whose open-loop replay
-//! still succeeds as often as ×1); Action-D ×2 and ×4 on the Normal Speed policy at execution
-//! time (from the window's start, and from a_1 as the paper writes it). Each (row, training
+//! still succeeds as often as ×1), the ground truth at rates tuned in closed loop (a policy per
+//! candidate rate, the fastest near the best on validation scenes); Action-D ×2 and ×4 on the
+//! Normal Speed policy at execution time (from the window's start, and from a_1 as the paper
+//! writes it). Each (row, training
 //! seed) is rolled out on seeded scenes and written as a committed cell ([`crate::cells`]); the
 //! tables come from the cells ([`crate::table`]): success rate and completion time (mean ±
 //! standard error), the ANOVA and Fisher's exact test against Normal Speed, each labeller's
@@ -24,7 +26,7 @@ use crate::cells::{
     CellTraining, CELL_FORMAT,
 };
 use crate::jobs::{fresh, run_jobs, Call, Job};
-use crate::report::{figure, intro, success_time_figure, table_markdown};
+use crate::report::{figure, intro, short_rates, success_time_figure, table_markdown};
 use crate::rollouts::*;
 use crate::rows::{cpu_training, selected_rows, Row, ROW_KEYS};
 use crate::stats::*;
@@ -67,13 +69,14 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
     }
     let candidates = executions(args);
     let tuning = candidates.len() > 1;
-    if tuning && args.validation_rollouts == 0 {
-        return Err(BenchError::invalid(
-            "--validation-rollouts must be at least 1 when --smooth-sigma or --guidance lists several values",
-        ));
-    }
     let wanted = selected_rows(args.rows.as_deref())?;
     let wants = |key: &str| wanted.contains(&key);
+    if (tuning || wants("tuned")) && args.validation_rollouts == 0 {
+        return Err(BenchError::invalid(
+            "--validation-rollouts must be at least 1 when --smooth-sigma or --guidance lists several values \
+             or the tuned row runs (its rates are chosen on validation scenes)",
+        ));
+    }
     if wants("vlm") && args.rows.is_some() && args.endpoint.is_none() {
         return Err(BenchError::invalid("--rows vlm needs --endpoint (the vLLM server that labels the demos)"));
     }
@@ -117,13 +120,21 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             )?;
         }
         let mut rows = vec![
-            Row { key: "normal", name: s("Normal Speed"), train: vec![], action_d_of: None, labels: None },
+            Row {
+                key: "normal",
+                name: s("Normal Speed"),
+                train: vec![],
+                action_d_of: None,
+                labels: None,
+                candidates: vec![],
+            },
             Row {
                 key: "demo-d2",
                 name: s("Demo-D ×2"),
                 train: vec![s("--uniform"), s("2")],
                 action_d_of: None,
                 labels: None,
+                candidates: vec![],
             },
             Row {
                 key: "demo-d4",
@@ -131,6 +142,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 train: vec![s("--uniform"), s("4")],
                 action_d_of: None,
                 labels: None,
+                candidates: vec![],
             },
             Row {
                 key: "sail",
@@ -138,6 +150,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 train: vec![s("--labels"), p(&sail), s("--rates"), rates_arg.clone()],
                 action_d_of: None,
                 labels: Some(sail.clone()),
+                candidates: vec![],
             },
         ];
         if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
@@ -172,6 +185,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 train: vec![s("--labels"), p(&vlm), s("--rates"), rates_arg.clone()],
                 action_d_of: None,
                 labels: Some(vlm),
+                candidates: vec![],
             });
         }
         rows.push(Row {
@@ -180,6 +194,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             train: vec![s("--labels"), p(&truth), s("--rates"), rates_arg.clone()],
             action_d_of: None,
             labels: Some(truth.clone()),
+            candidates: vec![],
         });
         // Section 4's "VOLT ×2/×4": only the speed-up frames downsampled, maintain-speed kept whole.
         for (key, name, n) in [("volt-x2", "VOLT ×2 (speed-up only)", 2), ("volt-x4", "VOLT ×4 (speed-up only)", 4)] {
@@ -189,6 +204,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 train: vec![s("--labels"), p(&truth), s("--rates"), format!("speed-up={n},maintain-speed=1")],
                 action_d_of: None,
                 labels: None,
+                candidates: vec![],
             });
         }
 
@@ -221,11 +237,53 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         }
         rows.push(Row {
             key: "xlarge",
-            name: format!("VOLT xLarge ({})", xlarge.replace("speed-up=", "×").replace(",maintain-speed=", "/×")),
+            name: format!("VOLT xLarge ({})", short_rates(&xlarge)),
             train: vec![s("--labels"), p(&truth), s("--rates"), xlarge],
             action_d_of: None,
             labels: None,
+            candidates: vec![],
         });
+        // Beyond the paper: the ground-truth labels at rates tuned in closed loop. The candidates
+        // are the paper's rates and their speed-up rate raised ×1.5 and ×2 (maintain-speed kept
+        // where it is: precision is where speed costs success), each while its open-loop replay
+        // succeeds as often as the recording (within one demo). A policy is trained on each; the
+        // validation scenes choose among them ([`choose_fastest_within`]).
+        if wants("tuned") {
+            let as_recorded = replay(&[], "x1", out, err)?;
+            let at = |rates: &str| vec![s("--labels"), p(&truth), s("--rates"), rates.to_string()];
+            // The paper's rates: the ground-truth row's own policy.
+            let mut candidates = vec![Row {
+                key: "tuned",
+                name: s("VOLT (GT phases)"),
+                train: at(&rates_arg),
+                action_d_of: None,
+                labels: Some(truth.clone()),
+                candidates: vec![],
+            }];
+            for factor in [1.5, 2.0] {
+                let faster = Rates { speed_up: rates.speed_up * factor, ..rates }.to_string();
+                let name = format!("tuned-speed-up{}", rates.speed_up * factor);
+                if replay(&at(&faster), &name, out, err)? + 1 < as_recorded {
+                    break;
+                }
+                candidates.push(Row {
+                    key: "tuned",
+                    name: format!("VOLT (GT phases) {}", short_rates(&faster)),
+                    train: at(&faster),
+                    action_d_of: None,
+                    labels: Some(truth.clone()),
+                    candidates: vec![],
+                });
+            }
+            rows.push(Row {
+                key: "tuned",
+                name: s("VOLT (rates tuned in closed loop)"),
+                train: vec![],
+                action_d_of: None,
+                labels: Some(truth.clone()),
+                candidates,
+            });
+        }
         let demospeedup = labels_dir.join("demospeedup");
         rows.push(Row {
             key: "demospeedup",
@@ -233,6 +291,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             train: vec![s("--labels"), p(&demospeedup), s("--rates"), rates_arg.clone()],
             action_d_of: None,
             labels: Some(demospeedup.clone()),
+            candidates: vec![],
         });
         // Action-D on the Normal Speed policies: every n-th action from the window's start, and
         // a_1, a_{1+n}, … from the observation step's action as the paper writes it.
@@ -248,6 +307,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 train: vec![],
                 action_d_of: Some((s("Normal Speed"), n, start)),
                 labels: None,
+                candidates: vec![],
             });
         }
         rows.retain(|row| wants(row.key));
@@ -255,7 +315,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         // Each row's cell configuration; the cells already committed at it are not run again.
         let mut hashes = BTreeMap::new();
         for row in &rows {
-            let config = json!({"run": run_config(args), "row": row_config(task, row, err)?});
+            let config = json!({"run": run_config(args), "row": row_config(task, row, args, err)?});
             hashes.insert(row.key, (config_hash(&config), config));
         }
         let mut done = BTreeSet::new();
@@ -337,10 +397,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             Some(Job { log: run.join("volt.log"), calls: calls.into() })
         };
         let jobs_of = |pick: &dyn Fn(&Row) -> bool| -> Vec<Job> {
-            rows.iter()
-                .filter(|row| pick(row))
-                .flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed)))
-                .collect()
+            let mut jobs: Vec<Job> = Vec::new();
+            for row in rows.iter().filter(|row| pick(row)) {
+                for job in trained_rows(row).flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed))) {
+                    // The tuned row's first candidate is the ground-truth row's policy: trained once.
+                    if !jobs.iter().any(|planned| planned.log == job.log) {
+                        jobs.push(job);
+                    }
+                }
+            }
+            jobs
         };
         // DemoSpeedup's proxy: the first Normal Speed policy, queried every 4th step. When it
         // is already trained, DemoSpeedup's policies train beside the others.
@@ -395,39 +461,107 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             let (run, (action_d, action_d_start)) = evaluated(row, seed);
             (run, Rollouts { scenes: Scenes::Validation, execution, action_d, action_d_start })
         };
+        // A tuned row validates each candidate's policy, even at one execution.
         let validations = {
             let rows = &rows;
             policies
                 .iter()
                 .flat_map(|&(r, seed)| {
-                    let executions = row_candidates(&rows[r]);
-                    let validated = if executions.len() > 1 { executions } else { vec![] };
-                    validated.into_iter().map(move |execution| validation_batch(&rows[r], seed, execution))
+                    trained_rows(&rows[r]).flat_map(move |row| {
+                        let executions = row_candidates(row);
+                        let validated = executions.len() > 1 || !rows[r].candidates.is_empty();
+                        let executions = if validated { executions } else { vec![] };
+                        executions.into_iter().map(move |execution| validation_batch(row, seed, execution))
+                    })
                 })
                 .filter_map(|(run, batch)| rollouts_job(&run, task, args, batch, &library))
                 .collect()
         };
         run_jobs(validations, args.jobs, out)?;
-        // The execution each policy is evaluated at, by row and seed, and what chose it.
+        // The execution each policy is evaluated at, by row and seed, what chose it, and the
+        // candidate a tuned row chose.
         let mut chosen = BTreeMap::new();
+        let mut chosen_candidate: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         let mut validation_report = BTreeMap::new();
+        // One policy's validation rollouts at each of its executions, and the one it chose.
+        let validate = |row: &Row, seed: usize| -> Result<(Vec<(Execution, Evaluated)>, Execution), BenchError> {
+            let mut validated = Vec::new();
+            for execution in row_candidates(row) {
+                let (run, batch) = validation_batch(row, seed, execution);
+                validated.push((execution, read_evaluation(&rollouts_file(&run, args, batch))?));
+            }
+            let execution = choose_setting(&validated);
+            Ok((validated, execution))
+        };
+        let listed = |validated: &[(Execution, Evaluated)]| -> Value {
+            json!(validated
+                .iter()
+                .map(|(execution, e)| json!({
+                    "smooth_sigma": execution.smooth_sigma, "guidance": execution.guidance,
+                    "successes": e.successes, "rollouts": e.rollouts,
+                    "completion_time_s": mean_se(&e.times_s).0,
+                }))
+                .collect::<Vec<_>>())
+        };
         for &(r, seed) in &policies {
-            let executions = row_candidates(&rows[r]);
+            let row = &rows[r];
+            if !row.candidates.is_empty() {
+                // Each candidate at its own best execution, then the fastest near the best.
+                let mut tried = Vec::new();
+                for candidate in &row.candidates {
+                    let (validated, execution) = validate(candidate, seed)?;
+                    let best = validated.iter().position(|(e, _)| *e == execution).unwrap_or(0);
+                    tried.push((short_rates(rates_of(candidate)), validated, best));
+                }
+                let bests: Vec<Evaluated> =
+                    tried.iter().map(|(_, validated, best)| validated[*best].1.clone()).collect();
+                let k = choose_fastest_within(&bests, TUNED_TOLERANCE);
+                let execution = tried[k].1[tried[k].2].0;
+                let _ = writeln!(
+                    out,
+                    "{} (seed {seed}) on the validation scenes: {}; evaluated at {} {}",
+                    row.name,
+                    tried
+                        .iter()
+                        .map(|(rates, validated, best)| {
+                            let (execution, e) = &validated[*best];
+                            format!("{rates} at {} {}/{}", execution.label(args), e.successes, e.rollouts)
+                        })
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    tried[k].0,
+                    execution.label(args)
+                );
+                validation_report.insert(
+                    (r, seed),
+                    json!({
+                        "chosen_rates": rates_of(&row.candidates[k]),
+                        "chosen_smooth_sigma": execution.smooth_sigma,
+                        "chosen_guidance": execution.guidance,
+                        "tolerance": TUNED_TOLERANCE,
+                        "rate_candidates": row.candidates.iter().zip(&tried).map(|(candidate, (_, validated, best))| json!({
+                            "rates": rates_of(candidate),
+                            "chosen_smooth_sigma": validated[*best].0.smooth_sigma,
+                            "chosen_guidance": validated[*best].0.guidance,
+                            "candidates": listed(validated),
+                        })).collect::<Vec<_>>(),
+                    }),
+                );
+                chosen.insert((r, seed), execution);
+                chosen_candidate.insert((r, seed), k);
+                continue;
+            }
+            let executions = row_candidates(row);
             if executions.len() == 1 {
                 chosen.insert((r, seed), executions[0]);
                 validation_report.insert((r, seed), Value::Null);
                 continue;
             }
-            let mut validated = Vec::new();
-            for execution in executions {
-                let (run, batch) = validation_batch(&rows[r], seed, execution);
-                validated.push((execution, read_evaluation(&rollouts_file(&run, args, batch))?));
-            }
-            let execution = choose_setting(&validated);
+            let (validated, execution) = validate(row, seed)?;
             let _ = writeln!(
                 out,
                 "{} (seed {seed}) on the validation scenes: {}; evaluated at {}",
-                rows[r].name,
+                row.name,
                 validated
                     .iter()
                     .map(|(execution, e)| format!("{} {}/{}", execution.label(args), e.successes, e.rollouts))
@@ -440,11 +574,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 json!({
                     "chosen_smooth_sigma": execution.smooth_sigma,
                     "chosen_guidance": execution.guidance,
-                    "candidates": validated.iter().map(|(execution, e)| json!({
-                        "smooth_sigma": execution.smooth_sigma, "guidance": execution.guidance,
-                        "successes": e.successes, "rollouts": e.rollouts,
-                        "completion_time_s": mean_se(&e.times_s).0,
-                    })).collect::<Vec<_>>(),
+                    "candidates": listed(&validated),
                 }),
             );
             if let Some(lead) = lead_within_chance(&validated) {
@@ -457,8 +587,11 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             }
             chosen.insert((r, seed), execution);
         }
+        // The row whose policy a (row, seed) is evaluated with: its own, or a tuned row's choice.
+        let policy_row =
+            |r: usize, seed: usize| chosen_candidate.get(&(r, seed)).map_or(&rows[r], |&k| &rows[r].candidates[k]);
         let evaluation_batch = |r: usize, seed: usize| {
-            let (run, (action_d, action_d_start)) = evaluated(&rows[r], seed);
+            let (run, (action_d, action_d_start)) = evaluated(policy_row(r, seed), seed);
             let execution = chosen[&(r, seed)];
             (run, Rollouts { scenes: Scenes::Evaluation, execution, action_d, action_d_start })
         };
@@ -493,7 +626,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 config,
                 volt_commit: volt_commit(),
                 created_at: volt_files::now_rfc3339(),
-                training: cell_training(args, row, &run, &demos, labels_dir.as_deref())?,
+                training: cell_training(args, policy_row(r, seed), &run, &demos, labels_dir.as_deref())?,
                 labels_agreement,
                 smooth_sigma: chosen[&(r, seed)].smooth_sigma,
                 guidance: chosen[&(r, seed)].guidance,
@@ -522,6 +655,25 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
 /// The run's training report (`volt train --json`), in its directory.
 const TRAIN_REPORT: &str = "train.json";
 
+/// How far below the most validation successes a tuned row's faster candidate may fall, as a
+/// share of the validation rollouts: the 10 points within which the issue's goal counts
+/// success as kept.
+pub const TUNED_TOLERANCE: f64 = 0.1;
+
+/// The policies a row trains and validates: its own, or each of a tuned row's candidates.
+fn trained_rows(row: &Row) -> std::slice::Iter<'_, Row> {
+    if row.candidates.is_empty() {
+        std::slice::from_ref(row).iter()
+    } else {
+        row.candidates.iter()
+    }
+}
+
+/// The `--rates` a row trains at (`speed-up=4,maintain-speed=2`), "" for none.
+fn rates_of(row: &Row) -> &str {
+    row.train.iter().position(|a| a == "--rates").and_then(|i| row.train.get(i + 1)).map_or("", String::as_str)
+}
+
 /// The labels directory a row trains on (`--labels DIR`), if any.
 fn train_labels(row: &Row) -> Option<PathBuf> {
     row.train.iter().position(|a| a == "--labels").map(|i| PathBuf::from(&row.train[i + 1]))
@@ -529,27 +681,41 @@ fn train_labels(row: &Row) -> Option<PathBuf> {
 
 /// What makes a row's cells what they are, beside the run's settings: the task, the row, its
 /// resampling (a labels directory by its name) and the digest of the labels it trains on
-/// (DemoSpeedup's follow from its proxy, the Normal Speed policy; the VLM's from the model).
-fn row_config(task: volt_core::sim::tasks::TaskKind, row: &Row, err: &mut dyn Write) -> Result<Value, BenchError> {
-    let resampling: Vec<String> = row
-        .train
-        .iter()
-        .map(|a| match Path::new(a).file_name() {
-            Some(name) if a.contains(std::path::MAIN_SEPARATOR) => name.to_string_lossy().to_string(),
-            _ => a.clone(),
-        })
-        .collect();
-    let labels = match train_labels(row) {
+/// (DemoSpeedup's follow from its proxy, the Normal Speed policy; the VLM's from the model);
+/// for a tuned row its candidates' resampling, the validation scenes and the tolerance that
+/// choose among them.
+fn row_config(
+    task: volt_core::sim::tasks::TaskKind,
+    row: &Row,
+    args: &BenchSpec,
+    err: &mut dyn Write,
+) -> Result<Value, BenchError> {
+    let resampling = |row: &Row| -> Vec<String> {
+        row.train
+            .iter()
+            .map(|a| match Path::new(a).file_name() {
+                Some(name) if a.contains(std::path::MAIN_SEPARATOR) => name.to_string_lossy().to_string(),
+                _ => a.clone(),
+            })
+            .collect()
+    };
+    let trained_labels = train_labels(row).or_else(|| row.candidates.first().and_then(train_labels));
+    let labels = match trained_labels {
         Some(dir) if row.key != "demospeedup" && dir.is_dir() => Some(labels_digest(&dir, err)?),
         _ => None,
     };
     let mut config = json!({
-        "task": task.name(), "key": row.key, "name": row.name, "resampling": resampling,
+        "task": task.name(), "key": row.key, "name": row.name, "resampling": resampling(row),
         "action_d": row.action_d_of.as_ref().map(|(_, n, _)| n), "labels_digest": labels,
     });
     // Action-D from a_1 says so; from the window's start (the first Action-D rows) it says nothing.
     if let Some((_, _, start @ ActionDStart::Current)) = &row.action_d_of {
         config["action_d_start"] = json!(start);
+    }
+    if !row.candidates.is_empty() {
+        config["candidates"] = json!(row.candidates.iter().map(resampling).collect::<Vec<_>>());
+        config["validation_rollouts"] = json!(args.validation_rollouts);
+        config["tolerance"] = json!(TUNED_TOLERANCE);
     }
     Ok(config)
 }

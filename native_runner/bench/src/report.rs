@@ -17,6 +17,11 @@ pub fn counted_cause(rollouts: u64, cause: &str) -> String {
     format!("{rollouts} {cause}{plural}")
 }
 
+/// Rates as the table writes them: `speed-up=4,maintain-speed=2` → `×4/×2`.
+pub fn short_rates(rates: &str) -> String {
+    rates.replace("speed-up=", "×").replace(",maintain-speed=", "/×")
+}
+
 /// The report's title and the settings every row ran with.
 pub fn intro(args: &BenchSpec) -> String {
     let mut md = String::from("# VOLT-rs policy comparison in simulation\n\n");
@@ -45,6 +50,18 @@ pub fn intro(args: &BenchSpec) -> String {
     } else {
         String::new()
     };
+    let tuned_row = crate::rows::selected_rows(args.rows.as_deref()).is_ok_and(|rows| rows.contains(&"tuned"));
+    let smoothing = if tuned_row {
+        format!(
+            "{smoothing} *VOLT (rates tuned in closed loop)* trains the ground-truth labels at the paper's rates and at \
+             its speed-up rate ×1.5 and ×2 (each while its open-loop replay succeeds as often as the recording) \
+             and is evaluated with the fastest of these policies on its validation scenes among those within \
+             {:.0} points of the most successful one's; its last column gives the rates chosen per seed.",
+            crate::policies::TUNED_TOLERANCE * 100.0
+        )
+    } else {
+        smoothing
+    };
     md.push_str(&format!(
         "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
          --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}{guidance}`).{smoothing} The observation \
@@ -72,7 +89,10 @@ pub fn intro(args: &BenchSpec) -> String {
 
 /// One task's table in Markdown, from its rows' JSON (`report.json`'s `rows`).
 pub fn table_markdown(table: &[Value], args: &BenchSpec) -> String {
-    let (tuning, weights) = (executions(args).len() > 1, args.guidance.len() > 1);
+    let has_rates = |r: &Value| r["rates"].as_array().is_some_and(|rates| rates.iter().any(Value::is_string));
+    // The last column when anything was chosen on validation scenes: executions or rates.
+    let tuning = executions(args).len() > 1 || table.iter().any(has_rates);
+    let weights = args.guidance.len() > 1;
     let mut md = String::new();
     md.push_str("| row | cells | success | completion time (s) | speed-up vs Normal | ANOVA vs Normal (F, p) | Fisher vs Normal (p) | frame accuracy vs GT | IoU maintain | failures |");
     md.push_str(if tuning {
@@ -105,11 +125,17 @@ pub fn table_markdown(table: &[Value], args: &BenchSpec) -> String {
                     .collect()
             };
             let (sigmas, guidance) = (per_seed("smooth_sigma"), per_seed("guidance"));
-            let chosen: Vec<String> = if weights {
+            let mut chosen: Vec<String> = if weights {
                 sigmas.iter().zip(&guidance).map(|(sigma, w)| format!("σ {sigma} w {w}")).collect()
             } else {
                 sigmas
             };
+            if let Some(rates) = r["rates"].as_array().filter(|_| has_rates(r)) {
+                for (choice, rates) in chosen.iter_mut().zip(rates) {
+                    let rates = rates.as_str().unwrap_or_default();
+                    *choice = format!("{} {choice}", short_rates(rates));
+                }
+            }
             format!(" {} |", chosen.join(", "))
         } else {
             String::new()

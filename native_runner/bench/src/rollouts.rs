@@ -12,6 +12,7 @@ use crate::steps::{path as p, s};
 use crate::{BenchError, BenchSpec};
 
 /// Rollout results of one row and seed.
+#[derive(Clone, Debug)]
 pub struct Evaluated {
     pub successes: usize,
     pub rollouts: usize,

@@ -21,7 +21,7 @@ pub fn cpu_training(task: TaskKind) -> (u64, ActionSpace) {
 }
 
 /// The rows `--rows` names, in the report's order.
-pub const ROW_KEYS: [&str; 14] = [
+pub const ROW_KEYS: [&str; 15] = [
     "normal",
     "demo-d2",
     "demo-d4",
@@ -31,6 +31,7 @@ pub const ROW_KEYS: [&str; 14] = [
     "volt-x2",
     "volt-x4",
     "xlarge",
+    "tuned",
     "demospeedup",
     "action-d2",
     "action-d4",
@@ -67,4 +68,7 @@ pub struct Row {
     pub action_d_of: Option<(String, usize, ActionDStart)>,
     /// The labelling compared with the ground truth.
     pub labels: Option<PathBuf>,
+    /// A row tuned in closed loop: the rows it chooses among on validation scenes (slowest
+    /// rates first), each trained as its own policy; empty for every other row.
+    pub candidates: Vec<Row>,
 }

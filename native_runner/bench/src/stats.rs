@@ -117,3 +117,24 @@ pub fn choose_setting<T: Copy>(validated: &[(T, Evaluated)]) -> T {
     }
     best.0
 }
+
+/// The candidate a row tuned in closed loop is evaluated at, of `validated` (each candidate,
+/// slowest rates first, with its validation rollouts at its own chosen execution): of those
+/// whose validation successes are within `tolerance` (a share of the rollouts) of the most
+/// successful one's, the fastest (shortest mean completion time); with nothing succeeding,
+/// the first listed. Its index.
+pub fn choose_fastest_within(validated: &[Evaluated], tolerance: f64) -> usize {
+    let best = validated.iter().map(|e| e.successes).max().unwrap_or(0);
+    if best == 0 {
+        return 0;
+    }
+    let mean_time = |e: &Evaluated| mean_se(&e.times_s).0;
+    let near_best = |e: &Evaluated| (best - e.successes) as f64 <= tolerance * e.rollouts.max(1) as f64 + 1e-9;
+    let mut chosen: Option<usize> = None;
+    for (k, e) in validated.iter().enumerate() {
+        if e.successes > 0 && near_best(e) && chosen.is_none_or(|c| mean_time(e) < mean_time(&validated[c])) {
+            chosen = Some(k);
+        }
+    }
+    chosen.unwrap_or(0)
+}

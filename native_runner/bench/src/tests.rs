@@ -86,6 +86,25 @@ fn the_setting_with_the_most_validation_successes_then_the_fastest_is_chosen() {
 }
 
 #[test]
+fn the_tuned_rates_are_the_fastest_within_ten_points_of_the_best() {
+    let validated = |successes: usize, time_s: f64| Evaluated {
+        successes,
+        rollouts: 10,
+        times_s: vec![time_s; successes],
+        failures: vec![String::from("tipped"); 10 - successes],
+    };
+    // 8 of 10 at ×4/×2, 7 at ×6/×2 (one scene short: within 10 points), 5 at ×8/×2.
+    let ladder = [validated(8, 10.0), validated(7, 8.0), validated(5, 6.5)];
+    assert_eq!(choose_fastest_within(&ladder, 0.1), 1);
+    assert_eq!(choose_fastest_within(&ladder, 0.3), 2);
+    assert_eq!(choose_fastest_within(&ladder, 0.0), 0, "no tolerance: the most successes");
+    // The fastest may be the slowest rates (a faster policy of fewer successes is no choice).
+    let slower = [validated(6, 9.0), validated(6, 9.5), validated(2, 5.0)];
+    assert_eq!(choose_fastest_within(&slower, 0.1), 0);
+    assert_eq!(choose_fastest_within(&[validated(0, 0.0), validated(0, 0.0)], 0.1), 0, "nothing succeeds");
+}
+
+#[test]
 fn seventy_percent_is_counted_in_whole_rollouts() {
     // Three seeds of 14/20: their mean rate is 0.6999…98 in floating point.
     assert!(clears_the_bar(42, 60) && clears_the_bar(14, 20));
