@@ -562,6 +562,9 @@ fn the_policy_comparison_runs_every_row_and_says_when_it_is_not_meaningful() {
     let trained_gt =
         printed.lines().filter(|l| l.starts_with("$ volt train ") && l.contains("/VOLT__GT_phases_-seed0 "));
     assert_eq!(trained_gt.count(), 1, "{printed}");
+    let deploys: Vec<&str> = printed.lines().filter(|l| l.starts_with("$ volt deploy ")).collect();
+    let distinct: std::collections::BTreeSet<&&str> = deploys.iter().collect();
+    assert_eq!(distinct.len(), deploys.len(), "the rollouts both rows share run once:\n{printed}");
     let tuned: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cells.join("push-cup/tuned-seed0.json")).unwrap()).unwrap();
     assert_eq!(tuned["validation"]["chosen_rates"], "speed-up=4,maintain-speed=2", "{tuned}");

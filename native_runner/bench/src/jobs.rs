@@ -36,11 +36,17 @@ pub fn partial(path: &Path) -> PathBuf {
 }
 
 /// Runs `jobs` as child processes of this executable, `parallel` at a time: each training or
-/// rollout batch runs on about one core, so two cores run two at once.
+/// rollout batch runs on about one core, so two cores run two at once. A job listed twice (the
+/// same log: a tuned row's candidate that is another row's policy) runs once.
 pub fn run_jobs(jobs: Vec<Job>, parallel: usize, out: &mut dyn Write) -> Result<(), BenchError> {
     let exe =
         std::env::current_exe().map_err(|e| BenchError::invalid(format!("cannot find the volt executable: {e}")))?;
-    let mut waiting: VecDeque<Job> = jobs.into();
+    let mut waiting: VecDeque<Job> = VecDeque::new();
+    for job in jobs {
+        if !waiting.iter().any(|listed| listed.log == job.log) {
+            waiting.push_back(job);
+        }
+    }
     let mut running: Vec<Running> = Vec::new();
     let start = |mut job: Job, out: &mut dyn Write| -> Result<Option<Running>, BenchError> {
         let Some(call) = job.calls.pop_front() else { return Ok(None) };

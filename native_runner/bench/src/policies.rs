@@ -397,16 +397,11 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             Some(Job { log: run.join("volt.log"), calls: calls.into() })
         };
         let jobs_of = |pick: &dyn Fn(&Row) -> bool| -> Vec<Job> {
-            let mut jobs: Vec<Job> = Vec::new();
-            for row in rows.iter().filter(|row| pick(row)) {
-                for job in trained_rows(row).flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed))) {
-                    // The tuned row's first candidate is the ground-truth row's policy: trained once.
-                    if !jobs.iter().any(|planned| planned.log == job.log) {
-                        jobs.push(job);
-                    }
-                }
-            }
-            jobs
+            rows.iter()
+                .filter(|row| pick(row))
+                .flat_map(trained_rows)
+                .flat_map(|row| (0..args.seeds).filter_map(|seed| training(row, seed)))
+                .collect()
         };
         // DemoSpeedup's proxy: the first Normal Speed policy, queried every 4th step. When it
         // is already trained, DemoSpeedup's policies train beside the others.
