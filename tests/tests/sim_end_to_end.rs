@@ -116,6 +116,31 @@ fn rates_are_tuned_per_segment() {
 }
 
 #[test]
+fn a_layout_the_demonstrator_cannot_reach_is_skipped() {
+    // Tower-transfer seed 1026: the scripted path's inverse kinematics stalls at frame 196.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demos");
+    let run = volt(
+        &["sim", "demos", "--task", "tower-transfer", "--n", "1", "--seed", "1026", "--no-cameras"]
+            .into_iter()
+            .chain(["--out", dir.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains(
+            "note: tower-transfer seed 1026: the demonstrator failed (tower-transfer frame 196: inverse kinematics"
+        ),
+        "{}",
+        stderr(&run)
+    );
+    let sim: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("sim.json")).unwrap()).unwrap();
+    assert_eq!(sim["skipped"][0]["seed"], 1026, "{sim}");
+    assert_eq!(sim["episodes"].as_array().unwrap().len(), 1);
+    assert_eq!(sim["episodes"][0]["seed"], 1027, "the next seed in its place");
+}
+
+#[test]
 fn bad_input_gets_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("demos");

@@ -157,18 +157,19 @@ fn successful_demos(
             demonstrate(task, seed, &spec.sim, &spec.demonstrator, created_at)
         });
         for (seed, result) in seeds.iter().zip(results) {
-            let demo = result.map_err(|e| SimError::invalid(format!("{} seed {seed}: {e}", task.name())))?;
-            if demo.outcome.success {
-                kept.push(demo);
-            } else {
-                let _ = writeln!(
-                    err,
-                    "note: {} seed {seed}: the demonstrator failed ({}); skipped",
-                    task.name(),
-                    demo.outcome.detail
-                );
-                skipped.push(json!({"task": task.name(), "seed": seed, "detail": demo.outcome.detail}));
-            }
+            // A layout whose scripted path the arm cannot follow (its inverse kinematics fails on
+            // the way) is skipped like a demo that fails its task; any other error stops.
+            let failed = match result {
+                Ok(demo) if demo.outcome.success => {
+                    kept.push(demo);
+                    continue;
+                }
+                Ok(demo) => demo.outcome.detail,
+                Err(volt_core::sim::SimError::Demo(detail)) => detail,
+                Err(e) => return Err(SimError::invalid(format!("{} seed {seed}: {e}", task.name()))),
+            };
+            let _ = writeln!(err, "note: {} seed {seed}: the demonstrator failed ({failed}); skipped", task.name());
+            skipped.push(json!({"task": task.name(), "seed": seed, "detail": failed}));
         }
     }
     Ok(kept)
