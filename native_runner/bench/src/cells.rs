@@ -88,7 +88,7 @@ pub struct Cell {
 /// What every cell of a run shares and that changes a result: the code's version, the
 /// training preset, steps and device, the demos, the deployment's settings, the scenes and the
 /// simulator's settings.
-pub fn run_config(args: &BenchSpec) -> Value {
+pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Value {
     use crate::rollouts::{
         executions, DEFAULT_GUIDANCE, FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS,
     };
@@ -100,7 +100,7 @@ pub fn run_config(args: &BenchSpec) -> Value {
         "device": args.device,
         "demos": {"count": args.demos, "first_seed": crate::policies::FIRST_DEMO_SEED},
         "deploy": {
-            "max_steps": args.max_steps,
+            "max_steps": args.max_steps(task),
             "smooth_sigma": args.smooth_sigma,
             "blend_steps": args.blend_steps,
             "inference_delay_steps": INFERENCE_DELAY_STEPS,

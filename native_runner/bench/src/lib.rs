@@ -41,8 +41,8 @@ pub struct BenchSpec {
     pub rollouts: usize,
     /// Optimiser steps (else the preset's, or the `cpu` preset's per-task steps).
     pub steps: Option<u64>,
-    /// Control periods a rollout may take.
-    pub max_steps: usize,
+    /// Control periods a rollout may take; None: each task's own ([`rows::default_max_steps`]).
+    pub max_steps: Option<usize>,
     /// Chunk smoothing widths in periods: one, or several chosen between on validation scenes.
     pub smooth_sigma: Vec<f64>,
     /// EAG guidance weights: one, or several chosen between on validation scenes (with each
@@ -65,6 +65,13 @@ pub struct BenchSpec {
     pub cells: PathBuf,
     /// Render the report from the cells alone: train and run nothing.
     pub report_only: bool,
+}
+
+impl BenchSpec {
+    /// The control periods a rollout of `task` may take: `--max-steps`, else the task's own.
+    pub fn max_steps(&self, task: TaskKind) -> usize {
+        self.max_steps.unwrap_or_else(|| rows::default_max_steps(task))
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -315,7 +315,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         // Each row's cell configuration; the cells already committed at it are not run again.
         let mut hashes = BTreeMap::new();
         for row in &rows {
-            let config = json!({"run": run_config(args), "row": row_config(task, row, args, err)?});
+            let config = json!({"run": run_config(args, task), "row": row_config(task, row, args, err)?});
             hashes.insert(row.key, (config_hash(&config), config));
         }
         let mut done = BTreeSet::new();
@@ -454,7 +454,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         };
         let validation_batch = |row: &Row, seed: usize, execution: Execution| {
             let (run, (action_d, action_d_start)) = evaluated(row, seed);
-            (run, Rollouts { scenes: Scenes::Validation, execution, action_d, action_d_start })
+            (
+                run,
+                Rollouts {
+                    scenes: Scenes::Validation,
+                    max_steps: args.max_steps(task),
+                    execution,
+                    action_d,
+                    action_d_start,
+                },
+            )
         };
         // A tuned row validates each candidate's policy, even at one execution.
         let validations = {
@@ -588,7 +597,16 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         let evaluation_batch = |r: usize, seed: usize| {
             let (run, (action_d, action_d_start)) = evaluated(policy_row(r, seed), seed);
             let execution = chosen[&(r, seed)];
-            (run, Rollouts { scenes: Scenes::Evaluation, execution, action_d, action_d_start })
+            (
+                run,
+                Rollouts {
+                    scenes: Scenes::Evaluation,
+                    max_steps: args.max_steps(task),
+                    execution,
+                    action_d,
+                    action_d_start,
+                },
+            )
         };
         let evaluations = policies
             .iter()
@@ -805,12 +823,12 @@ fn render_task(
 /// a row's cells of another run configuration are marked, missing ones counted.
 fn report_from_cells(args: &BenchSpec, out: &mut dyn Write) -> Result<(), BenchError> {
     let wanted = selected_rows(args.rows.as_deref())?;
-    let run = run_config(args);
-    let current = |cell: &Cell| cell.config["run"] == run;
     std::fs::create_dir_all(&args.out).map_err(|e| BenchError::file(&args.out, e))?;
     let mut md = intro(args);
     let mut report_tasks = Vec::new();
     for &task in &args.tasks {
+        let run = run_config(args, task);
+        let current = |cell: &Cell| cell.config["run"] == run;
         let cells = task_cells(&args.cells, task.name())?;
         // Every row asked for, the VLM's too: without cells it says what it needs to run.
         let keys: Vec<&str> = ROW_KEYS.iter().copied().filter(|key| wanted.contains(key)).collect();

@@ -62,9 +62,27 @@ pub fn intro(args: &BenchSpec) -> String {
     } else {
         smoothing
     };
+    // The rollouts' period limit: one for every task asked for, or each task's.
+    let mut limits: Vec<(TaskKind, usize)> = args.tasks.iter().map(|&task| (task, args.max_steps(task))).collect();
+    limits.dedup_by_key(|(_, steps)| *steps);
+    let (max_steps, per_task) = match &limits[..] {
+        [] => (args.max_steps(TaskKind::PushCup).to_string(), String::new()),
+        [(_, steps)] => (steps.to_string(), String::new()),
+        _ => (
+            "N".to_string(),
+            format!(
+                " N is each task's limit: {} periods.",
+                args.tasks
+                    .iter()
+                    .map(|&t| format!("{} {}", t.name(), args.max_steps(t)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ),
+    };
     md.push_str(&format!(
         "Preset `{}`; {} training seed(s) per row, {} seeded rollouts per seed (`volt deploy --robot sim \
-         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}{guidance}`).{smoothing} The observation \
+         --seeds {FIRST_ROLLOUT_SEED}..{} --max-steps {} --smooth-sigma {} --blend-steps {}{guidance}`).{per_task}{smoothing} The observation \
          holds the joints, the gripper, the hand's pose (forward kinematics) and the initial \
          object poses of the simulated scene (a state-only policy cannot find randomised objects from joints \
          alone); no cameras. Success: mean ± standard error over the seeds; completion time: mean ± standard \
@@ -75,7 +93,7 @@ pub fn intro(args: &BenchSpec) -> String {
         args.seeds,
         args.rollouts,
         FIRST_ROLLOUT_SEED + args.rollouts,
-        args.max_steps,
+        max_steps,
         if args.smooth_sigma.len() > 1 { "σ".to_string() } else { args.smooth_sigma[0].to_string() },
         args.blend_steps,
         guidance = match args.guidance[..] {

@@ -79,11 +79,12 @@ pub fn executions(args: &BenchSpec) -> Vec<Execution> {
         .collect()
 }
 
-/// How one batch of a policy's rollouts runs: its scenes, how its chunks are executed and the
-/// Action-D factor (1: none) with where its grid starts.
+/// How one batch of a policy's rollouts runs: its scenes and the periods each may take, how its
+/// chunks are executed and the Action-D factor (1: none) with where its grid starts.
 #[derive(Clone, Copy, Debug)]
 pub struct Rollouts {
     pub scenes: Scenes,
+    pub max_steps: usize,
     pub execution: Execution,
     pub action_d: usize,
     pub action_d_start: ActionDStart,
@@ -110,7 +111,7 @@ pub fn rollouts_file(run: &Path, args: &BenchSpec, batch: Rollouts) -> PathBuf {
     let seeds = batch.scenes.seeds(args);
     // Evaluation files name their first scene: rollouts of the earlier scenes are not reused.
     let from = if batch.scenes == Scenes::Evaluation { format!("-from{}", seeds.start) } else { String::new() };
-    run.join(format!("{prefix}{from}-{}x{}{filters}{action_d}.json", seeds.len(), args.max_steps))
+    run.join(format!("{prefix}{from}-{}x{}{filters}{action_d}.json", seeds.len(), batch.max_steps))
 }
 
 /// The simulated inference delay of every rollout, in 20 Hz periods. Fixed, so that a
@@ -138,7 +139,7 @@ pub fn rollouts_job(run: &Path, task: TaskKind, args: &BenchSpec, batch: Rollout
         s("--seeds"),
         format!("{}..{}", seeds.start, seeds.end),
         s("--max-steps"),
-        args.max_steps.to_string(),
+        batch.max_steps.to_string(),
         s("--smooth-sigma"),
         batch.execution.smooth_sigma.to_string(),
         s("--blend-steps"),

@@ -39,6 +39,16 @@ pub const ROW_KEYS: [&str; 15] = [
     "action-d4-a1",
 ];
 
+/// The control periods (20 Hz) a rollout may take unless `--max-steps` says: about twice the
+/// task's demos (20–25 s; table sorting's 85 s), so that a policy as slow as the demos still
+/// finishes.
+pub fn default_max_steps(task: TaskKind) -> usize {
+    match task {
+        TaskKind::TableSorting => 3600,
+        _ => 900,
+    }
+}
+
 /// The row keys `--rows` asks for (every row without it); Normal Speed always, since the other
 /// rows are compared with it, Action-D runs it and DemoSpeedup's proxy is it.
 pub fn selected_rows(list: Option<&str>) -> Result<Vec<&'static str>, BenchError> {

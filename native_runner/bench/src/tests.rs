@@ -5,6 +5,7 @@ use crate::rollouts::Evaluated;
 use crate::rows::{selected_rows, ROW_KEYS};
 use crate::stats::*;
 use crate::steps::{planned_training, same_episodes};
+use volt_core::sim::tasks::TaskKind;
 
 #[test]
 fn labels_of_videos_recorded_for_the_vlm_must_be_of_the_policies_demos() {
@@ -102,6 +103,12 @@ fn the_tuned_rates_are_the_fastest_within_ten_points_of_the_best() {
     let slower = [validated(6, 9.0), validated(6, 9.5), validated(2, 5.0)];
     assert_eq!(choose_fastest_within(&slower, 0.1), 0);
     assert_eq!(choose_fastest_within(&[validated(0, 0.0), validated(0, 0.0)], 0.1), 0, "nothing succeeds");
+}
+
+#[test]
+fn table_sorting_rollouts_may_run_as_long_as_its_demos_twice() {
+    assert_eq!(crate::rows::default_max_steps(TaskKind::TableSorting), 3600);
+    assert_eq!(crate::rows::default_max_steps(TaskKind::PushCup), 900, "the limit every earlier cell ran at");
 }
 
 #[test]

@@ -29,9 +29,10 @@ pub struct BenchPoliciesArgs {
     /// targets, 6000 for the others; with paper: the preset's epochs).
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Periods (20 Hz) before a rollout is stopped.
-    #[arg(long, default_value_t = 900)]
-    pub max_steps: usize,
+    /// Periods (20 Hz) before a rollout is stopped. Default: each task's own, about twice its
+    /// demos (900, 45 s; table-sorting 3600, 180 s).
+    #[arg(long)]
+    pub max_steps: Option<usize>,
     /// `volt deploy --smooth-sigma` for every row's rollouts (the default lifted a cpu-preset
     /// pick-and-place policy from 0 to 4 of 20 successes); rollouts at another value are kept
     /// in their own files. Several values, comma-separated (e.g. 1,2,4,6): each policy first
