@@ -92,11 +92,15 @@ pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Va
     use crate::rollouts::{
         executions, DEFAULT_GUIDANCE, FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS,
     };
+    let (steps, action_space) = crate::rows::task_training(args, task);
     let mut config = json!({
         "code_version": CELL_CODE_VERSION,
         "volt_version": env!("CARGO_PKG_VERSION"),
         "preset": args.preset,
-        "steps": args.steps,
+        // The steps and action space this task's policies train with (`--steps`, or the
+        // preset's per-task ones).
+        "steps": steps,
+        "action_space": action_space.map(|space| space.name()),
         "device": args.device,
         "demos": {"count": args.demos, "first_seed": crate::policies::FIRST_DEMO_SEED},
         "deploy": {

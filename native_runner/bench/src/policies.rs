@@ -28,7 +28,7 @@ use crate::cells::{
 use crate::jobs::{fresh, run_jobs, Call, Job};
 use crate::report::{figure, intro, short_rates, success_time_figure, table_markdown};
 use crate::rollouts::*;
-use crate::rows::{cpu_training, selected_rows, Row, ROW_KEYS};
+use crate::rows::{selected_rows, task_training, Row, ROW_KEYS};
 use crate::stats::*;
 use crate::steps::{agreement, path as p, planned_training, replay_summary, s, same_episodes, step, Runner};
 use crate::table::{row_cells, task_table, RowCells};
@@ -46,7 +46,8 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
     if let Some(again) = tasks.iter().enumerate().find_map(|(k, t)| tasks[..k].contains(t).then_some(t)) {
         return Err(BenchError::invalid(format!("--tasks names {} twice", again.name())));
     }
-    let preset = volt_policy::Preset::named(&args.preset).map_err(|e| BenchError::invalid(format!("--preset: {e}")))?;
+    // An unknown preset is refused before anything runs.
+    volt_policy::Preset::named(&args.preset).map_err(|e| BenchError::invalid(format!("--preset: {e}")))?;
     if args.report_only {
         return report_from_cells(args, out);
     }
@@ -343,12 +344,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
         // checkpoint) is reused while it is newer than the demos and the labels it trains on and
         // was planned with this preset and these steps; an older one is trained again from the
         // start.
-        let (cpu_steps, cpu_action_space) = cpu_training(task);
-        // A preset trained for a number of steps (cpu, and mid at another capacity) takes the
-        // steps and action space measured per task with the cpu preset; one trained for epochs
-        // (paper) its own.
-        let cpu_training_applies = preset.epochs.is_none();
-        let steps = args.steps.or(cpu_training_applies.then_some(cpu_steps));
+        let (steps, action_space) = task_training(args, task);
         let training = |row: &Row, seed: usize| -> Option<Job> {
             let run = policy_path(&row.name, seed);
             let onnx = run.join("policy.onnx");
@@ -384,8 +380,8 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
             if let Some(steps) = steps {
                 call.extend([s("--steps"), steps.to_string()]);
             }
-            if cpu_training_applies {
-                call.extend([s("--action-space"), s(cpu_action_space.name())]);
+            if let Some(action_space) = action_space {
+                call.extend([s("--action-space"), s(action_space.name())]);
             }
             if resumable && fresh(&run.join("checkpoints/state.json"), &inputs) {
                 call.push(s("--resume"));

@@ -7,17 +7,26 @@ use volt_core::sim::tasks::TaskKind;
 use volt_policy::deploy::ActionDStart;
 use volt_policy::ActionSpace;
 
-use crate::BenchError;
+use crate::{BenchError, BenchSpec};
 
 /// How a task's policies are trained with the `cpu` preset: optimiser steps and action space,
-/// what made each task's Normal Speed policy pass 70 % here (the preset's own 3000 steps are too
-/// few for any task). Push-cup: 6000 steps of joint targets, 18 of 20 rollouts; pick-and-place:
-/// 12000 steps of Cartesian targets, 15 of 20 (6000 gave 3 of 20, joint targets 4 of 20).
+/// the best recipe found for each task's Normal Speed policy (the preset's own 3000 steps are
+/// too few for any task; the trials: docs/results/normal-speed-policy.md).
 pub fn cpu_training(task: TaskKind) -> (u64, ActionSpace) {
     match task {
         TaskKind::PickAndPlace => (12_000, ActionSpace::Cartesian),
+        TaskKind::TowerTransfer => (12_000, ActionSpace::Joints),
         _ => (6000, ActionSpace::Joints),
     }
+}
+
+/// The steps and action space a run trains `task`'s policies with: `--steps`, else for a
+/// preset trained by steps (cpu, and mid at another capacity) the cpu preset's per task, and
+/// its action space; a preset trained for epochs (paper) its own (None: the preset's).
+pub fn task_training(args: &BenchSpec, task: TaskKind) -> (Option<u64>, Option<ActionSpace>) {
+    let by_steps = volt_policy::Preset::named(&args.preset).is_ok_and(|preset| preset.epochs.is_none());
+    let (steps, action_space) = cpu_training(task);
+    (args.steps.or(by_steps.then_some(steps)), by_steps.then_some(action_space))
 }
 
 /// The rows `--rows` names, in the report's order.
