@@ -85,15 +85,13 @@ pub struct Cell {
     pub rollout_count: usize,
 }
 
-/// What every cell of a run shares and that changes a result: the code's version, the
-/// training preset, steps and device, the demos, the deployment's settings, the scenes and the
-/// simulator's settings.
+/// What every cell of a task in a run shares and that changes a result: the code's version,
+/// the training preset, steps, action space and device, the demos, the deployment's settings,
+/// the scenes and the simulator's settings.
 pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Value {
-    use crate::rollouts::{
-        executions, DEFAULT_GUIDANCE, FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS,
-    };
+    use crate::rollouts::{executions, FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS};
     let (steps, action_space) = crate::rows::task_training(args, task);
-    let mut config = json!({
+    json!({
         "code_version": CELL_CODE_VERSION,
         "volt_version": env!("CARGO_PKG_VERSION"),
         "preset": args.preset,
@@ -107,6 +105,7 @@ pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Va
             "max_steps": args.max_steps(task),
             "smooth_sigma": args.smooth_sigma,
             "blend_steps": args.blend_steps,
+            "guidance": args.guidance,
             "inference_delay_steps": INFERENCE_DELAY_STEPS,
         },
         "scenes": {
@@ -116,13 +115,7 @@ pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Va
             "validation_rollouts": if executions(args).len() > 1 { args.validation_rollouts } else { 0 },
         },
         "sim": volt_core::sim::scene::SimConfig::default(),
-    });
-    // The guidance weight joined the configuration later: at the weight every earlier cell ran
-    // at it is left out, so that those cells stay current.
-    if args.guidance != [DEFAULT_GUIDANCE] {
-        config["deploy"]["guidance"] = json!(args.guidance);
-    }
-    config
+    })
 }
 
 fn default_guidance() -> f64 {

@@ -48,8 +48,7 @@ impl Scenes {
 }
 
 /// EAG's guidance weight of every reported rollout until the weight could be validated, and
-/// still `volt deploy`'s default: the rollouts at it keep their file names, and cells run at it
-/// alone their configuration hash.
+/// still `volt deploy`'s default: the rollouts at it keep their file names.
 pub const DEFAULT_GUIDANCE: f64 = 0.5;
 
 /// How a policy's chunks are executed, of what the bench may choose on validation scenes: the
