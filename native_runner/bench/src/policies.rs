@@ -261,7 +261,7 @@ pub fn run(args: &BenchSpec, runner: Runner, out: &mut dyn Write, err: &mut dyn 
                 labels: Some(truth.clone()),
                 candidates: vec![],
             }];
-            for factor in [1.5, 2.0] {
+            for factor in TUNED_SPEED_UP_FACTORS {
                 let faster = Rates { speed_up: rates.speed_up * factor, ..rates }.to_string();
                 let name = format!("tuned-speed-up{}", rates.speed_up * factor);
                 if replay(&at(&faster), &name, out, err)? + 1 < as_recorded {
@@ -668,6 +668,10 @@ const TRAIN_REPORT: &str = "train.json";
 /// share of the validation rollouts: the 10 points within which the goal counts
 /// success as kept.
 pub const TUNED_TOLERANCE: f64 = 0.1;
+
+/// The factors a tuned row raises the paper's speed-up rate by, after the paper's rates
+/// themselves (maintain-speed stays at the paper's rate).
+pub const TUNED_SPEED_UP_FACTORS: [f64; 2] = [1.5, 2.0];
 
 /// The policies a row trains and validates: its own, or each of a tuned row's candidates.
 fn trained_rows(row: &Row) -> std::slice::Iter<'_, Row> {

@@ -54,9 +54,10 @@ pub fn intro(args: &BenchSpec) -> String {
     let smoothing = if tuned_row {
         format!(
             "{smoothing} *VOLT (rates tuned in closed loop)* trains the ground-truth labels at the paper's rates and at \
-             its speed-up rate ×1.5 and ×2 (each while its open-loop replay succeeds as often as the recording) \
+             its speed-up rate ×{} (each while its open-loop replay succeeds as often as the recording) \
              and is evaluated with the fastest of these policies on its validation scenes among those within \
              {:.0} points of the most successful one's; its last column gives the rates chosen per seed.",
+            crate::policies::TUNED_SPEED_UP_FACTORS.map(|f| f.to_string()).join(" and ×"),
             crate::policies::TUNED_TOLERANCE * 100.0
         )
     } else {
