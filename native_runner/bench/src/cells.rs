@@ -4,13 +4,17 @@
 //! skips a cell whose configuration is unchanged, and the report is rendered from the cells.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
+use volt_core::sim::tasks::TaskKind;
+use volt_policy::deploy::ActionDStart;
 
 use crate::rollouts::Evaluated;
+use crate::rows::{Row, TUNED_TOLERANCE};
 use crate::{BenchError, BenchSpec};
 
 /// The cell files' format.
@@ -88,7 +92,7 @@ pub struct Cell {
 /// What every cell of a task in a run shares and that changes a result: the code's version,
 /// the training preset, steps, action space and device, the demos, the deployment's settings,
 /// the scenes and the simulator's settings.
-pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Value {
+pub fn run_config(args: &BenchSpec, task: TaskKind) -> Value {
     use crate::rollouts::{executions, FIRST_ROLLOUT_SEED, FIRST_VALIDATION_SEED, INFERENCE_DELAY_STEPS};
     let (steps, action_space) = crate::rows::task_training(args, task);
     json!({
@@ -100,7 +104,7 @@ pub fn run_config(args: &BenchSpec, task: volt_core::sim::tasks::TaskKind) -> Va
         "steps": steps,
         "action_space": action_space.map(|space| space.name()),
         "device": args.device,
-        "demos": {"count": args.demos, "first_seed": crate::policies::FIRST_DEMO_SEED},
+        "demos": {"count": args.demos, "first_seed": crate::plan::FIRST_DEMO_SEED},
         "deploy": {
             "max_steps": args.max_steps(task),
             "smooth_sigma": args.smooth_sigma,
@@ -276,7 +280,7 @@ pub fn volt_commit() -> String {
 /// The SHA-256 of a labelling's segments (each episode's id and its segments' frames and
 /// kinds, by episode id), leaving out provenance and reasoning: the same labels give the same
 /// digest on any machine and at any time.
-pub fn labels_digest(dir: &Path, err: &mut dyn std::io::Write) -> Result<String, BenchError> {
+pub fn labels_digest(dir: &Path, err: &mut dyn Write) -> Result<String, BenchError> {
     let labellings = volt_datasets::labels_input::read_labellings(dir, err)?;
     let mut hasher = Sha256::new();
     for (id, labels) in &labellings {
@@ -287,4 +291,64 @@ pub fn labels_digest(dir: &Path, err: &mut dyn std::io::Write) -> Result<String,
         hasher.update(b"\n");
     }
     Ok(hex(&hasher.finalize()))
+}
+
+/// What makes a row's cells what they are, beside the run's settings: the task, the row, its
+/// resampling (a labels directory by its name) and the digest of the labels it trains on
+/// (DemoSpeedup's follow from its proxy, the Normal Speed policy; the VLM's from the model);
+/// for a tuned row its candidates' resampling, the validation scenes and the tolerance that
+/// choose among them.
+pub fn row_config(task: TaskKind, row: &Row, args: &BenchSpec, err: &mut dyn Write) -> Result<Value, BenchError> {
+    let resampling = |row: &Row| -> Vec<String> {
+        row.train
+            .iter()
+            .map(|a| match Path::new(a).file_name() {
+                Some(name) if a.contains(std::path::MAIN_SEPARATOR) => name.to_string_lossy().to_string(),
+                _ => a.clone(),
+            })
+            .collect()
+    };
+    let trained_labels = row.train_labels().or_else(|| row.candidates.first().and_then(Row::train_labels));
+    let labels = match trained_labels {
+        Some(dir) if row.key != "demospeedup" && dir.is_dir() => Some(labels_digest(&dir, err)?),
+        _ => None,
+    };
+    let mut config = json!({
+        "task": task.name(), "key": row.key, "name": row.name, "resampling": resampling(row),
+        "action_d": row.action_d_of.as_ref().map(|(_, n, _)| n), "labels_digest": labels,
+    });
+    // Action-D from a_1 says so; from the window's start (the first Action-D rows) it says nothing.
+    if let Some((_, _, start @ ActionDStart::Current)) = &row.action_d_of {
+        config["action_d_start"] = json!(start);
+    }
+    if !row.candidates.is_empty() {
+        config["candidates"] = json!(row.candidates.iter().map(resampling).collect::<Vec<_>>());
+        config["validation_rollouts"] = json!(args.validation_rollouts);
+        config["tolerance"] = json!(TUNED_TOLERANCE);
+    }
+    Ok(config)
+}
+
+/// The training facts of a cell: the run's spec and report, the hashes of its model and data.
+pub fn cell_training(
+    args: &BenchSpec,
+    row: &Row,
+    run: &Path,
+    demos: &Path,
+    labels: Option<&Path>,
+) -> Result<CellTraining, BenchError> {
+    let spec = volt_policy::train::read_spec(run)?;
+    let report = volt_files::output::read_json(&run.join(crate::training::TRAIN_REPORT)).ok();
+    Ok(CellTraining {
+        preset: args.preset.clone(),
+        steps: spec.total_steps,
+        action_space: spec.action_space.name().to_string(),
+        backend: report.as_ref().and_then(|r| r["backend"].as_str()).unwrap_or("unknown").to_string(),
+        time_s: report.as_ref().and_then(|r| r["seconds"].as_f64()),
+        resampling: json!(row.train.iter().map(|a| a.to_string()).collect::<Vec<_>>()),
+        checkpoint_sha256: sha256_of(&run.join(volt_policy::train::FINAL_MODEL))?,
+        policy_sha256: sha256_of(&run.join("policy.onnx"))?,
+        dataset_sha256: sha256_of(demos)?,
+        labels_sha256: labels.filter(|dir| dir.is_dir()).map(sha256_of).transpose()?,
+    })
 }

@@ -9,6 +9,7 @@
 pub mod cells;
 pub mod demo;
 pub mod jobs;
+pub mod plan;
 pub mod policies;
 pub mod report;
 pub mod rollouts;
@@ -18,6 +19,8 @@ pub mod steps;
 pub mod table;
 #[cfg(test)]
 mod tests;
+pub mod training;
+pub mod validation;
 
 use std::fmt;
 use std::path::{Path, PathBuf};

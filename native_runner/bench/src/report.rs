@@ -57,8 +57,8 @@ pub fn intro(args: &BenchSpec) -> String {
              its speed-up rate ×{} (each while its open-loop replay succeeds as often as the recording) \
              and is evaluated with the fastest of these policies on its validation scenes among those within \
              {:.0} points of the most successful one's; its last column gives the rates chosen per seed.",
-            crate::policies::TUNED_SPEED_UP_FACTORS.map(|f| f.to_string()).join(" and ×"),
-            crate::policies::TUNED_TOLERANCE * 100.0
+            crate::rows::TUNED_SPEED_UP_FACTORS.map(|f| f.to_string()).join(" and ×"),
+            crate::rows::TUNED_TOLERANCE * 100.0
         )
     } else {
         smoothing

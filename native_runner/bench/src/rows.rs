@@ -1,7 +1,7 @@
 //! The rows of the paper's table the bench can run, how `--rows` picks them, and how a task's
 //! policies are trained with the `cpu` preset.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use volt_core::sim::tasks::TaskKind;
 use volt_policy::deploy::ActionDStart;
@@ -74,6 +74,15 @@ pub fn selected_rows(list: Option<&str>) -> Result<Vec<&'static str>, BenchError
     Ok(keys)
 }
 
+/// How far below the most validation successes a tuned row's faster candidate may fall, as a
+/// share of the validation rollouts: the 10 points within which the goal counts
+/// success as kept.
+pub const TUNED_TOLERANCE: f64 = 0.1;
+
+/// The factors a tuned row raises the paper's speed-up rate by, after the paper's rates
+/// themselves (maintain-speed stays at the paper's rate).
+pub const TUNED_SPEED_UP_FACTORS: [f64; 2] = [1.5, 2.0];
+
 /// A row of the comparison: how its policies are trained and run.
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -90,4 +99,40 @@ pub struct Row {
     /// A row tuned in closed loop: the rows it chooses among on validation scenes (slowest
     /// rates first), each trained as its own policy; empty for every other row.
     pub candidates: Vec<Row>,
+}
+
+impl Row {
+    /// A row whose policies train with `train` (resampling arguments; none for Normal Speed).
+    pub fn trained(key: &'static str, name: impl Into<String>, train: Vec<String>) -> Row {
+        Row { key, name: name.into(), train, action_d_of: None, labels: None, candidates: vec![] }
+    }
+
+    /// The same row, its labelling compared with the ground truth.
+    pub fn compared(self, labels: &Path) -> Row {
+        Row { labels: Some(labels.to_path_buf()), ..self }
+    }
+
+    /// The policies the row trains and validates: its own, or each of a tuned row's candidates.
+    pub fn trained_policies(&self) -> std::slice::Iter<'_, Row> {
+        if self.candidates.is_empty() {
+            std::slice::from_ref(self).iter()
+        } else {
+            self.candidates.iter()
+        }
+    }
+
+    /// The `--rates` the row trains at (`speed-up=4,maintain-speed=2`), "" for none.
+    pub fn rates(&self) -> &str {
+        self.flag("--rates").unwrap_or("")
+    }
+
+    /// The labels directory the row trains on (`--labels DIR`), if any.
+    pub fn train_labels(&self) -> Option<PathBuf> {
+        self.flag("--labels").map(PathBuf::from)
+    }
+
+    /// The value after `flag` in the row's training arguments.
+    fn flag(&self, flag: &str) -> Option<&str> {
+        self.train.iter().position(|a| a == flag).and_then(|i| self.train.get(i + 1)).map(String::as_str)
+    }
 }

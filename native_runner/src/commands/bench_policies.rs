@@ -26,7 +26,7 @@ pub struct BenchPoliciesArgs {
     pub rollouts: usize,
     /// Optimiser steps per policy (default with cpu and mid: what each task's Normal Speed policy of 100
     /// demos needed to pass 70 % here — 12000 for pick-and-place, which also learns Cartesian
-    /// targets, 6000 for the others; with paper: the preset's epochs).
+    /// targets, and tower-transfer, 6000 for the others; with paper: the preset's epochs).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Periods (20 Hz) before a rollout is stopped. Default: each task's own, about twice its
@@ -71,8 +71,9 @@ pub struct BenchPoliciesArgs {
     pub jobs: usize,
     /// The rows to train and report, comma-separated, of: normal, demo-d2, demo-d4, sail, vlm
     /// (with --endpoint), gt, volt-x2, volt-x4 (the ground truth, only speed-up downsampled),
-    /// xlarge, demospeedup, action-d2, action-d4, action-d2-a1, action-d4-a1 (Action-D from a_1,
-    /// as the paper writes it) (default: all). Normal Speed is always in: the other rows are
+    /// xlarge, tuned (the ground truth at rates chosen in closed loop on validation scenes),
+    /// demospeedup, action-d2, action-d4, action-d2-a1, action-d4-a1 (Action-D from a_1, as the
+    /// paper writes it) (default: all). Normal Speed is always in: the other rows are
     /// compared with it, Action-D runs it and DemoSpeedup's proxy is it.
     #[arg(long)]
     pub rows: Option<String>,
