@@ -56,6 +56,9 @@ VARIANTS = {
     "tracking-off": ({"--tracking-stop-rad": "100"}, "no tracking stop"),
     "max1800": ({"--max-steps": "1800"}, "1800 periods before a rollout is stopped"),
 }
+# The bench's per-task rollout limit where it differs from 900 (native_runner/bench/src/rows.rs,
+# `default_max_steps`): about twice the task's demos.
+TASK_MAX_STEPS = {"table-sorting": "3600"}
 __doc__ += "\n".join(f"    {name}: {text}" for name, (_, text) in VARIANTS.items()) + "\n"
 
 VALIDATION_SEEDS = range(20000, 30000)
@@ -144,10 +147,12 @@ def main():
     summary_path = os.path.join(args.out, "summary.json")
     summary = json.load(open(summary_path)) if os.path.exists(summary_path) else {"variants": {}}
     summary.update({"policy": args.policy, "task": args.task, "label": args.label,
-                    "seeds": f"{seeds.start}..{seeds.stop}", "bench_settings": BENCH_SETTINGS})
+                    "seeds": f"{seeds.start}..{seeds.stop}",
+                    "bench_settings": {**BENCH_SETTINGS, "--max-steps": TASK_MAX_STEPS.get(args.task, "900")}})
     for name in names:
         overrides, text = VARIANTS[name]
-        settings = {**BENCH_SETTINGS, **overrides}
+        task_settings = {"--max-steps": TASK_MAX_STEPS[args.task]} if args.task in TASK_MAX_STEPS else {}
+        settings = {**BENCH_SETTINGS, **task_settings, **overrides}
         call = [args.volt, "deploy", "--policy", args.policy, "--robot", "sim", "--task", args.task,
                 "--seeds", f"{seeds.start}..{seeds.stop}", "--onnxruntime", args.onnxruntime,
                 "--inference-threads", "1", "--json"]

@@ -1,10 +1,11 @@
 //! The experiment runner behind `volt bench policies`: the paper's comparison in simulation.
-//! [`policies::run`] plans each task's rows ([`rows`]), runs the `volt` calls that record
-//! demos, label, train, export and roll out ([`jobs`] as child processes, [`steps`] in this
-//! process through the binary's dispatcher), reads the rollouts back ([`rollouts`]), and
-//! writes each (row, training seed) as a committed cell ([`cells`]), and the tables from the
-//! cells ([`table`]), statistics ([`stats`]) and figures ([`report`]). [`demo`] is `volt demo`'s
-//! steps on simulated demos.
+//! [`policies::run`] plans each task's rows ([`plan`], [`rows`]), runs the `volt` calls that
+//! record demos, label, train and export ([`training`]) and roll out ([`rollouts`]; [`jobs`] as
+//! child processes, [`steps`] in this process through the binary's dispatcher), chooses each
+//! policy's execution on validation scenes ([`validation`]), and writes each (row, training
+//! seed) as a committed cell ([`cells`]), and the tables from the cells ([`table`]),
+//! statistics ([`stats`]) and figures ([`report`]). [`demo`] is `volt demo`'s steps on
+//! simulated demos.
 
 pub mod cells;
 pub mod demo;
