@@ -80,6 +80,19 @@ fn the_tower_falls_at_uniform_x4_but_not_with_ground_truth_labels() {
 }
 
 #[test]
+fn a_tower_left_standing_where_it_started_is_not_on_the_platform_rather_than_fallen() {
+    use super::scene::Scene;
+    use super::tasks::TaskMonitor;
+    use crate::robot::PANDA_READY_RAD;
+    let layout = super::tasks::layout(TaskKind::TowerTransfer, 3);
+    let mut scene = Scene::new(&SimConfig::default(), &layout.objects, PANDA_READY_RAD, 0.08).unwrap();
+    scene.hold(1.0);
+    let untouched = TaskMonitor::new(&layout).outcome(&scene);
+    assert_eq!(untouched.failure.as_deref(), Some("not on the platform"), "{}", untouched.detail);
+    assert!(untouched.detail.contains("stands"), "{}", untouched.detail);
+}
+
+#[test]
 fn bad_targets_are_refused_or_clamped_before_the_physics() {
     let d = demo(TaskKind::PlugInsertion, 2);
     let sim = SimConfig::default();

@@ -126,21 +126,23 @@ pub(super) fn plan(layout: &Layout, legs: &mut Vec<Leg>) {
 pub(super) fn judge(_monitor: &TaskMonitor, scene: &Scene) -> Judgement {
     let platform = scene.position_of("platform");
     let blocks = ["block-bottom", "block-middle", "block-top"].map(|n| scene.position_of(n));
-    let levels =
-        [PLATFORM_M[2], PLATFORM_M[2] + BLOCK_BOTTOM_M[2], PLATFORM_M[2] + BLOCK_BOTTOM_M[2] + BLOCK_UPPER_M[2]];
-    let stacked = (0..3).all(|i| (blocks[i].z - (platform.z + levels[i])).abs() < 0.006)
+    // Intact: each block on the one below, wherever the tower stands (on the table where it
+    // started, in the hand, or on the platform).
+    let intact = (blocks[1].z - blocks[0].z - BLOCK_BOTTOM_M[2]).abs() < 0.006
+        && (blocks[2].z - blocks[1].z - BLOCK_UPPER_M[2]).abs() < 0.006
         && horizontal(blocks[1], blocks[0]) < 0.015
         && horizontal(blocks[2], blocks[1]) < 0.015;
-    let on_platform = horizontal(blocks[0], platform) < PLATFORM_M[0] / 2.0;
-    let detail = if stacked && on_platform {
+    let on_platform = (blocks[0].z - (platform.z + PLATFORM_M[2])).abs() < 0.006
+        && horizontal(blocks[0], platform) < PLATFORM_M[0] / 2.0;
+    let detail = if intact && on_platform {
         "the tower stands on the platform".to_string()
-    } else if !stacked {
+    } else if !intact {
         format!("the tower fell (block heights {:.3}, {:.3}, {:.3} m)", blocks[0].z, blocks[1].z, blocks[2].z)
     } else {
-        "the tower is not on the platform".to_string()
+        format!("the tower stands, not on the platform (its bottom at {:.3} m)", blocks[0].z)
     };
     let failure = first_failure(&[
-        (!stacked, "tower fell"),
+        (!intact, "tower fell"),
         (!on_platform, "not on the platform"),
         (!released(scene, "block-bottom"), "not released"),
     ]);
