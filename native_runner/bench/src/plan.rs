@@ -13,6 +13,7 @@ use volt_policy::deploy::ActionDStart;
 
 use crate::jobs::fresh;
 use crate::report::short_rates;
+use crate::rollouts::{Execution, Rollouts, Scenes};
 use crate::rows::{Row, TUNED_SPEED_UP_FACTORS};
 use crate::steps::{path as p, replay_summary, s, same_episodes, step, Runner};
 use crate::{BenchError, BenchSpec};
@@ -57,13 +58,22 @@ impl TaskFiles {
         self.dir.join("runs").join(format!("{}-seed{seed}", row_name.replace([' ', '(', ')', '/', '×'], "_")))
     }
 
-    /// The policy a row's rollouts run and how its chunks are thinned: its own, or for an
-    /// Action-D row the policy of the row it thins, every n-th action from where it starts.
-    pub fn rolled_out(&self, row: &Row, seed: usize) -> (PathBuf, (usize, ActionDStart)) {
-        match &row.action_d_of {
-            Some((of, n, start)) => (self.policy_run(of, seed), (*n, *start)),
-            None => (self.policy_run(&row.name, seed), (1, ActionDStart::Window)),
-        }
+    /// A batch of a row's rollouts on `scenes` at `execution`, and the run whose policy it
+    /// rolls out: its own, or for an Action-D row the policy of the row it thins, every n-th
+    /// action from where it starts.
+    pub fn rollouts(
+        &self,
+        args: &BenchSpec,
+        row: &Row,
+        seed: usize,
+        scenes: Scenes,
+        execution: Execution,
+    ) -> (PathBuf, Rollouts) {
+        let (run, action_d, action_d_start) = match &row.action_d_of {
+            Some((of, n, start)) => (self.policy_run(of, seed), *n, *start),
+            None => (self.policy_run(&row.name, seed), 1, ActionDStart::Window),
+        };
+        (run, Rollouts { scenes, max_steps: args.max_steps(self.task), execution, action_d, action_d_start })
     }
 
     /// DemoSpeedup's labels; its proxy is the first Normal Speed policy.

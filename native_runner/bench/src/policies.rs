@@ -23,7 +23,7 @@ use crate::cells::{
 use crate::jobs::{run_jobs, Job};
 use crate::plan::{plan_rows, record_demos, TaskFiles};
 use crate::report::{figure, intro, success_time_figure, table_markdown};
-use crate::rollouts::{executions, rollouts_file, rollouts_job, Rollouts, Scenes};
+use crate::rollouts::{executions, rollouts_file, rollouts_job, Scenes};
 use crate::rows::{selected_rows, Row, ROW_KEYS};
 use crate::stats::clears_the_bar;
 use crate::steps::{agreement, path as p, s, step, Runner};
@@ -169,10 +169,7 @@ fn run_task(
         .collect();
     let choices = choose(args, &files, &rows, &policies, library, out)?;
     let evaluation_batch = |key: PolicyKey| {
-        let (run, (action_d, action_d_start)) = files.rolled_out(choices.policy_row(&rows, key), key.1);
-        let execution = choices.execution[&key];
-        let scenes = Scenes::Evaluation;
-        (run, Rollouts { scenes, max_steps: args.max_steps(task), execution, action_d, action_d_start })
+        files.rollouts(args, choices.policy_row(&rows, key), key.1, Scenes::Evaluation, choices.execution[&key])
     };
     let evaluations = policies
         .iter()

@@ -13,9 +13,7 @@ use serde_json::{json, Value};
 use crate::jobs::run_jobs;
 use crate::plan::TaskFiles;
 use crate::report::short_rates;
-use crate::rollouts::{
-    executions, read_evaluation, rollouts_file, rollouts_job, Evaluated, Execution, Rollouts, Scenes,
-};
+use crate::rollouts::{executions, read_evaluation, rollouts_file, rollouts_job, Evaluated, Execution, Scenes};
 use crate::rows::{Row, TUNED_TOLERANCE};
 use crate::stats::{choose_fastest_within, choose_setting, lead_within_chance, mean_se};
 use crate::{BenchError, BenchSpec};
@@ -50,19 +48,6 @@ fn row_executions(args: &BenchSpec, row: &Row) -> Vec<Execution> {
     all.into_iter().filter(|e| row.action_d_of.is_none() || e.guidance == first_weight).collect()
 }
 
-/// A policy's validation rollouts at one execution.
-fn validation_batch(
-    args: &BenchSpec,
-    files: &TaskFiles,
-    row: &Row,
-    seed: usize,
-    execution: Execution,
-) -> (std::path::PathBuf, Rollouts) {
-    let (run, (action_d, action_d_start)) = files.rolled_out(row, seed);
-    let scenes = Scenes::Validation;
-    (run, Rollouts { scenes, max_steps: args.max_steps(files.task), execution, action_d, action_d_start })
-}
-
 /// Runs the validation rollouts of `policies` (--jobs at a time) and chooses each one's
 /// execution, and a tuned row's candidate, printing what chose them.
 pub fn choose(
@@ -81,7 +66,9 @@ pub fn choose(
                 let executions = row_executions(args, row);
                 let validated = executions.len() > 1 || !rows[r].candidates.is_empty();
                 let executions = if validated { executions } else { vec![] };
-                executions.into_iter().map(move |execution| validation_batch(args, files, row, seed, execution))
+                executions
+                    .into_iter()
+                    .map(move |execution| files.rollouts(args, row, seed, Scenes::Validation, execution))
             })
         })
         .filter_map(|(run, batch)| rollouts_job(&run, files.task, args, batch, library))
@@ -200,7 +187,7 @@ fn validate(
 ) -> Result<(Vec<(Execution, Evaluated)>, Execution), BenchError> {
     let mut validated = Vec::new();
     for execution in row_executions(args, row) {
-        let (run, batch) = validation_batch(args, files, row, seed, execution);
+        let (run, batch) = files.rollouts(args, row, seed, Scenes::Validation, execution);
         validated.push((execution, read_evaluation(&rollouts_file(&run, args, batch))?));
     }
     let execution = choose_setting(&validated);
