@@ -14,7 +14,7 @@ use volt_policy::deploy::ActionDStart;
 use crate::jobs::fresh;
 use crate::report::short_rates;
 use crate::rollouts::{Execution, Rollouts, Scenes};
-use crate::rows::{Row, TUNED_SPEED_UP_FACTORS};
+use crate::rows::{share_repeated_trainings, Row, TUNED_SPEED_UP_FACTORS};
 use crate::steps::{path as p, replay_summary, s, same_episodes, step, Runner};
 use crate::{BenchError, BenchSpec};
 
@@ -54,8 +54,8 @@ impl TaskFiles {
     }
 
     /// The run directory of a row's policy of one training seed.
-    pub fn policy_run(&self, row_name: &str, seed: usize) -> PathBuf {
-        self.dir.join("runs").join(format!("{}-seed{seed}", row_name.replace([' ', '(', ')', '/', '×'], "_")))
+    pub fn policy_run(&self, run: &str, seed: usize) -> PathBuf {
+        self.dir.join("runs").join(format!("{}-seed{seed}", run.replace([' ', '(', ')', '/', '×'], "_")))
     }
 
     /// A batch of a row's rollouts on `scenes` at `execution`, and the run whose policy it
@@ -71,7 +71,7 @@ impl TaskFiles {
     ) -> (PathBuf, Rollouts) {
         let (run, action_d, action_d_start) = match &row.action_d_of {
             Some((of, n, start)) => (self.policy_run(of, seed), *n, *start),
-            None => (self.policy_run(&row.name, seed), 1, ActionDStart::Window),
+            None => (self.policy_run(&row.run, seed), 1, ActionDStart::Window),
         };
         (run, Rollouts { scenes, max_steps: args.max_steps(self.task), execution, action_d, action_d_start })
     }
@@ -207,6 +207,7 @@ pub fn plan_rows(
     ] {
         rows.push(Row { action_d_of: Some((s("Normal Speed"), n, start)), ..Row::trained(key, name, vec![]) });
     }
+    share_repeated_trainings(&mut rows);
     rows.retain(|row| wants(row.key));
     Ok(rows)
 }

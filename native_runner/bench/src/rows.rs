@@ -89,6 +89,9 @@ pub struct Row {
     /// Its `--rows` key.
     pub key: &'static str,
     pub name: String,
+    /// The name its run directories take (`<run>-seed<n>`): its own, or that of the first row
+    /// that trains the same way ([`share_repeated_trainings`]).
+    pub run: String,
     /// Extra `volt train` arguments (resampling).
     pub train: Vec<String>,
     /// Trained policies of another row run with Action-D, every n-th action from where the
@@ -104,7 +107,8 @@ pub struct Row {
 impl Row {
     /// A row whose policies train with `train` (resampling arguments; none for Normal Speed).
     pub fn trained(key: &'static str, name: impl Into<String>, train: Vec<String>) -> Row {
-        Row { key, name: name.into(), train, action_d_of: None, labels: None, candidates: vec![] }
+        let name = name.into();
+        Row { key, run: name.clone(), name, train, action_d_of: None, labels: None, candidates: vec![] }
     }
 
     /// The same row, its labelling compared with the ground truth.
@@ -134,5 +138,26 @@ impl Row {
     /// The value after `flag` in the row's training arguments.
     fn flag(&self, flag: &str) -> Option<&str> {
         self.train.iter().position(|a| a == flag).and_then(|i| self.train.get(i + 1)).map(String::as_str)
+    }
+}
+
+/// Points every trained policy whose training arguments repeat an earlier one's at that one's
+/// run: the same data, seed and steps train the same policy (training is deterministic), so it
+/// is trained once. VOLT xLarge is the ground-truth row at the paper's rates when no higher
+/// rung of its ladder replays; a tuned row's first candidate is always that row.
+pub fn share_repeated_trainings(rows: &mut [Row]) {
+    fn share(policy: &mut Row, seen: &mut Vec<(Vec<String>, String)>) {
+        match seen.iter().find(|(train, _)| *train == policy.train) {
+            Some((_, run)) => policy.run = run.clone(),
+            None => seen.push((policy.train.clone(), policy.run.clone())),
+        }
+    }
+    let mut seen = Vec::new();
+    for row in rows.iter_mut().filter(|row| row.action_d_of.is_none()) {
+        if row.candidates.is_empty() {
+            share(row, &mut seen);
+        } else {
+            row.candidates.iter_mut().for_each(|candidate| share(candidate, &mut seen));
+        }
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::report::counted_cause;
 use crate::rollouts::Evaluated;
-use crate::rows::{selected_rows, ROW_KEYS};
+use crate::rows::{selected_rows, share_repeated_trainings, Row, ROW_KEYS};
 use crate::stats::*;
 use crate::steps::{planned_training, same_episodes};
 use volt_core::sim::tasks::TaskKind;
@@ -164,4 +164,39 @@ fn a_files_hash_is_its_sha256_and_a_folders_covers_names_and_contents() {
     let folder = crate::cells::sha256_of(dir.path()).unwrap();
     std::fs::rename(&file, dir.path().join("other.bpk")).unwrap();
     assert_ne!(crate::cells::sha256_of(dir.path()).unwrap(), folder, "a renamed file changes the folder's hash");
+}
+
+#[test]
+fn a_row_that_trains_like_an_earlier_one_shares_its_run() {
+    let paper = |name: &str| {
+        Row::trained(
+            "gt",
+            name,
+            vec!["--labels".into(), "gt".into(), "--rates".into(), "speed-up=4,maintain-speed=2".into()],
+        )
+    };
+    let tuned = Row {
+        candidates: vec![
+            paper("VOLT (GT phases)"),
+            Row::trained("tuned", "faster", vec!["--uniform".into(), "3".into()]),
+        ],
+        ..Row::trained("tuned", "tuned", vec![])
+    };
+    let action_d = Row {
+        action_d_of: Some(("Normal Speed".into(), 2, volt_policy::deploy::ActionDStart::Window)),
+        ..Row::trained("action-d2", "Action-D ×2", vec![])
+    };
+    let mut rows = vec![
+        Row::trained("normal", "Normal Speed", vec![]),
+        Row::trained("demo-d2", "Demo-D ×2", vec!["--uniform".into(), "2".into()]),
+        paper("VOLT (GT phases)"),
+        paper("VOLT xLarge (×4/×2)"),
+        tuned,
+        action_d,
+    ];
+    share_repeated_trainings(&mut rows);
+    let runs: Vec<&str> = rows.iter().map(|row| row.run.as_str()).collect();
+    assert_eq!(runs, ["Normal Speed", "Demo-D ×2", "VOLT (GT phases)", "VOLT (GT phases)", "tuned", "Action-D ×2"]);
+    let candidates: Vec<&str> = rows[4].candidates.iter().map(|row| row.run.as_str()).collect();
+    assert_eq!(candidates, ["VOLT (GT phases)", "faster"]);
 }

@@ -20,7 +20,7 @@ pub const TRAIN_REPORT: &str = "train.json";
 /// reusable policy is there.
 pub fn training_job(args: &BenchSpec, files: &TaskFiles, row: &Row, seed: usize, needed: bool) -> Option<Job> {
     let (steps, action_space) = task_training(args, files.task);
-    let run = files.policy_run(&row.name, seed);
+    let run = files.policy_run(&row.run, seed);
     let onnx = run.join("policy.onnx");
     let label_report = row.train_labels().map(|dir| dir.join(LABEL_REPORT));
     let inputs: Vec<&Path> = [Some(files.recorded.as_path()), label_report.as_deref()].into_iter().flatten().collect();
