@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """The first grasp of each rollout, from `volt deploy --trace` (standard library only).
 
-For every rollout in a trace: the period at which the gripper's target first closes, the
-finger gap some time later, the joint-space speed of the arm over the 0.2 s before the close,
+For every rollout in a trace: the period at which the gripper's target first closes and stays
+closed for a while (0.75 s), the finger gap then, the joint-space speed of the arm over the 0.2 s before the close,
 and the outcome from `volt deploy --json`'s report of the same run. The gap tells the grasp:
 about the object's width (pick-and-place's cup is a cylinder 60 mm across) when the fingers
 close across its centre, less when they close on a chord off its centre (or on its rim), more
@@ -35,12 +35,14 @@ def first_grasps(trace_path, closed_below_m, settle_s):
     settle = round(settle_s / PERIOD_S)
     lookback = round(0.2 / PERIOD_S)
     for seed, rows in sorted(by_seed.items()):
-        closes = [i for i, r in enumerate(rows) if r["target_gripper_m"] and float(r["target_gripper_m"]) < closed_below_m]
-        if not closes:
+        closed = [bool(r["target_gripper_m"]) and float(r["target_gripper_m"]) < closed_below_m for r in rows]
+        # The first close that lasts settle_s (a target that closes for a period or two and
+        # opens again grasps nothing).
+        i = next((i for i in range(len(rows) - settle) if all(closed[i : i + settle + 1])), None)
+        if i is None:
             yield seed, None, None, None
             continue
-        i = closes[0]
-        gap = float(rows[min(i + settle, len(rows) - 1)]["gripper_m"])
+        gap = float(rows[i + settle]["gripper_m"])
         joints = lambda j: [float(rows[j][f"q{k}_rad"]) for k in range(1, 8)]
         before = max(i - lookback, 0)
         speed = sum((a - b) ** 2 for a, b in zip(joints(i), joints(before))) ** 0.5 / max((i - before) * PERIOD_S, PERIOD_S)
@@ -56,7 +58,7 @@ def main():
     parser.add_argument("--object-width-m", type=float, default=0.06, help="the grasped object's width across the fingers")
     parser.add_argument("--centred-within-m", type=float, default=0.003, help="a gap this close to the width is a centred grasp")
     parser.add_argument("--missed-below-m", type=float, default=0.005, help="a gap below this closed on air")
-    parser.add_argument("--settle-s", type=float, default=0.75, help="time after the close at which the gap is read")
+    parser.add_argument("--settle-s", type=float, default=0.75, help="how long the target stays closed, and when the gap is read")
     args = parser.parse_args()
     try:
         with open(args.report) as f:
