@@ -37,7 +37,7 @@ pub fn partial(path: &Path) -> PathBuf {
 
 /// Runs `jobs` as child processes of this executable, `parallel` at a time: each training or
 /// rollout batch runs on about one core, so two cores run two at once. A job listed twice (the
-/// same log: a tuned row's candidate that is another row's policy) runs once.
+/// same log: rows that share a run, [`crate::rows::share_repeated_trainings`]) runs once.
 pub fn run_jobs(jobs: Vec<Job>, parallel: usize, out: &mut dyn Write) -> Result<(), BenchError> {
     let exe =
         std::env::current_exe().map_err(|e| BenchError::invalid(format!("cannot find the volt executable: {e}")))?;
