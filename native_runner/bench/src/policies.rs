@@ -1,5 +1,5 @@
 //! The paper's comparison (`volt bench policies`) in simulation, every step a `volt` command
-//! printed as it runs. Per task ([`run_task`]): the rows and the demos, labels and replays they
+//! printed as it runs. Per task (`run_task`): the rows and the demos, labels and replays they
 //! need ([`crate::plan`]); the policies still to train ([`crate::training`]), DemoSpeedup's
 //! labels once its proxy (the Normal Speed policy) is trained; each policy's execution chosen
 //! on validation scenes ([`crate::validation`]); the evaluation rollouts; each (row, training
