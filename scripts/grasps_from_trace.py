@@ -2,8 +2,8 @@
 """The first grasp of each rollout, from `volt deploy --trace` (standard library only).
 
 For every rollout in a trace: the period at which the gripper's target first closes and stays
-closed for a while (0.75 s), the finger gap then, the joint-space speed of the arm over the 0.2 s before the close,
-and the outcome from `volt deploy --json`'s report of the same run. The gap tells the grasp:
+closed for a while (0.75 s), the finger gap then, the joint-space speed of the arm over the
+0.2 s before the close, and the outcome from `volt deploy --json`'s report of the same run. The gap tells the grasp:
 about the object's width (pick-and-place's cup is a cylinder 60 mm across) when the fingers
 close across its centre, less when they close on a chord off its centre (or on its rim), more
 when the object is held tilted, and almost nothing when they close on air.
@@ -73,9 +73,13 @@ def main():
             return "missed"
         return "centred" if abs(gap - args.object_width_m) <= args.centred_within_m else "off-centre"
 
+    try:
+        grasps = list(first_grasps(args.trace, args.closed_below_m, args.settle_s))
+    except (OSError, KeyError, ValueError) as e:
+        sys.exit(f"{args.trace}: not a `volt deploy --trace` CSV ({type(e).__name__}: {e}; it needs the columns seed, q1_rad…q7_rad, gripper_m, target_gripper_m)")
     counts = collections.Counter()
     speeds = collections.defaultdict(list)
-    for seed, period, gap, speed in first_grasps(args.trace, args.closed_below_m, args.settle_s):
+    for seed, period, gap, speed in grasps:
         if seed not in outcome:
             sys.exit(f"{args.report}: no rollout of seed {seed} (the trace and the report must be of the same run)")
         success = bool(outcome[seed]["success"])
