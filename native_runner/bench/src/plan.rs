@@ -14,7 +14,7 @@ use volt_policy::deploy::ActionDStart;
 use crate::jobs::fresh;
 use crate::report::short_rates;
 use crate::rollouts::{Execution, Rollouts, Scenes};
-use crate::rows::{share_repeated_trainings, Row, TUNED_SPEED_UP_FACTORS};
+use crate::rows::{row_name, share_repeated_trainings, Row, TUNED_SPEED_UP_FACTORS};
 use crate::steps::{path as p, replay_summary, s, same_episodes, step, Runner};
 use crate::{BenchError, BenchSpec};
 
@@ -134,19 +134,19 @@ pub fn plan_rows(
         step(runner, &call, out, err)?;
     }
     let mut rows = vec![
-        Row::trained("normal", "Normal Speed", vec![]),
-        Row::trained("demo-d2", "Demo-D ×2", vec![s("--uniform"), s("2")]),
-        Row::trained("demo-d4", "Demo-D ×4", vec![s("--uniform"), s("4")]),
-        Row::trained("sail", "SAIL", at(&sail, &rates_arg)).compared(&sail),
+        Row::named("normal", vec![]),
+        Row::named("demo-d2", vec![s("--uniform"), s("2")]),
+        Row::named("demo-d4", vec![s("--uniform"), s("4")]),
+        Row::named("sail", at(&sail, &rates_arg)).compared(&sail),
     ];
     if let Some(endpoint) = args.endpoint.as_ref().filter(|_| wants("vlm")) {
         let vlm = vlm_labels(args, files, endpoint, runner, out, err)?;
-        rows.push(Row::trained("vlm", "VOLT (VLM)", at(&vlm, &rates_arg)).compared(&vlm));
+        rows.push(Row::named("vlm", at(&vlm, &rates_arg)).compared(&vlm));
     }
-    rows.push(Row::trained("gt", "VOLT (GT phases)", at(truth, &rates_arg)).compared(truth));
+    rows.push(Row::named("gt", at(truth, &rates_arg)).compared(truth));
     // Section 4's "VOLT ×2/×4": only the speed-up frames downsampled, maintain-speed kept whole.
-    for (key, name, n) in [("volt-x2", "VOLT ×2 (speed-up only)", 2), ("volt-x4", "VOLT ×4 (speed-up only)", 4)] {
-        rows.push(Row::trained(key, name, at(truth, &format!("speed-up={n},maintain-speed=1"))));
+    for (key, n) in [("volt-x2", 2), ("volt-x4", 4)] {
+        rows.push(Row::named(key, at(truth, &format!("speed-up={n},maintain-speed=1"))));
     }
 
     // VOLT xLarge: the ground-truth labels at the highest rates of a ladder whose replay still
@@ -172,7 +172,7 @@ pub fn plan_rows(
             xlarge = candidate;
         }
     }
-    rows.push(Row::trained("xlarge", format!("VOLT xLarge ({})", short_rates(&xlarge)), at(truth, &xlarge)));
+    rows.push(Row::trained("xlarge", format!("{} ({})", row_name("xlarge"), short_rates(&xlarge)), at(truth, &xlarge)));
     // Beyond the paper: the ground-truth labels at rates tuned in closed loop. The candidates
     // are the paper's rates and their speed-up rate raised by each factor (maintain-speed kept
     // where it is: precision is where speed costs success), each while its open-loop replay
@@ -181,31 +181,29 @@ pub fn plan_rows(
     if wants("tuned") {
         let as_recorded = replay(None, "x1")?;
         // The paper's rates: the ground-truth row's own policy.
-        let mut candidates = vec![Row::trained("tuned", "VOLT (GT phases)", at(truth, &rates_arg)).compared(truth)];
+        let mut candidates = vec![Row::trained("tuned", row_name("gt"), at(truth, &rates_arg)).compared(truth)];
         for factor in TUNED_SPEED_UP_FACTORS {
             let faster = Rates { speed_up: rates.speed_up * factor, ..rates }.to_string();
             if replay(Some(&faster), &format!("tuned-speed-up{}", rates.speed_up * factor))? + 1 < as_recorded {
                 break;
             }
-            let name = format!("VOLT (GT phases) {}", short_rates(&faster));
+            let name = format!("{} {}", row_name("gt"), short_rates(&faster));
             candidates.push(Row::trained("tuned", name, at(truth, &faster)).compared(truth));
         }
-        rows.push(Row {
-            candidates,
-            ..Row::trained("tuned", "VOLT (rates tuned in closed loop)", vec![]).compared(truth)
-        });
+        rows.push(Row { candidates, ..Row::named("tuned", vec![]).compared(truth) });
     }
     let demospeedup = files.demospeedup_labels();
-    rows.push(Row::trained("demospeedup", "DemoSpeedup", at(&demospeedup, &rates_arg)).compared(&demospeedup));
+    rows.push(Row::named("demospeedup", at(&demospeedup, &rates_arg)).compared(&demospeedup));
     // Action-D on the Normal Speed policies: every n-th action from the window's start, and
     // a_1, a_{1+n}, … from the observation step's action as the paper writes it.
-    for (key, name, n, start) in [
-        ("action-d2", "Action-D ×2", 2, ActionDStart::Window),
-        ("action-d4", "Action-D ×4", 4, ActionDStart::Window),
-        ("action-d2-a1", "Action-D ×2 (a₁, a₁₊ₙ, …)", 2, ActionDStart::Current),
-        ("action-d4-a1", "Action-D ×4 (a₁, a₁₊ₙ, …)", 4, ActionDStart::Current),
+    for (key, n, start) in [
+        ("action-d2", 2, ActionDStart::Window),
+        ("action-d4", 4, ActionDStart::Window),
+        ("action-d2-a1", 2, ActionDStart::Current),
+        ("action-d4-a1", 4, ActionDStart::Current),
     ] {
-        rows.push(Row { action_d_of: Some((s("Normal Speed"), n, start)), ..Row::trained(key, name, vec![]) });
+        let of = s(row_name("normal"));
+        rows.push(Row { action_d_of: Some((of, n, start)), ..Row::named(key, vec![]) });
     }
     share_repeated_trainings(&mut rows);
     rows.retain(|row| wants(row.key));

@@ -24,7 +24,7 @@ use crate::jobs::{run_jobs, Job};
 use crate::plan::{plan_rows, record_demos, TaskFiles};
 use crate::report::{figure, intro, success_time_figure, table_markdown};
 use crate::rollouts::{executions, rollouts_file, rollouts_job, Scenes};
-use crate::rows::{selected_rows, Row, ROW_KEYS};
+use crate::rows::{row_keys, selected_rows, Row};
 use crate::stats::clears_the_bar;
 use crate::steps::{agreement, path as p, s, step, Runner};
 use crate::table::{row_cells, task_table, RowCells};
@@ -303,7 +303,7 @@ fn report_from_cells(args: &BenchSpec, out: &mut dyn Write) -> Result<(), BenchE
         let current = |cell: &Cell| cell.config["run"] == run;
         let cells = task_cells(&args.cells, task.name())?;
         // Every row asked for, the VLM's too: without cells it says what it needs to run.
-        let keys: Vec<&str> = ROW_KEYS.iter().copied().filter(|key| wanted.contains(key)).collect();
+        let keys: Vec<&str> = row_keys().filter(|key| wanted.contains(key)).collect();
         let mut rows = row_cells(&keys, &cells, args.seeds, &current);
         for row in rows.iter_mut().filter(|r| r.key == "vlm" && r.cells.iter().all(Option::is_none)) {
             row.name = "VLM (no cell: runs with --endpoint)".to_string();

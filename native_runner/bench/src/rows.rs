@@ -29,24 +29,35 @@ pub fn task_training(args: &BenchSpec, task: TaskKind) -> (Option<u64>, Option<A
     (args.steps.or(by_steps.then_some(steps)), by_steps.then_some(action_space))
 }
 
-/// The rows `--rows` names, in the report's order.
-pub const ROW_KEYS: [&str; 15] = [
-    "normal",
-    "demo-d2",
-    "demo-d4",
-    "sail",
-    "vlm",
-    "gt",
-    "volt-x2",
-    "volt-x4",
-    "xlarge",
-    "tuned",
-    "demospeedup",
-    "action-d2",
-    "action-d4",
-    "action-d2-a1",
-    "action-d4-a1",
+/// The rows `--rows` names, in the report's order: key and name (VOLT xLarge's name gains the
+/// rates it chose where it runs).
+pub const ROWS: [(&str, &str); 15] = [
+    ("normal", "Normal Speed"),
+    ("demo-d2", "Demo-D ×2"),
+    ("demo-d4", "Demo-D ×4"),
+    ("sail", "SAIL"),
+    ("vlm", "VOLT (VLM)"),
+    ("gt", "VOLT (GT phases)"),
+    ("volt-x2", "VOLT ×2 (speed-up only)"),
+    ("volt-x4", "VOLT ×4 (speed-up only)"),
+    ("xlarge", "VOLT xLarge"),
+    ("tuned", "VOLT (rates tuned in closed loop)"),
+    ("demospeedup", "DemoSpeedup"),
+    ("action-d2", "Action-D ×2"),
+    ("action-d4", "Action-D ×4"),
+    ("action-d2-a1", "Action-D ×2 (a₁, a₁₊ₙ, …)"),
+    ("action-d4-a1", "Action-D ×4 (a₁, a₁₊ₙ, …)"),
 ];
+
+/// Every row's key, in the report's order.
+pub fn row_keys() -> impl Iterator<Item = &'static str> {
+    ROWS.iter().map(|&(key, _)| key)
+}
+
+/// The name of the row `key` stands for (empty if it names none).
+pub fn row_name(key: &str) -> &'static str {
+    ROWS.iter().find(|&&(k, _)| k == key).map_or("", |&(_, name)| name)
+}
 
 /// The control periods (20 Hz) a rollout may take unless `--max-steps` says: about twice the
 /// task's demos (20–25 s; table sorting's 85 s), so that a policy as slow as the demos still
@@ -61,13 +72,14 @@ pub fn default_max_steps(task: TaskKind) -> usize {
 /// The row keys `--rows` asks for (every row without it); Normal Speed always, since the other
 /// rows are compared with it, Action-D runs it and DemoSpeedup's proxy is it.
 pub fn selected_rows(list: Option<&str>) -> Result<Vec<&'static str>, BenchError> {
-    let Some(list) = list else { return Ok(ROW_KEYS.to_vec()) };
+    let Some(list) = list else { return Ok(row_keys().collect()) };
     let mut keys = vec!["normal"];
     for name in list.split(',').map(str::trim).filter(|name| !name.is_empty()) {
-        let key = ROW_KEYS.iter().find(|key| key.eq_ignore_ascii_case(name)).ok_or_else(|| {
-            BenchError::invalid(format!("--rows: unknown row \"{name}\"; the rows are {}", ROW_KEYS.join(", ")))
+        let key = row_keys().find(|key| key.eq_ignore_ascii_case(name)).ok_or_else(|| {
+            let keys: Vec<&str> = row_keys().collect();
+            BenchError::invalid(format!("--rows: unknown row \"{name}\"; the rows are {}", keys.join(", ")))
         })?;
-        if !keys.contains(key) {
+        if !keys.contains(&key) {
             keys.push(key);
         }
     }
@@ -109,6 +121,11 @@ impl Row {
     pub fn trained(key: &'static str, name: impl Into<String>, train: Vec<String>) -> Row {
         let name = name.into();
         Row { key, run: name.clone(), name, train, action_d_of: None, labels: None, candidates: vec![] }
+    }
+
+    /// The row `key` under its name in [`ROWS`], its policies trained with `train`.
+    pub fn named(key: &'static str, train: Vec<String>) -> Row {
+        Row::trained(key, row_name(key), train)
     }
 
     /// The same row, its labelling compared with the ground truth.

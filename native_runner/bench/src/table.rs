@@ -9,6 +9,7 @@ use serde_json::{json, Value};
 
 use crate::cells::Cell;
 use crate::rollouts::Evaluated;
+use crate::rows::row_name;
 use crate::stats::{anova, anova_groups, count_failures, fisher_exact, mean_se};
 
 /// One row of the table: its key, its name, and the cells of its seeds (None: missing), each
@@ -31,8 +32,12 @@ pub fn row_cells<'a>(
         .map(|&key| {
             let cells: Vec<Option<(&Cell, bool)>> =
                 (0..seeds).map(|seed| cells.get(&(key.to_string(), seed)).map(|c| (c, current(c)))).collect();
-            let name =
-                cells.iter().flatten().map(|(c, _)| c.row_name.clone()).next().unwrap_or_else(|| key.to_string());
+            let name = cells
+                .iter()
+                .flatten()
+                .map(|(c, _)| c.row_name.clone())
+                .next()
+                .unwrap_or_else(|| row_name(key).to_string());
             RowCells { key, name, cells }
         })
         .collect()

@@ -2,7 +2,7 @@
 
 use crate::report::counted_cause;
 use crate::rollouts::Evaluated;
-use crate::rows::{selected_rows, share_repeated_trainings, Row, ROW_KEYS};
+use crate::rows::{row_keys, selected_rows, share_repeated_trainings, Row};
 use crate::stats::*;
 use crate::steps::{planned_training, same_episodes};
 use volt_core::sim::tasks::TaskKind;
@@ -120,11 +120,20 @@ fn seventy_percent_is_counted_in_whole_rollouts() {
 
 #[test]
 fn rows_are_chosen_by_key_with_normal_speed_always_in() {
-    assert_eq!(selected_rows(None).unwrap(), ROW_KEYS.to_vec());
+    assert_eq!(selected_rows(None).unwrap(), row_keys().collect::<Vec<_>>());
     assert_eq!(selected_rows(Some("SAIL, demospeedup,sail")).unwrap(), vec!["normal", "sail", "demospeedup"]);
     assert_eq!(selected_rows(Some("normal")).unwrap(), vec!["normal"]);
     let message = selected_rows(Some("sail,volt-xl")).unwrap_err().to_string();
     assert!(message.contains("volt-xl") && message.contains("xlarge"), "{message}");
+}
+
+#[test]
+fn a_row_without_cells_is_named_as_the_report_names_it() {
+    let cells = std::collections::BTreeMap::new();
+    let rows = crate::table::row_cells(&["demo-d2", "action-d4-a1"], &cells, 3, &|_| true);
+    let names: Vec<&str> = rows.iter().map(|row| row.name.as_str()).collect();
+    assert_eq!(names, ["Demo-D ×2", "Action-D ×4 (a₁, a₁₊ₙ, …)"]);
+    assert!(rows.iter().all(|row| row.cells.len() == 3 && row.cells.iter().all(Option::is_none)));
 }
 
 #[test]
