@@ -127,9 +127,12 @@ pub fn table_markdown(table: &[Value], args: &BenchSpec) -> String {
         let num = |v: &Value, digits: usize| {
             v.as_f64().map_or("–".to_string(), |x| if x.is_finite() { format!("{x:.digits$}") } else { "–".into() })
         };
-        // The success's standard error is over training seeds: none with one.
-        let success_se = match args.seeds {
-            1 => String::new(),
+        // Cells present of those asked for; missing ones and ones of another configuration marked.
+        let count = |key: &str| r[key].as_u64().unwrap_or(0);
+        let present = count("cells") - count("cells_missing");
+        // The success's standard error is over training seeds: none with one present.
+        let success_se = match present {
+            0 | 1 => String::new(),
             _ => format!(" ± {:.0}", r["success_se"].as_f64().unwrap_or(0.0) * 100.0),
         };
         // With several executions, the last column: the one each seed's policy chose.
@@ -159,9 +162,7 @@ pub fn table_markdown(table: &[Value], args: &BenchSpec) -> String {
         } else {
             String::new()
         };
-        // Cells present of those asked for; missing ones and ones of another configuration marked.
-        let count = |key: &str| r[key].as_u64().unwrap_or(0);
-        let mut cells = format!("{}/{}", count("cells") - count("cells_missing"), count("cells"));
+        let mut cells = format!("{present}/{}", count("cells"));
         if count("cells_stale") > 0 {
             cells.push_str(&format!(" ({} of another configuration)", count("cells_stale")));
         }

@@ -209,3 +209,38 @@ fn a_row_that_trains_like_an_earlier_one_shares_its_run() {
     let candidates: Vec<&str> = rows[4].candidates.iter().map(|row| row.run.as_str()).collect();
     assert_eq!(candidates, ["VOLT (GT phases)", "faster"]);
 }
+
+#[test]
+fn a_success_rate_has_a_standard_error_only_over_two_seeds_or_more() {
+    let spec = crate::BenchSpec {
+        tasks: vec![TaskKind::PushCup],
+        preset: "cpu".into(),
+        demos: 100,
+        seeds: 3,
+        rollouts: 20,
+        steps: None,
+        max_steps: None,
+        smooth_sigma: vec![2.0],
+        guidance: vec![0.5],
+        validation_rollouts: 10,
+        blend_steps: 3,
+        endpoint: None,
+        model: None,
+        out: "out".into(),
+        jobs: 1,
+        rows: None,
+        onnxruntime: None,
+        device: "cpu".into(),
+        cells: "cells".into(),
+        report_only: true,
+    };
+    let row = |name: &str, missing: u64, successes: u64, rollouts: u64, se: f64| {
+        serde_json::json!({
+            "row": name, "cells": 3, "cells_missing": missing, "success": successes as f64 / rollouts as f64,
+            "success_se": se, "successes": successes, "rollouts": rollouts,
+        })
+    };
+    let md = crate::report::table_markdown(&[row("one seed", 2, 5, 20, 0.0), row("two seeds", 1, 15, 40, 0.05)], &spec);
+    assert!(md.contains("| one seed | 1/3 | 25 % (5/20) |"), "{md}");
+    assert!(md.contains("| two seeds | 2/3 | 38 % ± 5 (15/40) |"), "{md}");
+}
