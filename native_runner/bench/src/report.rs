@@ -137,21 +137,21 @@ pub fn table_markdown(table: &[Value], args: &BenchSpec) -> String {
         };
         // With several executions, the last column: the one each seed's policy chose.
         let smoothing = if tuning {
-            let per_seed = |key: &str| -> Vec<String> {
-                r[key]
-                    .as_array()
-                    .map(Vec::as_slice)
-                    .unwrap_or_default()
-                    .iter()
-                    .filter_map(|v| v.as_f64().map(|v| v.to_string()))
-                    .collect()
+            let per_seed = |key: &str| -> Vec<Option<String>> {
+                let values = r[key].as_array().map(Vec::as_slice).unwrap_or_default();
+                values.iter().map(|v| v.as_f64().map(|v| v.to_string())).collect()
             };
             let (sigmas, guidance) = (per_seed("smooth_sigma"), per_seed("guidance"));
-            let mut chosen: Vec<String> = if weights {
-                sigmas.iter().zip(&guidance).map(|(sigma, w)| format!("σ {sigma} w {w}")).collect()
-            } else {
-                sigmas
-            };
+            // An Action-D cell has no weight: it runs unguided.
+            let mut chosen: Vec<String> = sigmas
+                .iter()
+                .zip(&guidance)
+                .filter_map(|(sigma, w)| match (sigma, w) {
+                    (Some(sigma), Some(w)) if weights => Some(format!("σ {sigma} w {w}")),
+                    (Some(sigma), None) if weights => Some(format!("σ {sigma} unguided")),
+                    (sigma, _) => sigma.clone(),
+                })
+                .collect();
             if let Some(rates) = r["rates"].as_array().filter(|_| has_rates(r)) {
                 for (choice, rates) in chosen.iter_mut().zip(rates) {
                     let rates = rates.as_str().unwrap_or_default();

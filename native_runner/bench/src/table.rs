@@ -83,7 +83,8 @@ pub fn task_table(rows: &[RowCells]) -> (Vec<Value>, Option<(f64, f64)>) {
             "successes": successes,
             "rollouts": rollouts,
             "smooth_sigma": present.iter().map(|c| c.smooth_sigma).collect::<Vec<_>>(),
-            "guidance": present.iter().map(|c| c.guidance).collect::<Vec<_>>(),
+            // null for an Action-D cell: it runs unguided.
+            "guidance": present.iter().map(|c| c.guidance_applied()).collect::<Vec<_>>(),
             // A tuned row's rates, chosen per seed on its validation scenes.
             "rates": present.iter().map(|c| c.validation.get("chosen_rates").cloned().unwrap_or(Value::Null)).collect::<Vec<_>>(),
             "validation": present.iter().map(|c| c.validation.clone()).collect::<Vec<_>>(),

@@ -210,9 +210,9 @@ fn a_row_that_trains_like_an_earlier_one_shares_its_run() {
     assert_eq!(candidates, ["VOLT (GT phases)", "faster"]);
 }
 
-#[test]
-fn a_success_rate_has_a_standard_error_only_over_two_seeds_or_more() {
-    let spec = crate::BenchSpec {
+/// A report's arguments: push-cup, three seeds, the bench's σ and both EAG weights.
+fn report_spec() -> crate::BenchSpec {
+    crate::BenchSpec {
         tasks: vec![TaskKind::PushCup],
         preset: "cpu".into(),
         demos: 100,
@@ -221,7 +221,7 @@ fn a_success_rate_has_a_standard_error_only_over_two_seeds_or_more() {
         steps: None,
         max_steps: None,
         smooth_sigma: vec![2.0],
-        guidance: vec![0.5],
+        guidance: vec![0.5, 0.0],
         validation_rollouts: 10,
         blend_steps: 3,
         endpoint: None,
@@ -233,14 +233,32 @@ fn a_success_rate_has_a_standard_error_only_over_two_seeds_or_more() {
         device: "cpu".into(),
         cells: "cells".into(),
         report_only: true,
-    };
+    }
+}
+
+#[test]
+fn a_success_rate_has_a_standard_error_only_over_two_seeds_or_more() {
     let row = |name: &str, missing: u64, successes: u64, rollouts: u64, se: f64| {
         serde_json::json!({
             "row": name, "cells": 3, "cells_missing": missing, "success": successes as f64 / rollouts as f64,
             "success_se": se, "successes": successes, "rollouts": rollouts,
         })
     };
-    let md = crate::report::table_markdown(&[row("one seed", 2, 5, 20, 0.0), row("two seeds", 1, 15, 40, 0.05)], &spec);
+    let rows = [row("one seed", 2, 5, 20, 0.0), row("two seeds", 1, 15, 40, 0.05)];
+    let md = crate::report::table_markdown(&rows, &report_spec());
     assert!(md.contains("| one seed | 1/3 | 25 % (5/20) |"), "{md}");
     assert!(md.contains("| two seeds | 2/3 | 38 % ± 5 (15/40) |"), "{md}");
+}
+
+#[test]
+fn an_action_d_row_is_reported_unguided() {
+    let row = |name: &str, guidance: serde_json::Value| {
+        serde_json::json!({
+            "row": name, "cells": 3, "cells_missing": 2, "success": 0.5, "success_se": 0.0,
+            "successes": 10, "rollouts": 20, "smooth_sigma": [2.0], "guidance": [guidance],
+        })
+    };
+    let rows = [row("SAIL", serde_json::json!(0.5)), row("Action-D ×2", serde_json::Value::Null)];
+    let md = crate::report::table_markdown(&rows, &report_spec());
+    assert!(md.contains("| σ 2 w 0.5 |\n") && md.contains("| σ 2 unguided |\n"), "{md}");
 }
