@@ -192,8 +192,7 @@ impl Cell {
     /// The EAG weight its rollouts were guided with: none for an Action-D row's, whose thinned
     /// chunks run unguided whatever weight the deployment names.
     pub fn guidance_applied(&self) -> Option<f64> {
-        let action_d = self.config["row"]["action_d"].as_u64().unwrap_or(1);
-        (action_d <= 1).then_some(self.guidance)
+        self.config["row"]["action_d"].is_null().then_some(self.guidance)
     }
 
     /// The cell's rollouts as the table's statistics take them.
